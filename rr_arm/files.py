@@ -1,0 +1,33 @@
+"""Writing result files atomically, so that a failed run never leaves a partial file."""
+
+import os
+import tempfile
+from pathlib import Path
+
+from rr_arm.errors import RrArmError
+
+
+def check_output_path(path, *, field_name="--output"):
+    """Raises if ``path`` cannot be written: its folder is missing or it is a folder."""
+    path = Path(path)
+    if path.is_dir():
+        raise RrArmError(f"{field_name}: {path} is a directory; give a file name")
+    if not path.parent.is_dir():
+        raise RrArmError(f"{field_name}: the directory {path.parent} does not exist")
+
+
+def write_text_atomically(path, text, *, field_name="--output"):
+    """Writes ``text`` to a temporary file beside ``path``, then renames it into place."""
+    path = Path(path)
+    check_output_path(path, field_name=field_name)
+    try:
+        fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as e:
+        raise RrArmError(f"{field_name}: cannot write in {path.parent} ({e.strerror})") from None
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise

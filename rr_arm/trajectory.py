@@ -1,0 +1,116 @@
+"""The quintic-time-scaled Cartesian path as an exact PiecewisePolynomial, and its knots."""
+
+import math
+
+import numpy as np
+from pydrake.polynomial import Polynomial
+from pydrake.trajectories import PiecewisePolynomial
+
+from rr_arm.errors import RrArmError
+
+# s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, ascending coefficients: rest to rest, zero velocity
+# and acceleration at both ends.
+QUINTIC_COEFFICIENTS = (0.0, 0.0, 0.0, 10.0, -15.0, 6.0)
+
+# The path is checked against the workspace at this time spacing (s).
+_PATH_CHECK_SPACING = 1e-3
+
+
+def quintic_time_scaling(tau):
+    """s(τ), ṡ(τ) and s̈(τ) of the quintic time scaling at τ ∈ [0, 1] (per unit τ)."""
+    tau = np.asarray(tau, dtype=float)
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    s_dot = 30 * tau**2 - 60 * tau**3 + 30 * tau**4
+    s_ddot = 60 * tau - 180 * tau**2 + 120 * tau**3
+    return s, s_dot, s_ddot
+
+
+def segment_durations(*, points, duration):
+    """Splits ``duration`` (s) over the straight segments in proportion to their lengths.
+
+    Equal durations would make short segments slow and long ones fast; in
+    proportion to length, every segment has the same average speed.
+    """
+    lengths = np.linalg.norm(np.diff(np.asarray(points, dtype=float), axis=0), axis=1)
+    for index, length in enumerate(lengths):
+        if length == 0.0:
+            raise RrArmError(
+                f"trajectory: point {index + 1} of the path repeats point {index} "
+                f"at {tuple(points[index])}; each segment needs a positive length"
+            )
+    return duration * lengths / lengths.sum()
+
+
+def make_cartesian_path(*, points, duration):
+    """The quintic-time-scaled straight-line path through ``points``, rest to rest.
+
+    Each segment from points[i] to points[i + 1] is p(t) = a + (b − a) s(τ),
+    τ = (t − t_i) / T_i, with the durations T_i in proportion to the segment
+    lengths and summing to ``duration``. The result is exact: one degree-5
+    polynomial per segment (local time, ascending coefficients). It holds the
+    last point for t past the end, as Drake trajectories clamp time.
+
+    Args:
+        points: the start, the waypoints and the goal, each [x, y] in metres.
+        duration: the total time (s).
+
+    Returns:
+        A 2×1 PiecewisePolynomial p(t) (m).
+    """
+    points = np.asarray(points, dtype=float)
+    durations = segment_durations(points=points, duration=duration)
+    breaks = np.concatenate([[0.0], np.cumsum(durations)])
+    breaks[-1] = duration
+    polynomials = []
+    for a, b, T in zip(points[:-1], points[1:], durations):
+        delta = b - a
+        rows = []
+        for axis in range(2):
+            coefficients = [
+                c * delta[axis] / T**power for power, c in enumerate(QUINTIC_COEFFICIENTS)
+            ]
+            coefficients[0] = a[axis]
+            rows.append([Polynomial(coefficients)])
+        polynomials.append(np.array(rows, dtype=object))
+    return PiecewisePolynomial(polynomials, breaks.tolist())
+
+
+def knot_times(*, duration, knot_period):
+    """The knot times k · knot_period from 0 to ``duration``, both included (s).
+
+    Raises:
+        RrArmError: knot_period does not divide duration.
+    """
+    count = duration / knot_period
+    if abs(count - round(count)) > 1e-9 * max(1.0, count):
+        raise RrArmError(
+            f"trajectory.knot_period: {knot_period} s does not divide "
+            f"trajectory.duration {duration} s into whole knots"
+        )
+    # k · h, computed as Drake computes its periodic event times, so that the
+    # controller's knot switches and these times are the same floats.
+    return np.arange(round(count) + 1) * knot_period
+
+
+def check_path_in_workspace(*, path, workspace):
+    """Raises if the path leaves the workspace, checked every millisecond, not only at knots.
+
+    Raises:
+        RrArmError: naming the first time and point where the path leaves the
+            ring, and whether it crosses the hole or leaves the outer boundary.
+    """
+    count = max(2, math.ceil(path.end_time() / _PATH_CHECK_SPACING) + 1)
+    times = np.linspace(path.start_time(), path.end_time(), count)
+    p = path.vector_values(times)
+    radius = np.hypot(p[0], p[1])
+    inside = workspace.inner_radius - 1e-9 <= radius
+    within = radius <= workspace.outer_radius + 1e-9
+    for ok, what in ((inside, "crosses the inner hole"), (within, "leaves the outer ring")):
+        if not ok.all():
+            i = int(np.argmin(ok))
+            segment = int(np.searchsorted(path.get_segment_times(), times[i], side="right")) - 1
+            raise RrArmError(
+                f"trajectory: the straight segment {segment} {what} at t = {times[i]:.3f} s, "
+                f"point ({p[0, i]:.4g}, {p[1, i]:.4g}) with radius {radius[i]:.4g} m; "
+                f"allowed radius {workspace.describe()}"
+            )
