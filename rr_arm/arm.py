@@ -32,7 +32,7 @@ def arm_urdf(*, link_lengths):
             f"link_lengths: need two positive lengths in metres, got {list(link_lengths)}"
         )
     robot = ET.fromstring((models_directory() / "rr_arm.urdf").read_text())
-    for name, length in zip(("link1", "link2"), lengths):
+    for name, length in zip(("link1", "link2"), lengths, strict=True):
         link = robot.find(f"link[@name='{name}']")
         link.find("inertial/origin").set("xyz", f"{length / 2!r} 0 0")
         inertia = link.find("inertial/inertia")

@@ -48,6 +48,28 @@ def check_weights(*, Q, R):
     return tuple(checked)
 
 
+def check_design(*, Q, design_model):
+    """Raises unless Drake's LQR can find a stabilizing gain for ``design_model`` with Q.
+
+    All three design models have A = I or A = 0: no mode is asymptotically
+    stable on its own, so detectability of (A, Q^½) needs every mode weighted,
+    i.e. Q positive definite. (Drake's discrete Riccati solver aborts the
+    process on an undetectable pair, so this is checked before calling it.)
+    """
+    if design_model not in DESIGN_MODELS:
+        raise RrArmError(
+            f"controller.design_model: must be one of {', '.join(DESIGN_MODELS)}, "
+            f"got {design_model!r}"
+        )
+    smallest = np.linalg.eigvalsh(np.asarray(Q, dtype=float)).min()
+    if smallest <= 0.0:
+        raise RrArmError(
+            f"controller.Q: must be positive definite for the {design_model} design model "
+            f"(A has no stable mode, so an unweighted mode is undetectable); "
+            f"smallest eigenvalue is {smallest:.6g}"
+        )
+
+
 def knot_gain(*, jacobian, Q, R, design_model, knot_period):
     """The LQR gain K (rad/s per m) at one knot, for u = −K (x − x̄).
 
@@ -63,6 +85,7 @@ def knot_gain(*, jacobian, Q, R, design_model, knot_period):
       (Drake's DiscreteTimeLinearQuadraticRegulator). The gain is then applied
       continuously, like the others.
     """
+    check_design(Q=Q, design_model=design_model)
     identity = np.eye(2)
     try:
         if design_model == "report":

@@ -6,6 +6,7 @@ reads the field types at run time.
 
 import dataclasses
 import math
+import types
 import typing
 from importlib import resources
 from pathlib import Path
@@ -13,7 +14,7 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from rr_arm.controller import DESIGN_MODELS, check_weights
+from rr_arm.controller import check_design, check_weights
 from rr_arm.errors import RrArmError
 from rr_arm.kinematics import ArmKinematics
 from rr_arm.trajectory import check_path_in_workspace, knot_times, make_cartesian_path
@@ -82,7 +83,7 @@ class Scenario:
     arm: ArmConfig = dataclasses.field(default_factory=ArmConfig)
     # [L1, L2] of the simulated arm (m); null means arm.link_lengths. A
     # difference is the report's "model uncertainty".
-    plant_link_lengths: typing.Optional[list[float]] = None
+    plant_link_lengths: list[float] | None = None
     trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     simulation: SimulationConfig = dataclasses.field(default_factory=SimulationConfig)
@@ -160,7 +161,7 @@ def make_path(scenario, kinematics):
 
 def validate_scenario(scenario):
     """Raises RrArmError naming the first field that is out of range."""
-    _check_finite(dataclasses.asdict(scenario), "")
+    _check_finite(scenario, "")
     _check_lengths("arm.link_lengths", scenario.arm.link_lengths)
     if scenario.plant_link_lengths is not None:
         _check_lengths("plant_link_lengths", scenario.plant_link_lengths)
@@ -175,12 +176,8 @@ def validate_scenario(scenario):
     _check_point("trajectory.goal", trajectory.goal)
     for i, waypoint in enumerate(trajectory.waypoints):
         _check_point(f"trajectory.waypoints[{i}]", waypoint)
-    check_weights(Q=scenario.controller.Q, R=scenario.controller.R)
-    if scenario.controller.design_model not in DESIGN_MODELS:
-        raise RrArmError(
-            f"controller.design_model: must be one of {', '.join(DESIGN_MODELS)}, "
-            f"got {scenario.controller.design_model!r}"
-        )
+    Q, _ = check_weights(Q=scenario.controller.Q, R=scenario.controller.R)
+    check_design(Q=Q, design_model=scenario.controller.design_model)
     simulation = scenario.simulation
     _check_positive("simulation.duration", simulation.duration)
     _check_positive("simulation.log_period", simulation.log_period)
@@ -243,9 +240,9 @@ def _check_point(field_name, point):
 
 
 def _check_finite(value, path):
-    if isinstance(value, dict):
-        for key, item in value.items():
-            _check_finite(item, f"{path}.{key}" if path else key)
+    if dataclasses.is_dataclass(value) or hasattr(value, "__fields__"):
+        for name in _fields_of(type(value)):
+            _check_finite(getattr(value, name), f"{path}.{name}" if path else name)
     elif isinstance(value, list):
         for i, item in enumerate(value):
             _check_finite(item, f"{path}[{i}]")
@@ -305,13 +302,17 @@ def _fields_of(schema):
     return {field.name: field.type for field in schema.__fields__}
 
 
+def _is_optional(schema):
+    return typing.get_origin(schema) in (typing.Union, types.UnionType)
+
+
 def _type_name(schema):
     origin = typing.get_origin(schema)
-    if origin is typing.Union:
+    if _is_optional(schema):
         (inner,) = [arg for arg in typing.get_args(schema) if arg is not type(None)]
         return f"null or {_type_name(inner)}"
     if origin is list:
-        return f"a list of {_type_name(typing.get_args(schema)[0])}"
+        return f"a list of {_type_name(typing.get_args(schema)[0])}s"
     return {float: "number", str: "string", bool: "true/false"}.get(schema, "mapping")
 
 
@@ -319,7 +320,7 @@ def _check_schema(value, schema, path):
     """Checks raw YAML against the config schema, naming the first key or type at fault."""
     where = path or "scenario"
     origin = typing.get_origin(schema)
-    if origin is typing.Union:
+    if _is_optional(schema):
         if value is None:
             return
         (inner,) = [arg for arg in typing.get_args(schema) if arg is not type(None)]

@@ -35,8 +35,9 @@ def segment_durations(*, points, duration):
     for index, length in enumerate(lengths):
         if length == 0.0:
             raise RrArmError(
-                f"trajectory: point {index + 1} of the path repeats point {index} "
-                f"at {tuple(points[index])}; each segment needs a positive length"
+                f"trajectory: point {index + 1} of the path (start, waypoints, goal) repeats "
+                f"point {index} at ({points[index][0]:.6g}, {points[index][1]:.6g}); "
+                f"each segment needs a positive length"
             )
     return duration * lengths / lengths.sum()
 
@@ -62,7 +63,7 @@ def make_cartesian_path(*, points, duration):
     breaks = np.concatenate([[0.0], np.cumsum(durations)])
     breaks[-1] = duration
     polynomials = []
-    for a, b, T in zip(points[:-1], points[1:], durations):
+    for a, b, T in zip(points[:-1], points[1:], durations, strict=True):
         delta = b - a
         rows = []
         for axis in range(2):
@@ -108,9 +109,12 @@ def check_path_in_workspace(*, path, workspace):
     for ok, what in ((inside, "crosses the inner hole"), (within, "leaves the outer ring")):
         if not ok.all():
             i = int(np.argmin(ok))
-            segment = int(np.searchsorted(path.get_segment_times(), times[i], side="right")) - 1
+            breaks = path.get_segment_times()
+            segment = min(int(np.searchsorted(breaks, times[i], side="right")) - 1, len(breaks) - 2)
+            a, b = path.value(breaks[segment]).ravel(), path.value(breaks[segment + 1]).ravel()
             raise RrArmError(
-                f"trajectory: the straight segment {segment} {what} at t = {times[i]:.3f} s, "
+                f"trajectory: the straight segment from ({a[0]:.4g}, {a[1]:.4g}) to "
+                f"({b[0]:.4g}, {b[1]:.4g}) {what} at t = {times[i]:.3f} s, "
                 f"point ({p[0, i]:.4g}, {p[1, i]:.4g}) with radius {radius[i]:.4g} m; "
                 f"allowed radius {workspace.describe()}"
             )

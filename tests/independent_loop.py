@@ -1,0 +1,101 @@
+"""The report's closed loop written again in plain numpy/scipy, sharing no rr_arm code.
+
+Closed-form kinematics, the quintic in closed form, scipy's Riccati solvers and
+solve_ivp at a tight tolerance, one knot interval at a time: the expectation
+that the Drake diagram is checked against.
+"""
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import solve_continuous_are, solve_discrete_are
+
+
+def fk(theta, lengths):
+    l1, l2 = lengths
+    t1, t12 = theta[0], theta[0] + theta[1]
+    return np.array([l1 * np.cos(t1) + l2 * np.cos(t12), l1 * np.sin(t1) + l2 * np.sin(t12)])
+
+
+def jacobian(theta, lengths):
+    l1, l2 = lengths
+    t1, t12 = theta[0], theta[0] + theta[1]
+    return np.array(
+        [
+            [-l1 * np.sin(t1) - l2 * np.sin(t12), -l2 * np.sin(t12)],
+            [l1 * np.cos(t1) + l2 * np.cos(t12), l2 * np.cos(t12)],
+        ]
+    )
+
+
+def ik(p, lengths):
+    l1, l2 = lengths
+    c2 = (p @ p - l1**2 - l2**2) / (2 * l1 * l2)
+    t2 = np.arccos(np.clip(c2, -1.0, 1.0))
+    t1 = np.arctan2(p[1], p[0]) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2))
+    return np.array([t1, t2])
+
+
+def straight_quintic(t, start, goal, duration):
+    tau = np.clip(t / duration, 0.0, 1.0)
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    return start + (goal - start) * s
+
+
+def gain(J, Q, R, design_model, h):
+    if design_model == "report":
+        A, B = np.eye(2), J
+    elif design_model == "kinematic":
+        A, B = np.zeros((2, 2)), J
+    else:
+        A, B = np.eye(2), h * J
+        P = solve_discrete_are(A, B, Q, R)
+        return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P)
+
+
+def run(
+    *,
+    lengths=(0.5, 0.5),
+    plant_lengths=None,
+    bend=0.1,
+    goal=(-0.5, 0.6),
+    duration=5.0,
+    h=0.1,
+    Q=None,
+    R=None,
+    design_model="report",
+    sim_duration=6.0,
+    log_period=0.01,
+):
+    """Returns (times, ee positions, held knots) sampled every log_period, right-continuous."""
+    Q = np.eye(2) if Q is None else np.asarray(Q, dtype=float)
+    R = np.eye(2) if R is None else np.asarray(R, dtype=float)
+    plant_lengths = lengths if plant_lengths is None else plant_lengths
+    goal = np.asarray(goal, dtype=float)
+    start = fk(np.array([bend, bend]), lengths)
+    n = int(round(duration / h))
+    knots = [straight_quintic(k * h, start, goal, duration) for k in range(n + 1)]
+    gains = [gain(jacobian(ik(x, lengths), lengths), Q, R, design_model, h) for x in knots]
+
+    def rhs(t, theta, k):
+        x = fk(theta, plant_lengths)
+        return -gains[k] @ (x - knots[k])
+
+    times = np.round(np.arange(int(round(sim_duration / log_period)) + 1) * log_period, 12)
+    boundaries = [k * h for k in range(n)] + [sim_duration]
+    theta = np.array([bend, bend])
+    ee, held = [], []
+    for i in range(len(boundaries) - 1):
+        k_held = min(i + 1, n)
+        t0, t1 = boundaries[i], boundaries[i + 1]
+        solution = solve_ivp(
+            rhs, (t0, t1), theta, args=(k_held,), rtol=1e-10, atol=1e-12, dense_output=True
+        )
+        last = i == len(boundaries) - 2
+        inside = (times >= t0 - 1e-12) & ((times <= t1 + 1e-12) if last else (times < t1 - 1e-12))
+        for t in times[inside]:
+            ee.append(fk(solution.sol(t), plant_lengths))
+            held.append(knots[k_held])
+        theta = solution.y[:, -1]
+    return times, np.array(ee), np.array(held)

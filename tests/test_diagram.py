@@ -1,0 +1,53 @@
+import numpy as np
+from independent_loop import fk
+
+from rr_arm import LOGGED_SIGNALS, build_closed_loop, load_scenario
+
+
+def test_subsystems_and_ports_are_named():
+    closed_loop = build_closed_loop(load_scenario(name="report"))
+    diagram = closed_loop.diagram
+    names = {system.get_name() for system in diagram.GetSystems()}
+    assert {"tvlqr_controller", "joint_integrator", "arm_kinematics", "path_source"} <= names
+    assert {f"{signal}_logger" for signal in LOGGED_SIGNALS} <= names
+    controller = diagram.GetSubsystemByName("tvlqr_controller")
+    assert controller.get_ee_position_input_port().get_name() == "ee_position"
+    kinematics = diagram.GetSubsystemByName("arm_kinematics")
+    assert kinematics.get_joint_positions_input_port().get_name() == "joint_positions"
+    assert kinematics.get_ee_position_output_port().get_name() == "ee_position"
+    # Closed: the diagram has no free input port.
+    assert diagram.num_input_ports() == 0
+
+
+def test_state_is_the_joint_angles_and_the_held_knot():
+    closed_loop = build_closed_loop(load_scenario(name="report"))
+    context = closed_loop.diagram.CreateDefaultContext()
+    assert context.num_continuous_states() == 2
+    np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), [0.1, 0.1])
+    # The held fixed point (2) and gain (4).
+    assert context.num_discrete_state_groups() == 1
+    assert context.get_discrete_state(0).size() == 6
+
+
+def test_derivatives_at_the_start_are_the_control_law():
+    scenario = load_scenario(name="model_uncertainty")
+    closed_loop = build_closed_loop(scenario)
+    diagram = closed_loop.diagram
+    context = diagram.CreateDefaultContext()
+    derivatives = diagram.EvalTimeDerivatives(context).CopyToVector()
+    controller = closed_loop.controller
+    # The simulated arm (0.55/0.45) measures its own tip; the held knot is knot 1.
+    x = fk(np.array([0.1, 0.1]), (0.55, 0.45))
+    expected = -controller.gains[1] @ (x - controller.fixed_points[1])
+    np.testing.assert_allclose(derivatives, expected, rtol=1e-12)
+
+
+def test_graphviz_shows_the_loop():
+    dot = build_closed_loop(load_scenario(name="report")).diagram.GetGraphvizString()
+    for name in (
+        "tvlqr_controller",
+        "joint_integrator",
+        "arm_kinematics",
+        "joint_velocity_command",
+    ):
+        assert name in dot
