@@ -25,6 +25,10 @@ def write_text_atomically(path, text, *, field_name="--output"):
     except OSError as e:
         raise RrArmError(f"{field_name}: cannot write in {path.parent} ({e.strerror})") from None
     try:
+        # mkstemp makes the file private (0600); give it the usual umask mode.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
         with os.fdopen(fd, "w", newline="") as f:
             f.write(text)
         os.replace(temporary, path)
