@@ -1,5 +1,6 @@
 """Writing result files atomically, so that a failed run never leaves a partial file."""
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -16,22 +17,35 @@ def check_output_path(path, *, field_name="--output"):
         raise RrArmError(f"{field_name}: the directory {path.parent} does not exist")
 
 
-def write_text_atomically(path, text, *, field_name="--output"):
-    """Writes ``text`` to a temporary file beside ``path``, then renames it into place."""
+@contextlib.contextmanager
+def atomic_output(path, *, field_name="--output"):
+    """Yields a temporary path beside ``path``; renames it into place if the block succeeds.
+
+    On any exception (Ctrl-C included) the temporary file is removed and
+    ``path`` is untouched, so readers only ever see a complete file.
+    """
     path = Path(path)
     check_output_path(path, field_name=field_name)
     try:
-        fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, temporary = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix
+        )
     except OSError as e:
         raise RrArmError(f"{field_name}: cannot write in {path.parent} ({e.strerror})") from None
+    os.close(fd)
     try:
         # mkstemp makes the file private (0600); give it the usual umask mode.
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(temporary, 0o666 & ~umask)
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
+        yield Path(temporary)
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def write_text_atomically(path, text, *, field_name="--output"):
+    """Writes ``text`` to a temporary file beside ``path``, then renames it into place."""
+    with atomic_output(path, field_name=field_name) as temporary:
+        temporary.write_text(text)

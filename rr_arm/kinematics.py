@@ -89,6 +89,27 @@ class ArmKinematics:
         )
         return p_WE[:2, 0]
 
+    def link_points(self, joint_positions):
+        """The base, elbow and tip positions (m, x–y), 3×2, from the plant's frames.
+
+        These are the origins of the ``base`` and ``link2`` body frames and the
+        ``ee`` frame of the URDF model, for drawing the arm.
+        """
+        self.plant.SetPositions(self._context, joint_positions)
+        frames = (
+            self.plant.GetBodyByName("base").body_frame(),
+            self.plant.GetBodyByName("link2").body_frame(),
+            self._ee_frame,
+        )
+        return np.array(
+            [
+                self.plant.CalcPointsPositions(
+                    self._context, frame, self._origin, self._world_frame
+                )[:2, 0]
+                for frame in frames
+            ]
+        )
+
     def jacobian(self, joint_positions):
         """The 2×2 translational Jacobian ∂p_WE/∂θ (m/rad) at the joint angles."""
         self.plant.SetPositions(self._context, joint_positions)

@@ -37,6 +37,7 @@ class SimulationResult:
         joint_positions: θ (rad), N×2.
         joint_velocity_commands: u = θ_dot (rad/s), N×2.
         goal: the path's last point (m).
+        path_duration: the time the path takes to reach the goal (s).
         num_steps: integrator steps taken.
         num_derivative_evaluations: derivative evaluations of the integrator.
     """
@@ -48,6 +49,7 @@ class SimulationResult:
     joint_positions: np.ndarray
     joint_velocity_commands: np.ndarray
     goal: np.ndarray
+    path_duration: float
     num_steps: int
     num_derivative_evaluations: int
 
@@ -58,7 +60,8 @@ class SimulationResult:
         - ``rms_error_to_path``: RMS of |x − p(t)| (m).
         - ``max_error_to_path``: the largest |x − p(t)| (m).
         - ``final_error``: |x − goal| at the last sample (m).
-        - ``peak_joint_speed``: the largest |u_i| (rad/s).
+        - ``peak_command_norm``: the largest |u| (rad/s).
+        - ``peak_joint_speed``: the largest |u_i|, over both joints (rad/s).
         - ``control_effort``: ∫ |u|² dt, trapezoidal over the samples (rad²/s).
         """
         to_reference = np.linalg.norm(self.ee_position - self.reference, axis=1)
@@ -69,6 +72,7 @@ class SimulationResult:
             "rms_error_to_path": float(np.sqrt(np.mean(to_path**2))),
             "max_error_to_path": float(to_path.max()),
             "final_error": float(np.linalg.norm(self.ee_position[-1] - self.goal)),
+            "peak_command_norm": float(np.sqrt(u_squared.max())),
             "peak_joint_speed": float(np.abs(self.joint_velocity_commands).max()),
             "control_effort": float(np.trapezoid(u_squared, self.time)),
         }
@@ -142,6 +146,7 @@ def simulate(scenario):
         joint_positions=logged("joint_positions"),
         joint_velocity_commands=logged("joint_velocity_command"),
         goal=np.asarray(closed_loop.path.value(closed_loop.path.end_time())).ravel(),
+        path_duration=closed_loop.path.end_time(),
         num_steps=simulator.get_num_steps_taken(),
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
     )

@@ -148,6 +148,8 @@ def test_metrics_against_their_definitions(results):
     )
     speed = np.abs(result.joint_velocity_commands)
     assert metrics["peak_joint_speed"] == pytest.approx(speed.max())
+    norms = np.linalg.norm(result.joint_velocity_commands, axis=1)
+    assert metrics["peak_command_norm"] == pytest.approx(norms.max())
     # ∫|u|² dt by the rectangle rule agrees with the trapezoid to O(dt).
     effort = np.sum(np.sum(result.joint_velocity_commands**2, axis=1)[:-1] * 0.01)
     assert metrics["control_effort"] == pytest.approx(effort, rel=0.01)

@@ -1,0 +1,154 @@
+"""``rr-arm reproduce``: runs the report's cases and writes its figures, metrics and logs."""
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from rr_arm.errors import RrArmError
+from rr_arm.files import atomic_output, write_text_atomically
+from rr_arm.scenario import load_scenario, make_kinematics
+from rr_arm.simulation import simulate
+
+# The runs behind the report's pictures: (scenario name, figure label).
+RUNS = (
+    ("report", "R = I"),
+    ("report_low_r", "R = 0.1 I"),
+    ("model_uncertainty", "0.55/0.45 m arm, 0.5/0.5 m model"),
+)
+FIGURE_FORMATS = ("png", "svg")
+FIGURE_DPI = 150
+METRIC_COLUMNS = (
+    "rms_error_to_reference",
+    "rms_error_to_path",
+    "max_error_to_path",
+    "final_error",
+    "peak_command_norm",
+    "peak_joint_speed",
+    "control_effort",
+)
+METRICS_HEADER = ("scenario", "R", "design_model", *METRIC_COLUMNS)
+
+
+def describe_matrix(matrix):
+    """``0.1 I`` for a multiple of the identity, else the nested list."""
+    M = np.asarray(matrix, dtype=float)
+    if np.array_equal(M, M[0, 0] * np.eye(len(M))):
+        return "I" if M[0, 0] == 1 else f"{M[0, 0]:g} I"
+    return str(M.tolist())
+
+
+def run_report_cases(names=None):
+    """Simulates the reproduce runs; returns {name: (scenario, SimulationResult)}."""
+    names = names or [name for name, _ in RUNS]
+    runs = {}
+    for name in names:
+        scenario = load_scenario(name=name)
+        runs[name] = (scenario, simulate(scenario))
+    return runs
+
+
+def metrics_rows(runs):
+    """One dict per run with METRICS_HEADER's keys."""
+    rows = []
+    for name, (scenario, result) in runs.items():
+        row = {
+            "scenario": name,
+            "R": describe_matrix(scenario.controller.R),
+            "design_model": scenario.controller.design_model,
+        }
+        row.update(result.metrics())
+        rows.append(row)
+    return rows
+
+
+def format_metrics_table(rows):
+    """The metrics as a fixed-width text table, errors in mm."""
+    header = (
+        f"{'scenario':<18} {'R':<8} {'design':<9} {'RMS knot':>9} {'RMS path':>9} "
+        f"{'max path':>9} {'final':>8} {'peak |u|':>9} {'effort':>8}"
+    )
+    units = (
+        f"{'':<37} {'(mm)':>9} {'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'(rad/s)':>9} {'(rad²/s)':>8}"
+    )
+    lines = [header, units]
+    for row in rows:
+        lines.append(
+            f"{row['scenario']:<18} {row['R']:<8} {row['design_model']:<9} "
+            f"{row['rms_error_to_reference'] * 1e3:9.2f} {row['rms_error_to_path'] * 1e3:9.2f} "
+            f"{row['max_error_to_path'] * 1e3:9.2f} {row['final_error'] * 1e3:8.3f} "
+            f"{row['peak_command_norm']:9.3f} {row['control_effort']:8.3f}"
+        )
+    return "\n".join(lines)
+
+
+def save_figure(fig, path_stem):
+    """Saves ``fig`` as PNG and SVG beside each other, each atomically; returns the paths."""
+    paths = []
+    for extension in FIGURE_FORMATS:
+        path = Path(f"{path_stem}.{extension}")
+        with atomic_output(path, field_name="--output-dir") as temporary:
+            fig.savefig(temporary, dpi=FIGURE_DPI)
+        paths.append(path)
+    return paths
+
+
+def reproduce(output_dir):
+    """Runs RUNS and writes the figures, ``metrics.csv`` and each run's CSV.
+
+    Returns:
+        (metrics rows, list of written paths).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rr_arm.plotting import plot_configurations, plot_tracking, plot_uncertainty
+
+    output_dir = Path(output_dir)
+    if output_dir.exists() and not output_dir.is_dir():
+        raise RrArmError(f"--output-dir: {output_dir} exists and is not a directory")
+    runs = run_report_cases()
+    output_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    labels = dict(RUNS)
+
+    report_scenario, report_result = runs["report"]
+    _, plant = make_kinematics(report_scenario)
+    fig = plot_configurations(report_result, plant, waypoints=report_scenario.trajectory.waypoints)
+    written += save_figure(fig, output_dir / "figure2_configurations")
+    plt.close(fig)
+
+    fig = plot_tracking([(labels[name], runs[name][1]) for name in ("report", "report_low_r")])
+    written += save_figure(fig, output_dir / "figure3_tracking")
+    plt.close(fig)
+
+    fig = plot_uncertainty(
+        report_result,
+        runs["model_uncertainty"][1],
+        labels=("nominal arm 0.5/0.5 m", "mismatched arm 0.55/0.45 m"),
+    )
+    written += save_figure(fig, output_dir / "figure_uncertainty")
+    plt.close(fig)
+
+    rows = metrics_rows(runs)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=METRICS_HEADER, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow(
+            {
+                key: (f"{value:.9g}" if isinstance(value, float) else value)
+                for key, value in row.items()
+            }
+        )
+    write_text_atomically(output_dir / "metrics.csv", buffer.getvalue(), field_name="--output-dir")
+    written.append(output_dir / "metrics.csv")
+
+    for name, (_, result) in runs.items():
+        path = output_dir / f"run_{name}.csv"
+        result.to_csv(path)
+        written.append(path)
+    return rows, written

@@ -1,0 +1,89 @@
+import csv
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from rr_arm import load_scenario, simulate
+from rr_arm.cli import main
+from rr_arm.plotting import plot_tracking
+from rr_arm.reproduce import METRICS_HEADER, reproduce
+
+EXPECTED_FILES = {
+    "figure2_configurations.png",
+    "figure2_configurations.svg",
+    "figure3_tracking.png",
+    "figure3_tracking.svg",
+    "figure_uncertainty.png",
+    "figure_uncertainty.svg",
+    "metrics.csv",
+    "run_report.csv",
+    "run_report_low_r.csv",
+    "run_model_uncertainty.csv",
+}
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    output_dir = tmp_path_factory.mktemp("figures")
+    rows, written = reproduce(output_dir)
+    return output_dir, rows, written
+
+
+def test_reproduce_writes_every_file_and_nothing_else(reproduced):
+    output_dir, _, written = reproduced
+    assert {path.name for path in written} == EXPECTED_FILES
+    assert {path.name for path in output_dir.iterdir()} == EXPECTED_FILES
+
+
+def test_figures_are_large_enough(reproduced):
+    output_dir, _, _ = reproduced
+    height, width, _ = matplotlib.image.imread(output_dir / "figure3_tracking.png").shape
+    assert width >= 1200 and height >= 600
+    for name in ("figure2_configurations.svg", "figure3_tracking.svg", "figure_uncertainty.svg"):
+        assert (output_dir / name).read_text().lstrip().startswith("<?xml")
+
+
+def test_metrics_csv_agrees_with_simulation_metrics(reproduced):
+    output_dir, _, _ = reproduced
+    with open(output_dir / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == METRICS_HEADER
+    assert [row["scenario"] for row in rows] == ["report", "report_low_r", "model_uncertainty"]
+    assert [row["R"] for row in rows] == ["I", "0.1 I", "I"]
+    for row in rows:
+        expected = simulate(load_scenario(name=row["scenario"])).metrics()
+        for key, value in expected.items():
+            assert float(row[key]) == pytest.approx(value, rel=1e-8)
+
+
+def test_run_csvs_are_the_simulate_format(reproduced):
+    output_dir, _, _ = reproduced
+    header = (output_dir / "run_report_low_r.csv").read_text().splitlines()[0]
+    assert header == "time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2"
+
+
+def test_figure3_has_six_axes_with_units():
+    rows = [
+        (label, simulate(load_scenario(name=name, text="simulation: {duration: 1.0}")))
+        for name, label in (("report", "R = I"), ("report_low_r", "R = 0.1 I"))
+    ]
+    fig = plot_tracking(rows)
+    axes = fig.get_axes()
+    assert len(axes) == 6
+    for ax in axes:
+        assert ax.get_title()
+        assert ax.get_ylabel().endswith(("(mm)", "(m)", "(rad)"))
+        assert ax.get_legend() is not None
+        assert ax.has_data()
+    for ax in axes[3:]:
+        assert ax.get_xlabel() == "time (s)"
+    # The two rows share their axes for comparison.
+    np.testing.assert_allclose(axes[0].get_ylim(), axes[3].get_ylim())
+
+
+def test_reproduce_refuses_a_file_as_output_dir(tmp_path, capsys):
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("")
+    assert main(["reproduce", "--output-dir", str(not_a_dir)]) == 2
+    assert "--output-dir" in capsys.readouterr().err
