@@ -66,6 +66,76 @@ def _simulate(args):
         print(f"wrote {args.output}")
 
 
+def _reproduce(args):
+    from rr_arm.reproduce import format_metrics_table, reproduce
+
+    rows, written = reproduce(args.output_dir)
+    print(format_metrics_table(rows))
+    print(f"wrote {len(written)} files to {args.output_dir}/:")
+    for path in written:
+        print(f"  {path.name}")
+
+
+def _animate(args):
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from rr_arm.animation import (
+        DEFAULT_FRAME_PERIOD,
+        ffmpeg_available,
+        record_animation,
+        save_animation,
+    )
+    from rr_arm.errors import RrArmError
+    from rr_arm.files import atomic_output, check_output_path
+    from rr_arm.scenario import make_kinematics
+    from rr_arm.simulation import simulate
+
+    output = Path(args.output)
+    if output.suffix.lower() != ".gif":
+        raise RrArmError(f"--output: must end in .gif, got {output.name}")
+    if not 1 <= args.fps <= 120:
+        raise RrArmError(f"--fps: must lie in [1, 120] frames per second, got {args.fps}")
+    check_output_path(output)
+    scenario = _load(args)
+    result = simulate(scenario)
+    _, plant = make_kinematics(scenario)
+    outputs = [output]
+    if ffmpeg_available():
+        outputs.append(output.with_suffix(".mp4"))
+    for path in outputs:
+        animation = record_animation(
+            result,
+            link_lengths=plant.link_lengths,
+            workspace=plant.workspace,
+            frame_period=DEFAULT_FRAME_PERIOD,
+        )
+        with (
+            atomic_output(path) as temporary,
+            tqdm(desc=f"encoding {path.name}", unit="frame", leave=True) as bar,
+        ):
+
+            def progress(frame, total, bar=bar):
+                bar.total = total
+                bar.update(frame + 1 - bar.n)
+
+            save_animation(animation, temporary, fps=args.fps, progress=progress)
+        print(f"wrote {path}")
+    if len(outputs) == 1:
+        print("(no MP4: ffmpeg is not installed)")
+
+
+def _diagram(args):
+    from rr_arm.drawings import write_diagram_drawings
+
+    written, rendered = write_diagram_drawings(args.output_dir)
+    for path in written:
+        print(f"wrote {path}")
+    if not rendered:
+        print("rr-arm: note: graphviz's dot is not installed; wrote the DOT only", file=sys.stderr)
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="rr-arm",
@@ -87,6 +157,50 @@ def make_parser():
         "--output", metavar="run.csv", help="CSV file to write (written atomically)"
     )
     simulate.set_defaults(run=_simulate)
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="run the report's cases and write its figures, metrics.csv and each run's CSV",
+        description="Run report (R = I), report_low_r (R = 0.1 I) and model_uncertainty "
+        "(0.55/0.45 m arm, 0.5/0.5 m model), print their metrics, and write "
+        "figure2_configurations, figure3_tracking and figure_uncertainty (PNG and SVG), "
+        "metrics.csv and run_<scenario>.csv.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    reproduce.add_argument(
+        "--output-dir", metavar="DIR", default="figures", help="default: figures"
+    )
+    reproduce.set_defaults(run=_reproduce)
+
+    animate = commands.add_parser(
+        "animate",
+        help="write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path",
+        description="Simulate one scenario and animate it with Drake's "
+        "PlanarSceneGraphVisualizer in the x-y plane: the path, the tip's trail, the held "
+        "fixed point and the time. Writes an MP4 beside the GIF where ffmpeg is installed.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_scenario_arguments(animate)
+    animate.add_argument("--output", metavar="arm.gif", default="arm.gif", help="default: arm.gif")
+    animate.add_argument(
+        "--fps", type=int, default=32, help="frames per second (default 32: real time)"
+    )
+    animate.set_defaults(run=_animate)
+
+    diagram = commands.add_parser(
+        "diagram",
+        help="write the closed-loop diagram as Graphviz DOT and SVG",
+        description="Write the closed-loop diagram's Graphviz DOT (GetGraphvizString) as "
+        "closed_loop.dot and, where graphviz's dot is installed, closed_loop.svg.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    diagram.add_argument(
+        "--output-dir", metavar="DIR", default="diagrams", help="default: diagrams"
+    )
+    diagram.set_defaults(run=_diagram)
     return parser
 
 
