@@ -3,17 +3,12 @@
 import shutil
 
 import numpy as np
-from pydrake.geometry import SceneGraph
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.planar_scenegraph_visualizer import PlanarSceneGraphVisualizer
-from pydrake.systems.primitives import TrajectorySource
-from pydrake.systems.rendering import MultibodyPositionToGeometryPose
-from pydrake.trajectories import PiecewisePolynomial
 
-from rr_arm.arm import AddArm
 from rr_arm.plotting import PATH_COLOUR, REFERENCE_COLOUR, draw_workspace
+from rr_arm.replay import AddJointReplay
 
 # The world's x–y plane seen from +z: view x = world x, view y = world y.
 T_VW_XY = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
@@ -49,10 +44,9 @@ class _RunVisualizer(PlanarSceneGraphVisualizer):
 def record_animation(result, *, link_lengths, workspace, frame_period=DEFAULT_FRAME_PERIOD):
     """Replays a run's joint angles through SceneGraph and records each frame.
 
-    The replay diagram is TrajectorySource(θ(t), first-order hold of the logs)
-    → MultibodyPositionToGeometryPose → SceneGraph → PlanarSceneGraphVisualizer,
-    with the arm's URDF geometry, seen in the x–y plane. The path and the
-    workspace are drawn underneath.
+    The replay diagram is rr_arm.replay.AddJointReplay →
+    PlanarSceneGraphVisualizer, with the arm's URDF geometry seen in the x–y
+    plane. The path and the workspace are drawn underneath.
 
     Args:
         result: a SimulationResult.
@@ -64,18 +58,7 @@ def record_animation(result, *, link_lengths, workspace, frame_period=DEFAULT_FR
         A matplotlib FuncAnimation, one frame per ``frame_period``.
     """
     builder = DiagramBuilder()
-    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    plant = MultibodyPlant(time_step=0.0)
-    plant.RegisterAsSourceForSceneGraph(scene_graph)
-    AddArm(plant=plant, link_lengths=link_lengths)
-    plant.Finalize()
-    joints = PiecewisePolynomial.FirstOrderHold(result.time, result.joint_positions.T)
-    source = builder.AddNamedSystem("joint_positions_replay", TrajectorySource(joints))
-    to_pose = builder.AddNamedSystem("to_pose", MultibodyPositionToGeometryPose(plant))
-    builder.Connect(source.get_output_port(), to_pose.get_input_port())
-    builder.Connect(
-        to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id())
-    )
+    scene_graph = AddJointReplay(builder=builder, result=result, link_lengths=link_lengths)
     reach = 1.1 * workspace.outer_radius
     visualizer = builder.AddNamedSystem(
         "visualizer",

@@ -156,16 +156,11 @@ class TvlqrController(LeafSystem):
         self.knot_times = make_knot_times(duration=path.end_time(), knot_period=knot_period)
         self.fixed_points = path.vector_values(self.knot_times).T
         self.knot_joint_positions = np.array([kinematics.inverse(p) for p in self.fixed_points])
+        self.knot_jacobians = np.array([kinematics.jacobian(q) for q in self.knot_joint_positions])
         self.gains = np.array(
             [
-                knot_gain(
-                    jacobian=kinematics.jacobian(theta),
-                    Q=Q,
-                    R=R,
-                    design_model=design_model,
-                    knot_period=knot_period,
-                )
-                for theta in self.knot_joint_positions
+                knot_gain(jacobian=J, Q=Q, R=R, design_model=design_model, knot_period=knot_period)
+                for J in self.knot_jacobians
             ]
         )
 
@@ -202,6 +197,19 @@ class TvlqrController(LeafSystem):
 
     def get_fixed_point_output_port(self):
         return self._fixed_point_output_port
+
+    def closed_loop_rates(self):
+        """The rates (1/s) at which the nominal arm closes on each knot, N×2, ascending.
+
+        Holding knot k, the nominal arm near x̄_k obeys e_dot = −J_k K_k e; these
+        are the real parts of the eigenvalues of J_k K_k. The error left after
+        one knot period is about exp(−rate · knot_period).
+        """
+        rates = [
+            np.linalg.eigvals(J @ K).real
+            for J, K in zip(self.knot_jacobians, self.gains, strict=True)
+        ]
+        return np.sort(np.array(rates), axis=1)
 
     def held_knot_index(self, time):
         """The index of the knot held at ``time`` (s): k + 1 over [t_k, t_{k+1})."""

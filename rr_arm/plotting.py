@@ -210,3 +210,167 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
     ax_error.legend(fontsize="small", loc="lower center")
     ax_plane.legend(fontsize="small", loc="lower left")
     return fig
+
+
+def plot_workspace(kinematics, *, ax=None):
+    """The constrained workspace: the ring |p| ∈ [r(π − δθ), r(δθ)], and the arm at home."""
+    fig, ax = _new_axes(ax, (5.5, 5.5))
+    angles = np.linspace(0.0, 2.0 * np.pi, 361)
+    ring = kinematics.workspace
+    ax.fill(
+        np.concatenate(
+            [ring.outer_radius * np.cos(angles), ring.inner_radius * np.cos(angles[::-1])]
+        ),
+        np.concatenate(
+            [ring.outer_radius * np.sin(angles), ring.inner_radius * np.sin(angles[::-1])]
+        ),
+        color="tab:green",
+        alpha=0.15,
+        label="reachable with δθ ≤ θ2 ≤ π − δθ",
+    )
+    draw_workspace(ax, ring)
+    draw_arm(
+        ax,
+        kinematics,
+        kinematics.home_joint_positions,
+        colour="tab:blue",
+        label="home pose θ1 = θ2 = δθ",
+    )
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"Constrained workspace, δθ = {kinematics.home_bend:g} rad")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower left", fontsize="small")
+    return fig
+
+
+def plot_time_scaling(*, fig=None):
+    """The quintic time scaling s(τ), ṡ(τ) and s̈(τ)."""
+    from rr_arm.trajectory import quintic_time_scaling
+
+    if fig is None:
+        fig = _pyplot().figure(figsize=(12, 3.5), layout="constrained")
+    tau = np.linspace(0.0, 1.0, 201)
+    axes = fig.subplots(1, 3, sharex=True)
+    for ax, values, label in zip(
+        axes, quintic_time_scaling(tau), ("s", "ds/dτ", "d²s/dτ²"), strict=True
+    ):
+        ax.plot(tau, values)
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_xlabel("τ = t / T")
+        ax.set_ylabel(label)
+        ax.set_title(label)
+        ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_gains(controller, *, ax=None):
+    """The four entries of the per-knot gain K against knot time (rad/s per m)."""
+    fig, ax = _new_axes(ax, (8, 4))
+    for i in range(2):
+        for j in range(2):
+            ax.plot(
+                controller.knot_times, controller.gains[:, i, j], ".-", label=f"K[{i + 1},{j + 1}]"
+            )
+    ax.set_xlabel("knot time t_k (s)")
+    ax.set_ylabel("gain entry (rad/s per m)")
+    ax.set_title("Per-knot LQR gains")
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=4, fontsize="small")
+    return fig
+
+
+def plot_tradeoff(rows, *, x="control_effort", y="rms_error_to_path", label="R", ax=None):
+    """Tracking error against effort, one point per run, labelled (a Pareto curve).
+
+    Args:
+        rows: dicts holding the ``x`` and ``y`` metrics (as metrics() gives)
+            and a ``label`` entry.
+    """
+    fig, ax = _new_axes(ax, (7, 5))
+    xs = [row[x] for row in rows]
+    ys = [row[y] * 1e3 for row in rows]
+    ax.plot(xs, ys, "o-")
+    for row, xi, yi in zip(rows, xs, ys, strict=True):
+        ax.annotate(
+            f"{label} = {row[label]:g}",
+            (xi, yi),
+            textcoords="offset points",
+            xytext=(6, 4),
+            fontsize="small",
+        )
+    ax.set_xlabel({"control_effort": "control effort ∫|u|² dt (rad²/s)"}.get(x, x))
+    ax.set_ylabel(f"{y.replace('_', ' ')} (mm)")
+    ax.set_title("Tracking error against control effort")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_closed_loop_rates(rates_by_label, knot_times, *, knot_period, ax=None):
+    """The closed-loop rates at each knot (1/s), slow and fast mode, per run."""
+    fig, ax = _new_axes(ax, (10, 4))
+    for (label, rates), colour in zip(
+        rates_by_label.items(),
+        _pyplot().rcParams["axes.prop_cycle"].by_key()["color"],
+        strict=False,
+    ):
+        ax.plot(knot_times, rates[:, 0], "-", color=colour, label=f"{label}: slow mode")
+        ax.plot(knot_times, rates[:, 1], "--", color=colour, label=f"{label}: fast mode")
+    ax.axhline(1.0 / knot_period, color="k", lw=0.8, ls=":", label="1 / knot period")
+    ax.set_yscale("log")
+    ax.set_xlabel("knot time t_k (s)")
+    ax.set_ylabel("closed-loop rate (1/s)")
+    ax.set_title("How fast the arm closes on each held knot")
+    ax.grid(True, alpha=0.3, which="both")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def plot_final_error_histogram(final_errors, *, bins=20, ax=None):
+    """A histogram of final errors (m), drawn in mm."""
+    fig, ax = _new_axes(ax, (7, 4))
+    ax.hist(np.asarray(final_errors) * 1e3, bins=bins, color="tab:blue", edgecolor="k")
+    ax.set_xlabel("final error at the end of the run (mm)")
+    ax.set_ylabel("runs")
+    ax.set_title(f"Final errors of {len(final_errors)} runs")
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_commands(results_by_label, *, ax=None):
+    """The joint-velocity command norm |u(t)| (rad/s) of several runs."""
+    fig, ax = _new_axes(ax, (9, 4))
+    for label, result in results_by_label.items():
+        ax.plot(result.time, np.linalg.norm(result.joint_velocity_commands, axis=1), label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("|u| (rad/s)")
+    ax.set_title("Joint-velocity command")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    return fig
+
+
+def plot_metrics_against(
+    values, rows_by_label, *, xlabel, keys=("rms_error_to_path", "final_error"), fig=None
+):
+    """Metrics (drawn in mm) against a swept parameter, one panel per metric.
+
+    Args:
+        values: the swept parameter's values.
+        rows_by_label: {label: [metrics dict per value]}.
+        xlabel: the parameter's name and unit.
+        keys: metrics() keys to draw, each in metres.
+    """
+    if fig is None:
+        fig = _pyplot().figure(figsize=(6 * len(keys), 4), layout="constrained")
+    axes = fig.subplots(1, len(keys), squeeze=False)[0]
+    for ax, key in zip(axes, keys, strict=True):
+        for label, rows in rows_by_label.items():
+            ax.plot(values, [row[key] * 1e3 for row in rows], "o-", label=label)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(f"{key.replace('_', ' ')} (mm)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    return fig
