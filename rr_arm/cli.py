@@ -126,6 +126,37 @@ def _animate(args):
         print("(no MP4: ffmpeg is not installed)")
 
 
+def _compare(args):
+    import csv
+    import io
+
+    from tqdm import tqdm
+
+    from rr_arm.compare import COLUMNS, compare, format_comparison
+    from rr_arm.files import check_output_path, write_text_atomically
+
+    if args.output is not None:
+        check_output_path(args.output)
+    with tqdm(desc="compare", unit="run", total=None, leave=False) as bar:
+        rows = compare(
+            name=args.scenario_name,
+            filename=args.scenario_file,
+            text=args.scenario_text,
+            progress=lambda row: bar.update(),
+        )
+    print(format_comparison(rows))
+    if args.output is not None:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow(
+                {k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in row.items()}
+            )
+        write_text_atomically(args.output, buffer.getvalue())
+        print(f"wrote {args.output} ({len(rows)} rows)")
+
+
 def _diagram(args):
     from rr_arm.drawings import write_diagram_drawings
 
@@ -188,6 +219,21 @@ def make_parser():
         "--fps", type=int, default=32, help="frames per second (default 32: real time)"
     )
     animate.set_defaults(run=_animate)
+
+    compare = commands.add_parser(
+        "compare",
+        help="compare every valid controller combination and Drake's differential IK",
+        description="For R = I and R = 0.1 I, on the nominal arm and on the mismatched "
+        "0.55/0.45 m arm, run every valid combination of design_model, reference, "
+        "feedforward and synthesis, plus Drake's DifferentialInverseKinematicsIntegrator "
+        "along the same path; print the table and write it as CSV. The scenario options "
+        "give the base scenario that each row overrides.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_scenario_arguments(compare)
+    compare.add_argument("--output", metavar="table.csv", help="CSV file to write")
+    compare.set_defaults(run=_compare)
 
     diagram = commands.add_parser(
         "diagram",

@@ -14,7 +14,7 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from rr_arm.controller import check_design, check_weights
+from rr_arm.controller import check_design, check_options, check_weights
 from rr_arm.errors import RrArmError
 from rr_arm.kinematics import ArmKinematics
 from rr_arm.trajectory import check_path_in_workspace, knot_times, make_cartesian_path
@@ -52,8 +52,24 @@ class ControllerConfig:
     # The 2×2 command weight, symmetric positive definite (s²/rad²).
     R: list[list[float]] = dataclasses.field(default_factory=lambda: [[1.0, 0.0], [0.0, 1.0]])
     # The linear model the gains design for: report, kinematic or discrete
-    # (see rr_arm.controller.knot_gain).
+    # (see rr_arm.controller.knot_lqr).
     design_model: str = "report"
+    # What the controller tracks: knots (hold the next knot, the report) or
+    # continuous (the path p(t) itself).
+    reference: str = "knots"
+    # Add the nominal joint velocity u_ff(t) = J(IK(p(t)))⁻¹ ṗ(t); needs
+    # reference: continuous.
+    feedforward: bool = False
+    # How the gains are made: knot_lqr (Drake's LQR at every knot, held over
+    # each knot interval) or finite_horizon (Drake's finite-horizon LQR along
+    # p(t); needs reference: continuous).
+    synthesis: str = "knot_lqr"
+    # The finite-horizon final cost, 2×2 symmetric positive semidefinite
+    # (1/m²); null means the goal's infinite-horizon cost-to-go.
+    Qf: list[list[float]] | None = None
+    # The largest joint speed |u_i| the arm accepts (rad/s), applied by a Drake
+    # Saturation block; null means unlimited.
+    max_joint_speed: float | None = None
 
 
 def _default_simulator_config():
@@ -84,6 +100,9 @@ class Scenario:
     # [L1, L2] of the simulated arm (m); null means arm.link_lengths. A
     # difference is the report's "model uncertainty".
     plant_link_lengths: list[float] | None = None
+    # [Δθ1, Δθ2] (rad) added to the home pose where the simulated arm starts,
+    # to start off the path. Each within [−π/2, π/2].
+    initial_joint_offset: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
     trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     simulation: SimulationConfig = dataclasses.field(default_factory=SimulationConfig)
@@ -176,8 +195,24 @@ def validate_scenario(scenario):
     _check_point("trajectory.goal", trajectory.goal)
     for i, waypoint in enumerate(trajectory.waypoints):
         _check_point(f"trajectory.waypoints[{i}]", waypoint)
-    Q, _ = check_weights(Q=scenario.controller.Q, R=scenario.controller.R)
-    check_design(Q=Q, design_model=scenario.controller.design_model)
+    controller = scenario.controller
+    Q, _ = check_weights(Q=controller.Q, R=controller.R)
+    check_design(Q=Q, design_model=controller.design_model)
+    check_options(
+        reference=controller.reference,
+        feedforward=controller.feedforward,
+        synthesis=controller.synthesis,
+    )
+    if controller.Qf is not None:
+        check_weights(Q=controller.Qf, R=controller.R, q_name="controller.Qf")
+    if controller.max_joint_speed is not None:
+        _check_positive("controller.max_joint_speed", controller.max_joint_speed)
+    offset = scenario.initial_joint_offset
+    if len(offset) != 2:
+        raise RrArmError(f"initial_joint_offset: must be [Δθ1, Δθ2] in rad, got {offset}")
+    for i, value in enumerate(offset):
+        if not -math.pi / 2 <= value <= math.pi / 2:
+            raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2] rad, got {value}")
     simulation = scenario.simulation
     _check_positive("simulation.duration", simulation.duration)
     _check_positive("simulation.log_period", simulation.log_period)

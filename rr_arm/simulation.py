@@ -2,6 +2,7 @@
 
 import dataclasses
 import io
+import time
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -40,6 +41,8 @@ class SimulationResult:
         path_duration: the time the path takes to reach the goal (s).
         num_steps: integrator steps taken.
         num_derivative_evaluations: derivative evaluations of the integrator.
+        synthesis_wall_time: seconds spent making the controller's gains.
+        simulation_wall_time: seconds spent in the Simulator.
     """
 
     time: np.ndarray
@@ -52,6 +55,8 @@ class SimulationResult:
     path_duration: float
     num_steps: int
     num_derivative_evaluations: int
+    synthesis_wall_time: float
+    simulation_wall_time: float
 
     def metrics(self):
         """Tracking and effort metrics of the run, a dict of floats.
@@ -128,11 +133,13 @@ def simulate(scenario):
     ApplySimulatorConfig(config.simulator, simulator)
     context = simulator.get_mutable_context()
     diagram = closed_loop.diagram
+    start = time.perf_counter()
     simulator.Initialize()
     for t in times:
         simulator.AdvanceTo(t)
         simulator.AdvancePendingEvents()
         diagram.ForcedPublish(context)
+    simulation_wall_time = time.perf_counter() - start
 
     def logged(name):
         return closed_loop.loggers[name].FindLog(context).data().T.copy()
@@ -149,4 +156,6 @@ def simulate(scenario):
         path_duration=closed_loop.path.end_time(),
         num_steps=simulator.get_num_steps_taken(),
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
+        synthesis_wall_time=closed_loop.synthesis_wall_time,
+        simulation_wall_time=simulation_wall_time,
     )

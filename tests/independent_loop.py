@@ -41,6 +41,12 @@ def straight_quintic(t, start, goal, duration):
     return start + (goal - start) * s
 
 
+def straight_quintic_velocity(t, start, goal, duration):
+    tau = np.clip(t / duration, 0.0, 1.0)
+    s_dot = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
+    return (goal - start) * s_dot
+
+
 def gain(J, Q, R, design_model, h):
     if design_model == "report":
         A, B = np.eye(2), J
@@ -67,8 +73,15 @@ def run(
     design_model="report",
     sim_duration=6.0,
     log_period=0.01,
+    continuous=False,
+    feedforward=False,
+    joint_offset=(0.0, 0.0),
 ):
-    """Returns (times, ee positions, held knots) sampled every log_period, right-continuous."""
+    """Returns (times, ee positions, references) sampled every log_period, right-continuous.
+
+    The reference is the held knot, or with ``continuous`` the path p(t); the
+    gain is always the held knot's. ``feedforward`` adds J(IK(p))⁻¹ ṗ.
+    """
     Q = np.eye(2) if Q is None else np.asarray(Q, dtype=float)
     R = np.eye(2) if R is None else np.asarray(R, dtype=float)
     plant_lengths = lengths if plant_lengths is None else plant_lengths
@@ -78,13 +91,21 @@ def run(
     knots = [straight_quintic(k * h, start, goal, duration) for k in range(n + 1)]
     gains = [gain(jacobian(ik(x, lengths), lengths), Q, R, design_model, h) for x in knots]
 
+    def reference(t, k):
+        return straight_quintic(t, start, goal, duration) if continuous else knots[k]
+
     def rhs(t, theta, k):
         x = fk(theta, plant_lengths)
-        return -gains[k] @ (x - knots[k])
+        u = -gains[k] @ (x - reference(t, k))
+        if feedforward:
+            p = straight_quintic(t, start, goal, duration)
+            p_dot = straight_quintic_velocity(t, start, goal, duration)
+            u = u + np.linalg.solve(jacobian(ik(p, lengths), lengths), p_dot)
+        return u
 
     times = np.round(np.arange(int(round(sim_duration / log_period)) + 1) * log_period, 12)
     boundaries = [k * h for k in range(n)] + [sim_duration]
-    theta = np.array([bend, bend])
+    theta = np.array([bend, bend]) + np.asarray(joint_offset)
     ee, held = [], []
     for i in range(len(boundaries) - 1):
         k_held = min(i + 1, n)
@@ -96,6 +117,6 @@ def run(
         inside = (times >= t0 - 1e-12) & ((times <= t1 + 1e-12) if last else (times < t1 - 1e-12))
         for t in times[inside]:
             ee.append(fk(solution.sol(t), plant_lengths))
-            held.append(knots[k_held])
+            held.append(reference(t, k_held))
         theta = solution.y[:, -1]
     return times, np.array(ee), np.array(held)

@@ -1,0 +1,256 @@
+"""``rr-arm compare``: every valid controller combination, and Drake's differential IK."""
+
+import itertools
+import time
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsIntegrator,
+    DifferentialInverseKinematicsParameters,
+)
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+
+from rr_arm.controller import DESIGN_MODELS
+from rr_arm.kinematics import EndEffectorPosition
+from rr_arm.reproduce import describe_matrix
+from rr_arm.scenario import load_scenario, make_kinematics, make_path
+from rr_arm.simulation import SimulationResult, sample_times, simulate
+
+# (reference, feedforward, synthesis): the valid combinations.
+COMBINATIONS = (
+    ("knots", False, "knot_lqr"),
+    ("continuous", False, "knot_lqr"),
+    ("continuous", True, "knot_lqr"),
+    ("continuous", False, "finite_horizon"),
+    ("continuous", True, "finite_horizon"),
+)
+ARMS = (("nominal", None), ("mismatched", [0.55, 0.45]))
+R_SCALES = (1.0, 0.1)
+# The path error is judged after this settling time (s).
+SETTLING_TIME = 0.5
+COLUMNS = (
+    "arm",
+    "R",
+    "design_model",
+    "reference",
+    "feedforward",
+    "synthesis",
+    "rms_error_to_path",
+    "max_error_to_path_after_0.5s",
+    "final_error",
+    "control_effort",
+    "peak_joint_speed",
+    "synthesis_wall_time",
+    "simulation_wall_time",
+)
+
+
+class _PositionToPose(LeafSystem):
+    """p_WE (m, x–y) → the RigidTransform X_WE with that translation, for differential IK."""
+
+    def __init__(self):
+        super().__init__()
+        self._p_input = self.DeclareVectorInputPort("p_WE", 2)
+        self.DeclareAbstractOutputPort("X_WE", lambda: Value(RigidTransform()), self._CalcPose)
+
+    def _CalcPose(self, context, output):
+        x, y = self._p_input.Eval(context)
+        output.set_value(RigidTransform([x, y, 0.0]))
+
+
+def simulate_differential_ik(scenario):
+    """Follows the scenario's path with Drake's DifferentialInverseKinematicsIntegrator.
+
+    The integrator works on the *nominal* plant, tracking only the tip's x and
+    y, with a time step of ``simulation.log_period``; its joint angles drive
+    the simulated arm (``plant_link_lengths``). It is open loop: it never sees
+    the real tip, so a model mismatch stays as an error.
+
+    Returns:
+        A SimulationResult; its commands are the joint-angle differences over
+        each step, its reference is p(t).
+    """
+    nominal, plant = make_kinematics(scenario)
+    path = make_path(scenario, nominal)
+    step = scenario.simulation.log_period
+    parameters = DifferentialInverseKinematicsParameters(num_positions=2, num_velocities=2)
+    parameters.set_end_effector_velocity_flag([False, False, False, True, True, False])
+    parameters.set_nominal_joint_position(nominal.home_joint_positions)
+
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("path_source", TrajectorySource(path))
+    to_pose = builder.AddNamedSystem("path_to_pose", _PositionToPose())
+    start = time.perf_counter()
+    diff_ik = builder.AddNamedSystem(
+        "differential_ik",
+        DifferentialInverseKinematicsIntegrator(
+            nominal.plant, nominal.plant.GetFrameByName("ee"), step, parameters
+        ),
+    )
+    synthesis_wall_time = time.perf_counter() - start
+    tip = builder.AddNamedSystem("arm_kinematics", EndEffectorPosition(kinematics=plant))
+    builder.Connect(source.get_output_port(), to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(), diff_ik.GetInputPort("X_AE_desired"))
+    builder.Connect(diff_ik.GetOutputPort("joint_positions"), tip.get_joint_positions_input_port())
+    joints_logger = LogVectorOutput(diff_ik.GetOutputPort("joint_positions"), builder, step)
+    tip_logger = LogVectorOutput(tip.get_ee_position_output_port(), builder, step)
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulation.simulator, simulator)
+    context = simulator.get_mutable_context()
+    diff_ik.SetPositions(
+        diff_ik.GetMyMutableContextFromRoot(context),
+        nominal.home_joint_positions + np.asarray(scenario.initial_joint_offset),
+    )
+    times = sample_times(duration=scenario.simulation.duration, log_period=step)
+    start = time.perf_counter()
+    simulator.AdvanceTo(times[-1])
+    simulation_wall_time = time.perf_counter() - start
+
+    log_times = joints_logger.FindLog(context).sample_times()
+    joints = joints_logger.FindLog(context).data().T
+    ee = tip_logger.FindLog(context).data().T
+    path_samples = path.vector_values(log_times).T
+    commands = np.vstack([np.diff(joints, axis=0) / np.diff(log_times)[:, None], np.zeros((1, 2))])
+    return SimulationResult(
+        time=log_times.copy(),
+        ee_position=ee.copy(),
+        reference=path_samples,
+        path=path_samples.copy(),
+        joint_positions=joints.copy(),
+        joint_velocity_commands=commands,
+        goal=np.asarray(path.value(path.end_time())).ravel(),
+        path_duration=path.end_time(),
+        num_steps=simulator.get_num_steps_taken(),
+        num_derivative_evaluations=0,
+        synthesis_wall_time=synthesis_wall_time,
+        simulation_wall_time=simulation_wall_time,
+    )
+
+
+def _row(result, **labels):
+    metrics = result.metrics()
+    errors = np.linalg.norm(result.ee_position - result.path, axis=1)
+    return {
+        **labels,
+        "rms_error_to_path": metrics["rms_error_to_path"],
+        "max_error_to_path_after_0.5s": float(errors[result.time >= SETTLING_TIME].max()),
+        "final_error": metrics["final_error"],
+        "control_effort": metrics["control_effort"],
+        "peak_joint_speed": metrics["peak_joint_speed"],
+        "synthesis_wall_time": result.synthesis_wall_time,
+        "simulation_wall_time": result.simulation_wall_time,
+    }
+
+
+def compare(*, name=None, filename=None, text=None, progress=None):
+    """Runs every valid combination for R = I and 0.1 I on the nominal and mismatched arm.
+
+    The base scenario is loaded as ``load_scenario(name, filename, text)``;
+    each row overrides R (scaled identity), the plant, design_model,
+    reference, feedforward and synthesis. Two more rows follow Drake's
+    DifferentialInverseKinematicsIntegrator along the same path.
+
+    Args:
+        progress: called with each finished row, e.g. to print it.
+
+    Returns:
+        A list of dicts with COLUMNS' keys.
+    """
+    # Refuse a bad base scenario before the long loop.
+    load_scenario(name=name, filename=filename, text=text)
+    rows = []
+    for (arm, lengths), r, design_model, (reference, feedforward, synthesis) in itertools.product(
+        ARMS, R_SCALES, DESIGN_MODELS, COMBINATIONS
+    ):
+        scenario = load_scenario(
+            name=name,
+            filename=filename,
+            text=_overrides(
+                text,
+                {
+                    "plant_link_lengths": lengths,
+                    "controller": {
+                        "R": (r * np.eye(2)).tolist(),
+                        "design_model": design_model,
+                        "reference": reference,
+                        "feedforward": feedforward,
+                        "synthesis": synthesis,
+                    },
+                },
+            ),
+        )
+        row = _row(
+            simulate(scenario),
+            arm=arm,
+            R=describe_matrix(scenario.controller.R),
+            design_model=design_model,
+            reference=reference,
+            feedforward=feedforward,
+            synthesis=synthesis,
+        )
+        rows.append(row)
+        if progress:
+            progress(row)
+    for arm, lengths in ARMS:
+        scenario = load_scenario(
+            name=name, filename=filename, text=_overrides(text, {"plant_link_lengths": lengths})
+        )
+        row = _row(
+            simulate_differential_ik(scenario),
+            arm=arm,
+            R="-",
+            design_model="-",
+            reference="continuous",
+            feedforward="-",
+            synthesis="drake_differential_ik",
+        )
+        rows.append(row)
+        if progress:
+            progress(row)
+    return rows
+
+
+def _overrides(text, values):
+    """YAML text of ``values`` applied after the user's own ``text``."""
+    from pydrake.common.yaml import yaml_dump, yaml_load
+
+    merged = yaml_load(data=text) if text else {}
+    merged = merged or {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            merged[key] = {**(merged.get(key) or {}), **value}
+        else:
+            merged[key] = value
+    return yaml_dump(merged)
+
+
+def format_comparison(rows):
+    """The comparison as a fixed-width table: errors in mm, times in ms."""
+    header = (
+        f"{'arm':<10} {'R':<6} {'design':<9} {'reference':<10} {'ff':<5} {'synthesis':<21} "
+        f"{'RMS path':>9} {'max>0.5s':>9} {'final':>8} {'effort':>7} {'peak':>6} "
+        f"{'synth':>7} {'sim':>7}"
+    )
+    units = (
+        f"{'':<66}{'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'rad²/s':>7} {'rad/s':>6} "
+        f"{'(ms)':>7} {'(ms)':>7}"
+    )
+    lines = [header, units]
+    for row in rows:
+        ff = {True: "on", False: "off"}.get(row["feedforward"], row["feedforward"])
+        lines.append(
+            f"{row['arm']:<10} {row['R']:<6} {row['design_model']:<9} {row['reference']:<10} "
+            f"{ff:<5} {row['synthesis']:<21} "
+            f"{row['rms_error_to_path'] * 1e3:9.3f} "
+            f"{row['max_error_to_path_after_0.5s'] * 1e3:9.3f} "
+            f"{row['final_error'] * 1e3:8.3f} {row['control_effort']:7.3f} "
+            f"{row['peak_joint_speed']:6.3f} {row['synthesis_wall_time'] * 1e3:7.1f} "
+            f"{row['simulation_wall_time'] * 1e3:7.1f}"
+        )
+    return "\n".join(lines)
