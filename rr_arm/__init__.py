@@ -1,13 +1,21 @@
 """TVLQR tracking control of a 2R planar arm on Drake's systems framework."""
 
 from rr_arm.arm import AddArm, arm_urdf
-from rr_arm.controller import DESIGN_MODELS, TvlqrController, knot_gain
+from rr_arm.controller import (
+    DESIGN_MODELS,
+    REFERENCES,
+    SYNTHESES,
+    AddTvlqrController,
+    TvlqrController,
+    knot_gain,
+)
 from rr_arm.diagram import LOGGED_SIGNALS, ClosedLoop, build_closed_loop
 from rr_arm.errors import RrArmError
 from rr_arm.kinematics import ArmKinematics, EndEffectorPosition, Workspace
 from rr_arm.scenario import (
     ArmConfig,
     ControllerConfig,
+    DynamicsConfig,
     Scenario,
     SimulationConfig,
     TrajectoryConfig,
@@ -19,6 +27,10 @@ from rr_arm.trajectory import knot_times, make_cartesian_path, quintic_time_scal
 
 __all__ = [
     "AddArm",
+    "AddTvlqrController",
+    "DynamicsConfig",
+    "REFERENCES",
+    "SYNTHESES",
     "ArmConfig",
     "ArmKinematics",
     "CSV_COLUMNS",

@@ -33,6 +33,7 @@ R_SCALES = (1.0, 0.1)
 # The path error is judged after this settling time (s).
 SETTLING_TIME = 0.5
 COLUMNS = (
+    "plant",
     "arm",
     "R",
     "design_model",
@@ -187,6 +188,7 @@ def compare(*, name=None, filename=None, text=None, progress=None):
         )
         row = _row(
             simulate(scenario),
+            plant=scenario.plant,
             arm=arm,
             R=describe_matrix(scenario.controller.R),
             design_model=design_model,
@@ -203,6 +205,7 @@ def compare(*, name=None, filename=None, text=None, progress=None):
         )
         row = _row(
             simulate_differential_ik(scenario),
+            plant="kinematic",
             arm=arm,
             R="-",
             design_model="-",
@@ -233,19 +236,21 @@ def _overrides(text, values):
 def format_comparison(rows):
     """The comparison as a fixed-width table: errors in mm, times in ms."""
     header = (
-        f"{'arm':<10} {'R':<6} {'design':<9} {'reference':<10} {'ff':<5} {'synthesis':<21} "
+        f"{'plant':<9} {'arm':<10} {'R':<6} {'design':<9} {'reference':<10} {'ff':<5} "
+        f"{'synthesis':<21} "
         f"{'RMS path':>9} {'max>0.5s':>9} {'final':>8} {'effort':>7} {'peak':>6} "
         f"{'synth':>7} {'sim':>7}"
     )
     units = (
-        f"{'':<66}{'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'rad²/s':>7} {'rad/s':>6} "
+        f"{'':<76}{'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'rad²/s':>7} {'rad/s':>6} "
         f"{'(ms)':>7} {'(ms)':>7}"
     )
     lines = [header, units]
     for row in rows:
         ff = {True: "on", False: "off"}.get(row["feedforward"], row["feedforward"])
         lines.append(
-            f"{row['arm']:<10} {row['R']:<6} {row['design_model']:<9} {row['reference']:<10} "
+            f"{row['plant']:<9} {row['arm']:<10} {row['R']:<6} {row['design_model']:<9} "
+            f"{row['reference']:<10} "
             f"{ff:<5} {row['synthesis']:<21} "
             f"{row['rms_error_to_path'] * 1e3:9.3f} "
             f"{row['max_error_to_path_after_0.5s'] * 1e3:9.3f} "

@@ -468,3 +468,52 @@ class TvlqrController(LeafSystem):
             output.SetFromVector(context.get_discrete_state(self._held_index).value()[:2])
         else:
             output.SetFromVector(self._path.value(context.get_time())[:, 0])
+
+
+def AddTvlqrController(
+    *,
+    builder,
+    path,
+    kinematics,
+    Q,
+    R,
+    knot_period,
+    design_model="report",
+    reference="knots",
+    feedforward=False,
+    synthesis="knot_lqr",
+    Qf=None,
+    name="tvlqr_controller",
+):
+    """Adds a TvlqrController to someone else's DiagramBuilder and returns it.
+
+    Connect its ports; nothing else of rr_arm is needed in the diagram:
+
+    - input ``ee_position`` (``get_ee_position_input_port()``): the measured
+      end-effector position (m, world x–y), from your arm;
+    - output ``joint_velocity_command`` (``get_joint_velocity_command_output_port()``):
+      u (rad/s), for an Integrator, a velocity-controlled arm, or a joint-level
+      controller's desired state;
+    - output ``fixed_point`` (``get_fixed_point_output_port()``): the reference
+      held (m), for logging.
+
+    Every argument but ``builder`` and ``name`` is TvlqrController's.
+
+    Returns:
+        The TvlqrController, added to ``builder`` as ``name``.
+    """
+    return builder.AddNamedSystem(
+        name,
+        TvlqrController(
+            path=path,
+            kinematics=kinematics,
+            Q=Q,
+            R=R,
+            knot_period=knot_period,
+            design_model=design_model,
+            reference=reference,
+            feedforward=feedforward,
+            synthesis=synthesis,
+            Qf=Qf,
+        ),
+    )

@@ -374,3 +374,35 @@ def plot_metrics_against(
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
     return fig
+
+
+def plot_dynamic(rows, *, fig=None):
+    """Kinematic against dynamic arm: error to the path, and how far the two tips part.
+
+    Args:
+        rows: a list of (title, kinematic SimulationResult, dynamic SimulationResult).
+        fig: figure to draw on; a new one when None.
+    """
+    if fig is None:
+        fig = _pyplot().figure(figsize=(6.5 * len(rows), 7.5), layout="constrained")
+    axes = fig.subplots(2, len(rows), sharex=True, sharey="row", squeeze=False)
+    letters = iter("abcdefgh")
+    for column, (title, kinematic, dynamic) in enumerate(rows):
+        ax_error, ax_gap = axes[0, column], axes[1, column]
+        for result, label, style in (
+            (kinematic, "kinematic arm", "-"),
+            (dynamic, "dynamic arm", "--"),
+        ):
+            _, to_path = _errors_mm(result)
+            ax_error.plot(result.time, to_path, style, label=label)
+        ax_error.set_ylabel("error to the path |x − p(t)| (mm)")
+        ax_error.set_title(f"({next(letters)}) tracking error, {title}")
+        gap = 1e3 * np.linalg.norm(dynamic.ee_position - kinematic.ee_position, axis=1)
+        ax_gap.plot(kinematic.time, gap, color="tab:red")
+        ax_gap.set_ylabel("dynamic tip − kinematic tip (mm)")
+        ax_gap.set_xlabel("time (s)")
+        ax_gap.set_title(f"({next(letters)}) what the torque loop costs, {title}")
+        for ax in (ax_error, ax_gap):
+            ax.grid(True, alpha=0.3)
+        ax_error.legend(fontsize="small")
+    return fig

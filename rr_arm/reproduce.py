@@ -11,11 +11,14 @@ from rr_arm.files import atomic_output, write_text_atomically
 from rr_arm.scenario import load_scenario, make_kinematics
 from rr_arm.simulation import simulate
 
-# The runs behind the report's pictures: (scenario name, figure label).
+# The runs behind the report's pictures: (run name, scenario name, scenario
+# text over it, figure label).
 RUNS = (
-    ("report", "R = I"),
-    ("report_low_r", "R = 0.1 I"),
-    ("model_uncertainty", "0.55/0.45 m arm, 0.5/0.5 m model"),
+    ("report", "report", None, "R = I"),
+    ("report_low_r", "report_low_r", None, "R = 0.1 I"),
+    ("model_uncertainty", "model_uncertainty", None, "0.55/0.45 m arm, 0.5/0.5 m model"),
+    ("report_dynamic", "report", "plant: dynamic", "R = I"),
+    ("report_low_r_dynamic", "report_low_r", "plant: dynamic", "R = 0.1 I"),
 )
 FIGURE_FORMATS = ("png", "svg")
 FIGURE_DPI = 150
@@ -28,7 +31,7 @@ METRIC_COLUMNS = (
     "peak_joint_speed",
     "control_effort",
 )
-METRICS_HEADER = ("scenario", "R", "design_model", *METRIC_COLUMNS)
+METRICS_HEADER = ("run", "scenario", "plant", "R", "design_model", *METRIC_COLUMNS)
 
 
 def describe_matrix(matrix):
@@ -39,22 +42,23 @@ def describe_matrix(matrix):
     return str(M.tolist())
 
 
-def run_report_cases(names=None):
-    """Simulates the reproduce runs; returns {name: (scenario, SimulationResult)}."""
-    names = names or [name for name, _ in RUNS]
+def run_report_cases():
+    """Simulates RUNS; returns {run name: (scenario name, scenario, SimulationResult)}."""
     runs = {}
-    for name in names:
-        scenario = load_scenario(name=name)
-        runs[name] = (scenario, simulate(scenario))
+    for run, name, text, _ in RUNS:
+        scenario = load_scenario(name=name, text=text)
+        runs[run] = (name, scenario, simulate(scenario))
     return runs
 
 
 def metrics_rows(runs):
     """One dict per run with METRICS_HEADER's keys."""
     rows = []
-    for name, (scenario, result) in runs.items():
+    for run, (name, scenario, result) in runs.items():
         row = {
+            "run": run,
             "scenario": name,
+            "plant": scenario.plant,
             "R": describe_matrix(scenario.controller.R),
             "design_model": scenario.controller.design_model,
         }
@@ -66,16 +70,16 @@ def metrics_rows(runs):
 def format_metrics_table(rows):
     """The metrics as a fixed-width text table, errors in mm."""
     header = (
-        f"{'scenario':<18} {'R':<8} {'design':<9} {'RMS knot':>9} {'RMS path':>9} "
+        f"{'run':<21} {'plant':<9} {'R':<6} {'design':<9} {'RMS knot':>9} {'RMS path':>9} "
         f"{'max path':>9} {'final':>8} {'peak |u|':>9} {'effort':>8}"
     )
     units = (
-        f"{'':<37} {'(mm)':>9} {'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'(rad/s)':>9} {'(rad²/s)':>8}"
+        f"{'':<47} {'(mm)':>9} {'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'(rad/s)':>9} {'(rad²/s)':>8}"
     )
     lines = [header, units]
     for row in rows:
         lines.append(
-            f"{row['scenario']:<18} {row['R']:<8} {row['design_model']:<9} "
+            f"{row['run']:<21} {row['plant']:<9} {row['R']:<6} {row['design_model']:<9} "
             f"{row['rms_error_to_reference'] * 1e3:9.2f} {row['rms_error_to_path'] * 1e3:9.2f} "
             f"{row['max_error_to_path'] * 1e3:9.2f} {row['final_error'] * 1e3:8.3f} "
             f"{row['peak_command_norm']:9.3f} {row['control_effort']:8.3f}"
@@ -105,7 +109,12 @@ def reproduce(output_dir):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rr_arm.plotting import plot_configurations, plot_tracking, plot_uncertainty
+    from rr_arm.plotting import (
+        plot_configurations,
+        plot_dynamic,
+        plot_tracking,
+        plot_uncertainty,
+    )
 
     output_dir = Path(output_dir)
     if output_dir.exists() and not output_dir.is_dir():
@@ -113,24 +122,34 @@ def reproduce(output_dir):
     runs = run_report_cases()
     output_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    labels = dict(RUNS)
+    labels = {run: label for run, _, _, label in RUNS}
+    results = {run: result for run, (_, _, result) in runs.items()}
 
-    report_scenario, report_result = runs["report"]
+    _, report_scenario, report_result = runs["report"]
     _, plant = make_kinematics(report_scenario)
     fig = plot_configurations(report_result, plant, waypoints=report_scenario.trajectory.waypoints)
     written += save_figure(fig, output_dir / "figure2_configurations")
     plt.close(fig)
 
-    fig = plot_tracking([(labels[name], runs[name][1]) for name in ("report", "report_low_r")])
+    fig = plot_tracking([(labels[run], results[run]) for run in ("report", "report_low_r")])
     written += save_figure(fig, output_dir / "figure3_tracking")
     plt.close(fig)
 
     fig = plot_uncertainty(
         report_result,
-        runs["model_uncertainty"][1],
+        results["model_uncertainty"],
         labels=("nominal arm 0.5/0.5 m", "mismatched arm 0.55/0.45 m"),
     )
     written += save_figure(fig, output_dir / "figure_uncertainty")
+    plt.close(fig)
+
+    fig = plot_dynamic(
+        [
+            (labels[run], results[run], results[f"{run}_dynamic"])
+            for run in ("report", "report_low_r")
+        ]
+    )
+    written += save_figure(fig, output_dir / "figure_dynamic")
     plt.close(fig)
 
     rows = metrics_rows(runs)
@@ -147,8 +166,8 @@ def reproduce(output_dir):
     write_text_atomically(output_dir / "metrics.csv", buffer.getvalue(), field_name="--output-dir")
     written.append(output_dir / "metrics.csv")
 
-    for name, (_, result) in runs.items():
-        path = output_dir / f"run_{name}.csv"
+    for run, result in results.items():
+        path = output_dir / f"run_{run}.csv"
         result.to_csv(path)
         written.append(path)
     return rows, written

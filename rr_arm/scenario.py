@@ -20,6 +20,7 @@ from rr_arm.kinematics import ArmKinematics
 from rr_arm.trajectory import check_path_in_workspace, knot_times, make_cartesian_path
 
 DEFAULT_SCENARIO_NAME = "report"
+PLANTS = ("kinematic", "dynamic")
 
 
 @dataclasses.dataclass
@@ -72,6 +73,18 @@ class ControllerConfig:
     max_joint_speed: float | None = None
 
 
+@dataclasses.dataclass
+class DynamicsConfig:
+    # Whether gravity acts in the arm's plane of motion (along −y). False is a
+    # horizontal arm: gravity along the joint axes makes no torque.
+    gravity_in_plane: bool = False
+    # ω (rad/s) of each joint's error under inverse dynamics: kp = ω², well
+    # above the TVLQR loop's 2–12 /s so the joints follow θ_d closely.
+    natural_frequency: float = 20.0
+    # ζ of each joint's error: kd = 2 ζ ω; 1 is critically damped.
+    damping_ratio: float = 1.0
+
+
 def _default_simulator_config():
     # Steps are cut at every knot and log sample anyway; max_step_size only
     # stops error control from stepping past a change it cannot see.
@@ -103,6 +116,12 @@ class Scenario:
     # [Δθ1, Δθ2] (rad) added to the home pose where the simulated arm starts,
     # to start off the path. Each within [−π/2, π/2].
     initial_joint_offset: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    # The simulated arm: kinematic (an Integrator turns the commanded joint
+    # velocities into joint angles) or dynamic (a MultibodyPlant with mass,
+    # torque-controlled by Drake's InverseDynamicsController).
+    plant: str = "kinematic"
+    # The dynamic arm's gravity and joint-level gains.
+    dynamics: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig)
     trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     simulation: SimulationConfig = dataclasses.field(default_factory=SimulationConfig)
@@ -207,6 +226,10 @@ def validate_scenario(scenario):
         check_weights(Q=controller.Qf, R=controller.R, q_name="controller.Qf")
     if controller.max_joint_speed is not None:
         _check_positive("controller.max_joint_speed", controller.max_joint_speed)
+    if scenario.plant not in PLANTS:
+        raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {scenario.plant!r}")
+    _check_positive("dynamics.natural_frequency", scenario.dynamics.natural_frequency)
+    _check_positive("dynamics.damping_ratio", scenario.dynamics.damping_ratio)
     offset = scenario.initial_joint_offset
     if len(offset) != 2:
         raise RrArmError(f"initial_joint_offset: must be [Δθ1, Δθ2] in rad, got {offset}")

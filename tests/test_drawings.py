@@ -4,14 +4,15 @@ from pathlib import Path
 import pytest
 
 from rr_arm.cli import main
-from rr_arm.drawings import DOT_NAME, SVG_NAME, closed_loop_dot
+from rr_arm.drawings import DRAWINGS, closed_loop_dot, drawing_dot
 
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 
 
-def test_committed_dot_is_what_the_code_builds():
-    committed = (DIAGRAMS / DOT_NAME).read_text()
-    assert committed == closed_loop_dot(), "run `rr-arm diagram` and commit diagrams/"
+@pytest.mark.parametrize("stem", DRAWINGS)
+def test_committed_dot_is_what_the_code_builds(stem):
+    committed = (DIAGRAMS / f"{stem}.dot").read_text()
+    assert committed == drawing_dot(stem), "run `rr-arm diagram` and commit diagrams/"
 
 
 def test_dot_names_every_subsystem_and_port():
@@ -29,13 +30,26 @@ def test_dot_names_every_subsystem_and_port():
         assert name in dot
 
 
-def test_committed_svg_exists():
-    assert "tvlqr_controller" in (DIAGRAMS / SVG_NAME).read_text()
+@pytest.mark.parametrize("stem", DRAWINGS)
+def test_committed_svg_exists(stem):
+    assert "tvlqr_controller" in (DIAGRAMS / f"{stem}.svg").read_text()
+
+
+def test_dynamic_drawing_shows_the_torque_loop():
+    dot = drawing_dot("dynamic_closed_loop")
+    for name in (
+        "inverse_dynamics_controller",
+        "arm_plant",
+        "desired_joint_state",
+        "arm_state_split",
+    ):
+        assert name in dot
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="graphviz's dot is not installed")
 def test_diagram_command_renders_the_svg(tmp_path, capsys):
     assert main(["diagram", "--output-dir", str(tmp_path)]) == 0
-    assert (tmp_path / DOT_NAME).read_text() == closed_loop_dot()
-    svg = (tmp_path / SVG_NAME).read_text()
-    assert "<svg" in svg and "tvlqr_controller" in svg and "joint_integrator" in svg
+    assert (tmp_path / "closed_loop.dot").read_text() == closed_loop_dot()
+    for stem in DRAWINGS:
+        svg = (tmp_path / f"{stem}.svg").read_text()
+        assert "<svg" in svg and "tvlqr_controller" in svg and "joint_integrator" in svg

@@ -14,6 +14,7 @@ def test_the_four_notebooks_exist():
         "02_tuning_q_r.ipynb",
         "03_model_uncertainty.ipynb",
         "04_meshcat.ipynb",
+        "05_dynamic_arm.ipynb",
     ]
 
 

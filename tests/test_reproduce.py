@@ -16,10 +16,14 @@ EXPECTED_FILES = {
     "figure3_tracking.svg",
     "figure_uncertainty.png",
     "figure_uncertainty.svg",
+    "figure_dynamic.png",
+    "figure_dynamic.svg",
     "metrics.csv",
     "run_report.csv",
     "run_report_low_r.csv",
     "run_model_uncertainty.csv",
+    "run_report_dynamic.csv",
+    "run_report_low_r_dynamic.csv",
 }
 
 
@@ -49,10 +53,18 @@ def test_metrics_csv_agrees_with_simulation_metrics(reproduced):
     with open(output_dir / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert tuple(rows[0]) == METRICS_HEADER
-    assert [row["scenario"] for row in rows] == ["report", "report_low_r", "model_uncertainty"]
-    assert [row["R"] for row in rows] == ["I", "0.1 I", "I"]
+    assert [row["run"] for row in rows] == [
+        "report",
+        "report_low_r",
+        "model_uncertainty",
+        "report_dynamic",
+        "report_low_r_dynamic",
+    ]
+    assert [row["R"] for row in rows] == ["I", "0.1 I", "I", "I", "0.1 I"]
+    assert [row["plant"] for row in rows] == ["kinematic"] * 3 + ["dynamic"] * 2
     for row in rows:
-        expected = simulate(load_scenario(name=row["scenario"])).metrics()
+        text = "plant: dynamic" if row["plant"] == "dynamic" else None
+        expected = simulate(load_scenario(name=row["scenario"], text=text)).metrics()
         for key, value in expected.items():
             assert float(row[key]) == pytest.approx(value, rel=1e-8)
 

@@ -8,7 +8,10 @@
   The nominal link lengths are 0.5 m each. rr_arm.arm.arm_urdf() rewrites the
   marked lengths (joint2's origin, the `ee` frame, each link's visual and
   inertial) for other lengths, so this file stays the one description of the
-  arm. Inertias: 1 kg per link, a uniform rod about its centre (m L^2 / 12).
+  arm. Inertias: 1 kg per link, a uniform rod of the link's length about its
+  centre (m L^2 / 12 about the y and z axes, ~0 about the rod's own axis),
+  centre of mass at mid-link: realistic enough for a light arm, and what the
+  dynamic variant (rr_arm.dynamic_arm) simulates.
 -->
 <robot name="rr_arm">
   <material name="base_grey"><color rgba="0.35 0.35 0.35 1"/></material>
@@ -74,4 +77,17 @@
   </joint>
 
   <frame name="ee" link="link2" xyz="0.5 0 0"/>
+
+  <!-- A torque actuator per joint, for the dynamic arm's inverse-dynamics
+       controller; the kinematic arm does not use them. -->
+  <transmission name="joint1_transmission">
+    <type>transmission_interface/SimpleTransmission</type>
+    <joint name="joint1"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>
+    <actuator name="joint1_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+  </transmission>
+  <transmission name="joint2_transmission">
+    <type>transmission_interface/SimpleTransmission</type>
+    <joint name="joint2"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>
+    <actuator name="joint2_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+  </transmission>
 </robot>

@@ -1,0 +1,166 @@
+"""The TVLQR block composed into larger diagrams: a dynamic arm, and a user's own diagram."""
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Variable, cos, sin
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
+
+from rr_arm import AddTvlqrController, ArmKinematics, build_closed_loop, load_scenario, simulate
+from rr_arm.dynamic_arm import inverse_dynamics_gains, make_arm_plant
+from rr_arm.scenario import make_path
+
+DYNAMIC = "plant: dynamic"
+
+
+def test_dynamic_diagram_builds_with_named_ports():
+    closed_loop = build_closed_loop(load_scenario(name="report", text=DYNAMIC))
+    diagram = closed_loop.diagram
+    names = {system.get_name() for system in diagram.GetSystems()}
+    assert {
+        "tvlqr_controller",
+        "joint_integrator",
+        "desired_joint_state",
+        "inverse_dynamics_controller",
+        "arm_plant",
+        "arm_state_split",
+        "arm_kinematics",
+    } <= names
+    plant = closed_loop.plant
+    assert plant.time_step() == 0.0, "a continuous plant"
+    assert plant.num_positions() == 2 and plant.num_actuators() == 2
+    inverse_dynamics = closed_loop.inverse_dynamics
+    assert inverse_dynamics.get_input_port_desired_state().get_name() == "desired_state"
+    assert inverse_dynamics.get_input_port_estimated_state().get_name() == "estimated_state"
+    # θ and θ̇ of the plant, θ_d of the integrator, and the (zero-gain)
+    # integral of the inverse-dynamics controller's PID.
+    assert diagram.CreateDefaultContext().num_continuous_states() == 2 + 2 + 2 + 2
+
+
+def test_plant_has_the_urdf_rod_inertias():
+    plant = make_arm_plant(link_lengths=[0.5, 0.5], gravity_in_plane=False)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, [0.0, 0.0])
+    M = plant.CalcMassMatrix(context)
+    # Two 1 kg uniform rods of 0.5 m, straight arm: closed-form mass matrix.
+    m, L = 1.0, 0.5
+    I_rod = m * L**2 / 12
+    m22 = I_rod + m * (L / 2) ** 2
+    m12 = m22 + m * L * (L / 2)
+    m11 = I_rod + m * (L / 2) ** 2 + I_rod + m * (L + L / 2) ** 2
+    np.testing.assert_allclose(M, [[m11, m12], [m12, m22]], rtol=1e-5)
+
+
+def test_gains_give_the_documented_joint_error_dynamics():
+    kp, ki, kd = inverse_dynamics_gains(natural_frequency=20.0, damping_ratio=1.0)
+    np.testing.assert_allclose(kp, [400.0, 400.0])
+    np.testing.assert_allclose(kd, [40.0, 40.0])
+    np.testing.assert_allclose(ki, [0.0, 0.0])
+
+
+def inner_loop_bound(kinematic, *, natural_frequency, link_lengths=(0.5, 0.5)):
+    """How far the dynamic tip may stray from the kinematic tip (m).
+
+    Under inverse dynamics each joint error e = θ_d − θ obeys
+    ë + 2ω ė + ω² e = θ̈_d (critically damped). θ̈_d = u_dot has a smooth part,
+    giving |e| ≤ max|u_dot| / ω², and steps Δu at every knot switch, each an
+    impulse whose response Δu · t e^(−ωt) peaks at Δu / (e ω); the tails of
+    earlier knots (0.1 s apart, ω · 0.1 = 2) at most double that. The tip
+    moves at most (L1 + L2) per radian of joint error.
+    """
+    u, t = kinematic.joint_velocity_commands, kinematic.time
+    du = np.diff(u, axis=0)
+    phase = (t[1:] / 0.1) % 1.0
+    at_knot = np.minimum(phase, 1.0 - phase) < 1e-6
+    steps = np.abs(du[at_knot]).max()
+    smooth = np.abs(du[~at_knot] / np.diff(t)[~at_knot, None]).max()
+    omega = natural_frequency
+    return sum(link_lengths) * (smooth / omega**2 + 2.0 * steps / (np.e * omega))
+
+
+@pytest.mark.parametrize("name", ["report", "report_low_r"])
+def test_stiff_inner_loop_keeps_the_tip_near_the_kinematic_tip(name):
+    kinematic = simulate(load_scenario(name=name))
+    dynamic = simulate(load_scenario(name=name, text=DYNAMIC))
+    deviation = np.linalg.norm(dynamic.ee_position - kinematic.ee_position, axis=1).max()
+    assert deviation <= inner_loop_bound(kinematic, natural_frequency=20.0)
+    assert deviation < 5e-3
+
+
+def test_a_stiffer_inner_loop_comes_closer():
+    kinematic = simulate(load_scenario(name="report"))
+    deviations = []
+    for omega in (10.0, 20.0, 40.0):
+        text = f"{DYNAMIC}\ndynamics: {{natural_frequency: {omega}}}"
+        dynamic = simulate(load_scenario(name="report", text=text))
+        deviations.append(np.linalg.norm(dynamic.ee_position - kinematic.ee_position, axis=1).max())
+    assert deviations[0] > deviations[1] > deviations[2]
+
+
+@pytest.mark.parametrize("name", ["report", "model_uncertainty"])
+def test_gravity_in_the_plane_still_converges_to_the_goal(name):
+    text = f"{DYNAMIC}\ndynamics: {{gravity_in_plane: true}}"
+    result = simulate(load_scenario(name=name, text=text))
+    errors = np.linalg.norm(result.ee_position - result.goal, axis=1)
+    assert errors[-1] < 5e-3
+    assert errors[-1] < 0.2 * errors[result.time == 5.0][0]
+    # Gravity is really on: held still, the arm would fall.
+    plant = make_arm_plant(link_lengths=[0.5, 0.5], gravity_in_plane=True)
+    context = plant.CreateDefaultContext()
+    assert np.abs(plant.CalcGravityGeneralizedForces(context)).max() > 1.0
+
+
+def test_helper_composes_into_a_diagram_with_nothing_else_of_rr_arm():
+    # A user's own arm, written as a Drake SymbolicVectorSystem: state θ,
+    # input u = θ_dot, output its own forward kinematics. Only the block is ours.
+    kinematics = ArmKinematics(link_lengths=[0.5, 0.5], home_bend=0.1)
+    scenario = load_scenario(name="report")
+    path = make_path(scenario, kinematics)
+    theta = [Variable("theta1"), Variable("theta2")]
+    u = [Variable("u1"), Variable("u2")]
+    tip = [
+        0.5 * cos(theta[0]) + 0.5 * cos(theta[0] + theta[1]),
+        0.5 * sin(theta[0]) + 0.5 * sin(theta[0] + theta[1]),
+    ]
+    builder = DiagramBuilder()
+    controller = AddTvlqrController(
+        builder=builder, path=path, kinematics=kinematics, Q=np.eye(2), R=np.eye(2), knot_period=0.1
+    )
+    arm = builder.AddSystem(SymbolicVectorSystem(state=theta, input=u, dynamics=u, output=tip))
+    builder.Connect(controller.GetOutputPort("joint_velocity_command"), arm.get_input_port())
+    builder.Connect(arm.get_output_port(), controller.GetInputPort("ee_position"))
+    logger = LogVectorOutput(arm.get_output_port(), builder, 0.05)
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_context().SetContinuousState([0.1, 0.1])
+    simulator.AdvanceTo(6.0)
+    tip_at_end = logger.FindLog(simulator.get_context()).data()[:, -1]
+    # The same closed loop as rr_arm's own report scenario, to its accuracy.
+    np.testing.assert_allclose(tip_at_end, simulate(scenario).ee_position[-1], atol=1e-4)
+    assert np.linalg.norm(tip_at_end - [-0.5, 0.6]) < 5e-3
+
+
+def test_dynamic_plant_through_the_cli(tmp_path, capsys):
+    from rr_arm.cli import main
+
+    output = tmp_path / "run.csv"
+    text = f"{DYNAMIC}\nsimulation: {{duration: 1.0}}"
+    assert main(["simulate", "--scenario-text", text, "--output", str(output)]) == 0
+    header = output.read_text().splitlines()[0]
+    assert header == "time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2"
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("plant: rigid", r"plant: must be one of kinematic, dynamic"),
+        ("dynamics: {natural_frequency: 0}", r"dynamics\.natural_frequency: must be positive"),
+        ("dynamics: {damping_ratio: -1}", r"dynamics\.damping_ratio: must be positive"),
+        ("dynamics: {gravity: true}", r"dynamics\.gravity: unknown key"),
+    ],
+)
+def test_bad_dynamics_keys_are_refused(text, match):
+    from rr_arm import RrArmError
+
+    with pytest.raises(RrArmError, match=match):
+        load_scenario(text=text)
