@@ -157,6 +157,20 @@ def _compare(args):
         print(f"wrote {args.output} ({len(rows)} rows)")
 
 
+def _bench(args):
+    from rr_arm.bench import format_benchmarks, run_benchmarks, write_json
+    from rr_arm.files import check_output_path
+
+    if args.json is not None:
+        check_output_path(args.json, field_name="--json")
+    repeats, cold_starts = (2, 1) if args.quick else (args.repeats, args.cold_starts)
+    report = run_benchmarks(repeats=repeats, cold_starts=cold_starts)
+    print(format_benchmarks(report))
+    if args.json is not None:
+        write_json(report, args.json)
+        print(f"wrote {args.json}")
+
+
 def _diagram(args):
     from rr_arm.drawings import write_diagram_drawings
 
@@ -234,6 +248,25 @@ def make_parser():
     _add_scenario_arguments(compare)
     compare.add_argument("--output", metavar="table.csv", help="CSV file to write")
     compare.set_defaults(run=_compare)
+
+    bench = commands.add_parser(
+        "bench",
+        help="time simulate, gain synthesis and the cold start against a scipy baseline",
+        description="Time simulate(report) interleaved with the same closed loop in "
+        "scipy (solve_ivp RK45, rtol 1e-6), the gain synthesis (knot_lqr and "
+        "finite_horizon), and a fresh process from `import rr_arm` to the first "
+        "simulate. Each is the median of the runs after a warm-up, with min and max. "
+        "Needs scipy (pip install 'rr_arm[bench]').",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    bench.add_argument("--json", metavar="out.json", help="also write the results as JSON")
+    bench.add_argument(
+        "--repeats", type=int, default=9, help="timed runs per measurement (default 9)"
+    )
+    bench.add_argument("--cold-starts", type=int, default=7, help="fresh processes (default 7)")
+    bench.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats, 1 cold start")
+    bench.set_defaults(run=_bench)
 
     diagram = commands.add_parser(
         "diagram",

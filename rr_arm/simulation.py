@@ -116,9 +116,9 @@ def simulate(scenario):
 
     The Simulator uses ``scenario.simulation.simulator`` (RK3 with error control
     by default). At every sample time it advances to the time, applies the
-    events due then (a knot switch among them) and force-publishes the
-    loggers, so that each sample shows x⁺(t), the state after the events: a
-    sample at a knot time holds the new knot, as [t_k, t_{k+1}) says.
+    knot switch due then, if any, and force-publishes the loggers, so that
+    each sample shows x⁺(t), the state after the events: a sample at a knot
+    time holds the new knot, as [t_k, t_{k+1}) says.
     Knot times that fall on the sample grid are snapped to the controller's
     own knot times, so a switch and a sample are never 1 ulp apart.
     """
@@ -127,7 +127,8 @@ def simulate(scenario):
     times = sample_times(duration=config.duration, log_period=config.log_period)
     knot_times = closed_loop.controller.knot_times
     nearest = knot_times[np.clip(np.searchsorted(knot_times, times), 0, len(knot_times) - 1)]
-    times = np.where(np.abs(nearest - times) < 1e-9, nearest, times)
+    at_knot = np.abs(nearest - times) < 1e-9
+    times = np.where(at_knot, nearest, times)
 
     simulator = Simulator(closed_loop.diagram)
     ApplySimulatorConfig(config.simulator, simulator)
@@ -135,9 +136,12 @@ def simulate(scenario):
     diagram = closed_loop.diagram
     start = time.perf_counter()
     simulator.Initialize()
-    for t in times:
+    for t, switches in zip(times, at_knot, strict=True):
         simulator.AdvanceTo(t)
-        simulator.AdvancePendingEvents()
+        if switches:
+            # Only a knot has an event pending at a sample time; applying it
+            # costs an integrator step, so it is done only there.
+            simulator.AdvancePendingEvents()
         diagram.ForcedPublish(context)
     simulation_wall_time = time.perf_counter() - start
 
