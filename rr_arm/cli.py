@@ -15,7 +15,9 @@ _EPILOG = """\
 exit status:
   0  success
   1  internal error (a bug: please report it)
-  2  bad input: the message names the field and the allowed range
+  2  bad input: the message names the field and the allowed range, or a
+     simulation that cannot go on (it names the simulated time and the cause)
+  130  interrupted (Ctrl-C); no partial file is left
 """
 
 
@@ -61,6 +63,9 @@ def _simulate(args):
     print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
     print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
     print(f"  peak joint speed        {metrics['peak_joint_speed']:9.3f} rad/s")
+    note = result.convergence_note()
+    if note:
+        print(f"note: {note}")
     if args.output is not None:
         result.to_csv(args.output)
         print(f"wrote {args.output}")

@@ -14,7 +14,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import TrajectoryAffineSystem
 from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
-from rr_arm.errors import RrArmError
+from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.trajectory import knot_times as make_knot_times
 
 # How each knot's linear model x_dot = A x + B u is read; see knot_lqr().
@@ -449,6 +449,11 @@ class TvlqrController(LeafSystem):
     def _CalcJointVelocityCommand(self, context, output):
         x = self._ee_position_input_port.Eval(context)
         t = context.get_time()
+        if not (math.isfinite(x[0]) and math.isfinite(x[1])):
+            # Drake's error control would shrink its step forever on NaN.
+            raise SimulationError(
+                f"simulation failed at t = {t:.6g} s: the ee_position input is not finite ({x})"
+            )
         if self.finite_horizon is not None:
             result = self.finite_horizon
             u = (

@@ -8,3 +8,13 @@ class RrArmError(ValueError):
     one, the allowed range. The command-line interface prints it and exits with
     status 2.
     """
+
+
+class SimulationError(RrArmError):
+    """A simulation that cannot go on: the message names the simulated time and the cause.
+
+    It is raised for an integrator that needs steps below its minimum (a loop
+    too stiff for the scenario's integrator) and for a non-finite signal, and
+    is a bad input in the command line's terms (exit status 2): the scenario
+    asks for something that cannot be simulated.
+    """

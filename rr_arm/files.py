@@ -26,14 +26,17 @@ def atomic_output(path, *, field_name="--output"):
     """
     path = Path(path)
     check_output_path(path, field_name=field_name)
+    temporary = None
     try:
-        fd, temporary = tempfile.mkstemp(
-            dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix
-        )
-    except OSError as e:
-        raise RrArmError(f"{field_name}: cannot write in {path.parent} ({e.strerror})") from None
-    os.close(fd)
-    try:
+        try:
+            fd, temporary = tempfile.mkstemp(
+                dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix
+            )
+        except OSError as e:
+            raise RrArmError(
+                f"{field_name}: cannot write in {path.parent} ({e.strerror})"
+            ) from None
+        os.close(fd)
         # mkstemp makes the file private (0600); give it the usual umask mode.
         umask = os.umask(0)
         os.umask(umask)
@@ -41,7 +44,9 @@ def atomic_output(path, *, field_name="--output"):
         yield Path(temporary)
         os.replace(temporary, path)
     except BaseException:
-        Path(temporary).unlink(missing_ok=True)
+        # Ctrl-C included: the temporary goes, the destination is untouched.
+        if temporary is not None:
+            Path(temporary).unlink(missing_ok=True)
         raise
 
 

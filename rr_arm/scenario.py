@@ -21,6 +21,10 @@ from rr_arm.trajectory import check_path_in_workspace, knot_times, make_cartesia
 
 DEFAULT_SCENARIO_NAME = "report"
 PLANTS = ("kinematic", "dynamic")
+# Bounds that keep a run's memory and time finite: each knot solves an LQR,
+# each sample stops the integrator and is kept in memory.
+MAX_KNOTS = 10_000
+MAX_SAMPLES = 1_000_000
 
 
 @dataclasses.dataclass
@@ -80,8 +84,10 @@ class DynamicsConfig:
     gravity_in_plane: bool = False
     # ω (rad/s) of each joint's error under inverse dynamics: kp = ω², well
     # above the TVLQR loop's 2–12 /s so the joints follow θ_d closely.
+    # Allowed range (0, 1000].
     natural_frequency: float = 20.0
-    # ζ of each joint's error: kd = 2 ζ ω; 1 is critically damped.
+    # ζ of each joint's error: kd = 2 ζ ω; 1 is critically damped. Allowed
+    # range (0, 10].
     damping_ratio: float = 1.0
 
 
@@ -210,6 +216,13 @@ def validate_scenario(scenario):
     trajectory = scenario.trajectory
     _check_positive("trajectory.duration", trajectory.duration)
     _check_positive("trajectory.knot_period", trajectory.knot_period)
+    knots = trajectory.duration / trajectory.knot_period
+    if knots > MAX_KNOTS:
+        raise RrArmError(
+            f"trajectory.knot_period: {trajectory.knot_period} s gives {knots:.3g} knots over "
+            f"trajectory.duration {trajectory.duration} s; at most {MAX_KNOTS:g} are allowed, "
+            f"so knot_period ≥ {trajectory.duration / MAX_KNOTS:.3g} s"
+        )
     knot_times(duration=trajectory.duration, knot_period=trajectory.knot_period)
     _check_point("trajectory.goal", trajectory.goal)
     for i, waypoint in enumerate(trajectory.waypoints):
@@ -228,8 +241,12 @@ def validate_scenario(scenario):
         _check_positive("controller.max_joint_speed", controller.max_joint_speed)
     if scenario.plant not in PLANTS:
         raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {scenario.plant!r}")
-    _check_positive("dynamics.natural_frequency", scenario.dynamics.natural_frequency)
-    _check_positive("dynamics.damping_ratio", scenario.dynamics.damping_ratio)
+    for field_name, value, top in (
+        ("dynamics.natural_frequency", scenario.dynamics.natural_frequency, 1000.0),
+        ("dynamics.damping_ratio", scenario.dynamics.damping_ratio, 10.0),
+    ):
+        if not 0.0 < value <= top:
+            raise RrArmError(f"{field_name}: must be positive and at most {top:g}, got {value}")
     offset = scenario.initial_joint_offset
     if len(offset) != 2:
         raise RrArmError(f"initial_joint_offset: must be [Δθ1, Δθ2] in rad, got {offset}")
@@ -239,6 +256,18 @@ def validate_scenario(scenario):
     simulation = scenario.simulation
     _check_positive("simulation.duration", simulation.duration)
     _check_positive("simulation.log_period", simulation.log_period)
+    if simulation.log_period > simulation.duration:
+        raise RrArmError(
+            f"simulation.log_period: must be at most simulation.duration "
+            f"({simulation.duration} s), got {simulation.log_period}"
+        )
+    samples = simulation.duration / simulation.log_period
+    if samples > MAX_SAMPLES:
+        raise RrArmError(
+            f"simulation.log_period: {simulation.log_period} s gives {samples:.3g} samples over "
+            f"simulation.duration {simulation.duration} s; at most {MAX_SAMPLES:g} are allowed, "
+            f"so log_period ≥ {simulation.duration / MAX_SAMPLES:.3g} s"
+        )
     _check_simulator_config(simulation.simulator)
 
     nominal, _ = make_kinematics(scenario)

@@ -8,7 +8,13 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from rr_arm.diagram import build_closed_loop
+from rr_arm.errors import SimulationError
 from rr_arm.files import write_text_atomically
+
+# The smallest step the integrator may take (s). Normal runs step at 1–10 ms; a
+# loop that needs less is too stiff for the scenario, and stops with an error
+# rather than crawling on.
+MINIMUM_STEP_SIZE = 1e-6
 
 CSV_COLUMNS = (
     "time",
@@ -43,6 +49,8 @@ class SimulationResult:
         num_derivative_evaluations: derivative evaluations of the integrator.
         synthesis_wall_time: seconds spent making the controller's gains.
         simulation_wall_time: seconds spent in the Simulator.
+        goal_convergence_rate: the slowest rate (1/s) at which the nominal
+            closed loop closes on the goal with the last gain, or None.
     """
 
     time: np.ndarray
@@ -57,6 +65,7 @@ class SimulationResult:
     num_derivative_evaluations: int
     synthesis_wall_time: float
     simulation_wall_time: float
+    goal_convergence_rate: float | None = None
 
     def metrics(self):
         """Tracking and effort metrics of the run, a dict of floats.
@@ -82,6 +91,39 @@ class SimulationResult:
             "control_effort": float(np.trapezoid(u_squared, self.time)),
         }
 
+    def convergence_note(self, *, tolerance=0.01):
+        """None when the run ends within ``tolerance`` (m) of the goal, else one line on why not.
+
+        After the path ends the controller holds the goal with its last gain,
+        so the error left then shrinks by about exp(−λ T) over the T seconds
+        that remain, λ being ``goal_convergence_rate``.
+        """
+        final = float(np.linalg.norm(self.ee_position[-1] - self.goal))
+        if final <= tolerance:
+            return None
+        ended = self.time >= self.path_duration
+        hold = float(self.time[-1] - self.path_duration) if ended.any() else 0.0
+        left = (
+            float(np.linalg.norm(self.ee_position[ended][0] - self.goal)) if ended.any() else final
+        )
+        why = f"final error {final * 1e3:.1f} mm > {tolerance * 1e3:g} mm"
+        if self.goal_convergence_rate is None or hold <= 0.0:
+            return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
+        rate = self.goal_convergence_rate
+        if final > left:
+            return (
+                f"{why}: the error grew from {left * 1e3:.1f} mm to {final * 1e3:.1f} mm while "
+                f"the goal was held: the tip is too far from the goal for the last gain, designed "
+                f"at the goal's linearization, to bring it back; lower controller.R, use the "
+                f"report design model, or use feedforward so the tip keeps up with the path"
+            )
+        return (
+            f"{why}: {left * 1e3:.1f} mm were left when the path ended and the loop closes on "
+            f"the goal at {rate:.3g} /s, so the {hold:g} s hold removes only a factor "
+            f"exp(−{rate:.3g} · {hold:g}) = {np.exp(-rate * hold):.2g}; lengthen "
+            f"simulation.duration, lower controller.R, or use feedforward"
+        )
+
     def to_csv(self, path):
         """Writes the samples as CSV (header ``CSV_COLUMNS``), atomically."""
         table = np.column_stack(
@@ -99,6 +141,17 @@ class SimulationResult:
             buffer, table, delimiter=",", fmt="%.12g", header=",".join(CSV_COLUMNS), comments=""
         )
         write_text_atomically(path, buffer.getvalue())
+
+
+def _cause(message):
+    """One line for a Drake error raised from inside AdvanceTo."""
+    first = message.strip().splitlines()[0] if message.strip() else "unknown error"
+    if "smaller than minimum allowed" in first:
+        return (
+            f"the integrator needs steps below {MINIMUM_STEP_SIZE:g} s: the loop is too stiff "
+            f"or unstable (are the gains too high? raise controller.R)"
+        )
+    return first.split(". ")[0]
 
 
 def sample_times(*, duration, log_period):
@@ -132,23 +185,35 @@ def simulate(scenario):
 
     simulator = Simulator(closed_loop.diagram)
     ApplySimulatorConfig(config.simulator, simulator)
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_requested_minimum_step_size(MINIMUM_STEP_SIZE)
+    integrator.set_throw_on_minimum_step_size_violation(True)
     context = simulator.get_mutable_context()
     diagram = closed_loop.diagram
     start = time.perf_counter()
-    simulator.Initialize()
-    for t, switches in zip(times, at_knot, strict=True):
-        simulator.AdvanceTo(t)
-        if switches:
-            # Only a knot has an event pending at a sample time; applying it
-            # costs an integrator step, so it is done only there.
-            simulator.AdvancePendingEvents()
-        diagram.ForcedPublish(context)
+    try:
+        simulator.Initialize()
+        for t, switches in zip(times, at_knot, strict=True):
+            simulator.AdvanceTo(t)
+            if switches:
+                # Only a knot has an event pending at a sample time; applying
+                # it costs an integrator step, so it is done only there.
+                simulator.AdvancePendingEvents()
+            state = context.get_continuous_state_vector().CopyToVector()
+            if not np.isfinite(state).all():
+                raise SimulationError(
+                    f"simulation failed at t = {t:.6g} s: the state is not finite"
+                )
+            diagram.ForcedPublish(context)
+    except RuntimeError as e:
+        raise SimulationError(
+            f"simulation failed at t = {context.get_time():.6g} s: {_cause(str(e))}"
+        ) from None
     simulation_wall_time = time.perf_counter() - start
 
     def logged(name):
         return closed_loop.loggers[name].FindLog(context).data().T.copy()
 
-    integrator = simulator.get_integrator()
     return SimulationResult(
         time=closed_loop.loggers["ee_position"].FindLog(context).sample_times().copy(),
         ee_position=logged("ee_position"),
@@ -162,4 +227,5 @@ def simulate(scenario):
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
         synthesis_wall_time=closed_loop.synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
+        goal_convergence_rate=float(closed_loop.controller.closed_loop_rates()[-1, 0]),
     )

@@ -155,6 +155,7 @@ def test_dynamic_plant_through_the_cli(tmp_path, capsys):
     [
         ("plant: rigid", r"plant: must be one of kinematic, dynamic"),
         ("dynamics: {natural_frequency: 0}", r"dynamics\.natural_frequency: must be positive"),
+        ("dynamics: {natural_frequency: 2000}", r"dynamics\.natural_frequency: .* at most 1000"),
         ("dynamics: {damping_ratio: -1}", r"dynamics\.damping_ratio: must be positive"),
         ("dynamics: {gravity: true}", r"dynamics\.gravity: unknown key"),
     ],

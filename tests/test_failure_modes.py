@@ -1,0 +1,148 @@
+"""Failure modes: a run that cannot go on, refused singular targets, Ctrl-C, and
+concurrent writers. None may leave a traceback, a hang or a partial file."""
+
+import csv
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import rr_arm.kinematics
+from rr_arm import RrArmError, load_scenario
+from rr_arm.cli import main
+
+
+def only_line(captured):
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert "Traceback" not in captured.err
+    return lines[0]
+
+
+def test_a_non_finite_signal_stops_the_run_naming_the_time(tmp_path, capsys, monkeypatch):
+    original = rr_arm.kinematics.EndEffectorPosition._CalcEePosition
+
+    def fails_after_one_second(self, context, output):
+        if context.get_time() > 1.0:
+            output.SetFromVector([np.nan, np.nan])
+        else:
+            original(self, context, output)
+
+    monkeypatch.setattr(
+        rr_arm.kinematics.EndEffectorPosition, "_CalcEePosition", fails_after_one_second
+    )
+    output = tmp_path / "run.csv"
+    assert main(["simulate", "--output", str(output)]) == 2
+    line = only_line(capsys.readouterr())
+    assert line.startswith("rr-arm: error: simulation failed at t = 1.0")
+    assert "not finite" in line
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_integrator_below_its_minimum_step_stops_the_run(tmp_path, capsys):
+    # R = 1e-14 I makes gains of ~10^7 /s: error control wants steps far below 1 µs.
+    output = tmp_path / "run.csv"
+    text = "controller: {R: [[1.0e-14, 0], [0, 1.0e-14]]}"
+    start = time.perf_counter()
+    assert main(["simulate", "--scenario-text", text, "--output", str(output)]) == 2
+    assert time.perf_counter() - start < 30, "it stops instead of crawling"
+    line = only_line(capsys.readouterr())
+    assert "simulation failed at t = " in line and "steps below 1e-06 s" in line
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "goal",
+    [
+        # The elbow within δθ of straight: beyond r(δθ) but within L1 + L2.
+        [0.999, 0.0],
+        [0.0, -0.9995],
+        # The elbow within δθ of folded: inside r(π − δθ).
+        [0.03, 0.03],
+    ],
+)
+def test_a_fixed_point_near_a_singularity_is_refused_first(goal):
+    with pytest.raises(RrArmError, match=r"trajectory\.goal: .* outside the constrained workspace"):
+        load_scenario(text=f"trajectory: {{goal: {goal}}}")
+
+
+def test_an_internal_error_is_one_line_and_exit_1(capsys, monkeypatch):
+    import rr_arm.simulation
+
+    def broken(scenario):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(rr_arm.simulation, "simulate", broken)
+    assert main(["simulate"]) == 1
+    assert only_line(capsys.readouterr()) == "rr-arm: internal error: ZeroDivisionError: a bug"
+
+
+def start_cli(*args):
+    return subprocess.Popen(
+        [sys.executable, "-m", "rr_arm", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def assert_no_partial_files(folder):
+    for path in folder.iterdir():
+        assert not path.name.startswith("."), f"temporary file left: {path.name}"
+        if path.suffix == ".png":
+            assert path.read_bytes().endswith(b"IEND\xaeB`\x82"), f"truncated {path.name}"
+        elif path.suffix == ".gif":
+            assert path.read_bytes().endswith(b";"), f"truncated {path.name}"
+        elif path.suffix == ".csv":
+            with path.open() as f:
+                rows = list(csv.reader(f))
+            assert all(len(row) == len(rows[0]) for row in rows), f"truncated {path.name}"
+        elif path.suffix == ".svg":
+            assert path.read_text().rstrip().endswith("</svg>"), f"truncated {path.name}"
+
+
+@pytest.mark.parametrize(
+    "args, delay",
+    [
+        (["reproduce", "--output-dir", "{dir}"], 3.0),
+        (["animate", "--output", "{dir}/arm.gif"], 4.0),
+    ],
+)
+def test_ctrl_c_leaves_no_partial_files(tmp_path, args, delay):
+    process = start_cli(*[arg.format(dir=tmp_path) for arg in args])
+    time.sleep(delay)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    if process.returncode == 0:
+        pytest.skip("the run finished before the interrupt")
+    assert process.returncode == 130
+    assert "Traceback" not in err and "interrupted" in err
+    assert_no_partial_files(tmp_path)
+
+
+def test_concurrent_runs_on_one_output_never_corrupt_it(tmp_path):
+    output = tmp_path / "run.csv"
+    runs = [
+        start_cli("simulate", "--scenario-name", name, "--output", str(output))
+        for name in ("report", "report_low_r", "model_uncertainty")
+    ]
+    for run in runs:
+        run.communicate(timeout=120)
+        assert run.returncode == 0
+    with output.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == "time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2".split(",")
+    assert len(rows) == 602 and all(len(row) == 11 for row in rows)
+    assert [path.name for path in tmp_path.iterdir()] == ["run.csv"]
+
+
+def test_concurrent_reproduce_into_one_folder(tmp_path):
+    runs = [start_cli("reproduce", "--output-dir", str(tmp_path)) for _ in range(2)]
+    for run in runs:
+        run.communicate(timeout=300)
+        assert run.returncode == 0
+    assert_no_partial_files(tmp_path)
+    assert len(list(tmp_path.glob("*.png"))) == 4
