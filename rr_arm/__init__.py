@@ -23,6 +23,7 @@ from rr_arm.scenario import (
     scenario_names,
 )
 from rr_arm.simulation import CSV_COLUMNS, SimulationResult, simulate
+from rr_arm.sweep import Uniform, UniformRelative, Variations, sweep
 from rr_arm.trajectory import knot_times, make_cartesian_path, quintic_time_scaling
 
 __all__ = [
@@ -45,6 +46,9 @@ __all__ = [
     "SimulationResult",
     "TrajectoryConfig",
     "TvlqrController",
+    "Uniform",
+    "UniformRelative",
+    "Variations",
     "Workspace",
     "arm_urdf",
     "build_closed_loop",
@@ -55,4 +59,5 @@ __all__ = [
     "quintic_time_scaling",
     "scenario_names",
     "simulate",
+    "sweep",
 ]

@@ -176,6 +176,147 @@ def _bench(args):
         print(f"wrote {args.json}")
 
 
+def _parse_grid(items):
+    from pydrake.common.yaml import yaml_load
+
+    from rr_arm.errors import RrArmError
+
+    grid = {}
+    for item in items or []:
+        key, _, values = item.partition("=")
+        if not key or not values:
+            raise RrArmError(f"--grid: expected KEY=V1,V2,…, got {item!r}")
+        try:
+            parsed = yaml_load(data=f"[{values}]")
+        except Exception:
+            raise RrArmError(f"--grid {key}: cannot read the values {values!r}") from None
+        grid[key] = parsed
+    return grid
+
+
+def _parse_random(items):
+    import re
+
+    from rr_arm.errors import RrArmError
+    from rr_arm.sweep import Uniform, UniformRelative
+
+    random = {}
+    for item in items or []:
+        key, _, spec = item.partition("=")
+        relative = re.fullmatch(r"(?:±|\+-|\+/-)(\d+(?:\.\d*)?)%", spec.strip())
+        uniform = re.fullmatch(r"U\(([-+\d.e]+),([-+\d.e]+)\)", spec.replace(" ", ""))
+        if key and relative:
+            random[key] = UniformRelative(float(relative.group(1)) / 100.0)
+        elif key and uniform:
+            random[key] = Uniform(float(uniform.group(1)), float(uniform.group(2)))
+        else:
+            raise RrArmError(f"--random: expected KEY=±P% or KEY=U(low,high), got {item!r}")
+    return random
+
+
+def _sweep(args):
+    import time
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from rr_arm.errors import RrArmError
+    from rr_arm.files import check_output_path
+    from rr_arm.sweep import Variations, default_executor, sweep
+
+    if args.output is not None:
+        check_output_path(args.output)
+    if args.plot is not None:
+        check_output_path(args.plot, field_name="--plot")
+    if args.workers is not None and args.workers < 1:
+        raise RrArmError(f"--workers: must be at least 1, got {args.workers}")
+    variations = Variations(
+        grid=_parse_grid(args.grid), random=_parse_random(args.random), samples=args.samples
+    )
+    base = _load(args)
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from rr_arm.sweep import expand_cases
+
+    # Refuse bad keys and counts before any worker starts.
+    count = len(expand_cases(yaml_dump_typed(base), variations, seed=args.seed))
+    if args.scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise RrArmError("--scheduler: needs Dask: pip install 'rr_arm[distributed]'") from None
+        client = Client(args.scheduler)
+        executor = client.get_executor()
+    else:
+        client, executor = None, default_executor(args.workers)
+    start = time.perf_counter()
+    try:
+        with tqdm(desc="sweep", unit="case", total=count) as bar:
+            rows = sweep(
+                base,
+                variations,
+                executor=executor,
+                seed=args.seed,
+                results=args.output,
+                progress=lambda row: bar.update(),
+            )
+    finally:
+        executor.shutdown()
+        if client is not None:
+            client.close()
+    elapsed = time.perf_counter() - start
+    ok = [row for row in rows if row["status"] == "ok"]
+    print(f"{len(rows)} cases in {elapsed:.1f} s: {len(ok)} ok, {len(rows) - len(ok)} failed")
+    if ok:
+        finals = np.array([row["final_error"] for row in ok]) * 1e3
+        print(
+            f"  final error (mm): median {np.median(finals):.3f}, 95th percentile "
+            f"{np.percentile(finals, 95):.3f}, max {finals.max():.3f}"
+        )
+        best = min(ok, key=lambda row: row["rms_error_to_path"])
+        varied = {k: v for k, v in best.items() if k in variations.grid or k in variations.random}
+        print(
+            f"  lowest RMS error to the path: {best['rms_error_to_path'] * 1e3:.2f} mm at {varied}"
+        )
+    for row in rows:
+        if row["status"] != "ok":
+            print(f"  case {row['case']} failed: {row['error']}")
+            break
+    if args.output is not None:
+        print(f"wrote {args.output}")
+    if args.plot is not None and ok:
+        _plot_sweep(ok, variations, args.plot)
+        print(f"wrote {args.plot}")
+
+
+def _plot_sweep(rows, variations, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rr_arm.files import atomic_output
+    from rr_arm.plotting import plot_final_error_histogram, plot_tradeoff
+
+    if variations.random:
+        fig = plot_final_error_histogram([row["final_error"] for row in rows])
+    else:
+        key = next(iter(variations.grid))
+        labelled = [{**row, "value": _scalar(row[key])} for row in rows]
+        fig = plot_tradeoff(labelled, label="value")
+        fig.axes[0].set_title(f"Tracking error against control effort, varying {key}")
+    with atomic_output(path, field_name="--plot") as temporary:
+        fig.savefig(temporary, dpi=150)
+    plt.close(fig)
+
+
+def _scalar(value):
+    import numpy as np
+
+    array = np.asarray(value, dtype=float)
+    return float(array.ravel()[0]) if array.size else float("nan")
+
+
 def _diagram(args):
     from rr_arm.drawings import write_diagram_drawings
 
@@ -253,6 +394,43 @@ def make_parser():
     _add_scenario_arguments(compare)
     compare.add_argument("--output", metavar="table.csv", help="CSV file to write")
     compare.set_defaults(run=_compare)
+
+    sweep = commands.add_parser(
+        "sweep",
+        help="run a parameter grid and/or Monte Carlo samples on every core or a Dask cluster",
+        description="Run the base scenario over a grid of values (--grid, every "
+        "combination) and/or random draws (--random, --samples per grid point, seeded), "
+        "one process per core or on a running Dask scheduler (--scheduler). Each case's "
+        "metrics go to --output as it finishes; a rerun skips the cases already there. "
+        "Keys are dotted scenario paths; a number for controller.Q, R or Qf means that "
+        "number times I.",
+        epilog=_EPILOG
+        + "\nexamples:\n  rr-arm sweep --grid controller.R=0.01,0.1,1,10 --output sweep.csv\n"
+        "  rr-arm sweep --random plant_link_lengths=±10% --samples 200 \\\n"
+        "      --output mc.csv --plot mc.png\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_scenario_arguments(sweep)
+    sweep.add_argument(
+        "--grid", action="append", metavar="KEY=V1,V2", help="grid values (repeatable)"
+    )
+    sweep.add_argument(
+        "--random",
+        action="append",
+        metavar="KEY=±P%",
+        help="random variation: ±P%% or U(low,high) (repeatable)",
+    )
+    sweep.add_argument("--samples", type=int, default=0, help="random draws per grid point")
+    sweep.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
+    sweep.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    sweep.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://host:8786"
+    )
+    sweep.add_argument("--output", metavar="sweep.csv", help="results CSV, appended to and resumed")
+    sweep.add_argument(
+        "--plot", metavar="FILE.png", help="draw the trade-off or the final-error histogram"
+    )
+    sweep.set_defaults(run=_sweep)
 
     bench = commands.add_parser(
         "bench",

@@ -4,6 +4,7 @@ This module must not use ``from __future__ import annotations``: yaml_load_typed
 reads the field types at run time.
 """
 
+import copy
 import dataclasses
 import math
 import types
@@ -138,7 +139,7 @@ def scenario_names():
     return list(_read_yaml(text=_packaged_scenarios_text(), source="rr_arm/scenarios.yaml"))
 
 
-def load_scenario(*, name=None, filename=None, text=None):
+def load_scenario(*, name=None, filename=None, text=None, base=None):
     """Loads a scenario, checks it, and returns it.
 
     Args:
@@ -149,11 +150,24 @@ def load_scenario(*, name=None, filename=None, text=None):
         text: YAML merged over the named or file scenario (or over the
             defaults, which are the ``report`` scenario), e.g.
             ``"controller: {R: [[0.1, 0], [0, 0.1]]}"``.
+        base: a Scenario to merge ``text`` over, instead of a named or file
+            scenario.
 
     Raises:
         RrArmError: naming the field at fault, for malformed YAML, an unknown
             key, a wrong type or a value out of range.
     """
+    if base is not None:
+        if name is not None or filename is not None:
+            raise RrArmError("load_scenario: give base, or name/filename, not both")
+        scenario = copy.deepcopy(base)
+        if text is not None:
+            raw = _read_yaml(text=text, source="scenario text")
+            scenario = _load_typed(
+                raw=raw, text=text, child_name=None, defaults=scenario, source="scenario text"
+            )
+        validate_scenario(scenario)
+        return scenario
     if filename is None:
         source, base_text = "rr_arm/scenarios.yaml", _packaged_scenarios_text()
         if name is None:

@@ -1,0 +1,294 @@
+"""Parameter sweeps and Monte Carlo studies on any ``concurrent.futures.Executor``.
+
+A sweep is a list of cases, each the base scenario with some dotted keys
+overridden (``controller.R``, ``plant_link_lengths`` …). Cases run on an
+executor: by default a process pool with one worker per core; a
+``dask.distributed`` Client's ``get_executor()`` runs the same call on a
+cluster. Each case gives the metrics of ``SimulationResult.metrics()`` and its
+parameters, or the error that stopped it.
+"""
+
+import concurrent.futures
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import json
+import math
+import multiprocessing
+import os
+from pathlib import Path
+
+import numpy as np
+
+from rr_arm.errors import RrArmError
+
+# Matrix-valued keys: a number r given for one of them means r · I.
+MATRIX_KEYS = {"controller.Q", "controller.R", "controller.Qf"}
+METRIC_COLUMNS = (
+    "rms_error_to_reference",
+    "rms_error_to_path",
+    "max_error_to_path",
+    "final_error",
+    "peak_command_norm",
+    "peak_joint_speed",
+    "control_effort",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class UniformRelative:
+    """Each entry uniform within ±``fraction`` of the base scenario's value (e.g. 0.1 for ±10%)."""
+
+    fraction: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Uniform:
+    """Each entry uniform in [low, high] (same shape as the value it replaces)."""
+
+    low: float
+    high: float
+
+
+@dataclasses.dataclass
+class Variations:
+    """What a sweep varies.
+
+    Attributes:
+        grid: dotted key → list of values; every combination is a case.
+        random: dotted key → UniformRelative or Uniform, drawn ``samples``
+            times for each grid combination from a generator seeded by the
+            sweep's ``seed``.
+        samples: random draws per grid combination (0 without ``random``).
+    """
+
+    grid: dict = dataclasses.field(default_factory=dict)
+    random: dict = dataclasses.field(default_factory=dict)
+    samples: int = 0
+
+
+def _get(scenario_dict, key):
+    value = scenario_dict
+    for part in key.split("."):
+        if not isinstance(value, dict) or part not in value:
+            raise RrArmError(f"sweep key {key}: not a scenario field")
+        value = value[part]
+    return value
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value
+
+
+def expand_cases(base_text, variations, *, seed=0):
+    """The sweep's cases, in a fixed order: a list of {dotted key: value}.
+
+    Grid values for Q, R or Qf may be numbers r, meaning r · I. Random draws
+    come from ``numpy.random.default_rng(seed)``, in case order, so the same
+    call gives the same cases.
+    """
+    from pydrake.common.yaml import yaml_load
+
+    base = yaml_load(data=base_text)
+    for key in list(variations.grid) + list(variations.random):
+        _get(base, key) if key != "plant_link_lengths" else None
+    if variations.random and variations.samples < 1:
+        raise RrArmError("sweep samples: random variations need samples ≥ 1")
+    if variations.samples and not variations.random:
+        raise RrArmError("sweep samples: given without random variations")
+    grid_keys = list(variations.grid)
+    grid_values = []
+    for key in grid_keys:
+        values = list(variations.grid[key])
+        if not values:
+            raise RrArmError(f"sweep grid {key}: needs at least one value")
+        if key in MATRIX_KEYS:
+            values = [
+                (float(v) * np.eye(2)).tolist() if np.ndim(v) == 0 else _plain(v) for v in values
+            ]
+        grid_values.append([_plain(v) for v in values])
+    rng = np.random.default_rng(seed)
+    cases = []
+    for combination in itertools.product(*grid_values):
+        fixed = dict(zip(grid_keys, combination, strict=True))
+        for _ in range(max(variations.samples, 1) if variations.random else 1):
+            case = dict(fixed)
+            for key, distribution in variations.random.items():
+                nominal = np.asarray(_base_value(base, key, case), dtype=float)
+                if isinstance(distribution, UniformRelative):
+                    draw = nominal * (
+                        1.0 + rng.uniform(-1, 1, nominal.shape) * distribution.fraction
+                    )
+                elif isinstance(distribution, Uniform):
+                    draw = rng.uniform(distribution.low, distribution.high, nominal.shape)
+                else:
+                    raise RrArmError(f"sweep random {key}: needs UniformRelative or Uniform")
+                case[key] = _plain(draw)
+            cases.append(case)
+    return cases
+
+
+def _base_value(base, key, case):
+    if key in case:
+        return case[key]
+    if key == "plant_link_lengths":
+        value = base.get("plant_link_lengths")
+        return value if value is not None else base["arm"]["link_lengths"]
+    return _get(base, key)
+
+
+def _overrides_text(case):
+    from pydrake.common.yaml import yaml_dump
+
+    nested = {}
+    for key, value in case.items():
+        target = nested
+        *parents, last = key.split(".")
+        for part in parents:
+            target = target.setdefault(part, {})
+        target[last] = value
+    return yaml_dump(nested) if nested else None
+
+
+def case_id(base_text, case):
+    """A stable id of a case: what identifies it in a results file."""
+    text = base_text + "\n#\n" + json.dumps(case, sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def run_case(base_text, case):
+    """Runs one case (in a worker); returns its row: metrics, or the error that stopped it."""
+    from rr_arm.scenario import load_scenario
+    from rr_arm.simulation import simulate
+
+    row = {"status": "ok", "error": ""}
+    try:
+        scenario = load_scenario(base=load_scenario(text=base_text), text=_overrides_text(case))
+        row.update(simulate(scenario).metrics())
+    except RrArmError as e:
+        row.update(status="failed", error=str(e))
+    except Exception as e:  # a bug, but one case must not stop the sweep
+        row.update(status="failed", error=f"internal error: {type(e).__name__}: {e}")
+    return row
+
+
+def default_executor(workers=None):
+    """A process pool with one worker per core (``spawn``, which pydrake is safe with)."""
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers or os.cpu_count() or 1,
+        mp_context=multiprocessing.get_context("spawn"),
+    )
+
+
+def _columns(keys):
+    return ("case", "case_id", *keys, "status", "error", *METRIC_COLUMNS)
+
+
+def _read_recorded(path, columns):
+    """Rows already in ``path`` that are complete, by case id; rewrites the file cleanly."""
+    from rr_arm.files import write_text_atomically
+
+    path = Path(path)
+    if not path.exists():
+        return {}
+    with path.open(newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None:
+            return {}
+        if tuple(header) != columns:
+            raise RrArmError(
+                f"sweep results {path}: its columns are those of another sweep; use a new file"
+            )
+        rows = [row for row in reader if len(row) == len(columns) and row[1]]
+    recorded = {}
+    for row in rows:
+        recorded.setdefault(row[1], dict(zip(columns, row, strict=True)))
+    # An interrupted append may have left a partial last line: drop it.
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in recorded.values():
+        writer.writerow([row[c] for c in columns])
+    write_text_atomically(path, buffer.getvalue(), field_name="sweep results")
+    return recorded
+
+
+def _csv_value(value):
+    if isinstance(value, float):
+        return f"{value:.12g}"
+    if isinstance(value, (list, tuple)):
+        return json.dumps(value)
+    return str(value)
+
+
+def _parse(row, keys):
+    parsed = dict(row)
+    parsed["case"] = int(row["case"])
+    for key in keys:
+        parsed[key] = json.loads(row[key]) if isinstance(row[key], str) else row[key]
+    for metric in METRIC_COLUMNS:
+        value = row.get(metric, "")
+        parsed[metric] = float(value) if value not in ("", None) else math.nan
+    return parsed
+
+
+def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, progress=None):
+    """Runs every case of ``variations`` over ``base_scenario``; returns the table.
+
+    Args:
+        base_scenario: a Scenario (e.g. from load_scenario).
+        variations: a Variations.
+        executor: any concurrent.futures.Executor; None for a process pool
+            with one worker per core. A dask.distributed Client's
+            ``get_executor()`` works unchanged.
+        seed: the random draws' seed.
+        results: a CSV path appended to as each case finishes. Cases already
+            in it are not run again, so an interrupted sweep resumes.
+        progress: called with each row as it finishes (e.g. a tqdm update).
+
+    Returns:
+        A list of dicts, one per case in case order: ``case``, ``case_id``,
+        the varied keys, ``status`` (ok or failed), ``error`` and the metrics.
+    """
+    from pydrake.common.yaml import yaml_dump_typed
+
+    base_text = yaml_dump_typed(base_scenario)
+    cases = expand_cases(base_text, variations, seed=seed)
+    keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
+    columns = _columns(keys)
+    ids = [case_id(base_text, case) for case in cases]
+    recorded = _read_recorded(results, columns) if results else {}
+    if results and not Path(results).exists():
+        Path(results).write_text(",".join(columns) + "\n")
+
+    rows = {case_id_: _parse(row, keys) for case_id_, row in recorded.items() if case_id_ in ids}
+    pending = [(i, ids[i], cases[i]) for i in range(len(cases)) if ids[i] not in rows]
+    owned = executor is None
+    executor = executor or default_executor()
+    try:
+        futures = {
+            executor.submit(run_case, base_text, case): (index, case_id_, case)
+            for index, case_id_, case in pending
+        }
+        for future in concurrent.futures.as_completed(futures):
+            index, case_id_, case = futures[future]
+            row = {"case": index, "case_id": case_id_, **case, **future.result()}
+            if results:
+                with open(results, "a", newline="") as f:
+                    csv.writer(f, lineterminator="\n").writerow(
+                        [_csv_value(row.get(c, "")) for c in columns]
+                    )
+            rows[case_id_] = _parse({k: _csv_value(v) for k, v in row.items()}, keys)
+            if progress:
+                progress(rows[case_id_])
+    finally:
+        if owned:
+            executor.shutdown(cancel_futures=True)
+    return [rows[case_id_] for case_id_ in ids]

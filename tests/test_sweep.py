@@ -1,0 +1,173 @@
+"""rr_arm.sweep: deterministic cases, results equal to sequential runs, resume, failures, Dask."""
+
+import concurrent.futures
+import csv
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_dump_typed
+
+from rr_arm import UniformRelative, Variations, load_scenario, simulate, sweep
+from rr_arm.sweep import Uniform, expand_cases
+
+BASE = load_scenario(name="report", text="simulation: {duration: 2.0}")
+VARIATIONS = Variations(
+    grid={"controller.R": [0.1, 1.0]},
+    random={"plant_link_lengths": UniformRelative(0.1)},
+    samples=2,
+)
+
+
+def test_grid_expansion_and_seeded_sampling_are_deterministic():
+    text = yaml_dump_typed(BASE)
+    cases = expand_cases(text, VARIATIONS, seed=3)
+    assert cases == expand_cases(text, VARIATIONS, seed=3)
+    assert cases != expand_cases(text, VARIATIONS, seed=4)
+    assert len(cases) == 2 * 2
+    # A number for R means that number times I; the grid is the outer loop.
+    assert [case["controller.R"] for case in cases] == [[[0.1, 0.0], [0.0, 0.1]]] * 2 + [
+        [[1.0, 0.0], [0.0, 1.0]]
+    ] * 2
+    for case in cases:
+        lengths = np.array(case["plant_link_lengths"])
+        assert np.all(np.abs(lengths / 0.5 - 1.0) <= 0.1)
+    grid_only = expand_cases(
+        text, Variations(grid={"controller.R": [1, 2], "trajectory.goal": [[0.5, 0.5], [0.0, 0.7]]})
+    )
+    assert len(grid_only) == 4
+    bounded = expand_cases(
+        text, Variations(random={"arm.home_bend": Uniform(0.05, 0.2)}, samples=50), seed=0
+    )
+    assert all(0.05 <= case["arm.home_bend"] <= 0.2 for case in bounded)
+
+
+def sequential_metrics(case):
+    from rr_arm.sweep import _overrides_text
+
+    return simulate(load_scenario(base=BASE, text=_overrides_text(case))).metrics()
+
+
+def test_results_equal_sequential_simulate_calls():
+    rows = sweep(BASE, VARIATIONS, seed=0)
+    cases = expand_cases(yaml_dump_typed(BASE), VARIATIONS, seed=0)
+    assert [row["case"] for row in rows] == list(range(len(cases)))
+    for row, case in zip(rows, cases, strict=True):
+        assert row["status"] == "ok"
+        assert row["plant_link_lengths"] == case["plant_link_lengths"]
+        for key, value in sequential_metrics(case).items():
+            assert row[key] == pytest.approx(value, rel=1e-9, abs=1e-15)
+
+
+class Interrupt(Exception):
+    pass
+
+
+def test_resume_after_an_interruption_skips_completed_cases(tmp_path):
+    results = tmp_path / "sweep.csv"
+    variations = Variations(grid={"controller.R": [0.1, 0.3, 1.0, 3.0, 10.0, 30.0]})
+    done = []
+
+    def interrupt_after_three(row):
+        done.append(row["case"])
+        if len(done) == 3:
+            raise Interrupt
+
+    with concurrent.futures.ThreadPoolExecutor(1) as executor, pytest.raises(Interrupt):
+        sweep(BASE, variations, executor=executor, results=results, progress=interrupt_after_three)
+    # And a crash in the middle of appending the next row.
+    with open(results, "a") as f:
+        f.write("3,deadbeef,[[0.3")
+
+    rerun = []
+    with concurrent.futures.ThreadPoolExecutor(1) as executor:
+        rows = sweep(
+            BASE,
+            variations,
+            executor=executor,
+            results=results,
+            progress=lambda r: rerun.append(r["case"]),
+        )
+    assert sorted(rerun) == sorted(set(range(6)) - set(done)), "only the missing cases ran"
+    with open(results) as f:
+        recorded = list(csv.DictReader(f))
+    assert sorted(int(row["case"]) for row in recorded) == list(range(6)), "none lost, none twice"
+    assert [row["case"] for row in rows] == list(range(6))
+
+
+def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path):
+    results = tmp_path / "sweep.csv"
+    variations = Variations(grid={"controller.R": [1.0, 0.0, 0.1]})
+    with concurrent.futures.ThreadPoolExecutor(2) as executor:
+        rows = sweep(BASE, variations, executor=executor, results=results)
+    assert [row["status"] for row in rows] == ["ok", "failed", "ok"]
+    assert "controller.R: must be positive definite" in rows[1]["error"]
+    assert np.isnan(rows[1]["final_error"]) and np.isfinite(rows[2]["final_error"])
+    with open(results) as f:
+        assert [
+            row["status"] for row in sorted(csv.DictReader(f), key=lambda r: int(r["case"]))
+        ] == [
+            "ok",
+            "failed",
+            "ok",
+        ]
+
+
+def test_dask_local_cluster_gives_the_same_table_as_the_process_pool():
+    distributed = pytest.importorskip("dask.distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        on_dask = sweep(BASE, VARIATIONS, executor=client.get_executor(), seed=0)
+    on_pool = sweep(BASE, VARIATIONS, seed=0)
+    assert on_dask == on_pool
+
+
+def test_sweep_cli_writes_its_table_and_plot(tmp_path, capsys):
+    from rr_arm.cli import main
+
+    output, plot = tmp_path / "sweep.csv", tmp_path / "sweep.png"
+    status = main(
+        [
+            "sweep",
+            "--scenario-text",
+            "simulation: {duration: 1.0}",
+            "--grid",
+            "controller.R=0.1,1",
+            "--workers",
+            "2",
+            "--output",
+            str(output),
+            "--plot",
+            str(plot),
+        ]
+    )
+    assert status == 0
+    printed = capsys.readouterr().out
+    assert "2 cases in" in printed and "2 ok, 0 failed" in printed
+    with open(output) as f:
+        assert len(list(csv.DictReader(f))) == 2
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--grid", "controller.R"], "--grid: expected KEY=V1,V2"),
+        (["--random", "plant_link_lengths=lots"], "--random: expected KEY=±P%"),
+        (["--grid", "controller.nope=1,2"], "sweep key controller.nope: not a scenario field"),
+        (
+            ["--random", "plant_link_lengths=±10%"],
+            "sweep samples: random variations need samples ≥ 1",
+        ),
+        (["--workers", "0", "--grid", "controller.R=1"], "--workers: must be at least 1"),
+    ],
+)
+def test_sweep_cli_bad_arguments(capsys, args, match):
+    from rr_arm.cli import main
+
+    assert main(["sweep", *args]) == 2
+    err = capsys.readouterr().err
+    assert match in err and len(err.strip().splitlines()) == 1
