@@ -9,7 +9,7 @@ import numpy as np
 from rr_arm.errors import RrArmError
 from rr_arm.files import atomic_output, write_text_atomically
 from rr_arm.scenario import load_scenario, make_kinematics
-from rr_arm.simulation import simulate
+from rr_arm.simulation import METRIC_NAMES, simulate
 
 # The runs behind the report's pictures: (run name, scenario name, scenario
 # text over it, figure label).
@@ -22,15 +22,7 @@ RUNS = (
 )
 FIGURE_FORMATS = ("png", "svg")
 FIGURE_DPI = 150
-METRIC_COLUMNS = (
-    "rms_error_to_reference",
-    "rms_error_to_path",
-    "max_error_to_path",
-    "final_error",
-    "peak_command_norm",
-    "peak_joint_speed",
-    "control_effort",
-)
+METRIC_COLUMNS = METRIC_NAMES
 METRICS_HEADER = ("run", "scenario", "plant", "R", "design_model", *METRIC_COLUMNS)
 
 

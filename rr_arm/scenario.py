@@ -161,33 +161,8 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
         if name is not None or filename is not None:
             raise RrArmError("load_scenario: give base, or name/filename, not both")
         scenario = copy.deepcopy(base)
-        if text is not None:
-            raw = _read_yaml(text=text, source="scenario text")
-            scenario = _load_typed(
-                raw=raw, text=text, child_name=None, defaults=scenario, source="scenario text"
-            )
-        validate_scenario(scenario)
-        return scenario
-    if filename is None:
-        source, base_text = "rr_arm/scenarios.yaml", _packaged_scenarios_text()
-        if name is None:
-            name = DEFAULT_SCENARIO_NAME if text is None else None
     else:
-        source = str(filename)
-        try:
-            base_text = Path(filename).read_text()
-        except OSError as e:
-            raise RrArmError(f"scenario file {filename}: cannot be read ({e.strerror})") from None
-    scenario = Scenario()
-    if filename is not None or name is not None:
-        raw = _read_yaml(text=base_text, source=source)
-        child_name = None
-        if not _is_single_scenario(raw):
-            child_name = _pick_name(raw, name=name, source=source)
-            raw = raw[child_name]
-        scenario = _load_typed(
-            raw=raw, text=base_text, child_name=child_name, defaults=scenario, source=source
-        )
+        scenario = _load_named(name=name, filename=filename, has_text=text is not None)
     if text is not None:
         raw = _read_yaml(text=text, source="scenario text")
         scenario = _load_typed(
@@ -195,6 +170,30 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
         )
     validate_scenario(scenario)
     return scenario
+
+
+def _load_named(*, name, filename, has_text):
+    """The named or file scenario, or the defaults when there is text alone."""
+    if filename is None:
+        source, base_text = "rr_arm/scenarios.yaml", _packaged_scenarios_text()
+        if name is None and not has_text:
+            name = DEFAULT_SCENARIO_NAME
+    else:
+        source = str(filename)
+        try:
+            base_text = Path(filename).read_text()
+        except OSError as e:
+            raise RrArmError(f"scenario file {filename}: cannot be read ({e.strerror})") from None
+    if filename is None and name is None:
+        return Scenario()
+    raw = _read_yaml(text=base_text, source=source)
+    child_name = None
+    if not _is_single_scenario(raw):
+        child_name = _pick_name(raw, name=name, source=source)
+        raw = raw[child_name]
+    return _load_typed(
+        raw=raw, text=base_text, child_name=child_name, defaults=Scenario(), source=source
+    )
 
 
 def make_kinematics(scenario):

@@ -16,6 +16,17 @@ from rr_arm.files import write_text_atomically
 # rather than crawling on.
 MINIMUM_STEP_SIZE = 1e-6
 
+# The keys of SimulationResult.metrics(), in the order tables show them.
+METRIC_NAMES = (
+    "rms_error_to_reference",
+    "rms_error_to_path",
+    "max_error_to_path",
+    "final_error",
+    "peak_command_norm",
+    "peak_joint_speed",
+    "control_effort",
+)
+
 CSV_COLUMNS = (
     "time",
     "x",

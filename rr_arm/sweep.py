@@ -23,18 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from rr_arm.errors import RrArmError
+from rr_arm.simulation import METRIC_NAMES as METRIC_COLUMNS
 
 # Matrix-valued keys: a number r given for one of them means r · I.
 MATRIX_KEYS = {"controller.Q", "controller.R", "controller.Qf"}
-METRIC_COLUMNS = (
-    "rms_error_to_reference",
-    "rms_error_to_path",
-    "max_error_to_path",
-    "final_error",
-    "peak_command_norm",
-    "peak_joint_speed",
-    "control_effort",
-)
 
 
 @dataclasses.dataclass(frozen=True)
