@@ -71,10 +71,13 @@ def _get(scenario_dict, key):
 
 
 def _plain(value):
+    """Plain Python numbers and lists, which YAML and CSV can carry."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_plain(item) for item in value]
     return value
 
 

@@ -171,3 +171,12 @@ def test_sweep_cli_bad_arguments(capsys, args, match):
     assert main(["sweep", *args]) == 2
     err = capsys.readouterr().err
     assert match in err and len(err.strip().splitlines()) == 1
+
+
+def test_numpy_values_in_a_grid_are_carried_as_plain_numbers():
+    # A grid built with numpy, as a notebook would: np.float64 inside lists.
+    values = [list(0.5 * (1 + e) * np.ones(2)) for e in np.linspace(-0.1, 0.1, 2)]
+    with concurrent.futures.ThreadPoolExecutor(1) as executor:
+        rows = sweep(BASE, Variations(grid={"plant_link_lengths": values}), executor=executor)
+    assert [row["status"] for row in rows] == ["ok", "ok"], [row["error"] for row in rows]
+    assert rows[0]["plant_link_lengths"] == pytest.approx([0.45, 0.45])
