@@ -353,9 +353,10 @@ def make_parser():
         "reproduce",
         help="run the report's cases and write its figures, metrics.csv and each run's CSV",
         description="Run report (R = I), report_low_r (R = 0.1 I) and model_uncertainty "
-        "(0.55/0.45 m arm, 0.5/0.5 m model), print their metrics, and write "
-        "figure2_configurations, figure3_tracking and figure_uncertainty (PNG and SVG), "
-        "metrics.csv and run_<scenario>.csv.",
+        "(0.55/0.45 m arm, 0.5/0.5 m model), and report and report_low_r on the dynamic "
+        "arm; print their metrics, and write figure2_configurations, figure3_tracking, "
+        "figure_uncertainty and figure_dynamic (PNG and SVG), metrics.csv and "
+        "run_<run>.csv.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
