@@ -105,15 +105,18 @@ def assert_no_partial_files(folder):
 
 
 @pytest.mark.parametrize(
-    "args, delay",
+    "args",
     [
-        (["reproduce", "--output-dir", "{dir}"], 3.0),
-        (["animate", "--output", "{dir}/arm.gif"], 4.0),
+        ["reproduce", "--output-dir", "{dir}"],
+        ["animate", "--output", "{dir}/arm.gif"],
     ],
 )
-def test_ctrl_c_leaves_no_partial_files(tmp_path, args, delay):
+def test_ctrl_c_leaves_no_partial_files(tmp_path, args):
     process = start_cli(*[arg.format(dir=tmp_path) for arg in args])
-    time.sleep(delay)
+    # Interrupt once writing has begun: the first file, or temporary, appears.
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.iterdir()) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
     if process.returncode == 0:
