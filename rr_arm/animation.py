@@ -113,4 +113,11 @@ def save_animation(animation, path, *, fps, progress=None):
         writer = mpl_animation.FFMpegWriter(fps=fps)
     else:
         writer = mpl_animation.PillowWriter(fps=fps)
-    animation.save(str(path), writer=writer, dpi=80, progress_callback=progress)
+    try:
+        animation.save(str(path), writer=writer, dpi=80, progress_callback=progress)
+    except Exception as e:
+        # Interrupted before a frame is written, matplotlib's PillowWriter
+        # fails to finish (IndexError) and hides the KeyboardInterrupt.
+        if isinstance(e.__context__, KeyboardInterrupt):
+            raise e.__context__ from None
+        raise
