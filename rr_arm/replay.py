@@ -37,7 +37,8 @@ def AddJointReplay(*, builder, result, link_lengths):
 def record_meshcat(result, *, meshcat, link_lengths, path_colour=(0.17, 0.63, 0.17, 1.0)):
     """Replays a run in Drake's Meshcat, records it, and publishes the recording.
 
-    The path is drawn as a line. Nothing waits for a browser: Meshcat serves
+    The path is drawn as a line, seen from above the x–y plane. Nothing waits
+    for a browser: Meshcat serves
     whoever connects, and ``meshcat.StaticHtml()`` afterwards gives a page that
     plays the recording offline.
 
@@ -58,7 +59,9 @@ def record_meshcat(result, *, meshcat, link_lengths, path_colour=(0.17, 0.63, 0.
     diagram = builder.Build()
     points = np.vstack([result.path.T, np.zeros(len(result.time))])
     meshcat.SetLine("/path", points, line_width=3.0, rgba=Rgba(*path_colour))
-    meshcat.Set2dRenderMode(xmin=-1.1, xmax=1.1, ymin=-1.1, ymax=1.1)
+    # Meshcat's 2D mode looks along +y at the x–z plane; this arm lies in x–y,
+    # so look down on it from above and a little in front instead.
+    meshcat.SetCameraPose(camera_in_world=[0.0, -0.4, 1.1], target_in_world=[0.0, 0.15, 0.0])
     simulator = Simulator(diagram)
     visualizer.StartRecording()
     simulator.AdvanceTo(result.time[-1])
