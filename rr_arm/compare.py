@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 from pydrake.common.value import Value
+from pydrake.common.yaml import yaml_dump
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsIntegrator,
@@ -152,7 +153,7 @@ def _row(result, **labels):
 def compare(*, name=None, filename=None, text=None, progress=None):
     """Runs every valid combination for R = I and 0.1 I on the nominal and mismatched arm.
 
-    The base scenario is loaded as ``load_scenario(name, filename, text)``;
+    The base scenario is ``load_scenario(name=name, filename=filename, text=text)``;
     each row overrides R (scaled identity), the plant, design_model,
     reference, feedforward and synthesis. Two more rows follow Drake's
     DifferentialInverseKinematicsIntegrator along the same path.
@@ -163,28 +164,24 @@ def compare(*, name=None, filename=None, text=None, progress=None):
     Returns:
         A list of dicts with COLUMNS' keys.
     """
-    # Refuse a bad base scenario before the long loop.
-    load_scenario(name=name, filename=filename, text=text)
+    # Loaded once, so a bad base scenario is refused before the long loop.
+    base = load_scenario(name=name, filename=filename, text=text)
     rows = []
     for (arm, lengths), r, design_model, (reference, feedforward, synthesis) in itertools.product(
         ARMS, R_SCALES, DESIGN_MODELS, COMBINATIONS
     ):
-        scenario = load_scenario(
-            name=name,
-            filename=filename,
-            text=_overrides(
-                text,
-                {
-                    "plant_link_lengths": lengths,
-                    "controller": {
-                        "R": (r * np.eye(2)).tolist(),
-                        "design_model": design_model,
-                        "reference": reference,
-                        "feedforward": feedforward,
-                        "synthesis": synthesis,
-                    },
+        scenario = _with(
+            base,
+            {
+                "plant_link_lengths": lengths,
+                "controller": {
+                    "R": (r * np.eye(2)).tolist(),
+                    "design_model": design_model,
+                    "reference": reference,
+                    "feedforward": feedforward,
+                    "synthesis": synthesis,
                 },
-            ),
+            },
         )
         row = _row(
             simulate(scenario),
@@ -200,9 +197,7 @@ def compare(*, name=None, filename=None, text=None, progress=None):
         if progress:
             progress(row)
     for arm, lengths in ARMS:
-        scenario = load_scenario(
-            name=name, filename=filename, text=_overrides(text, {"plant_link_lengths": lengths})
-        )
+        scenario = _with(base, {"plant_link_lengths": lengths})
         row = _row(
             simulate_differential_ik(scenario),
             plant="kinematic",
@@ -219,18 +214,9 @@ def compare(*, name=None, filename=None, text=None, progress=None):
     return rows
 
 
-def _overrides(text, values):
-    """YAML text of ``values`` applied after the user's own ``text``."""
-    from pydrake.common.yaml import yaml_dump, yaml_load
-
-    merged = yaml_load(data=text) if text else {}
-    merged = merged or {}
-    for key, value in values.items():
-        if isinstance(value, dict):
-            merged[key] = {**(merged.get(key) or {}), **value}
-        else:
-            merged[key] = value
-    return yaml_dump(merged)
+def _with(base, values):
+    """``base`` with ``values`` (a nested dict of scenario keys) merged over it."""
+    return load_scenario(base=base, text=yaml_dump(values))
 
 
 def format_comparison(rows):
