@@ -7,11 +7,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.planar_scenegraph_visualizer import PlanarSceneGraphVisualizer
 
-from rr_arm.plotting import PATH_COLOUR, REFERENCE_COLOUR, draw_workspace
+from rr_arm.plotting import PATH_COLOUR, REFERENCE_COLOUR, TaskView, draw_workspace
 from rr_arm.replay import AddJointReplay
 
-# The world's x–y plane seen from +z: view x = world x, view y = world y.
-T_VW_XY = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 # 1/32 s has an exact binary representation (Drake's default draw period).
 DEFAULT_FRAME_PERIOD = 1.0 / 32
 
@@ -22,9 +20,11 @@ class _RunVisualizer(PlanarSceneGraphVisualizer):
     The base class draws the arm's geometry and writes the time in the title.
     """
 
-    def __init__(self, scene_graph, *, result, **kwargs):
+    def __init__(self, scene_graph, *, result, view, **kwargs):
         super().__init__(scene_graph, **kwargs)
         self._result = result
+        self._ee = view.task(result.ee_position)
+        self._reference = view.task(result.reference)
         (self._trail,) = self.ax.plot([], [], ":", color="k", lw=1.2, label="end effector")
         (self._held,) = self.ax.plot(
             [], [], "x", color=REFERENCE_COLOUR, ms=10, mew=2, label="held fixed point x̄"
@@ -33,41 +33,55 @@ class _RunVisualizer(PlanarSceneGraphVisualizer):
     def draw(self, context):
         super().draw(context)
         count = int(np.searchsorted(self._result.time, context.get_time(), side="right"))
-        self._trail.set_data(
-            self._result.ee_position[:count, 0], self._result.ee_position[:count, 1]
-        )
-        self._held.set_data(
-            [self._result.reference[count - 1, 0]], [self._result.reference[count - 1, 1]]
-        )
+        self._trail.set_data(self._ee[:count, 0], self._ee[:count, 1])
+        self._held.set_data([self._reference[count - 1, 0]], [self._reference[count - 1, 1]])
 
 
-def record_animation(result, *, link_lengths, workspace, frame_period=DEFAULT_FRAME_PERIOD):
-    """Replays a run's joint angles through SceneGraph and records each frame.
+def record_animation(
+    result, *, arm_config, kinematics, workspace=None, frame_period=DEFAULT_FRAME_PERIOD
+):
+    """Replays a run's joint positions through SceneGraph and records each frame.
 
     The replay diagram is rr_arm.replay.AddJointReplay →
-    PlanarSceneGraphVisualizer, with the arm's URDF geometry seen in the x–y
-    plane. The path and the workspace are drawn underneath.
+    PlanarSceneGraphVisualizer, with the arm's model geometry seen in its
+    task plane (or, for a spatial task, an oblique projection). The path and
+    the workspace are drawn underneath.
 
     Args:
         result: a SimulationResult.
-        link_lengths: the simulated arm's [L1, L2] (m).
-        workspace: the Workspace to draw.
+        arm_config: the simulated arm's ArmConfig, whose model is drawn.
+        kinematics: its ArmKinematics, to frame the view.
+        workspace: the shipped 2R's Workspace ring to draw, or None.
         frame_period: time between frames (s).
 
     Returns:
         A matplotlib FuncAnimation, one frame per ``frame_period``.
     """
     builder = DiagramBuilder()
-    scene_graph = AddJointReplay(builder=builder, result=result, link_lengths=link_lengths)
-    reach = 1.1 * workspace.outer_radius
+    scene_graph = AddJointReplay(builder=builder, result=result, arm_config=arm_config)
+    view = TaskView(result.task_coordinates)
+    if workspace is not None:
+        reach = 1.1 * workspace.outer_radius
+        xlim, ylim = [-reach, reach], [-reach, reach]
+    else:
+        step = max(1, len(result.time) // 50)
+        points = np.vstack(
+            [view.task(result.path)]
+            + [view.world(kinematics.link_points(q)) for q in result.joint_positions[::step]]
+        )
+        low, high = points.min(axis=0), points.max(axis=0)
+        half = 0.6 * (high - low).max() + 0.05
+        centre = 0.5 * (low + high)
+        xlim, ylim = [centre[0] - half, centre[0] + half], [centre[1] - half, centre[1] + half]
     visualizer = builder.AddNamedSystem(
         "visualizer",
         _RunVisualizer(
             scene_graph,
             result=result,
-            T_VW=T_VW_XY,
-            xlim=[-reach, reach],
-            ylim=[-reach, reach],
+            view=view,
+            T_VW=view.T_VW,
+            xlim=xlim,
+            ylim=ylim,
             draw_period=frame_period,
             show=False,
         ),
@@ -76,16 +90,17 @@ def record_animation(result, *, link_lengths, workspace, frame_period=DEFAULT_FR
     ax = visualizer.ax
     ax.axis("on")
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlim(-reach, reach)
-    ax.set_ylim(-reach, reach)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    draw_workspace(ax, workspace)
-    ax.plot(
-        result.path[:, 0], result.path[:, 1], "-", color=PATH_COLOUR, lw=2, zorder=-1, label="path"
-    )
-    ax.plot(*result.path[0], "s", color=PATH_COLOUR, mec="k", ms=8, zorder=-1)
-    ax.plot(*result.goal, "*", color=PATH_COLOUR, mec="k", ms=14, zorder=-1)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_xlabel(view.labels[0])
+    ax.set_ylabel(view.labels[1])
+    if workspace is not None:
+        draw_workspace(ax, workspace)
+    view.draw_axes(ax)
+    path = view.task(result.path)
+    ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOUR, lw=2, zorder=-1, label="path")
+    ax.plot(*path[0], "s", color=PATH_COLOUR, mec="k", ms=8, zorder=-1)
+    ax.plot(*view.task(result.goal)[0], "*", color=PATH_COLOUR, mec="k", ms=14, zorder=-1)
     ax.legend(loc="lower left", fontsize="small")
     visualizer.fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.94)
 

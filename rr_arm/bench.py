@@ -35,10 +35,13 @@ def scipy_closed_loop(scenario, *, rtol=1e-6, atol=1e-6):
     from scipy.integrate import solve_ivp
     from scipy.linalg import solve_continuous_are
 
-    (l1, l2), bend = scenario.arm.link_lengths, scenario.arm.home_bend
+    from rr_arm.arm import rr_home_bend, rr_link_lengths
+
+    (l1, l2), bend = rr_link_lengths(scenario.arm), rr_home_bend(scenario.arm)
     plant_l1, plant_l2 = scenario.plant_link_lengths or (l1, l2)
     h, duration = scenario.trajectory.knot_period, scenario.trajectory.duration
-    Q, R = np.array(scenario.controller.Q, float), np.array(scenario.controller.R, float)
+    Q = np.eye(2) if scenario.controller.Q is None else np.array(scenario.controller.Q, float)
+    R = np.eye(2) if scenario.controller.R is None else np.array(scenario.controller.R, float)
 
     def tip(q, a, b):
         return np.array(
@@ -110,8 +113,9 @@ def run_benchmarks(*, repeats=7, cold_starts=7):
         raise RrArmError(
             "rr-arm bench: the scipy baseline needs scipy: pip install 'rr_arm[bench]'"
         ) from None
-    from rr_arm.controller import TvlqrController
-    from rr_arm.scenario import load_scenario, make_kinematics, make_path
+    from rr_arm.closed_loop import MakeClosedLoop
+    from rr_arm.controller import ControllerConfig, TvlqrController
+    from rr_arm.scenario import load_scenario
     from rr_arm.simulation import simulate
 
     if repeats < 1 or cold_starts < 1:
@@ -129,13 +133,16 @@ def run_benchmarks(*, repeats=7, cold_starts=7):
         baseline.append(elapsed)
     _, tight_ee = scipy_closed_loop(scenario, rtol=1e-10, atol=1e-12)
 
-    nominal, _ = make_kinematics(scenario)
-    path = make_path(scenario, nominal)
+    closed_loop = MakeClosedLoop(scenario)
 
     def synthesis(**options):
         def build():
             TvlqrController(
-                path=path, kinematics=nominal, Q=np.eye(2), R=np.eye(2), knot_period=0.1, **options
+                config=ControllerConfig(**options),
+                kinematics=closed_loop.nominal_kinematics,
+                path=closed_loop.path,
+                joint_path=closed_loop.joint_path,
+                knot_period=0.1,
             )
 
         build()

@@ -59,7 +59,7 @@ def _simulate(args):
     metrics = result.metrics()
     name = args.scenario_name or ("report" if args.scenario_file is None else args.scenario_file)
     print(f"scenario {name}: {len(result.time)} samples over {result.time[-1]:g} s")
-    print(f"  RMS error to held knot  {metrics['rms_error_to_reference'] * 1e3:9.3f} mm")
+    print(f"  RMS error to reference  {metrics['rms_error_to_reference'] * 1e3:9.3f} mm")
     print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
     print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
     print(f"  peak joint speed        {metrics['peak_joint_speed']:9.3f} rad/s")
@@ -84,6 +84,47 @@ def _reproduce(args):
 def _animate(args):
     from pathlib import Path
 
+    from rr_arm.errors import RrArmError
+    from rr_arm.files import check_output_path
+
+    output = Path(args.output)
+    if output.suffix.lower() not in (".gif", ".html"):
+        raise RrArmError(f"--output: must end in .gif or .html, got {output.name}")
+    if not 1 <= args.fps <= 120:
+        raise RrArmError(f"--fps: must lie in [1, 120] frames per second, got {args.fps}")
+    check_output_path(output)
+    scenario = _load(args)
+    if output.suffix.lower() == ".html":
+        _animate_meshcat(scenario, output)
+    else:
+        _animate_gif(scenario, output, fps=args.fps)
+
+
+def _simulated_arm(scenario):
+    from rr_arm.arm import simulated_arm_config
+
+    return simulated_arm_config(
+        scenario.arm,
+        plant_model=scenario.plant_model,
+        plant_link_lengths=scenario.plant_link_lengths,
+    )
+
+
+def _animate_meshcat(scenario, output):
+    from pydrake.geometry import StartMeshcat
+
+    from rr_arm.files import write_text_atomically
+    from rr_arm.replay import record_meshcat
+    from rr_arm.simulation import simulate
+
+    result = simulate(scenario)
+    meshcat = StartMeshcat()
+    record_meshcat(result, meshcat=meshcat, arm_config=_simulated_arm(scenario))
+    write_text_atomically(output, meshcat.StaticHtml())
+    print(f"wrote {output} (a Meshcat recording that plays offline)")
+
+
+def _animate_gif(scenario, output, *, fps):
     from tqdm import tqdm
 
     from rr_arm.animation import (
@@ -92,28 +133,22 @@ def _animate(args):
         record_animation,
         save_animation,
     )
-    from rr_arm.errors import RrArmError
-    from rr_arm.files import atomic_output, check_output_path
-    from rr_arm.scenario import make_kinematics
+    from rr_arm.files import atomic_output
+    from rr_arm.kinematics import make_arm_kinematics, rr_workspace
     from rr_arm.simulation import simulate
 
-    output = Path(args.output)
-    if output.suffix.lower() != ".gif":
-        raise RrArmError(f"--output: must end in .gif, got {output.name}")
-    if not 1 <= args.fps <= 120:
-        raise RrArmError(f"--fps: must lie in [1, 120] frames per second, got {args.fps}")
-    check_output_path(output)
-    scenario = _load(args)
     result = simulate(scenario)
-    _, plant = make_kinematics(scenario)
+    arm = _simulated_arm(scenario)
+    kinematics = make_arm_kinematics(arm)
     outputs = [output]
     if ffmpeg_available():
         outputs.append(output.with_suffix(".mp4"))
     for path in outputs:
         animation = record_animation(
             result,
-            link_lengths=plant.link_lengths,
-            workspace=plant.workspace,
+            arm_config=arm,
+            kinematics=kinematics,
+            workspace=rr_workspace(arm),
             frame_period=DEFAULT_FRAME_PERIOD,
         )
         with (
@@ -125,7 +160,7 @@ def _animate(args):
                 bar.total = total
                 bar.update(frame + 1 - bar.n)
 
-            save_animation(animation, temporary, fps=args.fps, progress=progress)
+            save_animation(animation, temporary, fps=fps, progress=progress)
         print(f"wrote {path}")
     if len(outputs) == 1:
         print("(no MP4: ffmpeg is not installed)")
@@ -236,10 +271,12 @@ def _sweep(args):
     base = _load(args)
     from pydrake.common.yaml import yaml_dump_typed
 
-    from rr_arm.sweep import expand_cases
+    from rr_arm.sweep import expand_cases, matrix_sizes
 
     # Refuse bad keys and counts before any worker starts.
-    count = len(expand_cases(yaml_dump_typed(base), variations, seed=args.seed))
+    count = len(
+        expand_cases(yaml_dump_typed(base), variations, seed=args.seed, sizes=matrix_sizes(base))
+    )
     if args.scheduler:
         try:
             from dask.distributed import Client
@@ -320,7 +357,10 @@ def _scalar(value):
 def _diagram(args):
     from rr_arm.drawings import write_diagram_drawings
 
-    written, rendered = write_diagram_drawings(args.output_dir)
+    scenario = None
+    if args.scenario_file or args.scenario_name or args.scenario_text:
+        scenario = _load(args)
+    written, rendered = write_diagram_drawings(args.output_dir, scenario)
     for path in written:
         print(f"wrote {path}")
     if not rendered:
@@ -330,7 +370,8 @@ def _diagram(args):
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="rr-arm",
-        description="TVLQR tracking for a 2R planar arm, on Drake's systems framework.",
+        description="TVLQR tracking for an arm of your own (the report's 2R by default), "
+        "on Drake's systems framework.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -339,7 +380,8 @@ def make_parser():
         "simulate",
         help="simulate one scenario; print its metrics and write its logs as CSV",
         description="Simulate one scenario, print its metrics, and write every logged "
-        "signal as CSV (time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2).",
+        "signal as CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; "
+        "for other arms the task coordinates and joints it has).",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -369,13 +411,20 @@ def make_parser():
         "animate",
         help="write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path",
         description="Simulate one scenario and animate it with Drake's "
-        "PlanarSceneGraphVisualizer in the x-y plane: the path, the tip's trail, the held "
-        "fixed point and the time. Writes an MP4 beside the GIF where ffmpeg is installed.",
+        "PlanarSceneGraphVisualizer in the task plane (an oblique view for a spatial task): "
+        "the path, the tip's trail, the reference and the time. Writes an MP4 beside the GIF "
+        "where ffmpeg is installed. An --output ending in .html is a Meshcat recording that "
+        "plays offline in a browser.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_scenario_arguments(animate)
-    animate.add_argument("--output", metavar="arm.gif", default="arm.gif", help="default: arm.gif")
+    animate.add_argument(
+        "--output",
+        metavar="arm.gif",
+        default="arm.gif",
+        help="a .gif (and an .mp4 beside it), or an .html Meshcat recording (default: arm.gif)",
+    )
     animate.add_argument(
         "--fps", type=int, default=32, help="frames per second (default 32: real time)"
     )
@@ -455,11 +504,14 @@ def make_parser():
     diagram = commands.add_parser(
         "diagram",
         help="write the closed-loop diagram as Graphviz DOT and SVG",
-        description="Write the closed-loop diagram's Graphviz DOT (GetGraphvizString) as "
-        "closed_loop.dot and, where graphviz's dot is installed, closed_loop.svg.",
+        description="Write a scenario's closed-loop diagrams (kinematic and dynamic arm) "
+        "as Graphviz DOT (GetGraphvizString): closed_loop.dot and "
+        "dynamic_closed_loop.dot, and, where graphviz's dot is installed, their SVG. "
+        "Without scenario options, the report's.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    _add_scenario_arguments(diagram)
     diagram.add_argument(
         "--output-dir", metavar="DIR", default="diagrams", help="default: diagrams"
     )

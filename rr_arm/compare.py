@@ -1,6 +1,7 @@
 """``rr-arm compare``: every valid controller combination, and Drake's differential IK."""
 
 import itertools
+import math
 import time
 
 import numpy as np
@@ -15,21 +16,21 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
-from rr_arm.controller import DESIGN_MODELS
-from rr_arm.kinematics import EndEffectorPosition
+from rr_arm.arm import is_rr_arm
+from rr_arm.closed_loop import initial_joint_positions, make_plant_kinematics
+from rr_arm.controller import LAWS
+from rr_arm.gains import DESIGN_MODELS
+from rr_arm.kinematics import EndEffectorPosition, make_arm_kinematics
 from rr_arm.reproduce import describe_matrix
-from rr_arm.scenario import load_scenario, make_kinematics, make_path
+from rr_arm.scenario import load_scenario
 from rr_arm.simulation import SimulationResult, sample_times, simulate
+from rr_arm.trajectory import make_path
 
-# (reference, feedforward, synthesis): the valid combinations.
-COMBINATIONS = (
-    ("knots", False, "knot_lqr"),
-    ("continuous", False, "knot_lqr"),
-    ("continuous", True, "knot_lqr"),
-    ("continuous", False, "finite_horizon"),
-    ("continuous", True, "finite_horizon"),
-)
-ARMS = (("nominal", None), ("mismatched", [0.55, 0.45]))
+# (reference, feedforward, synthesis): the valid combinations, as the
+# controller defines them.
+COMBINATIONS = tuple(LAWS)
+# The shipped 2R's mismatched arm: the report's 0.55/0.45 m links.
+RR_MISMATCHED_LINK_LENGTHS = [0.55, 0.45]
 R_SCALES = (1.0, 0.1)
 # The path error is judged after this settling time (s).
 SETTLING_TIME = 0.5
@@ -51,46 +52,71 @@ COLUMNS = (
 )
 
 
-class _PositionToPose(LeafSystem):
-    """p_WE (m, x–y) → the RigidTransform X_WE with that translation, for differential IK."""
+def arms(base):
+    """The arms each combination runs on: (label, scenario overrides).
 
-    def __init__(self):
+    The nominal arm; and a mismatched one: the report's 0.55/0.45 m links for
+    the shipped 2R, or the base scenario's own ``plant_model`` for any other
+    arm (none without one).
+    """
+    nominal = ("nominal", {"plant_model": None, "plant_link_lengths": None})
+    if is_rr_arm(base.arm):
+        return (nominal, ("mismatched", {"plant_link_lengths": RR_MISMATCHED_LINK_LENGTHS}))
+    if base.plant_model is not None:
+        return (nominal, ("mismatched", {"plant_model": base.plant_model}))
+    return (nominal,)
+
+
+class _PositionToPose(LeafSystem):
+    """p (m, the task coordinates) → the RigidTransform X_WE with that translation.
+
+    The translation's other coordinates are zero; differential IK does not
+    track them.
+    """
+
+    def __init__(self, rows):
         super().__init__()
-        self._p_input = self.DeclareVectorInputPort("p_WE", 2)
+        self._rows = list(rows)
+        self._p_input = self.DeclareVectorInputPort("p", len(self._rows))
         self.DeclareAbstractOutputPort("X_WE", lambda: Value(RigidTransform()), self._CalcPose)
 
     def _CalcPose(self, context, output):
-        x, y = self._p_input.Eval(context)
-        output.set_value(RigidTransform([x, y, 0.0]))
+        translation = np.zeros(3)
+        translation[self._rows] = self._p_input.Eval(context)
+        output.set_value(RigidTransform(translation))
 
 
 def simulate_differential_ik(scenario):
     """Follows the scenario's path with Drake's DifferentialInverseKinematicsIntegrator.
 
-    The integrator works on the *nominal* plant, tracking only the tip's x and
-    y, with a time step of ``simulation.log_period``; its joint angles drive
-    the simulated arm (``plant_link_lengths``). It is open loop: it never sees
-    the real tip, so a model mismatch stays as an error.
+    The integrator works on the *nominal* plant, tracking only the task
+    coordinates of the tip, with a time step of ``simulation.log_period``;
+    its joint positions drive the simulated arm (``plant_model`` or
+    ``plant_link_lengths``). It is open loop: it never sees the real tip, so
+    a model mismatch stays as an error.
 
     Returns:
         A SimulationResult; its commands are the joint-angle differences over
         each step, its reference is p(t).
     """
-    nominal, plant = make_kinematics(scenario)
-    path = make_path(scenario, nominal)
+    nominal = make_arm_kinematics(scenario.arm)
+    plant = make_plant_kinematics(scenario, nominal)
+    path = make_path(scenario.trajectory, start=nominal.forward(nominal.home_joint_positions))
     step = scenario.simulation.log_period
-    parameters = DifferentialInverseKinematicsParameters(num_positions=2, num_velocities=2)
-    parameters.set_end_effector_velocity_flag([False, False, False, True, True, False])
+    n = nominal.num_joints
+    rows = [("x", "y", "z").index(axis) for axis in nominal.task_coordinates]
+    parameters = DifferentialInverseKinematicsParameters(num_positions=n, num_velocities=n)
+    parameters.set_end_effector_velocity_flag([False] * 3 + [i in rows for i in range(3)])
     parameters.set_nominal_joint_position(nominal.home_joint_positions)
 
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("path_source", TrajectorySource(path))
-    to_pose = builder.AddNamedSystem("path_to_pose", _PositionToPose())
+    to_pose = builder.AddNamedSystem("path_to_pose", _PositionToPose(rows))
     start = time.perf_counter()
     diff_ik = builder.AddNamedSystem(
         "differential_ik",
         DifferentialInverseKinematicsIntegrator(
-            nominal.plant, nominal.plant.GetFrameByName("ee"), step, parameters
+            nominal.plant, nominal.end_effector_frame, step, parameters
         ),
     )
     synthesis_wall_time = time.perf_counter() - start
@@ -107,7 +133,7 @@ def simulate_differential_ik(scenario):
     context = simulator.get_mutable_context()
     diff_ik.SetPositions(
         diff_ik.GetMyMutableContextFromRoot(context),
-        nominal.home_joint_positions + np.asarray(scenario.initial_joint_offset),
+        initial_joint_positions(scenario, nominal),
     )
     times = sample_times(duration=scenario.simulation.duration, log_period=step)
     start = time.perf_counter()
@@ -118,7 +144,7 @@ def simulate_differential_ik(scenario):
     joints = joints_logger.FindLog(context).data().T
     ee = tip_logger.FindLog(context).data().T
     path_samples = path.vector_values(log_times).T
-    commands = np.vstack([np.diff(joints, axis=0) / np.diff(log_times)[:, None], np.zeros((1, 2))])
+    commands = np.vstack([np.diff(joints, axis=0) / np.diff(log_times)[:, None], np.zeros((1, n))])
     return SimulationResult(
         time=log_times.copy(),
         ee_position=ee.copy(),
@@ -132,16 +158,18 @@ def simulate_differential_ik(scenario):
         num_derivative_evaluations=0,
         synthesis_wall_time=synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
+        task_coordinates=nominal.task_coordinates,
     )
 
 
 def _row(result, **labels):
     metrics = result.metrics()
     errors = np.linalg.norm(result.ee_position - result.path, axis=1)
+    settled = errors[result.time >= SETTLING_TIME]
     return {
         **labels,
         "rms_error_to_path": metrics["rms_error_to_path"],
-        "max_error_to_path_after_0.5s": float(errors[result.time >= SETTLING_TIME].max()),
+        "max_error_to_path_after_0.5s": float(settled.max()) if settled.size else math.nan,
         "final_error": metrics["final_error"],
         "control_effort": metrics["control_effort"],
         "peak_joint_speed": metrics["peak_joint_speed"],
@@ -154,9 +182,10 @@ def compare(*, name=None, filename=None, text=None, progress=None):
     """Runs every valid combination for R = I and 0.1 I on the nominal and mismatched arm.
 
     The base scenario is ``load_scenario(name=name, filename=filename, text=text)``;
-    each row overrides R (scaled identity), the plant, design_model,
-    reference, feedforward and synthesis. Two more rows follow Drake's
-    DifferentialInverseKinematicsIntegrator along the same path.
+    each row overrides R (scaled identity), the simulated arm (see arms),
+    design_model, reference, feedforward and synthesis. A row per arm
+    follows Drake's DifferentialInverseKinematicsIntegrator along the same
+    path.
 
     Args:
         progress: called with each finished row, e.g. to print it.
@@ -166,16 +195,17 @@ def compare(*, name=None, filename=None, text=None, progress=None):
     """
     # Loaded once, so a bad base scenario is refused before the long loop.
     base = load_scenario(name=name, filename=filename, text=text)
+    num_joints = make_arm_kinematics(base.arm).num_joints
     rows = []
-    for (arm, lengths), r, design_model, (reference, feedforward, synthesis) in itertools.product(
-        ARMS, R_SCALES, DESIGN_MODELS, COMBINATIONS
+    for (arm, overrides), r, design_model, (reference, feedforward, synthesis) in itertools.product(
+        arms(base), R_SCALES, DESIGN_MODELS, COMBINATIONS
     ):
         scenario = _with(
             base,
             {
-                "plant_link_lengths": lengths,
+                **overrides,
                 "controller": {
-                    "R": (r * np.eye(2)).tolist(),
+                    "R": (r * np.eye(num_joints)).tolist(),
                     "design_model": design_model,
                     "reference": reference,
                     "feedforward": feedforward,
@@ -196,8 +226,8 @@ def compare(*, name=None, filename=None, text=None, progress=None):
         rows.append(row)
         if progress:
             progress(row)
-    for arm, lengths in ARMS:
-        scenario = _with(base, {"plant_link_lengths": lengths})
+    for arm, overrides in arms(base):
+        scenario = _with(base, overrides)
         row = _row(
             simulate_differential_ik(scenario),
             plant="kinematic",

@@ -6,12 +6,13 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from rr_arm.diagram import build_closed_loop
+from rr_arm.closed_loop import MakeClosedLoop
 from rr_arm.errors import RrArmError
 from rr_arm.files import atomic_output, write_text_atomically
 from rr_arm.scenario import load_scenario
 
-# File stem → the scenario text over ``report`` whose closed loop it draws.
+# File stem → the scenario text over the drawn scenario (``report`` by default)
+# whose closed loop it draws.
 DRAWINGS = {
     "closed_loop": None,
     "dynamic_closed_loop": "plant: dynamic",
@@ -42,16 +43,21 @@ def normalize_graphviz(dot):
 def closed_loop_dot(scenario=None):
     """A closed-loop diagram's Graphviz DOT (``GetGraphvizString``), ids renumbered."""
     scenario = scenario or load_scenario(name="report")
-    return normalize_graphviz(build_closed_loop(scenario).diagram.GetGraphvizString())
+    return normalize_graphviz(MakeClosedLoop(scenario).diagram.GetGraphvizString())
 
 
-def drawing_dot(stem):
-    """The DOT of one of DRAWINGS."""
-    return closed_loop_dot(load_scenario(name="report", text=DRAWINGS[stem]))
+def drawing_dot(stem, scenario=None):
+    """The DOT of one of DRAWINGS, over ``scenario`` (``report`` when None)."""
+    base = scenario or load_scenario(name="report")
+    return closed_loop_dot(load_scenario(base=base, text=DRAWINGS[stem]))
 
 
-def write_diagram_drawings(output_dir):
-    """Writes each of DRAWINGS as DOT and, where graphviz's ``dot`` is installed, SVG.
+def write_diagram_drawings(output_dir, scenario=None):
+    """Writes each of DRAWINGS of ``scenario`` as DOT and, where graphviz's ``dot`` is, SVG.
+
+    Args:
+        output_dir: the folder to write to (made if missing).
+        scenario: the Scenario drawn; None for ``report``.
 
     Returns:
         (written paths, whether the SVGs were rendered).
@@ -63,7 +69,7 @@ def write_diagram_drawings(output_dir):
     dot_program = shutil.which("dot")
     written = []
     for stem in DRAWINGS:
-        dot = drawing_dot(stem)
+        dot = drawing_dot(stem, scenario)
         write_text_atomically(output_dir / f"{stem}.dot", dot, field_name="--output-dir")
         written.append(output_dir / f"{stem}.dot")
         if dot_program is None:

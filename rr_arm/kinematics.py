@@ -1,23 +1,196 @@
-"""Kinematics of the 2R arm from a MultibodyPlant, its constrained workspace and analytic IK."""
+"""Kinematics of an arm from its MultibodyPlant, and the shipped 2R's ring and analytic IK."""
 
 import dataclasses
 import math
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from rr_arm.arm import EE_FRAME_NAME, AddArm
+from rr_arm.arm import (
+    TASK_AXES,
+    is_rr_arm,
+    kinematic_plant,
+    rr_home_bend,
+    rr_link_lengths,
+)
 from rr_arm.errors import RrArmError
 
 # Points on a workspace boundary (the home pose's tip is one) pass this slack (m).
 _BOUNDARY_TOLERANCE = 1e-9
 
 
+def task_rows(task_coordinates):
+    """The rows of a world position that ``task_coordinates`` (e.g. ["x", "z"]) pick."""
+    return [TASK_AXES.index(axis) for axis in task_coordinates]
+
+
+class ArmKinematics:
+    """Forward kinematics and the task Jacobian of an arm, from its MultibodyPlant.
+
+    The tracked point is the origin of ``end_effector_frame``; the task is the
+    world coordinates ``task_coordinates`` of it (m of x, y, z). The plant's
+    positions are the n joint positions θ (rad or m). ``forward`` is
+    ``CalcPointsPositions`` and ``jacobian`` is
+    ``CalcJacobianTranslationalVelocity`` (with respect to q̇), each
+    restricted to the task's rows.
+
+    Args:
+        plant: a finalized MultibodyPlant of the arm alone (only its joints
+            have positions). It is not changed; this object keeps a context.
+        end_effector_frame: a Frame of ``plant``.
+        task_coordinates: a subset of ``("x", "y", "z")``, in that order.
+        home: the joint positions where the arm starts; None for the plant's
+            default positions.
+    """
+
+    def __init__(self, *, plant, end_effector_frame, task_coordinates, home=None):
+        self.plant = plant
+        self.task_coordinates = tuple(task_coordinates)
+        self._rows = task_rows(self.task_coordinates)
+        self._context = plant.CreateDefaultContext()
+        self._ee_frame = end_effector_frame
+        self._world_frame = plant.world_frame()
+        self._origin = np.zeros(3)
+        self.num_joints = plant.num_positions()
+        self.num_task_coordinates = len(self._rows)
+        self._joints = moving_joints(plant)
+        self.joint_names = tuple(joint.name() for joint in self._joints)
+        self.lower_limits = plant.GetPositionLowerLimits()
+        self.upper_limits = plant.GetPositionUpperLimits()
+        self.home_joint_positions = (
+            plant.GetDefaultPositions() if home is None else np.asarray(home, dtype=float)
+        )
+
+    @property
+    def end_effector_frame(self):
+        return self._ee_frame
+
+    def forward(self, joint_positions):
+        """The tracked point's task coordinates p (m) at the joint positions."""
+        return self.world_position(joint_positions)[self._rows]
+
+    def world_position(self, joint_positions):
+        """The tracked point p_WE in the world (m, x–y–z) at the joint positions."""
+        self.plant.SetPositions(self._context, joint_positions)
+        return self.plant.CalcPointsPositions(
+            self._context, self._ee_frame, self._origin, self._world_frame
+        )[:, 0]
+
+    def jacobian(self, joint_positions):
+        """The m×n task Jacobian ∂p/∂θ (m/rad or m/m) at the joint positions."""
+        self.plant.SetPositions(self._context, joint_positions)
+        J = self.plant.CalcJacobianTranslationalVelocity(
+            self._context,
+            JacobianWrtVariable.kQDot,
+            self._ee_frame,
+            self._origin,
+            self._world_frame,
+            self._world_frame,
+        )
+        return J[self._rows, :]
+
+    def link_points(self, joint_positions):
+        """Where the arm's joints and the tracked point are, in the world (m), k×3.
+
+        Each joint's origin in order (those that coincide with the point before
+        them left out) and the tracked point: the polyline that draws the arm.
+        """
+        self.plant.SetPositions(self._context, joint_positions)
+        frames = [joint.frame_on_child() for joint in self._joints] + [self._ee_frame]
+        points = []
+        for frame in frames:
+            p = self.plant.CalcPointsPositions(
+                self._context, frame, self._origin, self._world_frame
+            )[:, 0]
+            if not points or np.linalg.norm(p - points[-1]) > 1e-12:
+                points.append(p)
+        return np.array(points)
+
+    def limits_violation(self, joint_positions, *, tolerance=1e-9):
+        """The index of the first joint outside its limits, or None."""
+        q = np.asarray(joint_positions, dtype=float)
+        outside = (q < self.lower_limits - tolerance) | (q > self.upper_limits + tolerance)
+        return int(np.argmax(outside)) if outside.any() else None
+
+
+def moving_joints(plant):
+    """The plant's joints that have positions, in the order of the plant's positions."""
+    joints = [plant.get_joint(index) for index in plant.GetJointIndices()]
+    return sorted(
+        (joint for joint in joints if joint.num_positions()), key=lambda j: j.position_start()
+    )
+
+
+def make_arm_kinematics(config):
+    """The ArmKinematics of an ArmConfig, with its home pose checked.
+
+    Raises:
+        RrArmError: naming the arm field at fault: a model that does not load,
+            an unknown frame, task coordinates that are not a subset of x, y,
+            z in order or are more than the joints, a home of the wrong
+            length or outside the joint limits.
+    """
+    check_task_coordinates(config.task_coordinates)
+    plant = kinematic_plant(config)
+    if not plant.HasFrameNamed(config.end_effector_frame):
+        names = sorted({plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())})
+        raise RrArmError(
+            f"arm.end_effector_frame: {config.model} has no frame "
+            f"{config.end_effector_frame!r}; its frames are {', '.join(names[:20])}"
+        )
+    n, m = plant.num_positions(), len(config.task_coordinates)
+    if m > n:
+        raise RrArmError(
+            f"arm.task_coordinates: {m} coordinates {list(config.task_coordinates)} are more "
+            f"than the {n} joints of {config.model} can track"
+        )
+    kinematics = ArmKinematics(
+        plant=plant,
+        end_effector_frame=plant.GetFrameByName(config.end_effector_frame),
+        task_coordinates=config.task_coordinates,
+        home=_home(config, n),
+    )
+    joint = kinematics.limits_violation(kinematics.home_joint_positions)
+    if joint is not None:
+        raise RrArmError(
+            f"arm.home[{joint}]: {kinematics.home_joint_positions[joint]:.6g} lies outside "
+            f"{kinematics.joint_names[joint]}'s limits "
+            f"[{kinematics.lower_limits[joint]:.6g}, {kinematics.upper_limits[joint]:.6g}]"
+        )
+    return kinematics
+
+
+def check_task_coordinates(task_coordinates):
+    """Raises unless the task coordinates are a non-empty subset of x, y, z, in that order."""
+    coordinates = list(task_coordinates)
+    if (
+        not coordinates
+        or any(axis not in TASK_AXES for axis in coordinates)
+        or coordinates != sorted(set(coordinates), key=TASK_AXES.index)
+    ):
+        raise RrArmError(
+            f"arm.task_coordinates: must be a non-empty subset of x, y, z in that order "
+            f"(e.g. [x, y] or [x, y, z]), got {coordinates}"
+        )
+
+
+def _home(config, num_joints):
+    if config.home is None:
+        if is_rr_arm(config):
+            return np.full(2, rr_home_bend(config))
+        return None
+    if len(config.home) != num_joints:
+        raise RrArmError(
+            f"arm.home: must hold one position per joint ({num_joints} for {config.model}), "
+            f"got {len(config.home)}"
+        )
+    return np.asarray(config.home, dtype=float)
+
+
 @dataclasses.dataclass(frozen=True)
 class Workspace:
-    """The ring the end effector may visit: the elbow angle stays in [δθ, π − δθ].
+    """The shipped 2R's ring, where the elbow angle stays in [δθ, π − δθ].
 
     Attributes:
         inner_radius: r(π − δθ), the radius of the hole around the base (m).
@@ -27,9 +200,9 @@ class Workspace:
     inner_radius: float
     outer_radius: float
 
-    def contains(self, p_WE):
-        """Whether the point (m) lies in the ring, boundaries included."""
-        radius = math.hypot(p_WE[0], p_WE[1])
+    def contains(self, p):
+        """Whether the point (m, x–y) lies in the ring, boundaries included."""
+        radius = math.hypot(p[0], p[1])
         return (
             self.inner_radius - _BOUNDARY_TOLERANCE
             <= radius
@@ -41,111 +214,36 @@ class Workspace:
 
 
 def reach(link_lengths, elbow_angle):
-    """Distance from the base to the tip at the given elbow angle θ2 (m)."""
+    """Distance from the 2R's base to its tip at the elbow angle θ2 (m)."""
     l1, l2 = link_lengths
     return math.sqrt(l1**2 + l2**2 + 2.0 * l1 * l2 * math.cos(elbow_angle))
 
 
-class ArmKinematics:
-    """Forward kinematics and Jacobian of the arm from a MultibodyPlant, and analytic IK.
+def rr_workspace(config):
+    """The shipped 2R's Workspace ring for an ArmConfig, or None for any other arm."""
+    if not is_rr_arm(config):
+        return None
+    lengths, bend = rr_link_lengths(config), rr_home_bend(config)
+    return Workspace(inner_radius=reach(lengths, math.pi - bend), outer_radius=reach(lengths, bend))
 
-    FK and the Jacobian come from the plant built from the URDF
-    (``CalcPointsPositions`` and ``CalcJacobianTranslationalVelocity`` of the
-    ``ee`` frame); IK is the law of cosines on the home pose's elbow branch
-    (θ2 > 0), restricted to the constrained workspace.
 
-    Args:
-        link_lengths: [L1, L2] in metres.
-        home_bend: δθ (rad), the home pose θ1 = θ2 = δθ and the workspace limit.
+def rr_inverse(p, *, link_lengths, home_bend):
+    """The shipped 2R's joint angles (rad) that put its tip at p (m), elbow branch θ2 > 0.
+
+    The law of cosines, with the elbow kept within [δθ, π − δθ] so that points
+    on the ring's boundary stay on it rather than a rounding beyond it.
     """
-
-    def __init__(self, *, link_lengths, home_bend):
-        if not 0.0 < home_bend < math.pi / 2:
-            raise RrArmError(f"arm.home_bend: must lie in (0, π/2) rad, got {home_bend}")
-        self.plant = MultibodyPlant(time_step=0.0)
-        AddArm(plant=self.plant, link_lengths=link_lengths)
-        self.plant.Finalize()
-        self.link_lengths = tuple(float(length) for length in link_lengths)
-        self.home_bend = float(home_bend)
-        self.workspace = Workspace(
-            inner_radius=reach(self.link_lengths, math.pi - self.home_bend),
-            outer_radius=reach(self.link_lengths, self.home_bend),
-        )
-        self._context = self.plant.CreateDefaultContext()
-        self._ee_frame = self.plant.GetFrameByName(EE_FRAME_NAME)
-        self._world_frame = self.plant.world_frame()
-        self._origin = np.zeros(3)
-
-    @property
-    def home_joint_positions(self):
-        """θ1 = θ2 = δθ (rad)."""
-        return np.array([self.home_bend, self.home_bend])
-
-    def forward(self, joint_positions):
-        """The end-effector position p_WE (m, x–y) at the joint angles (rad)."""
-        self.plant.SetPositions(self._context, joint_positions)
-        p_WE = self.plant.CalcPointsPositions(
-            self._context, self._ee_frame, self._origin, self._world_frame
-        )
-        return p_WE[:2, 0]
-
-    def link_points(self, joint_positions):
-        """The base, elbow and tip positions (m, x–y), 3×2, from the plant's frames.
-
-        These are the origins of the ``base`` and ``link2`` body frames and the
-        ``ee`` frame of the URDF model, for drawing the arm.
-        """
-        self.plant.SetPositions(self._context, joint_positions)
-        frames = (
-            self.plant.GetBodyByName("base").body_frame(),
-            self.plant.GetBodyByName("link2").body_frame(),
-            self._ee_frame,
-        )
-        return np.array(
-            [
-                self.plant.CalcPointsPositions(
-                    self._context, frame, self._origin, self._world_frame
-                )[:2, 0]
-                for frame in frames
-            ]
-        )
-
-    def jacobian(self, joint_positions):
-        """The 2×2 translational Jacobian ∂p_WE/∂θ (m/rad) at the joint angles."""
-        self.plant.SetPositions(self._context, joint_positions)
-        J = self.plant.CalcJacobianTranslationalVelocity(
-            self._context,
-            JacobianWrtVariable.kQDot,
-            self._ee_frame,
-            self._origin,
-            self._world_frame,
-            self._world_frame,
-        )
-        return J[:2, :]
-
-    def inverse(self, p_WE):
-        """The joint angles (rad) that put the tip at p_WE, elbow branch θ2 > 0.
-
-        Raises:
-            RrArmError: p_WE lies outside the constrained workspace.
-        """
-        x, y = float(p_WE[0]), float(p_WE[1])
-        if not self.workspace.contains((x, y)):
-            raise RrArmError(
-                f"point ({x:.6g}, {y:.6g}) has radius {math.hypot(x, y):.6g} m, "
-                f"outside the constrained workspace {self.workspace.describe()}"
-            )
-        l1, l2 = self.link_lengths
-        cos_elbow = (x**2 + y**2 - l1**2 - l2**2) / (2.0 * l1 * l2)
-        elbow = math.acos(min(1.0, max(-1.0, cos_elbow)))
-        # Keep boundary points on the δθ limits rather than a rounding beyond them.
-        elbow = min(max(elbow, self.home_bend), math.pi - self.home_bend)
-        shoulder = math.atan2(y, x) - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
-        return np.array([shoulder, elbow])
+    x, y = float(p[0]), float(p[1])
+    l1, l2 = link_lengths
+    cos_elbow = (x**2 + y**2 - l1**2 - l2**2) / (2.0 * l1 * l2)
+    elbow = math.acos(min(1.0, max(-1.0, cos_elbow)))
+    elbow = min(max(elbow, home_bend), math.pi - home_bend)
+    shoulder = math.atan2(y, x) - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
+    return np.array([shoulder, elbow])
 
 
 class EndEffectorPosition(LeafSystem):
-    """The tip position of an arm at the joint angles on its input.
+    """The tracked point of an arm at the joint positions on its input.
 
     .. pydrake_system::
 
@@ -155,8 +253,9 @@ class EndEffectorPosition(LeafSystem):
         output_ports:
         - ee_position
 
-    ``joint_positions`` is [θ1, θ2] (rad); ``ee_position`` is p_WE, the tip in
-    the world x–y plane (m), from ``kinematics.forward`` (MultibodyPlant FK).
+    ``joint_positions`` is θ (n, rad or m); ``ee_position`` is p, the tracked
+    point's task coordinates (m of x, y, z, in metres), from
+    ``kinematics.forward`` (MultibodyPlant FK).
 
     Args:
         kinematics: the ArmKinematics of the arm whose tip is measured.
@@ -165,10 +264,12 @@ class EndEffectorPosition(LeafSystem):
     def __init__(self, *, kinematics):
         super().__init__()
         self._kinematics = kinematics
-        self._joint_positions_input_port = self.DeclareVectorInputPort("joint_positions", 2)
+        self._joint_positions_input_port = self.DeclareVectorInputPort(
+            "joint_positions", kinematics.num_joints
+        )
         self._ee_position_output_port = self.DeclareVectorOutputPort(
             "ee_position",
-            2,
+            kinematics.num_task_coordinates,
             self._CalcEePosition,
             prerequisites_of_calc={
                 self.input_port_ticket(self._joint_positions_input_port.get_index())

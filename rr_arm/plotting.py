@@ -7,10 +7,84 @@ here only, so simulating does not pay for it.
 
 import numpy as np
 
+from rr_arm.arm import TASK_AXES
+
 # Colours shared across figures.
 PATH_COLOUR = "tab:green"
 REFERENCE_COLOUR = "tab:red"
-X_COLOUR, Y_COLOUR = "tab:blue", "tab:orange"
+X_COLOUR, Y_COLOUR, Z_COLOUR = "tab:blue", "tab:orange", "tab:purple"
+AXIS_COLOURS = {"x": X_COLOUR, "y": Y_COLOUR, "z": Z_COLOUR}
+
+
+class TaskView:
+    """How a figure looks at an arm: its task plane, or an oblique view of a spatial task.
+
+    For two task coordinates (e.g. x and y) the view is that plane, the
+    first coordinate to the right; for any other number, an oblique
+    projection seen from the front right and above, z up.
+
+    Args:
+        task_coordinates: the arm's task coordinates, e.g. ("x", "y").
+    """
+
+    # The oblique view's camera: azimuth from +x and elevation (rad).
+    AZIMUTH, ELEVATION = np.radians(-60.0), np.radians(22.0)
+
+    def __init__(self, task_coordinates):
+        self.task_coordinates = tuple(task_coordinates)
+        self._rows = [TASK_AXES.index(axis) for axis in self.task_coordinates]
+        self.planar = len(self._rows) == 2
+        if self.planar:
+            self.matrix = np.zeros((2, 3))
+            self.matrix[0, self._rows[0]] = self.matrix[1, self._rows[1]] = 1.0
+            self.labels = tuple(f"{axis} (m)" for axis in self.task_coordinates)
+        else:
+            az, el = self.AZIMUTH, self.ELEVATION
+            right = np.array([-np.sin(az), np.cos(az), 0.0])
+            toward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+            self.matrix = np.vstack([right, np.cross(toward, right)])
+            self.labels = ("oblique view (m)", "")
+
+    @property
+    def T_VW(self):
+        """The 3×4 projection for Drake's PlanarSceneGraphVisualizer."""
+        return np.vstack([np.hstack([self.matrix, np.zeros((2, 1))]), [0.0, 0.0, 0.0, 1.0]])
+
+    def world(self, points):
+        """World points (k×3, m) in the view (k×2)."""
+        return np.atleast_2d(points) @ self.matrix.T
+
+    def task(self, points):
+        """Task-coordinate points (k×m, m) in the view (k×2); untracked coordinates at 0."""
+        points = np.atleast_2d(points)
+        world = np.zeros((len(points), 3))
+        world[:, self._rows] = points
+        return self.world(world)
+
+    def draw_axes(self, ax, length=0.15):
+        """Draws the world's x, y and z directions at the origin (oblique views only)."""
+        if self.planar:
+            return
+        for i, axis in enumerate(TASK_AXES):
+            tip = self.world(np.eye(3)[i] * length)[0]
+            ax.annotate(
+                axis,
+                tip,
+                xytext=(0, 0),
+                textcoords="offset points",
+                color="0.4",
+                ha="center",
+                va="center",
+            )
+            ax.plot([0.0, tip[0] * 0.8], [0.0, tip[1] * 0.8], color="0.6", lw=1)
+
+    def limits(self, ax, points, margin=0.08):
+        """Sets equal axis limits that hold every view point (k×2) with a margin."""
+        low, high = points.min(axis=0), points.max(axis=0)
+        half = 0.5 * (high - low).max() * (1.0 + 2 * margin) + 1e-3
+        centre = 0.5 * (low + high)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
 
 
 def _pyplot():
@@ -38,40 +112,39 @@ def draw_workspace(ax, workspace):
         )
 
 
-def draw_arm(ax, kinematics, joint_positions, *, colour, label):
+def draw_arm(ax, kinematics, joint_positions, *, colour, label, view=None):
     """Draws the arm's links from the plant's frame positions at ``joint_positions``."""
-    points = kinematics.link_points(joint_positions)
+    view = view or TaskView(kinematics.task_coordinates)
+    points = view.world(kinematics.link_points(joint_positions))
     ax.plot(
         points[:, 0], points[:, 1], "-", color=colour, lw=4, solid_capstyle="round", label=label
     )
-    ax.plot(points[:2, 0], points[:2, 1], "o", color="k", ms=5, zorder=3)
-    ax.plot(points[2, 0], points[2, 1], "o", color=colour, mec="k", ms=6, zorder=3)
+    ax.plot(points[:-1, 0], points[:-1, 1], "o", color="k", ms=5, zorder=3)
+    ax.plot(points[-1, 0], points[-1, 1], "o", color=colour, mec="k", ms=6, zorder=3)
 
 
-def plot_configurations(result, kinematics, *, waypoints=(), ax=None):
+def plot_configurations(result, kinematics, *, workspace=None, waypoints=(), ax=None):
     """The report's Fig. 2: the arm at its initial, interim and final configurations.
 
     Args:
-        result: a SimulationResult; its joint angles give the configurations
-            at t = 0, mid-trajectory (half the path's duration) and the end.
+        result: a SimulationResult; its joint positions give the
+            configurations at t = 0, mid-trajectory (half the path's
+            duration) and the end.
         kinematics: the simulated arm's ArmKinematics, whose MultibodyPlant
-            frames draw the links (and whose workspace is drawn).
-        waypoints: intermediate points to mark, [x, y] (m).
+            frames draw the links, in its task plane (or an oblique view of a
+            spatial task).
+        workspace: the shipped 2R's Workspace ring to draw, or None.
+        waypoints: intermediate points to mark (m, task coordinates).
         ax: axes to draw on; a new figure when None.
     """
     fig, ax = _new_axes(ax, (6.4, 6.0))
-    draw_workspace(ax, kinematics.workspace)
-    ax.plot(
-        result.path[:, 0], result.path[:, 1], "-", color=PATH_COLOUR, lw=2, label="Cartesian path"
-    )
-    ax.plot(
-        result.ee_position[:, 0],
-        result.ee_position[:, 1],
-        ":",
-        color="k",
-        lw=1,
-        label="end effector",
-    )
+    view = TaskView(kinematics.task_coordinates)
+    view.draw_axes(ax)
+    if workspace is not None:
+        draw_workspace(ax, workspace)
+    path, ee = view.task(result.path), view.task(result.ee_position)
+    ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOUR, lw=2, label="Cartesian path")
+    ax.plot(ee[:, 0], ee[:, 1], ":", color="k", lw=1, label="end effector")
     interim_time = result.path_duration / 2
     instants = [
         (0, "(a) initial, t = 0 s", "tab:blue"),
@@ -81,11 +154,13 @@ def plot_configurations(result, kinematics, *, waypoints=(), ax=None):
     for index, label, colour in instants:
         if index:
             label = f"{label}, t = {result.time[index]:.2g} s"
-        draw_arm(ax, kinematics, result.joint_positions[index], colour=colour, label=label)
-    ax.plot(*result.path[0], "s", color=PATH_COLOUR, mec="k", ms=9, label="start x0", zorder=4)
+        draw_arm(
+            ax, kinematics, result.joint_positions[index], colour=colour, label=label, view=view
+        )
+    ax.plot(*path[0], "s", color=PATH_COLOUR, mec="k", ms=9, label="start x0", zorder=4)
     interim = instants[1][0]
     ax.plot(
-        *result.path[interim],
+        *path[interim],
         "o",
         color=PATH_COLOUR,
         mec="k",
@@ -93,18 +168,24 @@ def plot_configurations(result, kinematics, *, waypoints=(), ax=None):
         zorder=4,
         label=f"path point p(t) at t = {result.time[interim]:.2g} s",
     )
-    ax.plot(*result.goal, "*", color=PATH_COLOUR, mec="k", ms=15, label="goal", zorder=4)
+    ax.plot(
+        *view.task(result.goal)[0], "*", color=PATH_COLOUR, mec="k", ms=15, label="goal", zorder=4
+    )
     if len(waypoints):
-        waypoints = np.asarray(waypoints)
-        ax.plot(
-            waypoints[:, 0], waypoints[:, 1], "D", color=PATH_COLOUR, mec="k", label="waypoints"
-        )
+        marks = view.task(np.asarray(waypoints, dtype=float))
+        ax.plot(marks[:, 0], marks[:, 1], "D", color=PATH_COLOUR, mec="k", label="waypoints")
     ax.set_aspect("equal")
-    reach = kinematics.workspace.outer_radius * 1.08
-    ax.set_xlim(-reach, reach)
-    ax.set_ylim(-reach, reach)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    if workspace is not None:
+        reach = workspace.outer_radius * 1.08
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+    else:
+        arms = [
+            view.world(kinematics.link_points(result.joint_positions[i])) for i, _, _ in instants
+        ]
+        view.limits(ax, np.vstack([path, ee, *arms, np.zeros((1, 2))]))
+    ax.set_xlabel(view.labels[0])
+    ax.set_ylabel(view.labels[1])
     ax.set_title("Initial, interim and final configurations")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower left", fontsize="small", framealpha=0.9)
@@ -137,7 +218,8 @@ def plot_tracking(rows, *, fig=None):
         ax_error.set_ylabel("displacement error (mm)")
         ax_error.set_title(f"({next(letters)}) displacement error, {title}")
 
-        for axis, name, colour in ((0, "x", X_COLOUR), (1, "y", Y_COLOUR)):
+        for axis, name in enumerate(result.task_coordinates):
+            colour = AXIS_COLOURS[name]
             ax_position.plot(
                 t, result.ee_position[:, axis], color=colour, label=f"{name} end effector"
             )
@@ -157,8 +239,8 @@ def plot_tracking(rows, *, fig=None):
         ax_position.legend(fontsize="small", ncol=2, loc="lower left")
         ax_position.set_title(f"({next(letters)}) end-effector position, {title}")
 
-        ax_joints.plot(t, result.joint_positions[:, 0], label="θ1")
-        ax_joints.plot(t, result.joint_positions[:, 1], label="θ2")
+        for joint in range(result.joint_positions.shape[1]):
+            ax_joints.plot(t, result.joint_positions[:, joint], label=f"θ{joint + 1}")
         ax_joints.set_ylabel("joint angle (rad)")
         ax_joints.set_title(f"({next(letters)}) joint angles, {title}")
         for ax in (ax_error, ax_position, ax_joints):
@@ -183,6 +265,7 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
         fig = _pyplot().figure(figsize=(10, 8.5), layout="constrained")
     ax_error, ax_plane = fig.subplots(2, 1, height_ratios=(1.3, 1))
     runs = zip((nominal, mismatched), labels, ("tab:blue", "tab:red"), strict=True)
+    view = TaskView(nominal.task_coordinates)
     for result, label, colour in runs:
         to_reference, to_path = _errors_mm(result)
         final = result.metrics()["final_error"] * 1e3
@@ -192,18 +275,20 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
         ax_error.plot(
             result.time, to_reference, ":", color=colour, label=f"{label}: to the held knot"
         )
-        ax_plane.plot(result.ee_position[:, 0], result.ee_position[:, 1], color=colour, label=label)
+        ee = view.task(result.ee_position)
+        ax_plane.plot(ee[:, 0], ee[:, 1], color=colour, label=label)
     ax_error.set_yscale("log")
     ax_error.set_ylim(bottom=0.1)
     ax_error.set_xlabel("time (s)")
     ax_error.set_ylabel("displacement error (mm)")
     ax_error.set_title("(a) tracking error (log scale)")
-    ax_plane.plot(nominal.path[:, 0], nominal.path[:, 1], "--", color=PATH_COLOUR, label="path")
-    ax_plane.plot(*nominal.path[0], "s", color=PATH_COLOUR, mec="k", ms=9, label="start x0")
-    ax_plane.plot(*nominal.goal, "*", color=PATH_COLOUR, mec="k", ms=14, label="goal")
+    path = view.task(nominal.path)
+    ax_plane.plot(path[:, 0], path[:, 1], "--", color=PATH_COLOUR, label="path")
+    ax_plane.plot(*path[0], "s", color=PATH_COLOUR, mec="k", ms=9, label="start x0")
+    ax_plane.plot(*view.task(nominal.goal)[0], "*", color=PATH_COLOUR, mec="k", ms=14, label="goal")
     ax_plane.set_aspect("equal")
-    ax_plane.set_xlabel("x (m)")
-    ax_plane.set_ylabel("y (m)")
+    ax_plane.set_xlabel(view.labels[0])
+    ax_plane.set_ylabel(view.labels[1])
     ax_plane.set_title("(b) end-effector path in the plane")
     for ax in (ax_error, ax_plane):
         ax.grid(True, alpha=0.3)
@@ -212,11 +297,17 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
     return fig
 
 
-def plot_workspace(kinematics, *, ax=None):
-    """The constrained workspace: the ring |p| ∈ [r(π − δθ), r(δθ)], and the arm at home."""
+def plot_workspace(kinematics, workspace, *, home_bend, ax=None):
+    """The shipped 2R's workspace: the ring |p| ∈ [r(π − δθ), r(δθ)], and the arm at home.
+
+    Args:
+        kinematics: the 2R's ArmKinematics.
+        workspace: its Workspace (rr_arm.kinematics.rr_workspace).
+        home_bend: δθ (rad).
+    """
     fig, ax = _new_axes(ax, (5.5, 5.5))
     angles = np.linspace(0.0, 2.0 * np.pi, 361)
-    ring = kinematics.workspace
+    ring = workspace
     ax.fill(
         np.concatenate(
             [ring.outer_radius * np.cos(angles), ring.inner_radius * np.cos(angles[::-1])]
@@ -239,7 +330,7 @@ def plot_workspace(kinematics, *, ax=None):
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Constrained workspace, δθ = {kinematics.home_bend:g} rad")
+    ax.set_title(f"Constrained workspace, δθ = {home_bend:g} rad")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower left", fontsize="small")
     return fig
@@ -265,14 +356,17 @@ def plot_time_scaling(*, fig=None):
     return fig
 
 
-def plot_gains(controller, *, ax=None):
-    """The four entries of the per-knot gain K against knot time (rad/s per m)."""
+def plot_gains(schedule, *, ax=None):
+    """The entries of the per-knot gain K (n×m) against knot time (rad/s per m).
+
+    Args:
+        schedule: a KnotSchedule (e.g. ``closed_loop.controller.schedule``).
+    """
     fig, ax = _new_axes(ax, (8, 4))
-    for i in range(2):
-        for j in range(2):
-            ax.plot(
-                controller.knot_times, controller.gains[:, i, j], ".-", label=f"K[{i + 1},{j + 1}]"
-            )
+    _, n, m = schedule.gains.shape
+    for i in range(n):
+        for j in range(m):
+            ax.plot(schedule.times, schedule.gains[:, i, j], ".-", label=f"K[{i + 1},{j + 1}]")
     ax.set_xlabel("knot time t_k (s)")
     ax.set_ylabel("gain entry (rad/s per m)")
     ax.set_title("Per-knot LQR gains")
@@ -316,7 +410,7 @@ def plot_closed_loop_rates(rates_by_label, knot_times, *, knot_period, ax=None):
         strict=False,
     ):
         ax.plot(knot_times, rates[:, 0], "-", color=colour, label=f"{label}: slow mode")
-        ax.plot(knot_times, rates[:, 1], "--", color=colour, label=f"{label}: fast mode")
+        ax.plot(knot_times, rates[:, -1], "--", color=colour, label=f"{label}: fast mode")
     ax.axhline(1.0 / knot_period, color="k", lw=0.8, ls=":", label="1 / knot period")
     ax.set_yscale("log")
     ax.set_xlabel("knot time t_k (s)")

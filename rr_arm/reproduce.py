@@ -6,9 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
+from rr_arm.arm import simulated_arm_config
 from rr_arm.errors import RrArmError
 from rr_arm.files import atomic_output, write_text_atomically
-from rr_arm.scenario import load_scenario, make_kinematics
+from rr_arm.kinematics import make_arm_kinematics, rr_workspace
+from rr_arm.scenario import load_scenario
 from rr_arm.simulation import METRIC_NAMES, simulate
 
 # The runs behind the report's pictures: (run name, scenario name, scenario
@@ -27,7 +29,9 @@ METRICS_HEADER = ("run", "scenario", "plant", "R", "design_model", *METRIC_COLUM
 
 
 def describe_matrix(matrix):
-    """``0.1 I`` for a multiple of the identity, else the nested list."""
+    """``0.1 I`` for a multiple of the identity (``I`` for null), else the nested list."""
+    if matrix is None:
+        return "I"
     M = np.asarray(matrix, dtype=float)
     if np.array_equal(M, M[0, 0] * np.eye(len(M))):
         return "I" if M[0, 0] == 1 else f"{M[0, 0]:g} I"
@@ -118,8 +122,15 @@ def reproduce(output_dir):
     results = {run: result for run, (_, _, result) in runs.items()}
 
     _, report_scenario, report_result = runs["report"]
-    _, plant = make_kinematics(report_scenario)
-    fig = plot_configurations(report_result, plant, waypoints=report_scenario.trajectory.waypoints)
+    plant = simulated_arm_config(
+        report_scenario.arm, plant_link_lengths=report_scenario.plant_link_lengths
+    )
+    fig = plot_configurations(
+        report_result,
+        make_arm_kinematics(plant),
+        workspace=rr_workspace(plant),
+        waypoints=report_scenario.trajectory.waypoints,
+    )
     written += save_figure(fig, output_dir / "figure2_configurations")
     plt.close(fig)
 

@@ -13,118 +13,37 @@ from importlib import resources
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_load, yaml_load_typed
-from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from rr_arm.controller import check_design, check_options, check_weights
+from rr_arm.arm import ArmConfig, is_rr_arm, simulated_arm_config
+from rr_arm.controller import ControllerConfig, check_controller_config
+from rr_arm.dynamic_arm import DynamicsConfig, check_dynamics_config, make_arm_plant
 from rr_arm.errors import RrArmError
-from rr_arm.kinematics import ArmKinematics
-from rr_arm.trajectory import check_path_in_workspace, knot_times, make_cartesian_path
+from rr_arm.joint_path import make_joint_path
+from rr_arm.kinematics import make_arm_kinematics
+from rr_arm.simulation import SimulationConfig, check_simulation_config
+from rr_arm.trajectory import TrajectoryConfig, knot_times
 
 DEFAULT_SCENARIO_NAME = "report"
 PLANTS = ("kinematic", "dynamic")
-# Bounds that keep a run's memory and time finite: each knot solves an LQR,
-# each sample stops the integrator and is kept in memory.
+# Bound that keeps a run's memory and time finite: each knot solves an LQR.
 MAX_KNOTS = 10_000
-MAX_SAMPLES = 1_000_000
-
-
-@dataclasses.dataclass
-class ArmConfig:
-    # [L1, L2]: the link lengths of the controller's nominal model (m).
-    link_lengths: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5])
-    # δθ (rad): the home pose θ1 = θ2 = δθ, and the workspace limit: the elbow
-    # angle stays in [δθ, π − δθ]. Allowed range (0, π/2).
-    home_bend: float = 0.1
-
-
-@dataclasses.dataclass
-class TrajectoryConfig:
-    # The goal [x, y] (m); the path starts at the tip of the home pose.
-    goal: list[float] = dataclasses.field(default_factory=lambda: [-0.5, 0.6])
-    # Intermediate points [[x, y], ...] (m), visited in order. Each segment is a
-    # rest-to-rest quintic; durations are in proportion to segment length.
-    waypoints: list[list[float]] = dataclasses.field(default_factory=list)
-    # The time from the start to the goal (s).
-    duration: float = 5.0
-    # The time between knots (s); must divide duration.
-    knot_period: float = 0.1
-
-
-@dataclasses.dataclass
-class ControllerConfig:
-    # The 2×2 state weight, symmetric positive semidefinite (1/m²). The report
-    # does not give Q; I is our choice.
-    Q: list[list[float]] = dataclasses.field(default_factory=lambda: [[1.0, 0.0], [0.0, 1.0]])
-    # The 2×2 command weight, symmetric positive definite (s²/rad²).
-    R: list[list[float]] = dataclasses.field(default_factory=lambda: [[1.0, 0.0], [0.0, 1.0]])
-    # The linear model the gains design for: report, kinematic or discrete
-    # (see rr_arm.controller.knot_lqr).
-    design_model: str = "report"
-    # What the controller tracks: knots (hold the next knot, the report) or
-    # continuous (the path p(t) itself).
-    reference: str = "knots"
-    # Add the nominal joint velocity u_ff(t) = J(IK(p(t)))⁻¹ ṗ(t); needs
-    # reference: continuous.
-    feedforward: bool = False
-    # How the gains are made: knot_lqr (Drake's LQR at every knot, held over
-    # each knot interval) or finite_horizon (Drake's finite-horizon LQR along
-    # p(t); needs reference: continuous).
-    synthesis: str = "knot_lqr"
-    # The finite-horizon final cost, 2×2 symmetric positive semidefinite
-    # (1/m²); null means the goal's infinite-horizon cost-to-go.
-    Qf: list[list[float]] | None = None
-    # The largest joint speed |u_i| the arm accepts (rad/s), applied by a Drake
-    # Saturation block; null means unlimited.
-    max_joint_speed: float | None = None
-
-
-@dataclasses.dataclass
-class DynamicsConfig:
-    # Whether gravity acts in the arm's plane of motion (along −y). False is a
-    # horizontal arm: gravity along the joint axes makes no torque.
-    gravity_in_plane: bool = False
-    # ω (rad/s) of each joint's error under inverse dynamics: kp = ω², well
-    # above the TVLQR loop's 2–12 /s so the joints follow θ_d closely.
-    # Allowed range (0, 1000].
-    natural_frequency: float = 20.0
-    # ζ of each joint's error: kd = 2 ζ ω; 1 is critically damped. Allowed
-    # range (0, 10].
-    damping_ratio: float = 1.0
-
-
-def _default_simulator_config():
-    # Steps are cut at every knot and log sample anyway; max_step_size only
-    # stops error control from stepping past a change it cannot see.
-    return SimulatorConfig(
-        integration_scheme="runge_kutta3",
-        use_error_control=True,
-        accuracy=1e-6,
-        max_step_size=0.01,
-    )
-
-
-@dataclasses.dataclass
-class SimulationConfig:
-    # The simulated time (s): by default the trajectory plus 1 s at the goal.
-    duration: float = 6.0
-    # The time between logged samples (s).
-    log_period: float = 0.01
-    # Drake's integrator settings; start_time must stay 0.
-    simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator_config)
 
 
 @dataclasses.dataclass
 class Scenario:
-    # The controller's nominal arm.
+    # The controller's nominal arm: its model, frames, task and home pose.
     arm: ArmConfig = dataclasses.field(default_factory=ArmConfig)
-    # [L1, L2] of the simulated arm (m); null means arm.link_lengths. A
-    # difference is the report's "model uncertainty".
+    # A second model file for the simulated arm, with the same joints; null
+    # means arm.model. A difference is the report's "model uncertainty".
+    plant_model: str | None = None
+    # [L1, L2] of the simulated shipped 2R (m); null means arm.link_lengths.
     plant_link_lengths: list[float] | None = None
-    # [Δθ1, Δθ2] (rad) added to the home pose where the simulated arm starts,
-    # to start off the path. Each within [−π/2, π/2].
-    initial_joint_offset: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    # Added to the home pose where the simulated arm starts, one per joint
+    # (rad or m), to start off the path; each within [−π/2, π/2]. null means
+    # zeros.
+    initial_joint_offset: list[float] | None = None
     # The simulated arm: kinematic (an Integrator turns the commanded joint
-    # velocities into joint angles) or dynamic (a MultibodyPlant with mass,
+    # velocities into joint positions) or dynamic (a MultibodyPlant with mass,
     # torque-controlled by Drake's InverseDynamicsController).
     plant: str = "kinematic"
     # The dynamic arm's gravity and joint-level gains.
@@ -196,36 +115,39 @@ def _load_named(*, name, filename, has_text):
     )
 
 
-def make_kinematics(scenario):
-    """The controller's nominal ArmKinematics and the simulated arm's, in that order."""
-    nominal = ArmKinematics(
-        link_lengths=scenario.arm.link_lengths, home_bend=scenario.arm.home_bend
-    )
-    if scenario.plant_link_lengths is None:
-        return nominal, nominal
-    plant = ArmKinematics(
-        link_lengths=scenario.plant_link_lengths, home_bend=scenario.arm.home_bend
-    )
-    return nominal, plant
-
-
-def make_path(scenario, kinematics):
-    """The scenario's PiecewisePolynomial path, from the nominal home pose's tip to the goal."""
-    config = scenario.trajectory
-    points = [kinematics.forward(kinematics.home_joint_positions), *config.waypoints, config.goal]
-    return make_cartesian_path(points=points, duration=config.duration)
-
-
 def validate_scenario(scenario):
-    """Raises RrArmError naming the first field that is out of range."""
+    """Raises RrArmError naming the first field that is out of range.
+
+    The arm's model is loaded, the path built and its nominal joint path
+    solved and checked (all kept per process, see rr_arm.joint_path), so
+    that building and simulating the scenario cannot fail on its input.
+    """
     _check_finite(scenario, "")
-    _check_lengths("arm.link_lengths", scenario.arm.link_lengths)
-    if scenario.plant_link_lengths is not None:
-        _check_lengths("plant_link_lengths", scenario.plant_link_lengths)
-    if not 0.0 < scenario.arm.home_bend < math.pi / 2:
-        raise RrArmError(
-            f"arm.home_bend: must lie in (0, π/2) = (0, 1.5708) rad, got {scenario.arm.home_bend}"
-        )
+    arm = scenario.arm
+    _check_arm_keys(scenario)
+    nominal = make_arm_kinematics(arm)
+    n, m = nominal.num_joints, nominal.num_task_coordinates
+    simulated = simulated_arm_config(
+        arm, plant_model=scenario.plant_model, plant_link_lengths=scenario.plant_link_lengths
+    )
+    if simulated is not arm:
+        field_name = "plant_model" if scenario.plant_model is not None else "plant_link_lengths"
+        plant = make_arm_kinematics(simulated)
+        if plant.joint_names != nominal.joint_names:
+            raise RrArmError(
+                f"{field_name}: must have the joints of arm.model {list(nominal.joint_names)}, "
+                f"got {list(plant.joint_names)}"
+            )
+    offset = scenario.initial_joint_offset
+    if offset is not None:
+        if len(offset) != n:
+            raise RrArmError(
+                f"initial_joint_offset: must hold one offset per joint ({n}), got {len(offset)}"
+            )
+        for i, value in enumerate(offset):
+            if not -math.pi / 2 <= value <= math.pi / 2:
+                raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2], got {value}")
+
     trajectory = scenario.trajectory
     _check_positive("trajectory.duration", trajectory.duration)
     _check_positive("trajectory.knot_period", trajectory.knot_period)
@@ -237,87 +159,49 @@ def validate_scenario(scenario):
             f"so knot_period ≥ {trajectory.duration / MAX_KNOTS:.3g} s"
         )
     knot_times(duration=trajectory.duration, knot_period=trajectory.knot_period)
-    _check_point("trajectory.goal", trajectory.goal)
+    _check_point("trajectory.goal", trajectory.goal, arm.task_coordinates)
     for i, waypoint in enumerate(trajectory.waypoints):
-        _check_point(f"trajectory.waypoints[{i}]", waypoint)
-    controller = scenario.controller
-    Q, _ = check_weights(Q=controller.Q, R=controller.R)
-    check_design(Q=Q, design_model=controller.design_model)
-    check_options(
-        reference=controller.reference,
-        feedforward=controller.feedforward,
-        synthesis=controller.synthesis,
-    )
-    if controller.Qf is not None:
-        check_weights(Q=controller.Qf, R=controller.R, q_name="controller.Qf")
-    if controller.max_joint_speed is not None:
-        _check_positive("controller.max_joint_speed", controller.max_joint_speed)
+        _check_point(f"trajectory.waypoints[{i}]", waypoint, arm.task_coordinates)
+
+    check_controller_config(scenario.controller, num_task_coordinates=m, num_joints=n)
     if scenario.plant not in PLANTS:
         raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {scenario.plant!r}")
-    for field_name, value, top in (
-        ("dynamics.natural_frequency", scenario.dynamics.natural_frequency, 1000.0),
-        ("dynamics.damping_ratio", scenario.dynamics.damping_ratio, 10.0),
-    ):
-        if not 0.0 < value <= top:
-            raise RrArmError(f"{field_name}: must be positive and at most {top:g}, got {value}")
-    offset = scenario.initial_joint_offset
-    if len(offset) != 2:
-        raise RrArmError(f"initial_joint_offset: must be [Δθ1, Δθ2] in rad, got {offset}")
-    for i, value in enumerate(offset):
-        if not -math.pi / 2 <= value <= math.pi / 2:
-            raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2] rad, got {value}")
-    simulation = scenario.simulation
-    _check_positive("simulation.duration", simulation.duration)
-    _check_positive("simulation.log_period", simulation.log_period)
-    if simulation.log_period > simulation.duration:
-        raise RrArmError(
-            f"simulation.log_period: must be at most simulation.duration "
-            f"({simulation.duration} s), got {simulation.log_period}"
-        )
-    samples = simulation.duration / simulation.log_period
-    if samples > MAX_SAMPLES:
-        raise RrArmError(
-            f"simulation.log_period: {simulation.log_period} s gives {samples:.3g} samples over "
-            f"simulation.duration {simulation.duration} s; at most {MAX_SAMPLES:g} are allowed, "
-            f"so log_period ≥ {simulation.duration / MAX_SAMPLES:.3g} s"
-        )
-    _check_simulator_config(simulation.simulator)
+    check_dynamics_config(scenario.dynamics)
+    check_simulation_config(scenario.simulation)
+    make_joint_path(arm, trajectory)
+    if scenario.plant == "dynamic":
+        make_arm_plant(arm_config=simulated, gravity_in_plane=scenario.dynamics.gravity_in_plane)
+        make_arm_plant(arm_config=arm, gravity_in_plane=scenario.dynamics.gravity_in_plane)
 
-    nominal, _ = make_kinematics(scenario)
-    workspace = nominal.workspace
-    named_points = [("trajectory.goal", trajectory.goal)] + [
-        (f"trajectory.waypoints[{i}]", p) for i, p in enumerate(trajectory.waypoints)
-    ]
-    for field_name, p in named_points:
-        if not workspace.contains(p):
+
+def _check_arm_keys(scenario):
+    arm = scenario.arm
+    if is_rr_arm(arm):
+        if arm.link_lengths is not None:
+            _check_lengths("arm.link_lengths", arm.link_lengths)
+        if scenario.plant_link_lengths is not None:
+            _check_lengths("plant_link_lengths", scenario.plant_link_lengths)
+        if arm.home_bend is not None and not 0.0 < arm.home_bend < math.pi / 2:
             raise RrArmError(
-                f"{field_name}: ({p[0]:.6g}, {p[1]:.6g}) has radius {math.hypot(*p):.6g} m, "
-                f"outside the constrained workspace: allowed radius {workspace.describe()}"
+                f"arm.home_bend: must lie in (0, π/2) = (0, 1.5708) rad, got {arm.home_bend}"
             )
-    check_path_in_workspace(path=make_path(scenario, nominal), workspace=workspace)
-
-
-def _check_simulator_config(config):
-    schemes = GetIntegrationSchemes()
-    if config.integration_scheme not in schemes:
+    else:
+        for field_name, value in (
+            ("arm.link_lengths", arm.link_lengths),
+            ("arm.home_bend", arm.home_bend),
+            ("plant_link_lengths", scenario.plant_link_lengths),
+        ):
+            if value is not None:
+                hint = " and use plant_model" if field_name == "plant_link_lengths" else ""
+                raise RrArmError(
+                    f"{field_name}: parameterizes the shipped 2R (arm.model: "
+                    f"{ArmConfig.model}) only; with arm.model {arm.model} leave it null{hint}"
+                )
+    if scenario.plant_model is not None and scenario.plant_link_lengths is not None:
+        raise RrArmError("plant_model: give plant_model or plant_link_lengths, not both")
+    if not 0.0 < arm.min_singular_value <= 1e3:
         raise RrArmError(
-            f"simulation.simulator.integration_scheme: must be one of {', '.join(schemes)}, "
-            f"got {config.integration_scheme!r}"
-        )
-    _check_positive("simulation.simulator.max_step_size", config.max_step_size)
-    if not 0.0 < config.accuracy <= 1.0:
-        raise RrArmError(
-            f"simulation.simulator.accuracy: must lie in (0, 1], got {config.accuracy}"
-        )
-    if config.start_time != 0.0:
-        raise RrArmError(
-            f"simulation.simulator.start_time: must be 0 (the path starts at t = 0), "
-            f"got {config.start_time}"
-        )
-    if config.target_realtime_rate < 0.0:
-        raise RrArmError(
-            f"simulation.simulator.target_realtime_rate: must be ≥ 0, "
-            f"got {config.target_realtime_rate}"
+            f"arm.min_singular_value: must lie in (0, 1000], got {arm.min_singular_value}"
         )
 
 
@@ -334,9 +218,12 @@ def _check_lengths(field_name, lengths):
             raise RrArmError(f"{field_name}[{i}]: must be positive (> 0 m), got {length}")
 
 
-def _check_point(field_name, point):
-    if len(point) != 2:
-        raise RrArmError(f"{field_name}: must be a point [x, y] in metres, got {point}")
+def _check_point(field_name, point, task_coordinates):
+    if len(point) != len(task_coordinates):
+        raise RrArmError(
+            f"{field_name}: must be a point [{', '.join(task_coordinates)}] in metres "
+            f"(arm.task_coordinates), got {point}"
+        )
 
 
 def _check_finite(value, path):
@@ -348,6 +235,22 @@ def _check_finite(value, path):
             _check_finite(item, f"{path}[{i}]")
     elif isinstance(value, float) and not math.isfinite(value):
         raise RrArmError(f"{path}: must be a finite number, got {value}")
+
+
+def check_field(key, *, what="key"):
+    """Raises unless ``key`` (dotted, e.g. ``controller.R``) names a scenario field."""
+    schema = Scenario
+    for part in key.split("."):
+        while _is_optional(schema):
+            (schema,) = [arg for arg in typing.get_args(schema) if arg is not type(None)]
+        fields = _fields_of(schema) if _is_config(schema) else {}
+        if part not in fields:
+            raise RrArmError(f"{what} {key}: not a scenario field")
+        schema = fields[part]
+
+
+def _is_config(schema):
+    return dataclasses.is_dataclass(schema) or hasattr(schema, "__fields__")
 
 
 def _packaged_scenarios_text():

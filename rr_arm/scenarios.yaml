@@ -1,13 +1,21 @@
 # Named scenarios for `rr-arm simulate --scenario-name NAME` and load_scenario(name=NAME).
-# Every key is documented in rr_arm/scenario.py. The report (../shared/report.md)
-# does not give Q; Q = I is our choice.
+# Every key is documented in rr_arm/scenario.py and the config it names. Each
+# scenario lists only what it changes from `report`, merged in with `<<: *report`
+# (a YAML merge replaces a whole top-level key such as `controller:`, whose
+# unnamed fields then take their defaults, which are the report's).
 
-# The report's simulation: R = I (its Fig. 3, top row).
-report:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
+# The report's simulation: the shipped 2R with 0.5/0.5 m links and home
+# θ1 = θ2 = δθ = 0.1 rad (arm.link_lengths and arm.home_bend, left at their
+# defaults), R = I (its Fig. 3, top row). The report does not give Q; Q = I
+# is our choice. Q and R null mean I.
+report: &report
+  arm:
+    model: package://rr_arm/models/rr_arm.urdf
+    task_coordinates: [x, y]
+  plant_model: null
   plant_link_lengths: null
   trajectory: {goal: [-0.5, 0.6], waypoints: [], duration: 5.0, knot_period: 0.1}
-  controller: {Q: [[1, 0], [0, 1]], R: [[1, 0], [0, 1]], design_model: report}
+  controller: {Q: null, R: null, design_model: report, reference: knots, synthesis: knot_lqr}
   simulation:
     duration: 6.0
     log_period: 0.01
@@ -19,95 +27,76 @@ report:
 
 # The report's aggressive case: R = 0.1 I (its Fig. 3, bottom row).
 report_low_r:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
-  plant_link_lengths: null
-  trajectory: {goal: [-0.5, 0.6], waypoints: [], duration: 5.0, knot_period: 0.1}
-  controller: {Q: [[1, 0], [0, 1]], R: [[0.1, 0], [0, 0.1]], design_model: report}
-  simulation:
-    duration: 6.0
-    log_period: 0.01
-    simulator:
-      integration_scheme: runge_kutta3
-      use_error_control: true
-      accuracy: 1.0e-6
-      max_step_size: 0.01
+  <<: *report
+  controller: {R: [[0.1, 0], [0, 0.1]], design_model: report}
 
 # The report's model uncertainty: the controller designs for 0.5/0.5 m links,
 # the simulated arm has 0.55/0.45 m.
 model_uncertainty:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
+  <<: *report
   plant_link_lengths: [0.55, 0.45]
-  trajectory: {goal: [-0.5, 0.6], waypoints: [], duration: 5.0, knot_period: 0.1}
-  controller: {Q: [[1, 0], [0, 1]], R: [[1, 0], [0, 1]], design_model: report}
-  simulation:
-    duration: 6.0
-    log_period: 0.01
-    simulator:
-      integration_scheme: runge_kutta3
-      use_error_control: true
-      accuracy: 1.0e-6
-      max_step_size: 0.01
 
 # A path through two waypoints; segment durations are in proportion to length.
 waypoints:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
-  plant_link_lengths: null
+  <<: *report
   trajectory:
     goal: [-0.5, 0.6]
     waypoints: [[0.6, 0.6], [0.0, 0.8]]
-    duration: 5.0
-    knot_period: 0.1
-  controller: {Q: [[1, 0], [0, 1]], R: [[1, 0], [0, 1]], design_model: report}
-  simulation:
-    duration: 6.0
-    log_period: 0.01
-    simulator:
-      integration_scheme: runge_kutta3
-      use_error_control: true
-      accuracy: 1.0e-6
-      max_step_size: 0.01
 
 # Beyond the report: track p(t) itself with the nominal joint velocity fed
 # forward, gains from the exact kinematic model at each knot.
 feedforward:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
-  plant_link_lengths: null
-  trajectory: {goal: [-0.5, 0.6], waypoints: [], duration: 5.0, knot_period: 0.1}
+  <<: *report
   controller:
-    Q: [[1, 0], [0, 1]]
-    R: [[1, 0], [0, 1]]
     design_model: kinematic
     reference: continuous
     feedforward: true
     synthesis: knot_lqr
-  simulation: {duration: 6.0, log_period: 0.01}
 
 # The same with Drake's finite-horizon LQR (a Riccati-ODE TVLQR) along p(t).
 finite_horizon:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
-  plant_link_lengths: null
-  trajectory: {goal: [-0.5, 0.6], waypoints: [], duration: 5.0, knot_period: 0.1}
+  <<: *report
   controller:
-    Q: [[1, 0], [0, 1]]
-    R: [[1, 0], [0, 1]]
     design_model: kinematic
     reference: continuous
     feedforward: true
     synthesis: finite_horizon
     Qf: null
-  simulation: {duration: 6.0, log_period: 0.01}
 
 # The feedforward controller starting 1 cm off the path (θ1 + 0.01 rad).
 off_path_start:
-  arm: {link_lengths: [0.5, 0.5], home_bend: 0.1}
-  plant_link_lengths: null
+  <<: *report
   initial_joint_offset: [0.01, 0.0]
-  trajectory: {goal: [-0.5, 0.6], waypoints: [], duration: 5.0, knot_period: 0.1}
   controller:
-    Q: [[1, 0], [0, 1]]
-    R: [[1, 0], [0, 1]]
     design_model: kinematic
     reference: continuous
     feedforward: true
     synthesis: knot_lqr
-  simulation: {duration: 6.0, log_period: 0.01}
+
+# A redundant planar 3R arm (0.4, 0.35, 0.25 m links about +z) tracking x and
+# y: three joints for two coordinates, resolved by the smallest joint motion.
+planar_3r:
+  <<: *report
+  arm:
+    model: package://rr_arm/models/planar_3r.urdf
+    task_coordinates: [x, y]
+    home: [0.2, 0.3, 0.3]
+  trajectory: {goal: [-0.3, 0.5], duration: 5.0, knot_period: 0.1}
+  controller:
+    Q: [[1, 0], [0, 1]]
+    R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    design_model: report
+
+# A spatial articulated 3R arm (a turning column, a 0.4 m upper arm and a
+# 0.35 m forearm that pitch about +y) tracking x, y and z.
+spatial_3r:
+  <<: *report
+  arm:
+    model: package://rr_arm/models/spatial_3r.urdf
+    task_coordinates: [x, y, z]
+    home: [0.0, -0.3, 0.6]
+  trajectory: {goal: [0.1, 0.45, 0.55], duration: 5.0, knot_period: 0.1}
+  controller:
+    Q: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    design_model: report

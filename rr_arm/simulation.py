@@ -1,14 +1,23 @@
-"""Running the closed loop with Drake's Simulator, and the logged result."""
+"""Running the closed loop with Drake's Simulator, and the logged result.
+
+This module must not use ``from __future__ import annotations``: the scenario
+loader reads SimulationConfig's field types at run time.
+"""
 
 import dataclasses
 import io
 import time
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    GetIntegrationSchemes,
+    Simulator,
+    SimulatorConfig,
+)
 
-from rr_arm.diagram import build_closed_loop
-from rr_arm.errors import SimulationError
+from rr_arm.closed_loop import MakeClosedLoop
+from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.files import write_text_atomically
 
 # The smallest step the integrator may take (s). Normal runs step at 1–10 ms; a
@@ -27,19 +36,95 @@ METRIC_NAMES = (
     "control_effort",
 )
 
-CSV_COLUMNS = (
-    "time",
-    "x",
-    "y",
-    "x_ref",
-    "y_ref",
-    "x_path",
-    "y_path",
-    "theta1",
-    "theta2",
-    "u1",
-    "u2",
-)
+# Bounds that keep a run's memory and time finite: each sample stops the
+# integrator and is kept in memory.
+MAX_SAMPLES = 1_000_000
+
+
+def _default_simulator_config():
+    # Steps are cut at every knot and log sample anyway; max_step_size only
+    # stops error control from stepping past a change it cannot see.
+    return SimulatorConfig(
+        integration_scheme="runge_kutta3",
+        use_error_control=True,
+        accuracy=1e-6,
+        max_step_size=0.01,
+    )
+
+
+@dataclasses.dataclass
+class SimulationConfig:
+    # The simulated time (s): by default the trajectory plus 1 s at the goal.
+    duration: float = 6.0
+    # The time between logged samples (s).
+    log_period: float = 0.01
+    # Drake's integrator settings; start_time must stay 0.
+    simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator_config)
+
+
+def check_simulation_config(config):
+    """Raises RrArmError naming the simulation field that is out of range."""
+    for field_name, value in (
+        ("simulation.duration", config.duration),
+        ("simulation.log_period", config.log_period),
+    ):
+        if not value > 0.0:
+            raise RrArmError(f"{field_name}: must be positive (> 0), got {value}")
+    if config.log_period > config.duration:
+        raise RrArmError(
+            f"simulation.log_period: must be at most simulation.duration "
+            f"({config.duration} s), got {config.log_period}"
+        )
+    samples = config.duration / config.log_period
+    if samples > MAX_SAMPLES:
+        raise RrArmError(
+            f"simulation.log_period: {config.log_period} s gives {samples:.3g} samples over "
+            f"simulation.duration {config.duration} s; at most {MAX_SAMPLES:g} are allowed, "
+            f"so log_period ≥ {config.duration / MAX_SAMPLES:.3g} s"
+        )
+    simulator = config.simulator
+    schemes = GetIntegrationSchemes()
+    if simulator.integration_scheme not in schemes:
+        raise RrArmError(
+            f"simulation.simulator.integration_scheme: must be one of {', '.join(schemes)}, "
+            f"got {simulator.integration_scheme!r}"
+        )
+    if not simulator.max_step_size > 0.0:
+        raise RrArmError(
+            f"simulation.simulator.max_step_size: must be positive (> 0), "
+            f"got {simulator.max_step_size}"
+        )
+    if not 0.0 < simulator.accuracy <= 1.0:
+        raise RrArmError(
+            f"simulation.simulator.accuracy: must lie in (0, 1], got {simulator.accuracy}"
+        )
+    if simulator.start_time != 0.0:
+        raise RrArmError(
+            f"simulation.simulator.start_time: must be 0 (the path starts at t = 0), "
+            f"got {simulator.start_time}"
+        )
+    if simulator.target_realtime_rate < 0.0:
+        raise RrArmError(
+            f"simulation.simulator.target_realtime_rate: must be ≥ 0, "
+            f"got {simulator.target_realtime_rate}"
+        )
+
+
+def csv_columns(task_coordinates=("x", "y"), num_joints=2):
+    """The CSV header: time, the task coordinates, each with _ref and _path, θ_i, u_i."""
+    coordinates = list(task_coordinates)
+    return (
+        "time",
+        *coordinates,
+        *(f"{axis}_ref" for axis in coordinates),
+        *(f"{axis}_path" for axis in coordinates),
+        *(f"theta{i + 1}" for i in range(num_joints)),
+        *(f"u{i + 1}" for i in range(num_joints)),
+    )
+
+
+# The header of the shipped 2R's CSV.
+CSV_COLUMNS = csv_columns()
 
 
 @dataclasses.dataclass
@@ -48,12 +133,13 @@ class SimulationResult:
 
     Attributes:
         time: sample times (s), every ``log_period`` from 0 to the duration.
-        ee_position: the simulated arm's tip x (m), N×2.
-        reference: the fixed point x̄ held by the controller (m), N×2. At a
-            knot time t_k it is the newly held x̄_{k+1}: held over [t_k, t_{k+1}).
-        path: p(t), held at the goal after the trajectory ends (m), N×2.
-        joint_positions: θ (rad), N×2.
-        joint_velocity_commands: u = θ_dot (rad/s), N×2.
+        ee_position: the simulated arm's tracked point x (m), N×m.
+        reference: what the controller drives x towards (m), N×m: the held
+            knot's point x̄_{k+1}, or p(t). At a knot time t_k it is the newly
+            held x̄_{k+1}: held over [t_k, t_{k+1}).
+        path: p(t), held at the goal after the trajectory ends (m), N×m.
+        joint_positions: θ (rad or m), N×n.
+        joint_velocity_commands: u = θ_dot (rad/s or m/s), N×n.
         goal: the path's last point (m).
         path_duration: the time the path takes to reach the goal (s).
         num_steps: integrator steps taken.
@@ -62,6 +148,7 @@ class SimulationResult:
         simulation_wall_time: seconds spent in the Simulator.
         goal_convergence_rate: the slowest rate (1/s) at which the nominal
             closed loop closes on the goal with the last gain, or None.
+        task_coordinates: the names of x's coordinates, e.g. ("x", "y").
     """
 
     time: np.ndarray
@@ -77,6 +164,7 @@ class SimulationResult:
     synthesis_wall_time: float
     simulation_wall_time: float
     goal_convergence_rate: float | None = None
+    task_coordinates: tuple = ("x", "y")
 
     def metrics(self):
         """Tracking and effort metrics of the run, a dict of floats.
@@ -86,7 +174,7 @@ class SimulationResult:
         - ``max_error_to_path``: the largest |x − p(t)| (m).
         - ``final_error``: |x − goal| at the last sample (m).
         - ``peak_command_norm``: the largest |u| (rad/s).
-        - ``peak_joint_speed``: the largest |u_i|, over both joints (rad/s).
+        - ``peak_joint_speed``: the largest |u_i|, over all joints (rad/s).
         - ``control_effort``: ∫ |u|² dt, trapezoidal over the samples (rad²/s).
         """
         to_reference = np.linalg.norm(self.ee_position - self.reference, axis=1)
@@ -136,7 +224,7 @@ class SimulationResult:
         )
 
     def to_csv(self, path):
-        """Writes the samples as CSV (header ``CSV_COLUMNS``), atomically."""
+        """Writes the samples as CSV (header ``csv_columns``), atomically."""
         table = np.column_stack(
             [
                 self.time,
@@ -148,9 +236,8 @@ class SimulationResult:
             ]
         )
         buffer = io.StringIO()
-        np.savetxt(
-            buffer, table, delimiter=",", fmt="%.12g", header=",".join(CSV_COLUMNS), comments=""
-        )
+        header = csv_columns(self.task_coordinates, self.joint_positions.shape[1])
+        np.savetxt(buffer, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
         write_text_atomically(path, buffer.getvalue())
 
 
@@ -186,7 +273,7 @@ def simulate(scenario):
     Knot times that fall on the sample grid are snapped to the controller's
     own knot times, so a switch and a sample are never 1 ulp apart.
     """
-    closed_loop = build_closed_loop(scenario)
+    closed_loop = MakeClosedLoop(scenario)
     config = scenario.simulation
     times = sample_times(duration=config.duration, log_period=config.log_period)
     knot_times = closed_loop.controller.knot_times
@@ -228,7 +315,7 @@ def simulate(scenario):
     return SimulationResult(
         time=closed_loop.loggers["ee_position"].FindLog(context).sample_times().copy(),
         ee_position=logged("ee_position"),
-        reference=logged("fixed_point"),
+        reference=logged("reference"),
         path=logged("path"),
         joint_positions=logged("joint_positions"),
         joint_velocity_commands=logged("joint_velocity_command"),
@@ -238,5 +325,6 @@ def simulate(scenario):
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
         synthesis_wall_time=closed_loop.synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
-        goal_convergence_rate=float(closed_loop.controller.closed_loop_rates()[-1, 0]),
+        goal_convergence_rate=float(closed_loop.controller.schedule.closed_loop_rates()[-1, 0]),
+        task_coordinates=closed_loop.nominal_kinematics.task_coordinates,
     )

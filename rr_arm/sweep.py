@@ -62,12 +62,23 @@ class Variations:
 
 
 def _get(scenario_dict, key):
+    """The value of a dotted key in a dumped scenario; None where the dump leaves it out."""
+    from rr_arm.scenario import check_field
+
+    check_field(key, what="sweep key")
     value = scenario_dict
     for part in key.split("."):
-        if not isinstance(value, dict) or part not in value:
-            raise RrArmError(f"sweep key {key}: not a scenario field")
-        value = value[part]
+        value = value.get(part) if isinstance(value, dict) else None
     return value
+
+
+def matrix_sizes(scenario):
+    """The size of each of MATRIX_KEYS for the scenario's arm: m for Q and Qf, n for R."""
+    from rr_arm.kinematics import make_arm_kinematics
+
+    kinematics = make_arm_kinematics(scenario.arm)
+    m, n = kinematics.num_task_coordinates, kinematics.num_joints
+    return {"controller.Q": m, "controller.R": n, "controller.Qf": m}
 
 
 def _plain(value):
@@ -81,18 +92,20 @@ def _plain(value):
     return value
 
 
-def expand_cases(base_text, variations, *, seed=0):
+def expand_cases(base_text, variations, *, seed=0, sizes=None):
     """The sweep's cases, in a fixed order: a list of {dotted key: value}.
 
-    Grid values for Q, R or Qf may be numbers r, meaning r · I. Random draws
-    come from ``numpy.random.default_rng(seed)``, in case order, so the same
-    call gives the same cases.
+    Grid values for Q, R or Qf may be numbers r, meaning r · I of the size
+    ``sizes`` gives (see matrix_sizes; 2 each when None). Random draws come
+    from ``numpy.random.default_rng(seed)``, in case order, so the same call
+    gives the same cases.
     """
     from pydrake.common.yaml import yaml_load
 
+    sizes = sizes or dict.fromkeys(MATRIX_KEYS, 2)
     base = yaml_load(data=base_text)
     for key in list(variations.grid) + list(variations.random):
-        _get(base, key) if key != "plant_link_lengths" else None
+        _get(base, key)
     if variations.random and variations.samples < 1:
         raise RrArmError("sweep samples: random variations need samples ≥ 1")
     if variations.samples and not variations.random:
@@ -105,7 +118,8 @@ def expand_cases(base_text, variations, *, seed=0):
             raise RrArmError(f"sweep grid {key}: needs at least one value")
         if key in MATRIX_KEYS:
             values = [
-                (float(v) * np.eye(2)).tolist() if np.ndim(v) == 0 else _plain(v) for v in values
+                (float(v) * np.eye(sizes[key])).tolist() if np.ndim(v) == 0 else _plain(v)
+                for v in values
             ]
         grid_values.append([_plain(v) for v in values])
     rng = np.random.default_rng(seed)
@@ -115,7 +129,7 @@ def expand_cases(base_text, variations, *, seed=0):
         for _ in range(max(variations.samples, 1) if variations.random else 1):
             case = dict(fixed)
             for key, distribution in variations.random.items():
-                nominal = np.asarray(_base_value(base, key, case), dtype=float)
+                nominal = np.asarray(_base_value(base, key, case, sizes), dtype=float)
                 if isinstance(distribution, UniformRelative):
                     draw = nominal * (
                         1.0 + rng.uniform(-1, 1, nominal.shape) * distribution.fraction
@@ -129,13 +143,26 @@ def expand_cases(base_text, variations, *, seed=0):
     return cases
 
 
-def _base_value(base, key, case):
+def _base_value(base, key, case, sizes):
+    """The value a random draw varies: the case's, else the base's, with null's meaning."""
+    from rr_arm.arm import RR_ARM_HOME_BEND, RR_ARM_LINK_LENGTHS
+
     if key in case:
         return case[key]
-    if key == "plant_link_lengths":
-        value = base.get("plant_link_lengths")
-        return value if value is not None else base["arm"]["link_lengths"]
-    return _get(base, key)
+    value = _get(base, key)
+    if value is None and key == "plant_link_lengths":
+        value = _get(base, "arm.link_lengths")
+    if value is not None:
+        return value
+    defaults = {
+        "plant_link_lengths": list(RR_ARM_LINK_LENGTHS),
+        "arm.link_lengths": list(RR_ARM_LINK_LENGTHS),
+        "arm.home_bend": RR_ARM_HOME_BEND,
+        **{k: np.eye(size).tolist() for k, size in sizes.items() if k != "controller.Qf"},
+    }
+    if key not in defaults:
+        raise RrArmError(f"sweep random {key}: the base scenario leaves it null; give a value")
+    return defaults[key]
 
 
 def _overrides_text(case):
@@ -255,7 +282,7 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
     from pydrake.common.yaml import yaml_dump_typed
 
     base_text = yaml_dump_typed(base_scenario)
-    cases = expand_cases(base_text, variations, seed=seed)
+    cases = expand_cases(base_text, variations, seed=seed, sizes=matrix_sizes(base_scenario))
     keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
     columns = _columns(keys)
     ids = [case_id(base_text, case) for case in cases]

@@ -1,5 +1,10 @@
-"""The quintic-time-scaled Cartesian path as an exact PiecewisePolynomial, and its knots."""
+"""The quintic-time-scaled Cartesian path as an exact PiecewisePolynomial, and its knots.
 
+This module must not use ``from __future__ import annotations``: the scenario
+loader reads TrajectoryConfig's field types at run time.
+"""
+
+import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +18,21 @@ from rr_arm.errors import RrArmError
 QUINTIC_COEFFICIENTS = (0.0, 0.0, 0.0, 10.0, -15.0, 6.0)
 
 # The path is checked against the workspace at this time spacing (s).
-_PATH_CHECK_SPACING = 1e-3
+PATH_CHECK_SPACING = 1e-3
+
+
+@dataclasses.dataclass
+class TrajectoryConfig:
+    # The goal (m): one value per task coordinate (arm.task_coordinates); the
+    # path starts at the tracked point of the home pose.
+    goal: list[float] = dataclasses.field(default_factory=lambda: [-0.5, 0.6])
+    # Intermediate points [[x, y], ...] (m), visited in order. Each segment is a
+    # rest-to-rest quintic; durations are in proportion to segment length.
+    waypoints: list[list[float]] = dataclasses.field(default_factory=list)
+    # The time from the start to the goal (s).
+    duration: float = 5.0
+    # The time between knots (s); must divide duration.
+    knot_period: float = 0.1
 
 
 def quintic_time_scaling(tau):
@@ -36,7 +55,7 @@ def segment_durations(*, points, duration):
         if length == 0.0:
             raise RrArmError(
                 f"trajectory: point {index + 1} of the path (start, waypoints, goal) repeats "
-                f"point {index} at ({points[index][0]:.6g}, {points[index][1]:.6g}); "
+                f"point {index} at {format_point(points[index])}; "
                 f"each segment needs a positive length"
             )
     return duration * lengths / lengths.sum()
@@ -52,11 +71,12 @@ def make_cartesian_path(*, points, duration):
     last point for t past the end, as Drake trajectories clamp time.
 
     Args:
-        points: the start, the waypoints and the goal, each [x, y] in metres.
+        points: the start, the waypoints and the goal, each m task
+            coordinates in metres.
         duration: the total time (s).
 
     Returns:
-        A 2×1 PiecewisePolynomial p(t) (m).
+        An m×1 PiecewisePolynomial p(t) (m).
     """
     points = np.asarray(points, dtype=float)
     durations = segment_durations(points=points, duration=duration)
@@ -66,7 +86,7 @@ def make_cartesian_path(*, points, duration):
     for a, b, T in zip(points[:-1], points[1:], durations, strict=True):
         delta = b - a
         rows = []
-        for axis in range(2):
+        for axis in range(len(delta)):
             coefficients = [
                 c * delta[axis] / T**power for power, c in enumerate(QUINTIC_COEFFICIENTS)
             ]
@@ -74,6 +94,17 @@ def make_cartesian_path(*, points, duration):
             rows.append([Polynomial(coefficients)])
         polynomials.append(np.array(rows, dtype=object))
     return PiecewisePolynomial(polynomials, breaks.tolist())
+
+
+def make_path(config, *, start):
+    """The TrajectoryConfig's path from ``start`` (the home pose's tracked point) to the goal."""
+    points = [np.asarray(start, dtype=float), *config.waypoints, config.goal]
+    return make_cartesian_path(points=points, duration=config.duration)
+
+
+def format_point(p, digits=6):
+    """(x, y, …) with ``digits`` significant digits, for messages."""
+    return "(" + ", ".join(f"{float(v):.{digits}g}" for v in p) + ")"
 
 
 def knot_times(*, duration, knot_period):
@@ -94,13 +125,13 @@ def knot_times(*, duration, knot_period):
 
 
 def check_path_in_workspace(*, path, workspace):
-    """Raises if the path leaves the workspace, checked every millisecond, not only at knots.
+    """Raises if the shipped 2R's path leaves its ring, checked every millisecond.
 
     Raises:
         RrArmError: naming the first time and point where the path leaves the
             ring, and whether it crosses the hole or leaves the outer boundary.
     """
-    count = max(2, math.ceil(path.end_time() / _PATH_CHECK_SPACING) + 1)
+    count = max(2, math.ceil(path.end_time() / PATH_CHECK_SPACING) + 1)
     times = np.linspace(path.start_time(), path.end_time(), count)
     p = path.vector_values(times)
     radius = np.hypot(p[0], p[1])

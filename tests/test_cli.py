@@ -26,7 +26,7 @@ def test_simulate_writes_the_csv_and_prints_metrics(tmp_path):
     output = tmp_path / "run.csv"
     completed = run_cli("simulate", "--scenario-name", "report", "--output", str(output))
     assert completed.returncode == 0, completed.stderr
-    assert "RMS error to held knot" in completed.stdout
+    assert "RMS error to reference" in completed.stdout
     assert "final error" in completed.stdout
     assert "peak joint speed" in completed.stdout
     with open(output) as f:

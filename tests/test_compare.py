@@ -3,8 +3,9 @@ import csv
 import numpy as np
 
 from rr_arm.cli import main
-from rr_arm.compare import COLUMNS, COMBINATIONS, simulate_differential_ik
-from rr_arm.controller import DESIGN_MODELS
+from rr_arm.compare import COLUMNS, COMBINATIONS, compare, simulate_differential_ik
+from rr_arm.controller import LAWS
+from rr_arm.gains import DESIGN_MODELS
 from rr_arm.scenario import load_scenario
 
 
@@ -40,3 +41,18 @@ def test_differential_ik_follows_the_nominal_path_but_not_a_mismatched_arm():
     assert nominal["final_error"] < 1e-6
     # Open loop on the nominal model: the real arm's tip misses the goal.
     assert mismatched["final_error"] > 0.03
+
+
+def test_the_rows_are_the_controllers_own_combinations():
+    assert COMBINATIONS == tuple(LAWS)
+
+
+def test_compare_runs_on_another_arm():
+    rows = compare(name="planar_3r", text="simulation: {duration: 0.6}")
+    # No plant_model: the nominal arm only, for R = I and 0.1 I, and differential IK.
+    assert len(rows) == 2 * len(DESIGN_MODELS) * len(COMBINATIONS) + 1
+    assert {row["arm"] for row in rows} == {"nominal"}
+    assert all(np.isfinite(row["rms_error_to_path"]) for row in rows)
+    (diff_ik,) = [row for row in rows if row["synthesis"] == "drake_differential_ik"]
+    # Open loop on the nominal arm: within a 10 ms step of the path.
+    assert diff_ik["max_error_to_path_after_0.5s"] < 0.01

@@ -5,24 +5,36 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from rr_arm import ArmKinematics, RrArmError, TvlqrController, knot_gain, make_cartesian_path
-from rr_arm.controller import check_weights
+from rr_arm import (
+    LAWS,
+    ArmConfig,
+    ControllerConfig,
+    RrArmError,
+    TrajectoryConfig,
+    TvlqrController,
+    make_arm_kinematics,
+    make_joint_path,
+    make_path,
+)
+from rr_arm.controller import FiniteHorizonLaw, HeldKnotLaw, PathLaw, check_controller_config
+from rr_arm.gains import check_design
 
-KINEMATICS = ArmKinematics(link_lengths=[0.5, 0.5], home_bend=0.1)
+ARM = ArmConfig()
+TRAJECTORY = TrajectoryConfig()
+KINEMATICS = make_arm_kinematics(ARM)
 START = KINEMATICS.forward([0.1, 0.1])
 GOAL = np.array([-0.5, 0.6])
-PATH = make_cartesian_path(points=[START, GOAL], duration=5.0)
+PATH = make_path(TRAJECTORY, start=START)
+JOINT_PATH = make_joint_path(ARM, TRAJECTORY)
 
 
-def make_controller(R=None, design_model="report"):
-    R = np.eye(2) if R is None else R
+def make_controller(R=None, design_model="report", **options):
+    config = ControllerConfig(
+        R=None if R is None else np.asarray(R).tolist(), design_model=design_model, **options
+    )
+    check_controller_config(config, num_task_coordinates=2, num_joints=2)
     return TvlqrController(
-        path=PATH,
-        kinematics=KINEMATICS,
-        Q=np.eye(2),
-        R=R,
-        knot_period=0.1,
-        design_model=design_model,
+        config=config, kinematics=KINEMATICS, path=PATH, joint_path=JOINT_PATH, knot_period=0.1
     )
 
 
@@ -30,9 +42,9 @@ def make_controller(R=None, design_model="report"):
 def test_kinematic_gains_match_the_closed_form(r):
     # With A = 0, Q = I and R = r I the Riccati solution gives K = V Uᵀ / √r
     # for J = U Σ Vᵀ: the command undoes J's rotation, whatever Σ is.
-    controller = make_controller(R=r * np.eye(2), design_model="kinematic")
-    assert controller.gains.shape == (51, 2, 2)
-    for theta, K in zip(controller.knot_joint_positions, controller.gains, strict=True):
+    schedule = make_controller(R=r * np.eye(2), design_model="kinematic").schedule
+    assert schedule.gains.shape == (51, 2, 2)
+    for theta, K in zip(schedule.joint_positions, schedule.gains, strict=True):
         U, _, Vt = np.linalg.svd(jacobian(theta, (0.5, 0.5)))
         np.testing.assert_allclose(K, Vt.T @ U.T / np.sqrt(r), atol=1e-9)
 
@@ -40,36 +52,64 @@ def test_kinematic_gains_match_the_closed_form(r):
 @pytest.mark.parametrize("design_model", ["report", "discrete"])
 @pytest.mark.parametrize("r", [1.0, 0.1])
 def test_gains_match_scipy_riccati_solutions(design_model, r):
-    controller = make_controller(R=r * np.eye(2), design_model=design_model)
-    for theta, K in zip(controller.knot_joint_positions, controller.gains, strict=True):
+    schedule = make_controller(R=r * np.eye(2), design_model=design_model).schedule
+    for theta, K in zip(schedule.joint_positions, schedule.gains, strict=True):
         expected = gain(jacobian(theta, (0.5, 0.5)), np.eye(2), r * np.eye(2), design_model, 0.1)
         np.testing.assert_allclose(K, expected, rtol=1e-8, atol=1e-10)
 
 
 def test_knots_are_the_path_at_knot_times_and_their_ik():
-    controller = make_controller()
-    np.testing.assert_allclose(controller.knot_times, 0.1 * np.arange(51), atol=1e-12)
+    schedule = make_controller().schedule
+    np.testing.assert_allclose(schedule.times, 0.1 * np.arange(51), atol=1e-12)
     for t, x_bar, theta in zip(
-        controller.knot_times,
-        controller.fixed_points,
-        controller.knot_joint_positions,
-        strict=True,
+        schedule.times, schedule.points, schedule.joint_positions, strict=True
     ):
         np.testing.assert_array_equal(x_bar, PATH.value(t).ravel())
         np.testing.assert_allclose(KINEMATICS.forward(theta), x_bar, atol=1e-12)
-    np.testing.assert_allclose(controller.knot_joint_positions[0], [0.1, 0.1], atol=1e-12)
+    np.testing.assert_allclose(schedule.joint_positions[0], [0.1, 0.1], atol=1e-12)
 
 
-def test_ports_are_named_and_only_the_command_is_feedthrough():
-    controller = make_controller()
-    assert controller.num_input_ports() == 1
-    assert controller.num_output_ports() == 2
-    ee = controller.GetInputPort("ee_position")
-    command = controller.GetOutputPort("joint_velocity_command")
-    fixed_point = controller.GetOutputPort("fixed_point")
-    assert (ee.size(), command.size(), fixed_point.size()) == (2, 2, 2)
-    assert controller.HasDirectFeedthrough(ee.get_index(), command.get_index())
-    assert not controller.HasDirectFeedthrough(ee.get_index(), fixed_point.get_index())
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"reference": "continuous"}, {"reference": "continuous", "synthesis": "finite_horizon"}],
+)
+def test_ports_are_named_and_only_the_command_is_feedthrough(options):
+    controller = make_controller(**options)
+    for system in (controller, controller.law):
+        assert system.num_input_ports() == 1
+        assert system.num_output_ports() == 2
+        ee = system.GetInputPort("ee_position")
+        command = system.GetOutputPort("joint_velocity_command")
+        reference = system.GetOutputPort("reference")
+        assert (ee.size(), command.size(), reference.size()) == (2, 2, 2)
+        assert system.HasDirectFeedthrough(ee.get_index(), command.get_index())
+        assert not system.HasDirectFeedthrough(ee.get_index(), reference.get_index())
+
+
+@pytest.mark.parametrize(
+    "options, law",
+    [
+        ({}, HeldKnotLaw),
+        ({"reference": "continuous"}, PathLaw),
+        ({"reference": "continuous", "feedforward": True}, PathLaw),
+        ({"reference": "continuous", "synthesis": "finite_horizon"}, FiniteHorizonLaw),
+        (
+            {"reference": "continuous", "feedforward": True, "synthesis": "finite_horizon"},
+            FiniteHorizonLaw,
+        ),
+    ],
+)
+def test_each_valid_combination_is_one_law(options, law):
+    config = ControllerConfig(**options)
+    assert (config.reference, config.feedforward, config.synthesis) in LAWS
+    assert type(make_controller(**options).law) is law
+
+
+def test_the_joint_speed_limit_is_drakes_saturation_after_the_law():
+    controller = make_controller(max_joint_speed=0.3)
+    names = {system.get_name() for system in controller.GetSystems()}
+    assert names == {"law", "joint_speed_limit"}
+    assert make_controller().saturation is None
 
 
 def held_after_events(simulator, controller, time):
@@ -77,7 +117,7 @@ def held_after_events(simulator, controller, time):
     simulator.AdvancePendingEvents()
     context = controller.GetMyContextFromRoot(simulator.get_context())
     return (
-        controller.get_fixed_point_output_port().Eval(context),
+        controller.get_reference_output_port().Eval(context),
         controller.get_joint_velocity_command_output_port().Eval(context),
     )
 
@@ -93,6 +133,7 @@ def test_holds_the_next_knot_over_each_interval_and_the_goal_after():
     # (time, index of the knot held): over [t_k, t_{k+1}) it is k + 1. Knot
     # times are k·h as floats (3 · 0.1 is just above 0.3).
     t = controller.knot_times
+    schedule = controller.schedule
     for time, index in [
         (0.0, 1),
         (0.05, 1),
@@ -103,9 +144,9 @@ def test_holds_the_next_knot_over_each_interval_and_the_goal_after():
         (5.5, 50),
     ]:
         x_bar, u = held_after_events(simulator, controller, time)
-        np.testing.assert_array_equal(x_bar, controller.fixed_points[index])
-        np.testing.assert_allclose(u, -controller.gains[index] @ (x - x_bar), rtol=1e-14)
-    np.testing.assert_allclose(controller.fixed_points[50], GOAL, atol=1e-15)
+        np.testing.assert_array_equal(x_bar, schedule.points[index])
+        np.testing.assert_allclose(u, -schedule.gains[index] @ (x - x_bar), rtol=1e-14)
+    np.testing.assert_allclose(schedule.points[50], GOAL, atol=1e-15)
 
 
 def test_initialization_picks_the_knot_of_the_start_time():
@@ -117,36 +158,31 @@ def test_initialization_picks_the_knot_of_the_start_time():
     simulator.get_mutable_context().SetTime(1.23)
     simulator.Initialize()
     x_bar, _ = held_after_events(simulator, controller, 1.23)
-    np.testing.assert_array_equal(x_bar, controller.fixed_points[13])
+    np.testing.assert_array_equal(x_bar, controller.schedule.points[13])
 
 
 @pytest.mark.parametrize(
     "Q, R, match",
     [
-        ([[1, 0], [0, 1], [0, 0]], np.eye(2), r"controller\.Q: must be 2×2"),
-        ([[1, 0.5], [0, 1]], np.eye(2), r"controller\.Q: must be symmetric"),
-        ([[1, 0], [0, -1]], np.eye(2), r"controller\.Q: must be positive semidefinite"),
-        (np.eye(2), [[1, 0], [0, 0]], r"controller\.R: must be positive definite"),
-        (np.eye(2), [[1.0]], r"controller\.R: must be 2×2"),
-        (np.eye(2), [[1, 0], [0, np.inf]], r"controller\.R: must be finite"),
+        ([[1, 0], [0, 1], [0, 0]], None, r"controller\.Q: must be 2×2"),
+        ([[1, 0.5], [0, 1]], None, r"controller\.Q: must be symmetric"),
+        ([[1, 0], [0, -1]], None, r"controller\.Q: must be positive semidefinite"),
+        (None, [[1, 0], [0, 0]], r"controller\.R: must be positive definite"),
+        (None, [[1.0]], r"controller\.R: must be 2×2"),
+        (None, [[1, 0], [0, np.inf]], r"controller\.R: must be finite"),
+        (None, np.eye(3).tolist(), r"controller\.R: must be 2×2 \(one row and column per joint"),
     ],
 )
 def test_bad_weights_name_the_matrix(Q, R, match):
     with pytest.raises(RrArmError, match=match):
-        check_weights(Q=Q, R=R)
+        check_controller_config(ControllerConfig(Q=Q, R=R), num_task_coordinates=2, num_joints=2)
 
 
 @pytest.mark.parametrize("design_model", ["report", "kinematic", "discrete"])
 def test_semidefinite_q_is_refused_before_drake_is_called(design_model):
     # Drake's discrete Riccati solver aborts the process on this input.
     with pytest.raises(RrArmError, match=r"controller\.Q: must be positive definite"):
-        knot_gain(
-            jacobian=np.eye(2),
-            Q=np.diag([1.0, 0.0]),
-            R=np.eye(2),
-            design_model=design_model,
-            knot_period=0.1,
-        )
+        check_design(Q=np.diag([1.0, 0.0]), design_model=design_model)
 
 
 def test_unknown_design_model_is_refused():

@@ -24,7 +24,7 @@ def test_dot_names_every_subsystem_and_port():
         "path_source",
         "ee_position",
         "joint_velocity_command",
-        "fixed_point",
+        "reference",
         "joint_positions",
     ):
         assert name in dot

@@ -2,20 +2,15 @@
 
 import numpy as np
 import pytest
-from pydrake.symbolic import Variable, cos, sin
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
 
-from rr_arm import AddTvlqrController, ArmKinematics, build_closed_loop, load_scenario, simulate
+from rr_arm import ArmConfig, MakeClosedLoop, load_scenario, simulate
 from rr_arm.dynamic_arm import inverse_dynamics_gains, make_arm_plant
-from rr_arm.scenario import make_path
 
 DYNAMIC = "plant: dynamic"
 
 
 def test_dynamic_diagram_builds_with_named_ports():
-    closed_loop = build_closed_loop(load_scenario(name="report", text=DYNAMIC))
+    closed_loop = MakeClosedLoop(load_scenario(name="report", text=DYNAMIC))
     diagram = closed_loop.diagram
     names = {system.get_name() for system in diagram.GetSystems()}
     assert {
@@ -39,7 +34,7 @@ def test_dynamic_diagram_builds_with_named_ports():
 
 
 def test_plant_has_the_urdf_rod_inertias():
-    plant = make_arm_plant(link_lengths=[0.5, 0.5], gravity_in_plane=False)
+    plant = make_arm_plant(arm_config=ArmConfig(), gravity_in_plane=False)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, [0.0, 0.0])
     M = plant.CalcMassMatrix(context)
@@ -53,21 +48,22 @@ def test_plant_has_the_urdf_rod_inertias():
 
 
 def test_gains_give_the_documented_joint_error_dynamics():
-    kp, ki, kd = inverse_dynamics_gains(natural_frequency=20.0, damping_ratio=1.0)
+    kp, ki, kd = inverse_dynamics_gains(natural_frequency=20.0, damping_ratio=1.0, num_joints=2)
     np.testing.assert_allclose(kp, [400.0, 400.0])
     np.testing.assert_allclose(kd, [40.0, 40.0])
     np.testing.assert_allclose(ki, [0.0, 0.0])
 
 
-def inner_loop_bound(kinematic, *, natural_frequency, link_lengths=(0.5, 0.5)):
+def inner_loop_bound(kinematic, *, natural_frequency, lever=1.5):
     """How far the dynamic tip may stray from the kinematic tip (m).
 
     Under inverse dynamics each joint error e = θ_d − θ obeys
     ë + 2ω ė + ω² e = θ̈_d (critically damped). θ̈_d = u_dot has a smooth part,
     giving |e| ≤ max|u_dot| / ω², and steps Δu at every knot switch, each an
     impulse whose response Δu · t e^(−ωt) peaks at Δu / (e ω); the tails of
-    earlier knots (0.1 s apart, ω · 0.1 = 2) at most double that. The tip
-    moves at most (L1 + L2) per radian of joint error.
+    earlier knots (0.1 s apart, ω · 0.1 = 2) at most double that. An error e
+    at joint i moves the tip at most r_i |e|, r_i the most the tip can be from
+    joint i's axis; ``lever`` is Σ r_i (m): for the 0.5/0.5 m 2R, 1 + 0.5.
     """
     u, t = kinematic.joint_velocity_commands, kinematic.time
     du = np.diff(u, axis=0)
@@ -76,7 +72,7 @@ def inner_loop_bound(kinematic, *, natural_frequency, link_lengths=(0.5, 0.5)):
     steps = np.abs(du[at_knot]).max()
     smooth = np.abs(du[~at_knot] / np.diff(t)[~at_knot, None]).max()
     omega = natural_frequency
-    return sum(link_lengths) * (smooth / omega**2 + 2.0 * steps / (np.e * omega))
+    return lever * (smooth / omega**2 + 2.0 * steps / (np.e * omega))
 
 
 @pytest.mark.parametrize("name", ["report", "report_low_r"])
@@ -106,38 +102,21 @@ def test_gravity_in_the_plane_still_converges_to_the_goal(name):
     assert errors[-1] < 5e-3
     assert errors[-1] < 0.2 * errors[result.time == 5.0][0]
     # Gravity is really on: held still, the arm would fall.
-    plant = make_arm_plant(link_lengths=[0.5, 0.5], gravity_in_plane=True)
+    plant = make_arm_plant(arm_config=ArmConfig(), gravity_in_plane=True)
     context = plant.CreateDefaultContext()
     assert np.abs(plant.CalcGravityGeneralizedForces(context)).max() > 1.0
 
 
-def test_helper_composes_into_a_diagram_with_nothing_else_of_rr_arm():
-    # A user's own arm, written as a Drake SymbolicVectorSystem: state θ,
-    # input u = θ_dot, output its own forward kinematics. Only the block is ours.
-    kinematics = ArmKinematics(link_lengths=[0.5, 0.5], home_bend=0.1)
-    scenario = load_scenario(name="report")
-    path = make_path(scenario, kinematics)
-    theta = [Variable("theta1"), Variable("theta2")]
-    u = [Variable("u1"), Variable("u2")]
-    tip = [
-        0.5 * cos(theta[0]) + 0.5 * cos(theta[0] + theta[1]),
-        0.5 * sin(theta[0]) + 0.5 * sin(theta[0] + theta[1]),
-    ]
-    builder = DiagramBuilder()
-    controller = AddTvlqrController(
-        builder=builder, path=path, kinematics=kinematics, Q=np.eye(2), R=np.eye(2), knot_period=0.1
-    )
-    arm = builder.AddSystem(SymbolicVectorSystem(state=theta, input=u, dynamics=u, output=tip))
-    builder.Connect(controller.GetOutputPort("joint_velocity_command"), arm.get_input_port())
-    builder.Connect(arm.get_output_port(), controller.GetInputPort("ee_position"))
-    logger = LogVectorOutput(arm.get_output_port(), builder, 0.05)
-    simulator = Simulator(builder.Build())
-    simulator.get_mutable_context().SetContinuousState([0.1, 0.1])
-    simulator.AdvanceTo(6.0)
-    tip_at_end = logger.FindLog(simulator.get_context()).data()[:, -1]
-    # The same closed loop as rr_arm's own report scenario, to its accuracy.
-    np.testing.assert_allclose(tip_at_end, simulate(scenario).ee_position[-1], atol=1e-4)
-    assert np.linalg.norm(tip_at_end - [-0.5, 0.6]) < 5e-3
+@pytest.mark.parametrize("name", ["planar_3r", "spatial_3r"])
+def test_the_new_arms_converge_on_the_dynamic_plant(name):
+    # spatial_3r's gravity along −z pulls on its pitch joints; the nominal
+    # inverse dynamics cancels it.
+    kinematic = simulate(load_scenario(name=name))
+    dynamic = simulate(load_scenario(name=name, text=DYNAMIC))
+    deviation = np.linalg.norm(dynamic.ee_position - kinematic.ee_position, axis=1).max()
+    # Both arms: r_i ≤ 1.0, 0.6 and 0.25 m (planar), 0.75, 0.75 and 0.35 m (spatial).
+    assert deviation <= inner_loop_bound(kinematic, natural_frequency=20.0, lever=1.85)
+    assert dynamic.metrics()["final_error"] < 5e-3
 
 
 def test_dynamic_plant_through_the_cli(tmp_path, capsys):

@@ -15,8 +15,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from independent_loop import fk
 
-from rr_arm import ArmKinematics, RrArmError, load_scenario, simulate
+from rr_arm import ArmConfig, RrArmError, load_scenario, make_arm_kinematics, simulate
 from rr_arm.cli import main
+from rr_arm.kinematics import rr_inverse, rr_workspace
 
 PROPERTY = settings(
     derandomize=True,
@@ -36,11 +37,12 @@ angles = st.floats(-math.pi, math.pi)
 @PROPERTY
 @given(l1=lengths, l2=lengths, bend=bends, fraction=unit, angle=angles)
 def test_fk_of_ik_is_the_point_over_the_whole_workspace(l1, l2, bend, fraction, angle):
-    kinematics = ArmKinematics(link_lengths=[l1, l2], home_bend=bend)
-    ring = kinematics.workspace
+    config = ArmConfig(link_lengths=[l1, l2], home_bend=bend)
+    kinematics = make_arm_kinematics(config)
+    ring = rr_workspace(config)
     radius = ring.inner_radius + fraction * (ring.outer_radius - ring.inner_radius)
     p = radius * np.array([math.cos(angle), math.sin(angle)])
-    theta = kinematics.inverse(p)
+    theta = rr_inverse(p, link_lengths=(l1, l2), home_bend=bend)
     assert bend - 1e-9 <= theta[1] <= math.pi - bend + 1e-9
     np.testing.assert_allclose(fk(theta, (l1, l2)), p, atol=1e-9)
     np.testing.assert_allclose(kinematics.forward(theta), p, atol=1e-9)
@@ -55,17 +57,20 @@ def test_fk_of_ik_is_the_point_over_the_whole_workspace(l1, l2, bend, fraction, 
     inward=st.booleans(),
     angle=angles,
 )
-def test_ik_outside_the_workspace_always_raises_our_error(l1, l2, bend, outside, inward, angle):
-    kinematics = ArmKinematics(link_lengths=[l1, l2], home_bend=bend)
-    ring = kinematics.workspace
+def test_a_goal_outside_the_ring_always_raises_our_error(l1, l2, bend, outside, inward, angle):
+    ring = rr_workspace(ArmConfig(link_lengths=[l1, l2], home_bend=bend))
     if inward:
         assume(ring.inner_radius > 1e-3)
         radius = ring.inner_radius * (1.0 - min(outside, 0.999)) - 1e-8
     else:
         radius = ring.outer_radius * (1.0 + outside) + 1e-8
     p = radius * np.array([math.cos(angle), math.sin(angle)])
-    with pytest.raises(RrArmError, match="outside the constrained workspace"):
-        kinematics.inverse(p)
+    text = (
+        f"arm: {{link_lengths: [{l1!r}, {l2!r}], home_bend: {bend!r}}}\n"
+        f"trajectory: {{goal: [{float(p[0])!r}, {float(p[1])!r}]}}"
+    )
+    with pytest.raises(RrArmError, match=r"trajectory\.goal: .* outside the constrained workspace"):
+        load_scenario(text=text)
 
 
 def point_in_ring(fraction, angle, *, inner=0.05, outer=0.99875, margin=0.05):
@@ -138,7 +143,16 @@ def test_random_valid_scenarios_converge_or_say_why(case):
 # Invalid scenario texts, each drawn from one family of mistakes.
 KEYS = ["arm", "trajectory", "controller", "simulation", "dynamics"]
 FIELDS = {
-    "arm": ["link_lengths", "home_bend"],
+    "arm": [
+        "model",
+        "base_frame",
+        "end_effector_frame",
+        "task_coordinates",
+        "home",
+        "min_singular_value",
+        "link_lengths",
+        "home_bend",
+    ],
     "trajectory": ["goal", "waypoints", "duration", "knot_period"],
     "controller": ["Q", "R", "design_model", "reference", "synthesis", "max_joint_speed"],
     "simulation": ["duration", "log_period"],

@@ -1,21 +1,27 @@
 import math
 
+import numpy as np
 import pytest
 
-from rr_arm import RrArmError, Scenario, load_scenario, scenario_names
-from rr_arm.scenario import make_kinematics, make_path
+from rr_arm import RrArmError, Scenario, load_scenario, make_arm_kinematics, scenario_names
+from rr_arm.arm import RR_ARM_MODEL, rr_home_bend, rr_link_lengths
+from rr_arm.controller import weights
+from rr_arm.kinematics import rr_workspace
+from rr_arm.trajectory import make_path
 
 
-def test_report_scenario_has_the_issue_keys_and_values():
+def test_report_scenario_has_the_reports_values():
     scenario = load_scenario(name="report")
-    assert scenario.arm.link_lengths == [0.5, 0.5]
-    assert scenario.arm.home_bend == 0.1
-    assert scenario.plant_link_lengths is None
+    assert scenario.arm.model == RR_ARM_MODEL
+    assert rr_link_lengths(scenario.arm) == (0.5, 0.5)
+    assert rr_home_bend(scenario.arm) == 0.1
+    assert scenario.arm.task_coordinates == ["x", "y"]
+    assert scenario.plant_link_lengths is None and scenario.plant_model is None
     assert scenario.trajectory.goal == [-0.5, 0.6]
     assert scenario.trajectory.waypoints == []
     assert (scenario.trajectory.duration, scenario.trajectory.knot_period) == (5.0, 0.1)
-    assert scenario.controller.Q == [[1, 0], [0, 1]]
-    assert scenario.controller.R == [[1, 0], [0, 1]]
+    Q, R = weights(scenario.controller, num_task_coordinates=2, num_joints=2)
+    assert Q.tolist() == [[1, 0], [0, 1]] and R.tolist() == [[1, 0], [0, 1]]
     assert scenario.controller.design_model == "report"
     assert (scenario.simulation.duration, scenario.simulation.log_period) == (6.0, 0.01)
     simulator = scenario.simulation.simulator
@@ -31,9 +37,38 @@ def test_defaults_are_the_report_scenario():
 
 
 def test_shipped_scenarios():
-    assert {"report", "report_low_r", "model_uncertainty"} <= set(scenario_names())
+    assert {"report", "report_low_r", "model_uncertainty", "planar_3r", "spatial_3r"} <= set(
+        scenario_names()
+    )
     assert load_scenario(name="report_low_r").controller.R == [[0.1, 0], [0, 0.1]]
     assert load_scenario(name="model_uncertainty").plant_link_lengths == [0.55, 0.45]
+
+
+def test_scenarios_merge_over_the_report():
+    # Each shipped scenario writes only what it changes; the rest is the report's.
+    report = load_scenario(name="report")
+    for name in scenario_names():
+        scenario = load_scenario(name=name)
+        assert repr(scenario.simulation) == repr(report.simulation), name
+        assert scenario.trajectory.knot_period == 0.1, name
+
+
+@pytest.mark.parametrize(
+    "name, model, home, goal, task",
+    [
+        ("planar_3r", "planar_3r", [0.2, 0.3, 0.3], [-0.3, 0.5], ["x", "y"]),
+        ("spatial_3r", "spatial_3r", [0.0, -0.3, 0.6], [0.1, 0.45, 0.55], ["x", "y", "z"]),
+    ],
+)
+def test_the_new_arms_scenarios(name, model, home, goal, task):
+    scenario = load_scenario(name=name)
+    assert scenario.arm.model == f"package://rr_arm/models/{model}.urdf"
+    assert (scenario.arm.home, scenario.trajectory.goal) == (home, goal)
+    assert scenario.arm.task_coordinates == task
+    assert (scenario.trajectory.duration, scenario.simulation.duration) == (5.0, 6.0)
+    assert np.array_equal(scenario.controller.Q, np.eye(len(task)))
+    assert np.array_equal(scenario.controller.R, np.eye(3))
+    assert scenario.controller.design_model == "report"
 
 
 def test_text_merges_over_the_named_scenario():
@@ -84,7 +119,7 @@ BAD_SCENARIOS = [
     ("arm: {link_lengths: [0.5]}", r"arm\.link_lengths: must hold two link lengths"),
     ("controller: {Q: [[1, 0], [0, -1]]}", r"controller\.Q: must be positive semidefinite"),
     ("controller: {Q: [[1, 2], [0, 1]]}", r"controller\.Q: must be symmetric"),
-    ("controller: {Q: [[1, 0, 0], [0, 1, 0]]}", r"controller\.Q: must be 2×2"),
+    ("controller: {Q: [[1, 0, 0], [0, 1, 0]]}", r"controller\.Q: must be 2×2 \(one row and"),
     (
         "controller: {Q: [[1, 0], [0, 0]]}",
         r"controller\.Q: must be positive definite for the report design model",
@@ -109,9 +144,9 @@ BAD_SCENARIOS = [
     ),
     (
         "arm: {lenghts: [0.5, 0.5]}",
-        r"arm\.lenghts: unknown key; allowed keys here are link_lengths, home_bend",
+        r"arm\.lenghts: unknown key; allowed keys here are model, base_frame",
     ),
-    ("speed: 3", r"speed: unknown key; allowed keys here are arm, plant_link_lengths"),
+    ("speed: 3", r"speed: unknown key; allowed keys here are arm, plant_model"),
     (
         "simulation: {simulator: {integrator: rk3}}",
         r"simulation\.simulator\.integrator: unknown key",
@@ -160,11 +195,98 @@ def test_missing_scenario_file():
         load_scenario(filename="/no/such.yaml")
 
 
+PLANAR = "arm: {model: package://rr_arm/models/planar_3r.urdf, home: [0.2, 0.3, 0.3]}\n"
+PLANAR_GOAL = "trajectory: {goal: [-0.3, 0.5]}\n"
+PLANAR_R = "controller: {R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}\n"
+
+# Bad input for the arm keys: (scenario text over report, the message).
+BAD_ARMS = [
+    (
+        "arm: {end_effector_frame: tip}",
+        r"arm\.end_effector_frame: package://rr_arm/models/rr_arm\.urdf has no frame 'tip'; "
+        r"its frames are .*ee",
+    ),
+    ("arm: {base_frame: plate}", r"arm\.base_frame: .* has no frame 'plate'; its frames are"),
+    ("arm: {base_frame: link1}", r"arm\.base_frame: 'link1' is moved by joint 'joint1'"),
+    ("arm: {model: /no/such/arm.urdf}", r"arm\.model: /no/such/arm\.urdf cannot be read"),
+    ("arm: {model: arm.obj}", r"arm\.model: must be a \.urdf or \.sdf file"),
+    ("arm: {model: package://nobody/arm.urdf}", r"arm\.model: package://nobody/arm\.urdf cannot"),
+    ("arm: {task_coordinates: [y, x]}", r"arm\.task_coordinates: must be a non-empty subset"),
+    ("arm: {task_coordinates: [x, w]}", r"arm\.task_coordinates: must be a non-empty subset"),
+    ("arm: {task_coordinates: []}", r"arm\.task_coordinates: must be a non-empty subset"),
+    (
+        "arm: {task_coordinates: [x, y, z]}",
+        r"arm\.task_coordinates: 3 coordinates \['x', 'y', 'z'\] are more than the 2 joints",
+    ),
+    ("arm: {home: [0.1, 0.1, 0.1]}", r"arm\.home: must hold one position per joint \(2 for"),
+    ("arm: {home: [7.0, 0.1]}", r"arm\.home\[0\]: 7 lies outside joint1's limits \[-6\.28"),
+    (
+        "arm: {model: package://rr_arm/models/planar_3r.urdf, link_lengths: [0.5, 0.5]}",
+        r"arm\.link_lengths: parameterizes the shipped 2R .* only",
+    ),
+    (
+        PLANAR + PLANAR_GOAL + PLANAR_R + "plant_link_lengths: [0.5, 0.5]",
+        r"plant_link_lengths: parameterizes the shipped 2R .* use plant_model",
+    ),
+    (
+        "plant_model: package://rr_arm/models/planar_3r.urdf",
+        r"plant_model: must have the joints of arm\.model \['joint1', 'joint2'\], got "
+        r"\['joint1', 'joint2', 'joint3'\]",
+    ),
+    (
+        PLANAR + PLANAR_GOAL + "controller: {R: [[1, 0], [0, 1]]}",
+        r"controller\.R: must be 3×3 \(one row and column per joint, 3 here\), got shape \(2, 2\)",
+    ),
+    (
+        PLANAR + PLANAR_GOAL + "controller: {Q: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}",
+        r"controller\.Q: must be 2×2 \(one row and column per task coordinate, 2 here\)",
+    ),
+    (
+        PLANAR + PLANAR_R + "trajectory: {goal: [-0.3, 0.5, 0.1]}",
+        r"trajectory\.goal: must be a point \[x, y\] in metres",
+    ),
+    (
+        PLANAR + PLANAR_R + "trajectory: {goal: [1.2, 0.0]}",
+        r"trajectory: the nominal joint path comes too near a singularity at t = 1\.\d+ s, "
+        r"point \(0\.9\d*, 0\.3\d*\): the task Jacobian's smallest singular value is "
+        r"[\d.e-]+ < arm\.min_singular_value 0\.01",
+    ),
+    (
+        PLANAR + PLANAR_R + "trajectory: {goal: [-0.05, 0.0]}",
+        r"trajectory: the nominal joint path leaves joint\d's limits \[-2\.6, 2\.6\] at "
+        r"p\(4\.\d{3} s\) = \(-0\.0\d*, [\d.e-]+\), where it would be",
+    ),
+    ("arm: {min_singular_value: 0}", r"arm\.min_singular_value: must lie in \(0, 1000\]"),
+    (
+        "arm: {min_singular_value: 0.05}",
+        r"trajectory: the nominal joint path comes too near a singularity at t = 0\.000 s",
+    ),
+    (
+        "initial_joint_offset: [0.1]",
+        r"initial_joint_offset: must hold one offset per joint \(2\)",
+    ),
+]
+
+
+@pytest.mark.parametrize("text, match", BAD_ARMS)
+def test_bad_arm_keys_name_the_field(text, match):
+    with pytest.raises(RrArmError, match=match) as info:
+        load_scenario(text=text)
+    assert "\n" not in str(info.value)
+
+
+def test_a_model_file_that_does_not_parse(tmp_path):
+    model = tmp_path / "broken.urdf"
+    model.write_text("<robot name='broken'><link name='base'></robot>")
+    with pytest.raises(RrArmError, match=r"arm\.model: .*broken\.urdf does not parse: "):
+        load_scenario(text=f"arm: {{model: {model}}}")
+
+
 def test_home_tip_on_the_outer_boundary_is_accepted():
     # The report starts at FK(δθ, δθ), exactly on the outer boundary r(δθ):
     # the boundary belongs to the workspace, up to rounding.
     scenario = load_scenario(name="report")
-    nominal, _ = make_kinematics(scenario)
-    start = make_path(scenario, nominal).value(0.0).ravel()
+    nominal = make_arm_kinematics(scenario.arm)
+    start = make_path(scenario.trajectory, start=nominal.forward([0.1, 0.1])).value(0.0).ravel()
     assert math.hypot(*start) == pytest.approx(math.sqrt(0.5 + 0.5 * math.cos(0.1)), rel=1e-14)
-    assert nominal.workspace.contains(start)
+    assert rr_workspace(scenario.arm).contains(start)

@@ -5,9 +5,17 @@ import numpy as np
 import pytest
 from independent_loop import fk, run
 
-from rr_arm import RrArmError, TvlqrController, load_scenario, simulate
-from rr_arm.controller import knot_gain, nominal_joint_velocity
-from rr_arm.scenario import make_kinematics, make_path
+from rr_arm import (
+    ControllerConfig,
+    MakeClosedLoop,
+    RrArmError,
+    TvlqrController,
+    load_scenario,
+    make_joint_path,
+    simulate,
+)
+from rr_arm.controller import check_controller_config
+from rr_arm.gains import NominalJointVelocity, knot_gain
 
 
 def scenario_text(**controller):
@@ -33,19 +41,21 @@ def test_continuous_reference_matches_the_scipy_loop(feedforward):
     np.testing.assert_allclose(result.ee_position, ee, rtol=0, atol=1e-5)
 
 
-def test_feedforward_is_the_nominal_joint_velocity():
-    scenario = load_scenario(name="feedforward")
-    nominal, _ = make_kinematics(scenario)
-    path = make_path(scenario, nominal)
+@pytest.mark.parametrize("name", ["feedforward", "planar_3r", "spatial_3r"])
+def test_feedforward_is_the_nominal_joint_velocity(name):
+    closed_loop = MakeClosedLoop(load_scenario(name=name))
+    nominal, path = closed_loop.nominal_kinematics, closed_loop.path
+    joint_path = closed_loop.joint_path
     velocity = path.derivative(1)
+    feedforward = NominalJointVelocity(path=path, kinematics=nominal, joint_path=joint_path)
     for t in (0.7, 2.5, 4.1):
-        p = path.value(t)[:, 0]
-        theta = nominal.inverse(p)
-        u_ff = nominal_joint_velocity(kinematics=nominal, path=path, velocity=velocity, time=t)
+        theta = joint_path.value(t)
+        u_ff = feedforward.value(t)
+        # The smallest joint velocity that does it: orthogonal to J's null space.
+        J = nominal.jacobian(theta)
+        np.testing.assert_allclose(u_ff, np.linalg.pinv(J) @ velocity.value(t)[:, 0], atol=1e-12)
         # Moves the nominal tip along the path: J u_ff = ṗ.
-        np.testing.assert_allclose(
-            nominal.jacobian(theta) @ u_ff, velocity.value(t)[:, 0], atol=1e-12
-        )
+        np.testing.assert_allclose(J @ u_ff, velocity.value(t)[:, 0], atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["feedforward", "finite_horizon"])
@@ -74,11 +84,9 @@ def test_feedforward_corrects_a_start_one_centimetre_off_the_path(synthesis):
 
 def test_finite_horizon_law_is_drakes_result():
     scenario = load_scenario(name="finite_horizon", text="simulation: {duration: 2.0}")
-    from rr_arm import build_closed_loop
-
-    controller = build_closed_loop(scenario).controller
+    controller = MakeClosedLoop(scenario).controller
     result = simulate(scenario)
-    fh = controller.finite_horizon
+    fh = controller.law.result
     for i in range(0, len(result.time), 23):
         t, x = result.time[i], result.ee_position[i]
         expected = (
@@ -96,29 +104,30 @@ def test_finite_horizon_gain_at_the_start_approaches_the_knot_lqr_gain():
     scenario = load_scenario(
         text="arm: {home_bend: 0.8}\ntrajectory: {duration: 40.0}\nsimulation: {duration: 1.0}"
     )
-    nominal, _ = make_kinematics(scenario)
-    path = make_path(scenario, nominal)
+    closed_loop = MakeClosedLoop(scenario)
     controller = TvlqrController(
-        path=path,
-        kinematics=nominal,
-        Q=np.eye(2),
-        R=np.eye(2),
+        config=ControllerConfig(
+            design_model="report",
+            reference="continuous",
+            synthesis="finite_horizon",
+            Qf=(1e-6 * np.eye(2)).tolist(),
+        ),
+        kinematics=closed_loop.nominal_kinematics,
+        path=closed_loop.path,
+        joint_path=make_joint_path(scenario.arm, scenario.trajectory),
         knot_period=0.1,
-        design_model="report",
-        reference="continuous",
-        synthesis="finite_horizon",
-        Qf=1e-6 * np.eye(2),
     )
+    schedule = controller.schedule
     K_lqr = knot_gain(
-        jacobian=controller.knot_jacobians[0],
+        jacobian=schedule.jacobians[0],
         Q=np.eye(2),
         R=np.eye(2),
         design_model="report",
         knot_period=0.1,
     )
-    np.testing.assert_allclose(controller.gains[0], K_lqr, rtol=2e-3, atol=2e-3)
+    np.testing.assert_allclose(schedule.gains[0], K_lqr, rtol=2e-3, atol=2e-3)
     # ... but not at the end, where the tiny Qf lets the gain fade.
-    assert np.abs(controller.gains[-1]).max() < 0.1 * np.abs(K_lqr).max()
+    assert np.abs(schedule.gains[-1]).max() < 0.1 * np.abs(K_lqr).max()
 
 
 def test_saturation_caps_the_joint_speed():
@@ -168,7 +177,7 @@ def test_initial_joint_offset_starts_the_arm_there():
             "initial_joint_offset: [2.0, 0.0]",
             r"initial_joint_offset\[0\]: must lie in \[−π/2, π/2\]",
         ),
-        ("initial_joint_offset: [0.1]", r"initial_joint_offset: must be \[Δθ1, Δθ2\]"),
+        ("initial_joint_offset: [0.1]", r"initial_joint_offset: must hold one offset per joint"),
     ],
 )
 def test_bad_options_are_refused(text, match):
@@ -176,15 +185,8 @@ def test_bad_options_are_refused(text, match):
         load_scenario(text=text)
 
 
-def test_the_block_refuses_feedforward_on_knots():
-    scenario = load_scenario()
-    nominal, _ = make_kinematics(scenario)
+def test_the_config_check_refuses_feedforward_on_knots():
     with pytest.raises(RrArmError, match="feedforward"):
-        TvlqrController(
-            path=make_path(scenario, nominal),
-            kinematics=nominal,
-            Q=np.eye(2),
-            R=np.eye(2),
-            knot_period=0.1,
-            feedforward=True,
+        check_controller_config(
+            ControllerConfig(feedforward=True), num_task_coordinates=2, num_joints=2
         )

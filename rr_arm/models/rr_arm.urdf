@@ -1,17 +1,21 @@
 <?xml version="1.0"?>
 <!--
   The 2R planar arm of the TVLQR report: two revolute joints about z, links
-  along their own x axes in the world x-y plane, and the end-effector frame `ee`
-  at the tip of link2. The base is welded to the world, so the plant has
-  exactly two positions (theta1, theta2).
+  along their own x axes in the world x-y plane, and the end-effector link `ee`
+  at the tip of link2. rr_arm welds `base` to the world in code, so the plant
+  has exactly two positions (theta1, theta2) and the file is standard URDF.
 
   The nominal link lengths are 0.5 m each. rr_arm.arm.arm_urdf() rewrites the
-  marked lengths (joint2's origin, the `ee` frame, each link's visual and
+  marked lengths (joint2's origin, the `ee` joint, each link's visual and
   inertial) for other lengths, so this file stays the one description of the
   arm. Inertias: 1 kg per link, a uniform rod of the link's length about its
   centre (m L^2 / 12 about the y and z axes, ~0 about the rod's own axis),
   centre of mass at mid-link: realistic enough for a light arm, and what the
   dynamic variant (rr_arm.dynamic_arm) simulates.
+
+  Joint limits: joint1 may turn a full turn either way (the analytic inverse
+  kinematics puts the shoulder angle in (-2 pi, pi]); joint2 within (-pi, pi).
+  The efforts (N m) are well above what the report's motions need.
 -->
 <robot name="rr_arm">
   <material name="base_grey"><color rgba="0.35 0.35 0.35 1"/></material>
@@ -25,10 +29,6 @@
       <material name="base_grey"/>
     </visual>
   </link>
-  <joint name="base_weld" type="fixed">
-    <parent link="world"/>
-    <child link="base"/>
-  </joint>
 
   <link name="link1">
     <inertial>
@@ -46,6 +46,7 @@
     <parent link="base"/>
     <child link="link1"/>
     <axis xyz="0 0 1"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="50" velocity="10"/>
   </joint>
 
   <link name="link2">
@@ -74,9 +75,16 @@
     <parent link="link1"/>
     <child link="link2"/>
     <axis xyz="0 0 1"/>
+    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="50" velocity="10"/>
   </joint>
 
-  <frame name="ee" link="link2" xyz="0.5 0 0"/>
+  <!-- The tracked point: the origin of `ee`, at the tip of link2. -->
+  <link name="ee"/>
+  <joint name="ee_joint" type="fixed">
+    <origin xyz="0.5 0 0"/>
+    <parent link="link2"/>
+    <child link="ee"/>
+  </joint>
 
   <!-- A torque actuator per joint, for the dynamic arm's inverse-dynamics
        controller; the kinematic arm does not use them. -->

@@ -12,20 +12,22 @@ from pydrake.systems.primitives import (
     Integrator,
     LogVectorOutput,
     Multiplexer,
-    Saturation,
     TrajectorySource,
     VectorLogSink,
 )
 
-from rr_arm.controller import AddTvlqrController, TvlqrController
+from rr_arm.arm import simulated_arm_config
+from rr_arm.controller import TvlqrController
 from rr_arm.dynamic_arm import make_arm_plant, make_inverse_dynamics_controller
-from rr_arm.kinematics import ArmKinematics, EndEffectorPosition
-from rr_arm.scenario import make_kinematics, make_path
+from rr_arm.errors import RrArmError
+from rr_arm.joint_path import make_joint_path
+from rr_arm.kinematics import ArmKinematics, EndEffectorPosition, make_arm_kinematics
+from rr_arm.trajectory import make_path
 
-# The signals logged by build_closed_loop, in the order SimulationResult holds them.
+# The signals logged by MakeClosedLoop, in the order SimulationResult holds them.
 LOGGED_SIGNALS = (
     "ee_position",
-    "fixed_point",
+    "reference",
     "path",
     "joint_positions",
     "joint_velocity_command",
@@ -38,22 +40,22 @@ class ClosedLoop:
 
     Attributes:
         diagram: the closed-loop Diagram.
-        controller: the TVLQR block.
-        integrator: the Integrator of the commanded joint velocities (rad): the
-            arm's joint angles on the kinematic plant, the desired θ_d on the
-            dynamic one. It starts at the home pose plus ``initial_joint_offset``.
-        saturation: the Saturation limiting |u_i| to ``max_joint_speed``, or
-            None when unlimited.
-        ee_kinematics: the simulated arm's tip kinematics (plant link lengths).
+        controller: the TvlqrController.
+        integrator: the Integrator of the commanded joint velocities: the
+            arm's joint positions on the kinematic plant, the desired θ_d on
+            the dynamic one. It starts at the home pose plus
+            ``initial_joint_offset``.
+        ee_kinematics: the simulated arm's tip kinematics.
         path_source: the TrajectorySource of p(t), held at the goal after the end.
         loggers: a VectorLogSink per name in LOGGED_SIGNALS; the command
-            logged is the one the arm receives (after saturation), the joint
-            positions are the arm's own. They publish only when forced, so
-            that simulate() can sample each one after the events at the
+            logged is the one the arm receives (after any speed limit), the
+            joint positions are the arm's own. They publish only when forced,
+            so that simulate() can sample each one after the events at the
             sample time (see rr_arm.simulation).
         nominal_kinematics: the controller's model of the arm.
         plant_kinematics: the simulated arm's kinematics.
         path: the PiecewisePolynomial p(t).
+        joint_path: the nominal joint path θ̄(t) along it.
         synthesis_wall_time: the seconds the controller took to build (its gains).
         plant: the dynamic arm's MultibodyPlant, or None on the kinematic plant.
         inverse_dynamics: the InverseDynamicsController, or None.
@@ -62,94 +64,111 @@ class ClosedLoop:
     diagram: Diagram
     controller: TvlqrController
     integrator: Integrator
-    saturation: Saturation | None
     ee_kinematics: EndEffectorPosition
     path_source: TrajectorySource
     loggers: dict[str, VectorLogSink]
     nominal_kinematics: ArmKinematics
     plant_kinematics: ArmKinematics
     path: object
+    joint_path: object
     synthesis_wall_time: float
     plant: MultibodyPlant | None = None
     inverse_dynamics: InverseDynamicsController | None = None
 
 
-def build_closed_loop(scenario):
+def make_plant_kinematics(scenario, nominal):
+    """The simulated arm's ArmKinematics: ``plant_model``, ``plant_link_lengths`` or the nominal.
+
+    Raises:
+        RrArmError: the simulated arm's joints are not the nominal arm's.
+    """
+    config = simulated_arm_config(
+        scenario.arm,
+        plant_model=scenario.plant_model,
+        plant_link_lengths=scenario.plant_link_lengths,
+    )
+    if config is scenario.arm:
+        return nominal
+    plant = make_arm_kinematics(config)
+    if plant.joint_names != nominal.joint_names:
+        raise RrArmError(
+            f"plant_model: must have the joints of arm.model {list(nominal.joint_names)}, "
+            f"got {list(plant.joint_names)}"
+        )
+    return plant
+
+
+def initial_joint_positions(scenario, kinematics):
+    """The home pose plus ``initial_joint_offset`` (rad or m)."""
+    offset = scenario.initial_joint_offset
+    return kinematics.home_joint_positions + (0.0 if offset is None else np.asarray(offset))
+
+
+def MakeClosedLoop(scenario):
     """Builds the scenario's closed-loop diagram and returns it with its handles.
 
-    The controller designs with ``arm.link_lengths``; the simulated arm and its
-    measured tip use ``plant_link_lengths``. The commanded joint velocities go
-    (through a Saturation with ``controller.max_joint_speed``) to an
-    Integrator that starts at the home pose θ1 = θ2 = δθ plus
-    ``initial_joint_offset``. On the kinematic plant its output is the arm's θ;
-    on the dynamic plant it is θ_d, and [θ_d, u] is the desired state of Drake's
-    InverseDynamicsController, which drives a MultibodyPlant with torques
-    (see rr_arm.dynamic_arm). Either way the tip is computed from the arm's
-    own joint angles and fed back to the controller.
+    The controller designs with ``arm``; the simulated arm and its measured
+    tip use ``plant_model`` or ``plant_link_lengths`` where given. The
+    commanded joint velocities go to an Integrator that starts at the home
+    pose plus ``initial_joint_offset``. On the kinematic plant its output is
+    the arm's θ; on the dynamic plant it is θ_d, and [θ_d, u] is the desired
+    state of Drake's InverseDynamicsController, which drives a MultibodyPlant
+    with torques (see rr_arm.dynamic_arm). Either way the tip is computed
+    from the arm's own joint positions and fed back to the controller.
+
+    The scenario must be checked (load_scenario does it); this trusts it.
     """
-    nominal, plant_kinematics = make_kinematics(scenario)
-    path = make_path(scenario, nominal)
-    config = scenario.controller
-    initial_joint_positions = plant_kinematics.home_joint_positions + np.asarray(
-        scenario.initial_joint_offset, dtype=float
-    )
+    nominal = make_arm_kinematics(scenario.arm)
+    plant_kinematics = make_plant_kinematics(scenario, nominal)
+    path = make_path(scenario.trajectory, start=nominal.forward(nominal.home_joint_positions))
+    joint_path = make_joint_path(scenario.arm, scenario.trajectory)
+    initial = initial_joint_positions(scenario, plant_kinematics)
+    n = nominal.num_joints
 
     builder = DiagramBuilder()
     start = time.perf_counter()
-    controller = AddTvlqrController(
-        builder=builder,
-        path=path,
-        kinematics=nominal,
-        Q=config.Q,
-        R=config.R,
-        knot_period=scenario.trajectory.knot_period,
-        design_model=config.design_model,
-        reference=config.reference,
-        feedforward=config.feedforward,
-        synthesis=config.synthesis,
-        Qf=config.Qf,
+    controller = builder.AddNamedSystem(
+        "tvlqr_controller",
+        TvlqrController(
+            config=scenario.controller,
+            kinematics=nominal,
+            path=path,
+            joint_path=joint_path,
+            knot_period=scenario.trajectory.knot_period,
+        ),
     )
     synthesis_wall_time = time.perf_counter() - start
-    integrator = builder.AddNamedSystem("joint_integrator", Integrator(2))
-    integrator.set_default_integral_value(initial_joint_positions)
+    integrator = builder.AddNamedSystem("joint_integrator", Integrator(n))
+    integrator.set_default_integral_value(initial)
     ee_kinematics = builder.AddNamedSystem(
         "arm_kinematics", EndEffectorPosition(kinematics=plant_kinematics)
     )
     path_source = builder.AddNamedSystem("path_source", TrajectorySource(path))
-
     command = controller.get_joint_velocity_command_output_port()
-    saturation = None
-    if config.max_joint_speed is not None:
-        limit = np.full(2, config.max_joint_speed)
-        saturation = builder.AddNamedSystem("joint_speed_limit", Saturation(-limit, limit))
-        builder.Connect(command, saturation.get_input_port())
-        command = saturation.get_output_port()
     builder.Connect(command, integrator.get_input_port())
 
     plant = inverse_dynamics = None
     if scenario.plant == "kinematic":
         joint_positions = integrator.get_output_port()
     else:
-        dynamics = scenario.dynamics
         plant = builder.AddNamedSystem(
             "arm_plant",
             make_arm_plant(
-                link_lengths=plant_kinematics.link_lengths,
-                gravity_in_plane=dynamics.gravity_in_plane,
-                initial_joint_positions=initial_joint_positions,
+                arm_config=simulated_arm_config(
+                    scenario.arm,
+                    plant_model=scenario.plant_model,
+                    plant_link_lengths=scenario.plant_link_lengths,
+                ),
+                gravity_in_plane=scenario.dynamics.gravity_in_plane,
+                initial_joint_positions=initial,
             ),
         )
         inverse_dynamics = builder.AddNamedSystem(
             "inverse_dynamics_controller",
-            make_inverse_dynamics_controller(
-                model_link_lengths=nominal.link_lengths,
-                gravity_in_plane=dynamics.gravity_in_plane,
-                natural_frequency=dynamics.natural_frequency,
-                damping_ratio=dynamics.damping_ratio,
-            ),
+            make_inverse_dynamics_controller(arm_config=scenario.arm, config=scenario.dynamics),
         )
-        desired_state = builder.AddNamedSystem("desired_joint_state", Multiplexer([2, 2]))
-        plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([2, 2]))
+        desired_state = builder.AddNamedSystem("desired_joint_state", Multiplexer([n, n]))
+        plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([n, n]))
         builder.Connect(integrator.get_output_port(), desired_state.get_input_port(0))
         builder.Connect(command, desired_state.get_input_port(1))
         builder.Connect(
@@ -170,7 +189,7 @@ def build_closed_loop(scenario):
 
     sources = {
         "ee_position": ee_kinematics.get_ee_position_output_port(),
-        "fixed_point": controller.get_fixed_point_output_port(),
+        "reference": controller.get_reference_output_port(),
         "path": path_source.get_output_port(),
         "joint_positions": joint_positions,
         "joint_velocity_command": command,
@@ -187,13 +206,13 @@ def build_closed_loop(scenario):
         diagram=diagram,
         controller=controller,
         integrator=integrator,
-        saturation=saturation,
         ee_kinematics=ee_kinematics,
         path_source=path_source,
         loggers=loggers,
         nominal_kinematics=nominal,
         plant_kinematics=plant_kinematics,
         path=path,
+        joint_path=joint_path,
         synthesis_wall_time=synthesis_wall_time,
         plant=plant,
         inverse_dynamics=inverse_dynamics,

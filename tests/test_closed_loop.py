@@ -1,11 +1,12 @@
 import numpy as np
+import pytest
 from independent_loop import fk
 
-from rr_arm import LOGGED_SIGNALS, build_closed_loop, load_scenario
+from rr_arm import LOGGED_SIGNALS, MakeClosedLoop, load_scenario
 
 
 def test_subsystems_and_ports_are_named():
-    closed_loop = build_closed_loop(load_scenario(name="report"))
+    closed_loop = MakeClosedLoop(load_scenario(name="report"))
     diagram = closed_loop.diagram
     names = {system.get_name() for system in diagram.GetSystems()}
     assert {"tvlqr_controller", "joint_integrator", "arm_kinematics", "path_source"} <= names
@@ -20,30 +21,31 @@ def test_subsystems_and_ports_are_named():
 
 
 def test_state_is_the_joint_angles_and_the_held_knot():
-    closed_loop = build_closed_loop(load_scenario(name="report"))
+    closed_loop = MakeClosedLoop(load_scenario(name="report"))
     context = closed_loop.diagram.CreateDefaultContext()
     assert context.num_continuous_states() == 2
     np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), [0.1, 0.1])
-    # The held fixed point (2) and gain (4).
+    # The held knot's point (2) and gain (4).
     assert context.num_discrete_state_groups() == 1
     assert context.get_discrete_state(0).size() == 6
 
 
 def test_derivatives_at_the_start_are_the_control_law():
     scenario = load_scenario(name="model_uncertainty")
-    closed_loop = build_closed_loop(scenario)
+    closed_loop = MakeClosedLoop(scenario)
     diagram = closed_loop.diagram
     context = diagram.CreateDefaultContext()
     derivatives = diagram.EvalTimeDerivatives(context).CopyToVector()
     controller = closed_loop.controller
     # The simulated arm (0.55/0.45) measures its own tip; the held knot is knot 1.
     x = fk(np.array([0.1, 0.1]), (0.55, 0.45))
-    expected = -controller.gains[1] @ (x - controller.fixed_points[1])
+    schedule = controller.schedule
+    expected = -schedule.gains[1] @ (x - schedule.points[1])
     np.testing.assert_allclose(derivatives, expected, rtol=1e-12)
 
 
 def test_graphviz_shows_the_loop():
-    dot = build_closed_loop(load_scenario(name="report")).diagram.GetGraphvizString()
+    dot = MakeClosedLoop(load_scenario(name="report")).diagram.GetGraphvizString()
     for name in (
         "tvlqr_controller",
         "joint_integrator",
@@ -51,3 +53,24 @@ def test_graphviz_shows_the_loop():
         "joint_velocity_command",
     ):
         assert name in dot
+
+
+@pytest.mark.parametrize("name, n, m", [("planar_3r", 3, 2), ("spatial_3r", 3, 3)])
+def test_any_arm_closes_the_same_loop_with_its_sizes(name, n, m):
+    closed_loop = MakeClosedLoop(load_scenario(name=name))
+    context = closed_loop.diagram.CreateDefaultContext()
+    assert context.num_continuous_states() == n
+    # The held knot's point (m) and gain (n × m).
+    assert context.get_discrete_state(0).size() == m + n * m
+    controller = closed_loop.controller
+    assert controller.get_ee_position_input_port().size() == m
+    assert controller.get_joint_velocity_command_output_port().size() == n
+    assert controller.get_reference_output_port().size() == m
+    # The derivatives at the start are the law at the home pose.
+    derivatives = closed_loop.diagram.EvalTimeDerivatives(context).CopyToVector()
+    home = closed_loop.nominal_kinematics.home_joint_positions
+    x = closed_loop.nominal_kinematics.forward(home)
+    schedule = controller.schedule
+    np.testing.assert_allclose(
+        derivatives, -schedule.gains[1] @ (x - schedule.points[1]), rtol=1e-12
+    )

@@ -1,0 +1,313 @@
+"""The controller's design: LQR gains at every knot, or Drake's finite-horizon LQR.
+
+Everything here is data made once from the arm's nominal model, before any
+system is built: the knot schedule (knot times, the path's points there, the
+nominal joint positions and Jacobians, and the gains), the nominal joint
+velocity for feedforward, and Drake's finite-horizon LQR result. The laws in
+rr_arm.controller are small systems built from that data.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.controllers import (
+    DiscreteTimeLinearQuadraticRegulator,
+    FiniteHorizonLinearQuadraticRegulator,
+    FiniteHorizonLinearQuadraticRegulatorOptions,
+    LinearQuadraticRegulator,
+)
+from pydrake.systems.primitives import TrajectoryAffineSystem
+from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
+
+from rr_arm.errors import RrArmError
+from rr_arm.joint_path import minimum_norm_joint_velocity
+from rr_arm.trajectory import knot_times as make_knot_times
+
+# How each knot's linear model x_dot = A x + B u is read; see knot_lqr().
+DESIGN_MODELS = ("report", "kinematic", "discrete")
+# Spacing of the samples of J(θ̄(t)) and u_ff(t) given to the finite-horizon
+# LQR (s). Cubic splines through them give the same gains as 10 ms samples to
+# 1e-5 and track to 1e-7 m, in half the synthesis time.
+_FINITE_HORIZON_SAMPLE_PERIOD = 0.05
+
+
+def check_design(*, Q, design_model):
+    """Raises unless Drake's LQR can find a stabilizing gain for ``design_model`` with Q.
+
+    All three design models have A = I or A = 0: no mode is asymptotically
+    stable on its own, so detectability of (A, Q^½) needs every mode weighted,
+    i.e. Q positive definite. (Drake's discrete Riccati solver aborts the
+    process on an undetectable pair, so this is checked before calling it.)
+    """
+    if design_model not in DESIGN_MODELS:
+        raise RrArmError(
+            f"controller.design_model: must be one of {', '.join(DESIGN_MODELS)}, "
+            f"got {design_model!r}"
+        )
+    smallest = np.linalg.eigvalsh(np.asarray(Q, dtype=float)).min()
+    if smallest <= 0.0:
+        raise RrArmError(
+            f"controller.Q: must be positive definite for the {design_model} design model "
+            f"(A has no stable mode, so an unweighted mode is undetectable); "
+            f"smallest eigenvalue is {smallest:.6g}"
+        )
+
+
+def knot_gain(*, jacobian, Q, R, design_model, knot_period):
+    """The LQR gain K (n×m, rad/s per m) at one knot, for u = −K (x − x̄); see knot_lqr."""
+    K, _ = knot_lqr(jacobian=jacobian, Q=Q, R=R, design_model=design_model, knot_period=knot_period)
+    return K
+
+
+def knot_lqr(*, jacobian, Q, R, design_model, knot_period):
+    """The LQR gain K and cost-to-go S at one knot, for u = −K (x − x̄).
+
+    ``design_model`` says which linear model of x_dot = J(θ) θ_dot is designed
+    for, with x the m task coordinates and u the n joint velocities:
+
+    - ``report``: A = I, B = J(θ̄), the continuous Riccati equation. This is the
+      report's Eq. 1 as written. Its A = I belongs to the discrete-time model
+      x[k+1] = x[k] + h J u[k]; read as a continuous model it designs for a plant
+      that drifts away at rate 1/s, so the gains are higher than needed.
+    - ``kinematic``: A = 0, B = J(θ̄), the exact linearization of
+      x_dot = J(θ) θ_dot at a fixed point, continuous Riccati equation.
+    - ``discrete``: A = I, B = knot_period · J(θ̄), the discrete Riccati equation
+      (Drake's DiscreteTimeLinearQuadraticRegulator). The gain is then applied
+      continuously, like the others.
+
+    The caller has checked Q and R (check_design and the controller's config
+    check); Drake is never asked what it aborts on.
+    """
+    identity = np.eye(len(Q))
+    try:
+        if design_model == "report":
+            K, S = LinearQuadraticRegulator(identity, jacobian, Q, R)
+        elif design_model == "kinematic":
+            K, S = LinearQuadraticRegulator(0.0 * identity, jacobian, Q, R)
+        else:
+            K, S = DiscreteTimeLinearQuadraticRegulator(identity, knot_period * jacobian, Q, R)
+    except RuntimeError as e:
+        message = str(e).splitlines()[0]
+        raise RrArmError(
+            f"controller.Q/controller.R: Drake's LQR found no stabilizing gain "
+            f"({design_model} model): {message}"
+        ) from None
+    return K, S
+
+
+@dataclasses.dataclass(frozen=True)
+class KnotSchedule:
+    """The knots and their gains: knot k sits at t_k = k · knot_period.
+
+    Attributes:
+        knot_period: h (s).
+        times: t_k (s), N + 1 of them, from 0 to the path's duration.
+        points: x̄_k = p(t_k) (m), (N + 1)×m: the points the gains are designed at.
+        joint_positions: θ̄_k = θ̄(t_k) (rad or m), (N + 1)×n.
+        jacobians: J(θ̄_k), (N + 1)×m×n.
+        gains: K_k (rad/s per m), (N + 1)×n×m: the per-knot LQR gains, or the
+            finite-horizon gains K(t_k) for that synthesis.
+    """
+
+    knot_period: float
+    times: np.ndarray
+    points: np.ndarray
+    joint_positions: np.ndarray
+    jacobians: np.ndarray
+    gains: np.ndarray
+
+    def held_index(self, time):
+        """The index of the knot held at ``time`` (s): k + 1 over [t_k, t_{k+1})."""
+        # The tolerance keeps an event at k·h, which may round to just below
+        # k·h / h = k, on knot k.
+        k = math.floor(time / self.knot_period + 1e-6)
+        return min(max(k + 1, 1), len(self.times) - 1)
+
+    def closed_loop_rates(self):
+        """The rates (1/s) at which the nominal arm closes on each knot, (N + 1)×m, ascending.
+
+        Holding knot k, the nominal arm near x̄_k obeys e_dot = −J_k K_k e; these
+        are the real parts of the eigenvalues of J_k K_k. The error left after
+        one knot period is about exp(−rate · knot_period).
+        """
+        rates = [
+            np.linalg.eigvals(J @ K).real for J, K in zip(self.jacobians, self.gains, strict=True)
+        ]
+        return np.sort(np.array(rates), axis=1)
+
+
+def knots_of(*, path, kinematics, joint_path, knot_period):
+    """The schedule's knots without gains: times, points, joint positions and Jacobians."""
+    times = make_knot_times(duration=path.end_time(), knot_period=knot_period)
+    joint_positions = np.array([joint_path.value(t) for t in times])
+    return dict(
+        knot_period=float(knot_period),
+        times=times,
+        points=path.vector_values(times).T,
+        joint_positions=joint_positions,
+        jacobians=np.array([kinematics.jacobian(theta) for theta in joint_positions]),
+    )
+
+
+def make_knot_schedule(*, path, kinematics, joint_path, Q, R, design_model, knot_period):
+    """Drake's LQR at every knot, linearized at the knot's nominal joint positions."""
+    knots = knots_of(
+        path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
+    )
+    gains = np.array(
+        [
+            knot_gain(jacobian=J, Q=Q, R=R, design_model=design_model, knot_period=knot_period)
+            for J in knots["jacobians"]
+        ]
+    )
+    return KnotSchedule(**knots, gains=gains)
+
+
+class NominalJointVelocity:
+    """u_ff(t) = J(θ̄(t))⁺ ṗ(t) (rad/s): the joint speeds that move the nominal tip along p.
+
+    J⁺ is the Moore–Penrose (minimum-norm) inverse, J⁻¹ for a square J: for a
+    redundant arm the smallest joint velocity, as the nominal joint path's
+    resolution of redundancy.
+    """
+
+    def __init__(self, *, path, kinematics, joint_path):
+        self._velocity = path.derivative(1)
+        self._kinematics = kinematics
+        self._joint_path = joint_path
+
+    def value(self, time):
+        J = self._kinematics.jacobian(self._joint_path.value(time))
+        return minimum_norm_joint_velocity(J, self._velocity.value(time)[:, 0])
+
+
+def _negated(trajectory):
+    return PiecewisePolynomial(
+        [
+            -1.0 * trajectory.getPolynomialMatrix(i)
+            for i in range(trajectory.get_number_of_segments())
+        ],
+        trajectory.get_segment_times(),
+    )
+
+
+def _constant(value):
+    return PiecewisePolynomial(np.asarray(value, dtype=float))
+
+
+def finite_horizon_lqr(
+    *, path, kinematics, joint_path, Q, R, Qf, design_model, knot_period, feedforward
+):
+    """Drake's FiniteHorizonLinearQuadraticRegulator along the nominal x0(t) = p(t).
+
+    The plant model is a TrajectoryAffineSystem, which Drake can convert to
+    AutoDiffXd, with B(t) = J(θ̄(t)) (a cubic spline through samples every
+    50 ms) and, by design model:
+
+    - ``kinematic``: x_dot = J(t) u, exactly the arm;
+    - ``report``: x_dot = (x − p(t)) + J(t) u, the report's A = I acting on
+      the deviation from the nominal, as Eq. 1 acts on x − x̄;
+    - ``discrete``: x[n+1] = x[n] + knot_period · J(t_n) u[n], solved with
+      the Riccati difference equation.
+
+    The nominal input u0(t) is u_ff(t) with feedforward, else zero (then
+    Drake's affine term k0(t) is all the anticipation there is). Qf None
+    means the infinite-horizon cost-to-go S of knot_lqr at the goal, so the
+    gains do not fade as the horizon ends.
+
+    Returns:
+        Drake's FiniteHorizonLinearQuadraticRegulatorResult: the law is
+        u = u0(t) − K(t) (x − x0(t)) − k0(t).
+    """
+    m, n = kinematics.num_task_coordinates, kinematics.num_joints
+    duration = path.end_time()
+    count = int(np.ceil(duration / _FINITE_HORIZON_SAMPLE_PERIOD)) + 1
+    times = np.linspace(0.0, duration, count)
+    velocity = path.derivative(1)
+    jacobians = [kinematics.jacobian(joint_path.value(t)) for t in times]
+    zero_mn = np.zeros((m, n))
+    if feedforward:
+        u_ff = np.column_stack(
+            [
+                minimum_norm_joint_velocity(J, velocity.value(t)[:, 0])
+                for J, t in zip(jacobians, times, strict=True)
+            ]
+        )
+        u0 = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            times, u_ff, np.zeros((n, 1)), np.zeros((n, 1))
+        )
+    else:
+        u0 = _constant(np.zeros((n, 1)))
+    identity, zero = np.eye(m), np.zeros((m, m))
+    if design_model == "discrete":
+        B = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            times, [knot_period * J for J in jacobians], zero_mn, zero_mn
+        )
+        system = TrajectoryAffineSystem(
+            _constant(identity),
+            B,
+            _constant(np.zeros((m, 1))),
+            _constant(identity),
+            _constant(zero_mn),
+            _constant(np.zeros((m, 1))),
+            time_period=knot_period,
+        )
+    else:
+        B = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            times, jacobians, zero_mn, zero_mn
+        )
+        report = design_model == "report"
+        system = TrajectoryAffineSystem(
+            _constant(identity if report else zero),
+            B,
+            _negated(path) if report else _constant(np.zeros((m, 1))),
+            _constant(identity),
+            _constant(zero_mn),
+            _constant(np.zeros((m, 1))),
+        )
+    if Qf is None:
+        _, Qf = knot_lqr(
+            jacobian=jacobians[-1], Q=Q, R=R, design_model=design_model, knot_period=knot_period
+        )
+    options = FiniteHorizonLinearQuadraticRegulatorOptions()
+    # The Riccati ODE is smooth: fifth order takes a quarter of the time of
+    # Drake's default RK3 for the same gains (to 1e-5).
+    options.simulator_config = SimulatorConfig(
+        integration_scheme="runge_kutta5", accuracy=1e-4, max_step_size=0.1
+    )
+    options.x0 = path
+    options.u0 = u0
+    options.Qf = np.asarray(Qf, dtype=float)
+    try:
+        return FiniteHorizonLinearQuadraticRegulator(
+            system, system.CreateDefaultContext(), 0.0, duration, Q, R, options
+        )
+    except RuntimeError as e:
+        raise RrArmError(
+            f"controller.synthesis: Drake's finite-horizon LQR failed: {str(e).splitlines()[0]}"
+        ) from None
+
+
+def held_trajectories(result):
+    """The finite-horizon result's K(t) and k0(t), zero-order held for a discrete-time result.
+
+    A discrete-time result holds K[n] and k0[n] at the sample times only; the
+    law applies them continuously, held between samples.
+    """
+    return tuple(
+        trajectory.ToZeroOrderHold()
+        if isinstance(trajectory, DiscreteTimeTrajectory)
+        else trajectory
+        for trajectory in (result.K, result.k0)
+    )
+
+
+def make_finite_horizon_schedule(*, result, path, kinematics, joint_path, knot_period):
+    """A KnotSchedule whose gains are the finite-horizon K(t) sampled at the knots."""
+    K, _ = held_trajectories(result)
+    knots = knots_of(
+        path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
+    )
+    return KnotSchedule(**knots, gains=np.array([K.value(t) for t in knots["times"]]))

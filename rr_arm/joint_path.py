@@ -1,0 +1,345 @@
+"""The nominal joint path θ̄(t) along the Cartesian path p(t), and the checks it must pass.
+
+The controller linearizes the arm at θ̄(t): at each knot, and along the whole
+path for the finite-horizon synthesis and the feedforward. How θ̄ is found:
+
+- the shipped 2R keeps its analytic IK on the home pose's elbow branch;
+- any other arm uses Drake's ``InverseKinematics`` (SNOPT, or IPOPT where
+  SNOPT is missing) at every point of the check grid (every millisecond, and
+  every knot time), each solve warm-started from the point before and
+  minimizing ‖θ − θ_previous‖² subject to FK(θ) = p(t) in the task
+  coordinates and the model's joint limits. A redundant arm (n > m) is so
+  resolved by the smallest joint motion: to first order each step is
+  θ̇ = J⁺ ṗ, the minimum-norm joint velocity, which is also what the
+  feedforward uses. Between grid points θ̄(t) is the cubic Hermite spline
+  through the solutions with those velocities.
+
+Along the whole path θ̄ must stay inside the joint limits and keep the task
+Jacobian's smallest singular value at or above ``arm.min_singular_value``.
+"""
+
+import collections
+import math
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+from pydrake.trajectories import PiecewisePolynomial
+
+from rr_arm.arm import is_rr_arm, model_source, rr_home_bend, rr_link_lengths
+from rr_arm.errors import RrArmError
+from rr_arm.kinematics import make_arm_kinematics, rr_inverse, rr_workspace
+from rr_arm.trajectory import (
+    PATH_CHECK_SPACING,
+    check_path_in_workspace,
+    format_point,
+    knot_times,
+    make_path,
+)
+
+# An IK solution must put the tracked point this close to the path (m).
+IK_TOLERANCE = 1e-10
+# Joint paths kept per process, most recently used last.
+_CACHE_SIZE = 64
+_cache = collections.OrderedDict()
+
+
+def minimum_norm_joint_velocity(J, velocity):
+    """θ̇ = J⁺ v = Jᵀ (J Jᵀ)⁻¹ v: the smallest joint velocity that moves the point at v."""
+    J = np.asarray(J, dtype=float)
+    if J.shape[0] == J.shape[1]:
+        return np.linalg.solve(J, velocity)
+    return J.T @ np.linalg.solve(J @ J.T, velocity)
+
+
+class AnalyticJointPath:
+    """θ̄(t) = IK(p(t)) for the shipped 2R, in closed form at any time.
+
+    Args:
+        path: p(t), a 2×1 trajectory (m).
+        link_lengths: [L1, L2] (m).
+        home_bend: δθ (rad), which bounds the elbow angle.
+    """
+
+    def __init__(self, *, path, link_lengths, home_bend):
+        self._path = path
+        self._link_lengths = tuple(link_lengths)
+        self._home_bend = home_bend
+
+    def value(self, time):
+        """θ̄(t) (rad)."""
+        return rr_inverse(
+            self._path.value(time)[:, 0],
+            link_lengths=self._link_lengths,
+            home_bend=self._home_bend,
+        )
+
+
+class SampledJointPath:
+    """θ̄(t) as the cubic Hermite spline through IK solutions on the check grid.
+
+    Args:
+        trajectory: the PiecewisePolynomial θ̄(t) (n×1).
+    """
+
+    def __init__(self, *, trajectory):
+        self.trajectory = trajectory
+
+    def value(self, time):
+        """θ̄(t) (rad or m)."""
+        return self.trajectory.value(time)[:, 0]
+
+
+def check_times(*, duration, knots):
+    """Every ``PATH_CHECK_SPACING`` from 0 to ``duration``, with the knot times merged in (s)."""
+    count = max(2, math.ceil(duration / PATH_CHECK_SPACING) + 1)
+    grid = np.linspace(0.0, duration, count)
+    # A grid time within a nanosecond of a knot gives way to the knot itself.
+    nearest = np.abs(grid[:, None] - knots[None, :]).min(axis=1) if len(knots) else grid * 0
+    return np.union1d(grid[nearest > 1e-9], knots)
+
+
+class _InverseKinematics:
+    """Drake's InverseKinematics for one point at a time, warm-started and continuous."""
+
+    def __init__(self, kinematics, *, with_joint_limits=True):
+        plant = kinematics.plant
+        self._kinematics = kinematics
+        self._with_joint_limits = with_joint_limits
+        self._ik = InverseKinematics(plant, with_joint_limits=with_joint_limits)
+        self._q = self._ik.q()
+        self._rows = [("x", "y", "z").index(axis) for axis in kinematics.task_coordinates]
+        self._position = self._ik.AddPositionConstraint(
+            kinematics.end_effector_frame,
+            np.zeros(3),
+            plant.world_frame(),
+            np.full(3, -np.inf),
+            np.full(3, np.inf),
+        )
+        n = kinematics.num_joints
+        self._prog = self._ik.get_mutable_prog()
+        self._cost = self._prog.AddQuadraticErrorCost(np.eye(n), np.zeros(n), self._q)
+        snopt = SnoptSolver()
+        self._solver = snopt if snopt.available() and snopt.enabled() else IpoptSolver()
+        self._options = SolverOptions()
+
+    def solve(self, p, previous):
+        """θ with FK(θ) = p nearest to ``previous`` (within the limits), or None."""
+        lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
+        lower[self._rows] = p
+        upper[self._rows] = p
+        self._position.evaluator().UpdateLowerBound(lower)
+        self._position.evaluator().UpdateUpperBound(upper)
+        self._cost.evaluator().UpdateCoefficients(
+            2.0 * np.eye(len(previous)), -2.0 * previous, previous @ previous
+        )
+        result = self._solver.Solve(self._prog, previous, self._options)
+        if not result.is_success():
+            return None
+        theta = self._polish(result.GetSolution(self._q), p)
+        residual = np.linalg.norm(self._kinematics.forward(theta) - p)
+        inside = not self._with_joint_limits or self._kinematics.limits_violation(theta) is None
+        return theta if residual <= IK_TOLERANCE and inside else None
+
+    def _polish(self, theta, p):
+        # The solver stops at its feasibility tolerance (~1e-6); Newton steps
+        # along J⁺ take the point onto the path without leaving the
+        # minimum-motion solution to first order.
+        for _ in range(4):
+            error = p - self._kinematics.forward(theta)
+            if np.linalg.norm(error) <= 1e-14:
+                break
+            theta = theta + minimum_norm_joint_velocity(self._kinematics.jacobian(theta), error)
+        return theta
+
+
+def _solve_along(kinematics, path, times):
+    """IK at every time from the home pose on; returns the solutions and the first failure.
+
+    Returns:
+        (solutions for times[:i], i) where IK failed at times[i], or
+        (solutions for every time, None).
+    """
+    ik = _InverseKinematics(kinematics)
+    samples = [kinematics.home_joint_positions]
+    for i, t in enumerate(times[1:], start=1):
+        theta = ik.solve(path.value(t)[:, 0], samples[-1])
+        if theta is None:
+            return np.array(samples), i
+        samples.append(theta)
+    return np.array(samples), None
+
+
+def _ik_failure(kinematics, path, time, previous):
+    """The one-line error for an IK failure: the joint that would leave its limits, or reach."""
+    p = path.value(time)[:, 0]
+    where = f"p({time:.3f} s) = {format_point(p, 4)}"
+    unlimited = _InverseKinematics(kinematics, with_joint_limits=False).solve(p, previous)
+    joint = None if unlimited is None else kinematics.limits_violation(unlimited)
+    if joint is not None:
+        return RrArmError(
+            f"trajectory: the nominal joint path leaves {kinematics.joint_names[joint]}'s "
+            f"limits [{kinematics.lower_limits[joint]:.4g}, {kinematics.upper_limits[joint]:.4g}] "
+            f"at {where}, where it would be {unlimited[joint]:.4g}; move the goal or waypoints"
+        )
+    return RrArmError(
+        f"trajectory: Drake's InverseKinematics found no joint positions within the joint "
+        f"limits that reach {where} from θ = {format_point(previous, 4)}; the point may be out "
+        f"of reach: move the goal or waypoints"
+    )
+
+
+def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singular_value):
+    """Raises if θ̄ leaves the joint limits or the singularity margin anywhere on the grid.
+
+    Raises:
+        RrArmError: naming the time, the point and what is wrong.
+    """
+    for i, theta in enumerate(positions):
+        joint = kinematics.limits_violation(theta)
+        if joint is not None:
+            raise RrArmError(
+                f"trajectory: the nominal joint path leaves {kinematics.joint_names[joint]}'s "
+                f"limits [{kinematics.lower_limits[joint]:.4g}, "
+                f"{kinematics.upper_limits[joint]:.4g}] at t = {times[i]:.3f} s, point "
+                f"{format_point(path.value(times[i])[:, 0], 4)}, where it is "
+                f"{theta[joint]:.4g}; move the goal or waypoints"
+            )
+    smallest = np.linalg.svd(jacobians, compute_uv=False)[:, -1]
+    if smallest.min() < min_singular_value:
+        i = int(np.argmax(smallest < min_singular_value))
+        raise RrArmError(
+            f"trajectory: the nominal joint path comes too near a singularity at "
+            f"t = {times[i]:.3f} s, point {format_point(path.value(times[i])[:, 0], 4)}: the "
+            f"task Jacobian's smallest singular value is {smallest[i]:.3g} < "
+            f"arm.min_singular_value {min_singular_value:g}; move the goal or waypoints"
+        )
+
+
+def make_joint_path(arm_config, trajectory_config):
+    """The nominal joint path of a scenario's arm along its path, checked.
+
+    Kept per process, keyed by the model's content and every config value it
+    depends on, so a repeated call is free and a changed input is never
+    served a stale path.
+
+    Returns:
+        An AnalyticJointPath (the shipped 2R) or a SampledJointPath.
+
+    Raises:
+        RrArmError: a goal or waypoint outside the 2R's ring, IK fails
+            (naming the time and the point), or the path leaves the joint
+            limits or the singularity margin.
+    """
+    key = (
+        model_source(arm_config),
+        arm_config.base_frame,
+        arm_config.end_effector_frame,
+        tuple(arm_config.task_coordinates),
+        None if arm_config.home is None else tuple(arm_config.home),
+        arm_config.home_bend,
+        float(arm_config.min_singular_value),
+        tuple(float(v) for v in trajectory_config.goal),
+        tuple(tuple(float(v) for v in point) for point in trajectory_config.waypoints),
+        float(trajectory_config.duration),
+        float(trajectory_config.knot_period),
+    )
+    if key in _cache:
+        _cache.move_to_end(key)
+        return _cache[key]
+    joint_path = _solve_joint_path(arm_config, trajectory_config)
+    _cache[key] = joint_path
+    if len(_cache) > _CACHE_SIZE:
+        _cache.popitem(last=False)
+    return joint_path
+
+
+def _check_in_ring(arm_config, trajectory_config, path):
+    workspace = rr_workspace(arm_config)
+    named_points = [("trajectory.goal", trajectory_config.goal)] + [
+        (f"trajectory.waypoints[{i}]", p) for i, p in enumerate(trajectory_config.waypoints)
+    ]
+    for field_name, p in named_points:
+        if not workspace.contains(p):
+            raise RrArmError(
+                f"{field_name}: ({p[0]:.6g}, {p[1]:.6g}) has radius {math.hypot(*p):.6g} m, "
+                f"outside the constrained workspace: allowed radius {workspace.describe()}"
+            )
+    check_path_in_workspace(path=path, workspace=workspace)
+
+
+def _solve_joint_path(arm_config, trajectory_config):
+    kinematics = make_arm_kinematics(arm_config)
+    path = make_path(trajectory_config, start=kinematics.forward(kinematics.home_joint_positions))
+    analytic = None
+    if is_rr_arm(arm_config):
+        _check_in_ring(arm_config, trajectory_config, path)
+        analytic = AnalyticJointPath(
+            path=path,
+            link_lengths=rr_link_lengths(arm_config),
+            home_bend=rr_home_bend(arm_config),
+        )
+    return solve_joint_path(
+        kinematics=kinematics,
+        path=path,
+        knot_period=trajectory_config.knot_period,
+        min_singular_value=arm_config.min_singular_value,
+        analytic=analytic,
+    )
+
+
+def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analytic=None):
+    """The nominal joint path along ``path`` from the arm's home pose, checked on the grid.
+
+    Args:
+        kinematics: the nominal ArmKinematics; its home is where the path starts.
+        path: p(t) (m), which must start at the home pose's tracked point.
+        knot_period: the time between knots (s), whose times join the grid.
+        min_singular_value: the singularity margin.
+        analytic: a closed-form joint path to check and return (the 2R's), or
+            None to solve Drake's InverseKinematics along the grid.
+
+    Raises:
+        RrArmError: the path does not start at the home pose, IK fails, or
+            the path leaves the joint limits or the singularity margin.
+    """
+    start = kinematics.forward(kinematics.home_joint_positions)
+    if path.rows() != len(start) or np.linalg.norm(path.value(0.0)[:, 0] - start) > 1e-9:
+        raise RrArmError(
+            f"path: must start at the home pose's tracked point {format_point(start)} "
+            f"(m = {len(start)} rows), got {path.rows()} rows starting at "
+            f"{format_point(path.value(0.0)[:, 0])}"
+        )
+    duration = path.end_time()
+    knots = knot_times(duration=duration, knot_period=knot_period)
+    times = check_times(duration=duration, knots=knots)
+    failure = None
+    if analytic is not None:
+        positions = np.array([analytic.value(t) for t in times])
+    else:
+        positions, failure = _solve_along(kinematics, path, times)
+    jacobians = np.array([kinematics.jacobian(theta) for theta in positions])
+    # Where IK fails, what came before says why first: a path that runs into
+    # a singularity is out of reach beyond it.
+    check_joint_path(
+        kinematics=kinematics,
+        times=times[: len(positions)],
+        positions=positions,
+        jacobians=jacobians,
+        path=path,
+        min_singular_value=min_singular_value,
+    )
+    if failure is not None:
+        raise _ik_failure(kinematics, path, times[failure], positions[-1])
+    if analytic is not None:
+        return analytic
+    velocity = path.derivative(1)
+    rates = np.array(
+        [
+            minimum_norm_joint_velocity(J, velocity.value(t)[:, 0])
+            for J, t in zip(jacobians, times, strict=True)
+        ]
+    )
+    return SampledJointPath(
+        trajectory=PiecewisePolynomial.CubicHermite(times, positions.T, rates.T)
+    )
