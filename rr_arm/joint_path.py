@@ -136,20 +136,23 @@ class _InverseKinematics:
         result = self._solver.Solve(self._prog, previous, self._options)
         if not result.is_success():
             return None
-        theta = self._polish(result.GetSolution(self._q), p)
+        theta = self._polish(result.GetSolution(self._q), p, previous)
         residual = np.linalg.norm(self._kinematics.forward(theta) - p)
         inside = not self._with_joint_limits or self._kinematics.limits_violation(theta) is None
         return theta if residual <= IK_TOLERANCE and inside else None
 
-    def _polish(self, theta, p):
-        # The solver stops at its feasibility tolerance (~1e-6); Newton steps
-        # along J⁺ take the point onto the path without leaving the
-        # minimum-motion solution to first order.
-        for _ in range(4):
-            error = p - self._kinematics.forward(theta)
-            if np.linalg.norm(error) <= 1e-14:
-                break
-            theta = theta + minimum_norm_joint_velocity(self._kinematics.jacobian(theta), error)
+    def _polish(self, theta, p, previous):
+        # The solver stops at its tolerances (~1e-6). These Gauss–Newton steps
+        # θ ← θ_prev + J⁺ (p − FK(θ) + J (θ − θ_prev)) converge to the exact
+        # minimum-motion solution: FK(θ) = p with θ − θ_prev in the row space
+        # of J (no motion along J's null space that the cost does not pay for).
+        for _ in range(6):
+            J = self._kinematics.jacobian(theta)
+            step = p - self._kinematics.forward(theta) + J @ (theta - previous)
+            updated = previous + minimum_norm_joint_velocity(J, step)
+            if np.linalg.norm(updated - theta) <= 1e-15:
+                return updated
+            theta = updated
         return theta
 
 
