@@ -15,6 +15,7 @@ def test_the_four_notebooks_exist():
         "03_model_uncertainty.ipynb",
         "04_meshcat.ipynb",
         "05_dynamic_arm.ipynb",
+        "06_any_arm.ipynb",
     ]
 
 
