@@ -15,7 +15,7 @@ DEFAULT_FRAME_PERIOD = 1.0 / 32
 
 
 class _RunVisualizer(PlanarSceneGraphVisualizer):
-    """Drake's planar visualizer, plus the tip's trail and the held fixed point of a run.
+    """Drake's planar visualizer, plus the tip's trail and the reference of a run.
 
     The base class draws the arm's geometry and writes the time in the title.
     """
@@ -27,7 +27,7 @@ class _RunVisualizer(PlanarSceneGraphVisualizer):
         self._reference = view.task(result.reference)
         (self._trail,) = self.ax.plot([], [], ":", color="k", lw=1.2, label="end effector")
         (self._held,) = self.ax.plot(
-            [], [], "x", color=REFERENCE_COLOUR, ms=10, mew=2, label="held fixed point x̄"
+            [], [], "x", color=REFERENCE_COLOUR, ms=10, mew=2, label="reference x̄"
         )
 
     def draw(self, context):

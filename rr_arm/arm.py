@@ -112,6 +112,11 @@ def arm_urdf(*, link_lengths):
         raise RrArmError(
             f"arm.link_lengths: need two positive lengths in metres, got {list(link_lengths)}"
         )
+    return _rewritten_urdf(tuple(lengths))
+
+
+@functools.lru_cache(maxsize=64)
+def _rewritten_urdf(lengths):
     robot = ET.fromstring((models_directory() / "rr_arm.urdf").read_text())
     for name, length in zip(("link1", "link2"), lengths, strict=True):
         link = robot.find(f"link[@name='{name}']")

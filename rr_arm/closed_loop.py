@@ -6,15 +6,8 @@ import time
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
-from pydrake.systems.primitives import (
-    Demultiplexer,
-    Integrator,
-    LogVectorOutput,
-    Multiplexer,
-    TrajectorySource,
-    VectorLogSink,
-)
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import Demultiplexer, Integrator, Multiplexer
 
 from rr_arm.arm import simulated_arm_config
 from rr_arm.controller import TvlqrController
@@ -24,14 +17,8 @@ from rr_arm.joint_path import make_joint_path
 from rr_arm.kinematics import ArmKinematics, EndEffectorPosition, make_arm_kinematics
 from rr_arm.trajectory import make_path
 
-# The signals logged by MakeClosedLoop, in the order SimulationResult holds them.
-LOGGED_SIGNALS = (
-    "ee_position",
-    "reference",
-    "path",
-    "joint_positions",
-    "joint_velocity_command",
-)
+# The signals simulate() samples, as ClosedLoop.signals names them.
+LOGGED_SIGNALS = ("ee_position", "reference", "joint_positions", "joint_velocity_command")
 
 
 @dataclasses.dataclass
@@ -46,12 +33,14 @@ class ClosedLoop:
             the dynamic one. It starts at the home pose plus
             ``initial_joint_offset``.
         ee_kinematics: the simulated arm's tip kinematics.
-        path_source: the TrajectorySource of p(t), held at the goal after the end.
-        loggers: a VectorLogSink per name in LOGGED_SIGNALS; the command
-            logged is the one the arm receives (after any speed limit), the
-            joint positions are the arm's own. They publish only when forced,
-            so that simulate() can sample each one after the events at the
-            sample time (see rr_arm.simulation).
+        signals: the output port of each of LOGGED_SIGNALS: the command is
+            the one the arm receives (after any speed limit), the joint
+            positions are the arm's own. simulate() samples them from the
+            integrator's dense output (see rr_arm.simulation); the diagram
+            has no loggers, as every system in it costs time at every
+            derivative evaluation.
+        joint_position_indices: where the arm's joint positions sit in the
+            diagram's continuous state vector.
         nominal_kinematics: the controller's model of the arm.
         plant_kinematics: the simulated arm's kinematics.
         path: the PiecewisePolynomial p(t).
@@ -65,8 +54,8 @@ class ClosedLoop:
     controller: TvlqrController
     integrator: Integrator
     ee_kinematics: EndEffectorPosition
-    path_source: TrajectorySource
-    loggers: dict[str, VectorLogSink]
+    signals: dict[str, OutputPort]
+    joint_position_indices: np.ndarray
     nominal_kinematics: ArmKinematics
     plant_kinematics: ArmKinematics
     path: object
@@ -143,7 +132,6 @@ def MakeClosedLoop(scenario):
     ee_kinematics = builder.AddNamedSystem(
         "arm_kinematics", EndEffectorPosition(kinematics=plant_kinematics)
     )
-    path_source = builder.AddNamedSystem("path_source", TrajectorySource(path))
     command = controller.get_joint_velocity_command_output_port()
     builder.Connect(command, integrator.get_input_port())
 
@@ -187,28 +175,30 @@ def MakeClosedLoop(scenario):
         ee_kinematics.get_ee_position_output_port(), controller.get_ee_position_input_port()
     )
 
-    sources = {
+    signals = {
         "ee_position": ee_kinematics.get_ee_position_output_port(),
         "reference": controller.get_reference_output_port(),
-        "path": path_source.get_output_port(),
         "joint_positions": joint_positions,
         "joint_velocity_command": command,
     }
-    loggers = {}
-    for name in LOGGED_SIGNALS:
-        logger = LogVectorOutput(sources[name], builder, {TriggerType.kForced})
-        logger.set_name(f"{name}_logger")
-        loggers[name] = logger
 
     diagram = builder.Build()
     diagram.set_name(f"rr_arm_{scenario.plant}_closed_loop")
+    # A diagram's continuous state is its subsystems' states in order; the
+    # joint positions are the integrator's state, or the plant's first n.
+    owner = integrator if plant is None else plant
+    offset = 0
+    for system in diagram.GetSystems():
+        if system is owner:
+            break
+        offset += system.num_continuous_states()
     return ClosedLoop(
         diagram=diagram,
         controller=controller,
         integrator=integrator,
         ee_kinematics=ee_kinematics,
-        path_source=path_source,
-        loggers=loggers,
+        signals=signals,
+        joint_position_indices=offset + np.arange(n),
         nominal_kinematics=nominal,
         plant_kinematics=plant_kinematics,
         path=path,

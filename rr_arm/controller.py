@@ -28,7 +28,13 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Saturation
+from pydrake.systems.primitives import (
+    Adder,
+    Saturation,
+    TrajectoryAffineSystem,
+    TrajectorySource,
+)
+from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.gains import (
@@ -44,6 +50,9 @@ from rr_arm.gains import (
 REFERENCES = ("knots", "continuous")
 # How the gains are made: Drake's LQR per knot, or Drake's finite-horizon LQR.
 SYNTHESES = ("knot_lqr", "finite_horizon")
+# How the law is computed: its Python LeafSystem, or Drake's C++ systems
+# built from the same gains (see the laws' compiled()).
+IMPLEMENTATIONS = ("leaf_system", "compiled")
 
 
 @dataclasses.dataclass
@@ -74,6 +83,11 @@ class ControllerConfig:
     # The largest joint speed |u_i| the arm accepts (rad/s or m/s), applied by
     # a Drake Saturation block; null means unlimited.
     max_joint_speed: float | None = None
+    # How the law is computed: leaf_system (the law's Python LeafSystem) or
+    # compiled (the same law from the same gains in Drake's C++ systems, with
+    # Python only at knot switches). null means leaf_system for a single run
+    # and compiled inside a sweep.
+    implementation: str | None = None
 
 
 def _check_matrix(name, matrix, size, what, *, definite):
@@ -128,6 +142,11 @@ def check_controller_config(config, *, num_task_coordinates, num_joints):
         _check_matrix("controller.Qf", config.Qf, m, tracked, definite=False)
     check_design(Q=Q, design_model=config.design_model)
     check_combination(config)
+    if config.implementation is not None and config.implementation not in IMPLEMENTATIONS:
+        raise RrArmError(
+            f"controller.implementation: must be null or one of {', '.join(IMPLEMENTATIONS)}, "
+            f"got {config.implementation!r}"
+        )
     if config.max_joint_speed is not None and not 0.0 < config.max_joint_speed < math.inf:
         raise RrArmError(
             f"controller.max_joint_speed: must be positive and finite, got {config.max_joint_speed}"
@@ -162,15 +181,166 @@ def check_combination(config):
     )
 
 
+# The compiled held-knot laws switch their gains this long after each knot
+# time t_k, between two integrator step boundaries at t_k and t_k + δ (s).
+SWITCH_DELAY = 1e-9
+
+
+def _held_knot_trajectory(schedule, values):
+    """The next knot's ``values`` over each knot interval, switching just after the knot.
+
+    Over [t_k + δ/2, t_{k+1} + δ/2) it is values[k + 1] (the last after the
+    last knot), δ = SWITCH_DELAY. A step that ends at t_k sees the value
+    before the switch and a step from t_k + δ the one after, as the
+    LeafSystem's discrete state gives them; the step [t_k, t_k + δ] between
+    is too short to matter (δ |Δu| ~ 1e-9 rad).
+    """
+    count = len(schedule.times)
+    breaks = schedule.times + 0.5 * SWITCH_DELAY
+    breaks[0] = schedule.times[0]
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 2:
+        # One vector per knot: columns.
+        values = values[:, :, None]
+    samples = [values[min(k + 1, count - 1)] for k in range(count)]
+    return PiecewisePolynomial.ZeroOrderHold(breaks, samples)
+
+
+def _constant(value):
+    return PiecewisePolynomial(np.asarray(value, dtype=float))
+
+
+def _gain(D, y0=None):
+    """Drake's TrajectoryAffineSystem with no state: y = D(t) u + y0(t), in C++."""
+    rows, cols = D.rows(), D.cols()
+    return TrajectoryAffineSystem(
+        _constant(np.zeros((0, 0))),
+        _constant(np.zeros((0, cols))),
+        _constant(np.zeros((0, 1))),
+        _constant(np.zeros((rows, 0))),
+        D,
+        _constant(np.zeros((rows, 1))) if y0 is None else y0,
+    )
+
+
+@dataclasses.dataclass
+class CompiledLaw:
+    """A law in Drake's C++ systems: u = D(t) x + c_0(t) + Σ_i D_i(t) s_i(t) + Σ_j c_j(t).
+
+    The laws' ``compiled()`` make it from their own gains; ``AddTo`` puts its
+    systems into a builder: each D a time-varying gain (a
+    TrajectoryAffineSystem with no state, the first with c_0 as its offset),
+    each s_i and c_j a TrajectorySource, an Adder, and a TrajectorySource of
+    the reference. They go straight into the TvlqrController, not into a
+    diagram of their own: Drake spends time on every system and every level
+    of nesting at every derivative evaluation. For the held-knot laws the
+    gains switch just after each knot (see SWITCH_DELAY) and periodic events
+    end integrator steps at t_k and t_k + δ, so the integration sees what the
+    LeafSystem's discrete state gives.
+
+    Attributes:
+        feedback: D(t), n×m, on the measured x.
+        feedback_offset: c_0(t), n×1, or None for 0.
+        terms: a list of (D_i(t), s_i(t)) trajectories.
+        offsets: a list of c_j(t) trajectories, n×1.
+        reference: r(t), m×1, for the reference output.
+        knot_period: the knots' spacing for the step landings, or None.
+    """
+
+    feedback: PiecewisePolynomial
+    feedback_offset: PiecewisePolynomial | None
+    terms: list
+    offsets: list
+    reference: PiecewisePolynomial
+    knot_period: float | None
+
+    def evaluate(self, times, x):
+        """The command (N×n) for the measured x (N×m) at ``times``, vectorized.
+
+        The same trajectories and arithmetic as the systems of ``AddTo``, for
+        many times at once (the samples of a finished run).
+        """
+        u = _matrices_at(self.feedback, times) @ x[:, :, None]
+        if self.feedback_offset is not None:
+            u = u + self.feedback_offset.vector_values(times).T[:, :, None]
+        for D, signal in self.terms:
+            u = u + _matrices_at(D, times) @ signal.vector_values(times).T[:, :, None]
+        for offset in self.offsets:
+            u = u + offset.vector_values(times).T[:, :, None]
+        return u[:, :, 0]
+
+    def AddTo(self, builder):
+        """Adds the law's systems to ``builder``; returns its (input, command, reference) ports."""
+        n = self.feedback.rows()
+        feedback_gain = builder.AddNamedSystem(
+            "law_feedback_gain", _gain(self.feedback, self.feedback_offset)
+        )
+        summands = [feedback_gain.get_output_port()]
+        for i, (D, signal) in enumerate(self.terms):
+            source = builder.AddNamedSystem(f"law_signal_{i}", TrajectorySource(signal))
+            gain = builder.AddNamedSystem(f"law_signal_{i}_gain", _gain(D))
+            builder.Connect(source.get_output_port(), gain.get_input_port())
+            summands.append(gain.get_output_port())
+        for j, offset in enumerate(self.offsets):
+            source = builder.AddNamedSystem(f"law_offset_{j}", TrajectorySource(offset))
+            summands.append(source.get_output_port())
+        command = summands[0]
+        if len(summands) > 1:
+            adder = builder.AddNamedSystem("law_sum", Adder(len(summands), n))
+            for i, port in enumerate(summands):
+                builder.Connect(port, adder.get_input_port(i))
+            command = adder.get_output_port()
+        reference = builder.AddNamedSystem("law_reference", TrajectorySource(self.reference))
+        if self.knot_period is not None:
+            builder.AddNamedSystem("law_switch_steps", _SwitchSteps(period=self.knot_period))
+        return feedback_gain.get_input_port(), command, reference.get_output_port()
+
+
+def _vector(trajectory):
+    """An n×m matrix trajectory as the (n·m)×1 trajectory of its entries, column by column."""
+    vector = trajectory.Clone()
+    vector.Reshape(trajectory.rows() * trajectory.cols(), 1)
+    return vector
+
+
+def _matrices_at(trajectory, times):
+    """A matrix trajectory's values at each of ``times``, N×rows×cols."""
+    rows, cols = trajectory.rows(), trajectory.cols()
+    entries = _vector(trajectory).vector_values(times)
+    return entries.T.reshape(len(times), cols, rows).transpose(0, 2, 1)
+
+
+class _SwitchSteps(LeafSystem):
+    """Nothing but periodic events at t_k and t_k + SWITCH_DELAY, so that steps end there.
+
+    The events do nothing (a Python call at each, twice per knot); the
+    system has no ports and is never evaluated otherwise.
+    """
+
+    def __init__(self, *, period):
+        super().__init__()
+        for offset in (0.0, SWITCH_DELAY):
+            self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=offset, publish=_no_op)
+
+
+def _no_op(context):
+    pass
+
+
+def _finite(x):
+    """Whether every entry of a vector is finite (fast for the few entries of a point)."""
+    # A sum of finite entries of a point in space cannot overflow.
+    return math.isfinite(sum(x.tolist()))
+
+
 class _HeldGainLaw(LeafSystem):
     """What the per-knot laws share: the held knot as discrete state, switched at knot times.
 
-    The held knot is discrete state: the point x̄ (m) then the gain K (n·m,
-    row-major). A periodic discrete update at the knot times (and an
-    initialization event from the start time) switches it, so a switch lands
-    exactly on a step boundary rather than inside an integrator step. As with
-    any Drake discrete update, a logger that publishes at t_k itself sees the
-    value held just before the switch.
+    The held knot's index is discrete state. A periodic discrete update at
+    the knot times (and an initialization event from the start time)
+    switches it, so a switch lands exactly on a step boundary rather than
+    inside an integrator step. As with any Drake discrete update, a logger
+    that publishes at t_k itself sees the value held just before the switch.
     """
 
     def __init__(self, *, schedule):
@@ -179,8 +349,11 @@ class _HeldGainLaw(LeafSystem):
         m = schedule.points.shape[1]
         n = schedule.gains.shape[1]
         self._m, self._n = m, n
+        # Per knot, ready for the command's arithmetic.
+        self._points = [np.ascontiguousarray(point) for point in schedule.points]
+        self._gains = [np.ascontiguousarray(K) for K in schedule.gains]
         self._ee_position_input_port = self.DeclareVectorInputPort("ee_position", m)
-        self._held_index = self.DeclareDiscreteState(self._HeldKnotState(1))
+        self._held_index = self.DeclareDiscreteState([1.0])
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=schedule.knot_period, offset_sec=0.0, update=self._HoldNextKnot
         )
@@ -208,26 +381,23 @@ class _HeldGainLaw(LeafSystem):
     def get_reference_output_port(self):
         return self._reference_output_port
 
-    def _HeldKnotState(self, index):
-        return np.concatenate([self.schedule.points[index], self.schedule.gains[index].ravel()])
+    def held_knot(self, context):
+        """The index of the knot held in ``context``."""
+        return int(context.get_discrete_state(self._held_index).GetAtIndex(0))
 
     def _HoldNextKnot(self, context, discrete_state):
         index = self.schedule.held_index(context.get_time())
-        discrete_state.set_value(self._held_index, self._HeldKnotState(index))
+        discrete_state.set_value(self._held_index, [float(index)])
 
-    def _held(self, context):
-        held = context.get_discrete_state(self._held_index).value()
-        return held[: self._m], held[self._m :].reshape(self._n, self._m)
-
-    def _measured(self, context):
-        x = self._ee_position_input_port.Eval(context)
-        if not np.isfinite(x).all():
+    def _checked(self, context, u):
+        """``u``, unless it is not finite; NaN or inf on the input would make it so."""
+        if not _finite(u):
             # Drake's error control would shrink its step forever on NaN.
             raise SimulationError(
-                f"simulation failed at t = {context.get_time():.6g} s: "
-                f"the ee_position input is not finite ({x})"
+                f"simulation failed at t = {context.get_time():.6g} s: the ee_position "
+                f"input is not finite ({self._ee_position_input_port.Eval(context)})"
             )
-        return x
+        return u
 
 
 class HeldKnotLaw(_HeldGainLaw):
@@ -260,12 +430,27 @@ class HeldKnotLaw(_HeldGainLaw):
         return self.xd_ticket()
 
     def _CalcJointVelocityCommand(self, context, output):
-        x = self._measured(context)
-        x_bar, K = self._held(context)
-        output.SetFromVector(-K @ (x - x_bar))
+        # Called at every derivative evaluation: kept to the arithmetic.
+        x = self._ee_position_input_port.Eval(context)
+        k = self.held_knot(context)
+        output.SetFromVector(self._checked(context, self._gains[k].dot(self._points[k] - x)))
 
     def _CalcReference(self, context, output):
-        output.SetFromVector(self._held(context)[0])
+        output.SetFromVector(self._points[self.held_knot(context)])
+
+    def compiled(self):
+        """This law as a CompiledLaw: u = −K(t) x + K(t) x̄(t), the held knot's gain and point."""
+        schedule = self.schedule
+        return CompiledLaw(
+            feedback=_held_knot_trajectory(schedule, -schedule.gains),
+            feedback_offset=_held_knot_trajectory(
+                schedule, np.einsum("kij,kj->ki", schedule.gains, schedule.points)
+            ),
+            terms=[],
+            offsets=[],
+            reference=_held_knot_trajectory(schedule, schedule.points),
+            knot_period=schedule.knot_period,
+        )
 
 
 class PathLaw(_HeldGainLaw):
@@ -292,24 +477,42 @@ class PathLaw(_HeldGainLaw):
     """
 
     def __init__(self, *, schedule, path, feedforward):
-        self._path = path
-        self._feedforward = feedforward
+        self.path = path
+        self.feedforward = feedforward
         super().__init__(schedule=schedule)
 
     def _reference_ticket(self):
         return self.time_ticket()
 
     def _CalcJointVelocityCommand(self, context, output):
-        x = self._measured(context)
+        x = self._ee_position_input_port.Eval(context)
         t = context.get_time()
-        _, K = self._held(context)
-        u = -K @ (x - self._path.value(t)[:, 0])
-        if self._feedforward is not None:
-            u = u + self._feedforward.value(t)
-        output.SetFromVector(u)
+        u = self._gains[self.held_knot(context)].dot(self.path.value(t)[:, 0] - x)
+        if self.feedforward is not None:
+            u = u + self.feedforward.value(t)
+        output.SetFromVector(self._checked(context, u))
 
     def _CalcReference(self, context, output):
-        output.SetFromVector(self._path.value(context.get_time())[:, 0])
+        output.SetFromVector(self.path.value(context.get_time())[:, 0])
+
+    def compiled(self):
+        """This law as a CompiledLaw: u = −K(t) x + K(t) p(t) + u_ff(t).
+
+        u_ff(t) is the cubic spline of the nominal joint velocity every
+        millisecond (NominalJointVelocity.spline).
+        """
+        schedule = self.schedule
+        offsets = []
+        if self.feedforward is not None:
+            offsets.append(self.feedforward.spline(schedule.knot_period))
+        return CompiledLaw(
+            feedback=_held_knot_trajectory(schedule, -schedule.gains),
+            feedback_offset=offsets.pop() if offsets else None,
+            terms=[(_held_knot_trajectory(schedule, schedule.gains), self.path)],
+            offsets=offsets,
+            reference=self.path,
+            knot_period=schedule.knot_period,
+        )
 
 
 class FiniteHorizonLaw(LeafSystem):
@@ -366,7 +569,7 @@ class FiniteHorizonLaw(LeafSystem):
     def _CalcJointVelocityCommand(self, context, output):
         x = self._ee_position_input_port.Eval(context)
         t = context.get_time()
-        if not np.isfinite(x).all():
+        if not _finite(x):
             raise SimulationError(
                 f"simulation failed at t = {t:.6g} s: the ee_position input is not finite ({x})"
             )
@@ -380,6 +583,35 @@ class FiniteHorizonLaw(LeafSystem):
 
     def _CalcReference(self, context, output):
         output.SetFromVector(self.result.x0.value(context.get_time())[:, 0])
+
+    def compiled(self):
+        """This law as a CompiledLaw: u = −K(t) x + K(t) x0(t) + u0(t) − k0(t).
+
+        The same trajectories as this LeafSystem evaluates, not Drake's
+        MakeFiniteHorizonLinearQuadraticRegulator: that solves the Riccati
+        equation again, and for the discrete design model makes a sampled
+        system, where this law applies the gains continuously.
+        """
+        result = self.result
+        return CompiledLaw(
+            feedback=_scaled(self._K, -1.0),
+            feedback_offset=result.u0,
+            terms=[(self._K, result.x0)],
+            offsets=[_scaled(self._k0, -1.0)],
+            reference=result.x0,
+            knot_period=None,
+        )
+
+
+def _scaled(trajectory, factor):
+    """factor · trajectory, segment by segment (exactly)."""
+    return PiecewisePolynomial(
+        [
+            factor * trajectory.getPolynomialMatrix(i)
+            for i in range(trajectory.get_number_of_segments())
+        ],
+        trajectory.get_segment_times(),
+    )
 
 
 def _held_knot_law(config, design):
@@ -428,7 +660,10 @@ LAWS = {
 
 
 def MakeTvlqrLaw(*, config, kinematics, path, joint_path, knot_period):
-    """The law that ``config``'s reference, feedforward and synthesis name, with its gains.
+    """The law's LeafSystem that ``config``'s reference, feedforward and synthesis name.
+
+    It holds the law's gains; its ``compiled()`` is the same law for Drake's
+    C++ systems.
 
     ``config`` must be checked (check_controller_config); this trusts it.
     """
@@ -451,6 +686,9 @@ def MakeTvlqrLaw(*, config, kinematics, path, joint_path, knot_period):
 
 class TvlqrController(Diagram):
     """The TVLQR block: the law that the config names, then the joint speed limit if any.
+
+    The law is its LeafSystem, or with ``implementation: compiled`` the
+    systems of its CompiledLaw, built from the same gains.
 
     .. pydrake_system::
 
@@ -477,39 +715,93 @@ class TvlqrController(Diagram):
         knot_period: time between knots (s); divides the path's duration.
 
     Attributes:
-        law: the law's LeafSystem (HeldKnotLaw, PathLaw or FiniteHorizonLaw).
-        schedule: its KnotSchedule (knot times, points, gains).
+        law: the law's LeafSystem (HeldKnotLaw, PathLaw or FiniteHorizonLaw),
+            which holds its gains; in the diagram only for leaf_system.
+        implementation: leaf_system or compiled.
+        schedule: the law's KnotSchedule (knot times, points, gains).
     """
 
     def __init__(self, *, config, kinematics, path, joint_path, knot_period):
         super().__init__()
         builder = DiagramBuilder()
-        self.law = builder.AddNamedSystem(
-            "law",
-            MakeTvlqrLaw(
-                config=config,
-                kinematics=kinematics,
-                path=path,
-                joint_path=joint_path,
-                knot_period=knot_period,
-            ),
+        self.law = MakeTvlqrLaw(
+            config=config,
+            kinematics=kinematics,
+            path=path,
+            joint_path=joint_path,
+            knot_period=knot_period,
         )
+        self.implementation = config.implementation or "leaf_system"
+        if self.implementation == "leaf_system":
+            builder.AddNamedSystem("law", self.law)
+            ee_position = self.law.get_ee_position_input_port()
+            command = self.law.get_joint_velocity_command_output_port()
+            reference = self.law.get_reference_output_port()
+        else:
+            ee_position, command, reference = self.law.compiled().AddTo(builder)
         self.schedule = self.law.schedule
-        command = self.law.get_joint_velocity_command_output_port()
         self.saturation = None
         if config.max_joint_speed is not None:
             limit = np.full(kinematics.num_joints, config.max_joint_speed)
+            self.saturation_limit = limit
             self.saturation = builder.AddNamedSystem("joint_speed_limit", Saturation(-limit, limit))
             builder.Connect(command, self.saturation.get_input_port())
             command = self.saturation.get_output_port()
-        builder.ExportInput(self.law.get_ee_position_input_port(), "ee_position")
+        builder.ExportInput(ee_position, "ee_position")
         builder.ExportOutput(command, "joint_velocity_command")
-        builder.ExportOutput(self.law.get_reference_output_port(), "reference")
+        builder.ExportOutput(reference, "reference")
         builder.BuildInto(self)
 
     @property
     def knot_times(self):
         return self.schedule.times
+
+    def sample(self, *, times, ee_position, switched, held):
+        """The reference (N×m) and command (N×n) at ``times`` for the measured ``ee_position``.
+
+        For the samples of a finished run. The discrete state at each time
+        is ``held[i]``, the controller's discrete state left by the switch at
+        ``switched[i]``, the last at or before it. The LeafSystem law is
+        evaluated through the system, sample by sample; the compiled law's
+        trajectories are evaluated for all the times at once.
+        """
+        if self.implementation == "compiled":
+            law = self.law.compiled()
+            commands = law.evaluate(times, ee_position)
+            if self.saturation is not None:
+                limit = self.saturation_limit
+                commands = np.clip(commands, -limit, limit)
+            return law.reference.vector_values(times).T, commands
+        context = self.CreateDefaultContext()
+        measured = self.get_ee_position_input_port().FixValue(context, ee_position[0])
+        reference_port = self.get_reference_output_port()
+        command_port = self.get_joint_velocity_command_output_port()
+        rows = np.searchsorted(switched, times, side="right") - 1
+        reference = np.empty((len(times), reference_port.size()))
+        commands = np.empty((len(times), command_port.size()))
+        current = None
+        for i, t in enumerate(times):
+            context.SetTime(t)
+            measured.GetMutableData().get_mutable_value().SetFromVector(ee_position[i])
+            if rows[i] != current:
+                current = rows[i]
+                # Through the context, so that what is computed from it is recomputed.
+                context.get_mutable_discrete_state().SetFrom(held[current])
+            reference[i] = reference_port.Eval(context)
+            commands[i] = command_port.Eval(context)
+        return reference, commands
+
+    @property
+    def update_times(self):
+        """When the law switches knots (s): t_k, t_k + SWITCH_DELAY compiled, or none.
+
+        A sample at a knot time must show the values after the switch;
+        simulate() publishes each sample again at these times.
+        """
+        if isinstance(self.law, FiniteHorizonLaw):
+            return np.array([])
+        delay = SWITCH_DELAY if self.implementation == "compiled" else 0.0
+        return self.schedule.times + delay
 
     def get_ee_position_input_port(self):
         return self.GetInputPort("ee_position")

@@ -23,7 +23,6 @@ from pydrake.systems.controllers import InverseDynamicsController
 
 from rr_arm.arm import AddArm, check_arm_plant, model_source
 from rr_arm.errors import RrArmError
-from rr_arm.kinematics import moving_joints
 
 # Gravity along world −z: for the planar arms, which move in the x–y plane,
 # it lies along the joint axes and makes no torque. In their plane of motion
@@ -74,10 +73,14 @@ def make_arm_plant(*, arm_config, gravity_in_plane, initial_joint_positions=None
     """
     source = model_source(arm_config)
     plant = MultibodyPlant(time_step=0.0)
-    AddArm(plant=plant, source=source, base_frame=arm_config.base_frame)
+    model = AddArm(plant=plant, source=source, base_frame=arm_config.base_frame)
     if plant.num_actuators() == 0:
-        for joint in moving_joints(plant):
-            plant.AddJointActuator(f"{joint.name()}_actuator", joint)
+        # Before Finalize a joint's place in the positions is unknown; the
+        # joints' own order is the file's, which the actuators then follow.
+        for index in plant.GetJointIndices(model):
+            joint = plant.get_joint(index)
+            if joint.num_positions():
+                plant.AddJointActuator(f"{joint.name()}_actuator", joint)
     plant.mutable_gravity_field().set_gravity_vector(
         GRAVITY_IN_PLANE if gravity_in_plane else GRAVITY_ORTHOGONAL
     )

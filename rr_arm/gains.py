@@ -22,7 +22,13 @@ from pydrake.systems.primitives import TrajectoryAffineSystem
 from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
-from rr_arm.joint_path import minimum_norm_joint_velocity
+from rr_arm.joint_path import (
+    check_times,
+    jacobians_at,
+    minimum_norm_joint_velocities,
+    minimum_norm_joint_velocity,
+)
+from rr_arm.kinematics import symbolic_kinematics
 from rr_arm.trajectory import knot_times as make_knot_times
 
 # How each knot's linear model x_dot = A x + B u is read; see knot_lqr().
@@ -137,17 +143,21 @@ class KnotSchedule:
         ]
         return np.sort(np.array(rates), axis=1)
 
+    def goal_rate(self):
+        """The slowest closed-loop rate at the last knot, the goal (1/s)."""
+        return float(np.linalg.eigvals(self.jacobians[-1] @ self.gains[-1]).real.min())
+
 
 def knots_of(*, path, kinematics, joint_path, knot_period):
     """The schedule's knots without gains: times, points, joint positions and Jacobians."""
     times = make_knot_times(duration=path.end_time(), knot_period=knot_period)
-    joint_positions = np.array([joint_path.value(t) for t in times])
+    joint_positions = joint_path.values(times)
     return dict(
         knot_period=float(knot_period),
         times=times,
         points=path.vector_values(times).T,
         joint_positions=joint_positions,
-        jacobians=np.array([kinematics.jacobian(theta) for theta in joint_positions]),
+        jacobians=jacobians_at(kinematics, joint_positions),
     )
 
 
@@ -174,6 +184,7 @@ class NominalJointVelocity:
     """
 
     def __init__(self, *, path, kinematics, joint_path):
+        self._path = path
         self._velocity = path.derivative(1)
         self._kinematics = kinematics
         self._joint_path = joint_path
@@ -181,6 +192,35 @@ class NominalJointVelocity:
     def value(self, time):
         J = self._kinematics.jacobian(self._joint_path.value(time))
         return minimum_norm_joint_velocity(J, self._velocity.value(time)[:, 0])
+
+    def spline(self, knot_period):
+        """u_ff(t) as a not-a-knot-like cubic spline through its values every millisecond.
+
+        The samples are the path check's grid (every millisecond and every
+        knot, rr_arm.joint_path.check_times); a cubic through them is within
+        ~1e-10 rad/s of u_ff. The end slopes are one-sided second-order
+        differences.
+        """
+        duration = self._path.end_time()
+        times = check_times(
+            duration=duration, knots=make_knot_times(duration=duration, knot_period=knot_period)
+        )
+        J = symbolic_kinematics(self._kinematics).jacobian(self._joint_path.values(times))
+        values = minimum_norm_joint_velocities(J, self._velocity.vector_values(times).T).T
+
+        def slope(i0, i1, i2):
+            t0, t1, t2 = times[[i0, i1, i2]]
+            v0, v1, v2 = values[:, i0], values[:, i1], values[:, i2]
+            # d/dt at t0 of the parabola through the three samples.
+            return (
+                v0 * (2 * t0 - t1 - t2) / ((t0 - t1) * (t0 - t2))
+                + v1 * (t0 - t2) / ((t1 - t0) * (t1 - t2))
+                + v2 * (t0 - t1) / ((t2 - t0) * (t2 - t1))
+            )[:, None]
+
+        return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            times, values, slope(0, 1, 2), slope(-1, -2, -3)
+        )
 
 
 def _negated(trajectory):

@@ -28,7 +28,13 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.arm import is_rr_arm, model_source, rr_home_bend, rr_link_lengths
 from rr_arm.errors import RrArmError
-from rr_arm.kinematics import make_arm_kinematics, rr_inverse, rr_workspace
+from rr_arm.kinematics import (
+    make_arm_kinematics,
+    rr_inverse,
+    rr_inverse_many,
+    rr_workspace,
+    symbolic_kinematics,
+)
 from rr_arm.trajectory import (
     PATH_CHECK_SPACING,
     check_path_in_workspace,
@@ -50,6 +56,16 @@ def minimum_norm_joint_velocity(J, velocity):
     if J.shape[0] == J.shape[1]:
         return np.linalg.solve(J, velocity)
     return J.T @ np.linalg.solve(J @ J.T, velocity)
+
+
+def minimum_norm_joint_velocities(J, velocities):
+    """minimum_norm_joint_velocity for each of N Jacobians (N×m×n) and velocities (N×m)."""
+    J = np.asarray(J, dtype=float)
+    v = np.asarray(velocities, dtype=float)[:, :, None]
+    if J.shape[1] == J.shape[2]:
+        return np.linalg.solve(J, v)[:, :, 0]
+    Jt = np.swapaxes(J, 1, 2)
+    return (Jt @ np.linalg.solve(J @ Jt, v))[:, :, 0]
 
 
 class AnalyticJointPath:
@@ -74,6 +90,14 @@ class AnalyticJointPath:
             home_bend=self._home_bend,
         )
 
+    def values(self, times):
+        """θ̄ at each of ``times`` (N×2, rad)."""
+        return rr_inverse_many(
+            self._path.vector_values(np.asarray(times, dtype=float)).T,
+            link_lengths=self._link_lengths,
+            home_bend=self._home_bend,
+        )
+
 
 class SampledJointPath:
     """θ̄(t) as the cubic Hermite spline through IK solutions on the check grid.
@@ -89,13 +113,19 @@ class SampledJointPath:
         """θ̄(t) (rad or m)."""
         return self.trajectory.value(time)[:, 0]
 
+    def values(self, times):
+        """θ̄ at each of ``times`` (N×n, rad or m)."""
+        return self.trajectory.vector_values(np.asarray(times, dtype=float)).T
+
 
 def check_times(*, duration, knots):
     """Every ``PATH_CHECK_SPACING`` from 0 to ``duration``, with the knot times merged in (s)."""
     count = max(2, math.ceil(duration / PATH_CHECK_SPACING) + 1)
     grid = np.linspace(0.0, duration, count)
     # A grid time within a nanosecond of a knot gives way to the knot itself.
-    nearest = np.abs(grid[:, None] - knots[None, :]).min(axis=1) if len(knots) else grid * 0
+    after = np.clip(np.searchsorted(knots, grid), 0, len(knots) - 1)
+    before = np.clip(after - 1, 0, len(knots) - 1)
+    nearest = np.minimum(np.abs(grid - knots[after]), np.abs(grid - knots[before]))
     return np.union1d(grid[nearest > 1e-9], knots)
 
 
@@ -182,8 +212,8 @@ def _ik_failure(kinematics, path, time, previous):
     if joint is not None:
         return RrArmError(
             f"trajectory: the nominal joint path leaves {kinematics.joint_names[joint]}'s "
-            f"limits [{kinematics.lower_limits[joint]:.4g}, {kinematics.upper_limits[joint]:.4g}] "
-            f"at {where}, where it would be {unlimited[joint]:.4g}; move the goal or waypoints"
+            f"limits [{kinematics.lower_limits[joint]:.6g}, {kinematics.upper_limits[joint]:.6g}] "
+            f"at {where}, where it would be {unlimited[joint]:.6g}; move the goal or waypoints"
         )
     return RrArmError(
         f"trajectory: Drake's InverseKinematics found no joint positions within the joint "
@@ -192,23 +222,37 @@ def _ik_failure(kinematics, path, time, previous):
     )
 
 
+def jacobians_at(kinematics, positions):
+    """The task Jacobian at each row of ``positions``: vectorized where the plant allows."""
+    try:
+        return symbolic_kinematics(kinematics).jacobian(positions)
+    except (RuntimeError, NotImplementedError):
+        # A user's plant that does not convert to symbolic scalars.
+        return np.array([kinematics.jacobian(theta) for theta in positions])
+
+
 def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singular_value):
     """Raises if θ̄ leaves the joint limits or the singularity margin anywhere on the grid.
 
     Raises:
         RrArmError: naming the time, the point and what is wrong.
     """
-    for i, theta in enumerate(positions):
-        joint = kinematics.limits_violation(theta)
-        if joint is not None:
-            raise RrArmError(
-                f"trajectory: the nominal joint path leaves {kinematics.joint_names[joint]}'s "
-                f"limits [{kinematics.lower_limits[joint]:.4g}, "
-                f"{kinematics.upper_limits[joint]:.4g}] at t = {times[i]:.3f} s, point "
-                f"{format_point(path.value(times[i])[:, 0], 4)}, where it is "
-                f"{theta[joint]:.4g}; move the goal or waypoints"
-            )
-    smallest = np.linalg.svd(jacobians, compute_uv=False)[:, -1]
+    outside = (positions < kinematics.lower_limits - 1e-9) | (
+        positions > kinematics.upper_limits + 1e-9
+    )
+    if outside.any():
+        i = int(np.argmax(outside.any(axis=1)))
+        joint = int(np.argmax(outside[i]))
+        raise RrArmError(
+            f"trajectory: the nominal joint path leaves {kinematics.joint_names[joint]}'s "
+            f"limits [{kinematics.lower_limits[joint]:.6g}, "
+            f"{kinematics.upper_limits[joint]:.6g}] at t = {times[i]:.3f} s, point "
+            f"{format_point(path.value(times[i])[:, 0], 4)}, where it is "
+            f"{positions[i, joint]:.6g}; move the goal or waypoints"
+        )
+    # σ_min(J)² is the smallest eigenvalue of the m×m J Jᵀ (m ≤ n).
+    gram = jacobians @ np.swapaxes(jacobians, 1, 2)
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, 0], 0.0))
     if smallest.min() < min_singular_value:
         i = int(np.argmax(smallest < min_singular_value))
         raise RrArmError(
@@ -318,10 +362,10 @@ def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analy
     times = check_times(duration=duration, knots=knots)
     failure = None
     if analytic is not None:
-        positions = np.array([analytic.value(t) for t in times])
+        positions = analytic.values(times)
     else:
         positions, failure = _solve_along(kinematics, path, times)
-    jacobians = np.array([kinematics.jacobian(theta) for theta in positions])
+    jacobians = jacobians_at(kinematics, positions)
     # Where IK fails, what came before says why first: a path that runs into
     # a singularity is out of reach beyond it.
     check_joint_path(
@@ -336,13 +380,7 @@ def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analy
         raise _ik_failure(kinematics, path, times[failure], positions[-1])
     if analytic is not None:
         return analytic
-    velocity = path.derivative(1)
-    rates = np.array(
-        [
-            minimum_norm_joint_velocity(J, velocity.value(t)[:, 0])
-            for J, t in zip(jacobians, times, strict=True)
-        ]
-    )
+    rates = minimum_norm_joint_velocities(jacobians, path.derivative(1).vector_values(times).T)
     return SampledJointPath(
         trajectory=PiecewisePolynomial.CubicHermite(times, positions.T, rates.T)
     )

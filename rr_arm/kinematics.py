@@ -1,11 +1,21 @@
-"""Kinematics of an arm from its MultibodyPlant, and the shipped 2R's ring and analytic IK."""
+"""Kinematics of an arm from its MultibodyPlant, and the shipped 2R's ring and analytic IK.
+
+``ArmKinematics`` evaluates the plant point by point. ``SymbolicKinematics``
+takes the plant's own forward kinematics as Drake symbolic expressions
+(``MultibodyPlant.ToSymbolic``), once per model, and evaluates them in C++
+(``EndEffectorPosition``, a SymbolicVectorSystem) or vectorized over many
+joint positions at once in numpy (the path checks, the logs).
+"""
 
 import dataclasses
 import math
+import operator
 
 import numpy as np
 from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem
+from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from rr_arm.arm import (
     TASK_AXES,
@@ -242,8 +252,131 @@ def rr_inverse(p, *, link_lengths, home_bend):
     return np.array([shoulder, elbow])
 
 
-class EndEffectorPosition(LeafSystem):
-    """The tracked point of an arm at the joint positions on its input.
+def rr_inverse_many(points, *, link_lengths, home_bend):
+    """rr_inverse of each row of ``points`` (N×2, m): N×2 joint angles (rad)."""
+    points = np.asarray(points, dtype=float)
+    x, y = points[:, 0], points[:, 1]
+    l1, l2 = link_lengths
+    cos_elbow = (x**2 + y**2 - l1**2 - l2**2) / (2.0 * l1 * l2)
+    elbow = np.clip(np.arccos(np.clip(cos_elbow, -1.0, 1.0)), home_bend, math.pi - home_bend)
+    shoulder = np.arctan2(y, x) - np.arctan2(l2 * np.sin(elbow), l1 + l2 * np.cos(elbow))
+    return np.column_stack([shoulder, elbow])
+
+
+# numpy's function for each unary or binary kind of Drake expression.
+_NUMPY_FUNCTIONS = {
+    ExpressionKind.Sin: np.sin,
+    ExpressionKind.Cos: np.cos,
+    ExpressionKind.Tan: np.tan,
+    ExpressionKind.Asin: np.arcsin,
+    ExpressionKind.Acos: np.arccos,
+    ExpressionKind.Atan: np.arctan,
+    ExpressionKind.Atan2: np.arctan2,
+    ExpressionKind.Sinh: np.sinh,
+    ExpressionKind.Cosh: np.cosh,
+    ExpressionKind.Tanh: np.tanh,
+    ExpressionKind.Exp: np.exp,
+    ExpressionKind.Log: np.log,
+    ExpressionKind.Sqrt: np.sqrt,
+    ExpressionKind.Abs: np.abs,
+    ExpressionKind.Pow: np.power,
+    ExpressionKind.Div: operator.truediv,
+    ExpressionKind.Min: np.minimum,
+    ExpressionKind.Max: np.maximum,
+}
+
+
+def _numpy_function(expression, variables):
+    """A function of an N×n array of ``variables``' values that evaluates ``expression`` (N)."""
+    index = {variable.get_id(): i for i, variable in enumerate(variables)}
+
+    def build(e):
+        kind = e.get_kind()
+        _, args = e.Unapply()
+        if kind == ExpressionKind.Constant:
+            value = float(args[0])
+            return lambda Q: np.full(len(Q), value)
+        if kind == ExpressionKind.Var:
+            column = index[args[0].get_id()]
+            return lambda Q: Q[:, column]
+        parts = [
+            build(arg) if isinstance(arg, Expression) else build(Expression(arg)) for arg in args
+        ]
+        if kind == ExpressionKind.Add:
+            return lambda Q: sum(part(Q) for part in parts)
+        if kind == ExpressionKind.Mul:
+            return lambda Q: math.prod(part(Q) for part in parts)
+        if kind not in _NUMPY_FUNCTIONS:
+            raise NotImplementedError(f"no numpy form for a {kind} expression")
+        function = _NUMPY_FUNCTIONS[kind]
+        return lambda Q: function(*(part(Q) for part in parts))
+
+    return build(expression)
+
+
+class SymbolicKinematics:
+    """An arm's forward kinematics and task Jacobian as Drake symbolic expressions.
+
+    They come from the arm's own MultibodyPlant converted to symbolic scalars
+    (``ToSymbolic`` and ``CalcPointsPositions`` of the tracked point), so they
+    are the plant's kinematics to rounding; the Jacobian is their exact
+    derivative. ``forward`` and ``jacobian`` evaluate them vectorized.
+
+    Args:
+        kinematics: the ArmKinematics of the arm.
+    """
+
+    def __init__(self, kinematics):
+        plant = kinematics.plant.ToSymbolic()
+        context = plant.CreateDefaultContext()
+        self.joint_positions = MakeVectorVariable(kinematics.num_joints, "q")
+        plant.SetPositions(context, self.joint_positions)
+        frame = plant.GetFrameByName(
+            kinematics.end_effector_frame.name(),
+            kinematics.end_effector_frame.model_instance(),
+        )
+        world = plant.CalcPointsPositions(context, frame, np.zeros(3), plant.world_frame())[:, 0]
+        self.position = np.array([world[row] for row in task_rows(kinematics.task_coordinates)])
+        self.jacobian_expressions = Jacobian(self.position, self.joint_positions)
+        self._forward = [_numpy_function(e, self.joint_positions) for e in self.position]
+        self._jacobian = [
+            [_numpy_function(e, self.joint_positions) for e in row]
+            for row in self.jacobian_expressions
+        ]
+
+    def forward(self, joint_positions):
+        """The task coordinates (N×m, m) at each row of ``joint_positions`` (N×n)."""
+        Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
+        return np.column_stack([f(Q) for f in self._forward])
+
+    def jacobian(self, joint_positions):
+        """The task Jacobians (N×m×n) at each row of ``joint_positions`` (N×n)."""
+        Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
+        return np.stack([np.column_stack([f(Q) for f in row]) for row in self._jacobian], axis=1)
+
+
+_symbolic_kinematics = {}
+
+
+def symbolic_kinematics(kinematics):
+    """The SymbolicKinematics of an arm, made once per plant, frame and task in a process."""
+    key = (
+        id(kinematics.plant),
+        kinematics.end_effector_frame.name(),
+        kinematics.task_coordinates,
+    )
+    entry = _symbolic_kinematics.get(key)
+    if entry is None or entry[0] is not kinematics.plant:
+        # The plant is kept with its entry, so its id cannot be reused.
+        entry = (kinematics.plant, SymbolicKinematics(kinematics))
+        if len(_symbolic_kinematics) >= 64:
+            _symbolic_kinematics.pop(next(iter(_symbolic_kinematics)))
+        _symbolic_kinematics[key] = entry
+    return entry[1]
+
+
+class EndEffectorPosition(Diagram):
+    """The tracked point of an arm at the joint positions on its input, computed in C++.
 
     .. pydrake_system::
 
@@ -254,8 +387,11 @@ class EndEffectorPosition(LeafSystem):
         - ee_position
 
     ``joint_positions`` is θ (n, rad or m); ``ee_position`` is p, the tracked
-    point's task coordinates (m of x, y, z, in metres), from
-    ``kinematics.forward`` (MultibodyPlant FK).
+    point's task coordinates (m), direct feedthrough. Inside is a Drake
+    SymbolicVectorSystem of the plant's own forward kinematics
+    (SymbolicKinematics). It carries one continuous state with zero
+    dynamics: Drake 1.51 aborts on a stateless SymbolicVectorSystem in a
+    continuous-time diagram.
 
     Args:
         kinematics: the ArmKinematics of the arm whose tip is measured.
@@ -263,25 +399,24 @@ class EndEffectorPosition(LeafSystem):
 
     def __init__(self, *, kinematics):
         super().__init__()
-        self._kinematics = kinematics
-        self._joint_positions_input_port = self.DeclareVectorInputPort(
-            "joint_positions", kinematics.num_joints
+        symbolic = symbolic_kinematics(kinematics)
+        placeholder = Variable("zero_dynamics")
+        builder = DiagramBuilder()
+        forward = builder.AddNamedSystem(
+            "forward_kinematics",
+            SymbolicVectorSystem(
+                state=[placeholder],
+                input=symbolic.joint_positions,
+                dynamics=[Expression(0.0)],
+                output=symbolic.position,
+            ),
         )
-        self._ee_position_output_port = self.DeclareVectorOutputPort(
-            "ee_position",
-            kinematics.num_task_coordinates,
-            self._CalcEePosition,
-            prerequisites_of_calc={
-                self.input_port_ticket(self._joint_positions_input_port.get_index())
-            },
-        )
+        builder.ExportInput(forward.get_input_port(), "joint_positions")
+        builder.ExportOutput(forward.get_output_port(), "ee_position")
+        builder.BuildInto(self)
 
     def get_joint_positions_input_port(self):
-        return self._joint_positions_input_port
+        return self.GetInputPort("joint_positions")
 
     def get_ee_position_output_port(self):
-        return self._ee_position_output_port
-
-    def _CalcEePosition(self, context, output):
-        theta = self._joint_positions_input_port.Eval(context)
-        output.SetFromVector(self._kinematics.forward(theta))
+        return self.GetOutputPort("ee_position")

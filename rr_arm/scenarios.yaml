@@ -23,7 +23,7 @@ report: &report
       integration_scheme: runge_kutta3
       use_error_control: true
       accuracy: 1.0e-6
-      max_step_size: 0.01
+      max_step_size: 0.1
 
 # The report's aggressive case: R = 0.1 I (its Fig. 3, bottom row).
 report_low_r:

@@ -4,6 +4,7 @@ This module must not use ``from __future__ import annotations``: the scenario
 loader reads SimulationConfig's field types at run time.
 """
 
+import copy
 import dataclasses
 import io
 import time
@@ -15,10 +16,12 @@ from pydrake.systems.analysis import (
     Simulator,
     SimulatorConfig,
 )
+from pydrake.systems.framework import EventStatus
 
 from rr_arm.closed_loop import MakeClosedLoop
 from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.files import write_text_atomically
+from rr_arm.kinematics import symbolic_kinematics
 
 # The smallest step the integrator may take (s). Normal runs step at 1–10 ms; a
 # loop that needs less is too stiff for the scenario, and stops with an error
@@ -36,19 +39,22 @@ METRIC_NAMES = (
     "control_effort",
 )
 
-# Bounds that keep a run's memory and time finite: each sample stops the
-# integrator and is kept in memory.
+# Bounds that keep a run's memory and time finite: each sample ends an
+# integrator step and is kept in memory.
 MAX_SAMPLES = 1_000_000
+# A logged row belongs to a sample time within this fraction of log_period.
+SAMPLE_TOLERANCE = 1e-6
 
 
 def _default_simulator_config():
-    # Steps are cut at every knot and log sample anyway; max_step_size only
-    # stops error control from stepping past a change it cannot see.
+    # Every knot switch is an event that a step ends at; max_step_size only
+    # stops error control from stepping past a change it cannot see, and the
+    # knot period is short enough for that.
     return SimulatorConfig(
         integration_scheme="runge_kutta3",
         use_error_control=True,
         accuracy=1e-6,
-        max_step_size=0.01,
+        max_step_size=0.1,
     )
 
 
@@ -263,68 +269,132 @@ def sample_times(*, duration, log_period):
 
 
 def simulate(scenario):
-    """Builds the scenario's closed loop, simulates it and returns the logs.
+    """Builds the scenario's closed loop, simulates it and returns the samples.
 
-    The Simulator uses ``scenario.simulation.simulator`` (RK3 with error control
-    by default). At every sample time it advances to the time, applies the
-    knot switch due then, if any, and force-publishes the loggers, so that
-    each sample shows x⁺(t), the state after the events: a sample at a knot
-    time holds the new knot, as [t_k, t_{k+1}) says.
-    Knot times that fall on the sample grid are snapped to the controller's
-    own knot times, so a switch and a sample are never 1 ulp apart.
+    The Simulator uses ``scenario.simulation.simulator`` (RK3 with error
+    control by default) and runs to the end in one go: no sample stops it.
+    The continuous state at the sample times comes from the integrator's
+    dense output (a cubic Hermite on each step), and the controller's
+    discrete state (the held knot) is read by a monitor after the first step
+    that follows each of its switches. Each sample is then the diagram's
+    outputs evaluated at that time and state: x⁺(t), the state after the
+    events at t, so a sample at a knot time holds the new knot, as
+    [t_k, t_{k+1}) says.
     """
     closed_loop = MakeClosedLoop(scenario)
     config = scenario.simulation
     times = sample_times(duration=config.duration, log_period=config.log_period)
-    knot_times = closed_loop.controller.knot_times
-    nearest = knot_times[np.clip(np.searchsorted(knot_times, times), 0, len(knot_times) - 1)]
-    at_knot = np.abs(nearest - times) < 1e-9
-    times = np.where(at_knot, nearest, times)
+    diagram = closed_loop.diagram
+    updates = closed_loop.controller.update_times
+    # A sample within a hair of a knot is taken at the knot: the knot time
+    # k·h and the sample time i·log_period may differ in their last bit.
+    knots = closed_loop.controller.knot_times
+    nearest = knots[_nearest(knots, times)]
+    times = np.where(np.abs(nearest - times) < SAMPLE_TOLERANCE * config.log_period, nearest, times)
 
-    simulator = Simulator(closed_loop.diagram)
-    ApplySimulatorConfig(config.simulator, simulator)
+    simulator = Simulator(diagram)
+    simulator_config = copy.copy(config.simulator)
+    # Drake's dense output refuses a step shorter than machine epsilon. A
+    # step cut to max_step_size from one knot would otherwise end an ulp
+    # short of the next (k·h + h ≠ (k + 1)·h in floating point), leaving such
+    # a step before the knot's event; one part in a million more avoids it.
+    simulator_config.max_step_size *= 1.0 + 1e-6
+    ApplySimulatorConfig(simulator_config, simulator)
     integrator = simulator.get_mutable_integrator()
     integrator.set_requested_minimum_step_size(MINIMUM_STEP_SIZE)
     integrator.set_throw_on_minimum_step_size_violation(True)
     context = simulator.get_mutable_context()
-    diagram = closed_loop.diagram
+    controller = closed_loop.controller
+    # The controller's discrete state after each switch, labelled with the
+    # switch's time (-inf: after initialization). A step runs with the
+    # discrete state that the events at its start left, so the monitor reads
+    # it after the first step that ends later than the switch.
+    switched, held = [-np.inf], []
+    pending = iter(updates[updates > 0.0])
+    next_switch = [next(pending, np.inf)]
+
+    def record(context):
+        held.append(controller.GetMyContextFromRoot(context).get_discrete_state().Clone())
+
+    def monitor(context):
+        if not held:
+            record(context)
+        elif context.get_time() > next_switch[0]:
+            switched.append(next_switch[0])
+            record(context)
+            next_switch[0] = next(pending, np.inf)
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
     start = time.perf_counter()
     try:
         simulator.Initialize()
-        for t, switches in zip(times, at_knot, strict=True):
-            simulator.AdvanceTo(t)
-            if switches:
-                # Only a knot has an event pending at a sample time; applying
-                # it costs an integrator step, so it is done only there.
-                simulator.AdvancePendingEvents()
-            state = context.get_continuous_state_vector().CopyToVector()
-            if not np.isfinite(state).all():
-                raise SimulationError(
-                    f"simulation failed at t = {t:.6g} s: the state is not finite"
-                )
-            diagram.ForcedPublish(context)
+        integrator.StartDenseIntegration()
+        simulator.AdvanceTo(times[-1])
+        dense = integrator.StopDenseIntegration()
+        # The events due at the last sample, for its x⁺.
+        simulator.AdvancePendingEvents()
     except RuntimeError as e:
         raise SimulationError(
             f"simulation failed at t = {context.get_time():.6g} s: {_cause(str(e))}"
         ) from None
+    simulator.set_monitor(None)
+    if next_switch[0] <= times[-1]:
+        switched.append(next_switch[0])
+        record(context)
+    continuous = dense.vector_values(times)
+    finite = np.isfinite(continuous).all(axis=0)
+    if not finite.all():
+        raise SimulationError(
+            f"simulation failed at t = {times[np.argmin(finite)]:.6g} s: the state is not finite"
+        )
+    joint_positions = continuous[closed_loop.joint_position_indices].T
+    ee_position = symbolic_kinematics(closed_loop.plant_kinematics).forward(joint_positions)
+    reference, commands = controller.sample(
+        times=_just_after_switches(updates, times, config.log_period),
+        ee_position=ee_position,
+        switched=np.array(switched),
+        held=held,
+    )
     simulation_wall_time = time.perf_counter() - start
-
-    def logged(name):
-        return closed_loop.loggers[name].FindLog(context).data().T.copy()
-
     return SimulationResult(
-        time=closed_loop.loggers["ee_position"].FindLog(context).sample_times().copy(),
-        ee_position=logged("ee_position"),
-        reference=logged("reference"),
-        path=logged("path"),
-        joint_positions=logged("joint_positions"),
-        joint_velocity_commands=logged("joint_velocity_command"),
+        time=times,
+        ee_position=ee_position,
+        reference=reference,
+        path=closed_loop.path.vector_values(times).T,
+        joint_positions=joint_positions,
+        joint_velocity_commands=commands,
         goal=np.asarray(closed_loop.path.value(closed_loop.path.end_time())).ravel(),
         path_duration=closed_loop.path.end_time(),
         num_steps=simulator.get_num_steps_taken(),
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
         synthesis_wall_time=closed_loop.synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
-        goal_convergence_rate=float(closed_loop.controller.schedule.closed_loop_rates()[-1, 0]),
+        goal_convergence_rate=closed_loop.controller.schedule.goal_rate(),
         task_coordinates=closed_loop.nominal_kinematics.task_coordinates,
     )
+
+
+def _just_after_switches(updates, times, log_period):
+    """Where to evaluate each sample: at its time, or just after a switch the law makes then.
+
+    The LeafSystem laws switch at t_k, the compiled ones a hair later (see
+    rr_arm.controller.SWITCH_DELAY); a sample at a knot time shows the values
+    after the switch either way.
+    """
+    evaluation_times = times.copy()
+    if len(updates):
+        nearest = _nearest(updates, times)
+        on_update = np.abs(updates[nearest] - times) < SAMPLE_TOLERANCE * log_period
+        evaluation_times[on_update] = np.maximum(times, updates[nearest])[on_update]
+    return evaluation_times
+
+
+def _nearest(values, times):
+    """The index of the element of the sorted ``values`` nearest each of ``times``."""
+    if not len(values):
+        return np.zeros(len(times), dtype=int)
+    after = np.clip(np.searchsorted(values, times), 0, len(values) - 1)
+    before = np.clip(after - 1, 0, len(values) - 1)
+    closer = np.abs(values[before] - times) < np.abs(values[after] - times)
+    return np.where(closer, before, after)

@@ -9,8 +9,8 @@ def test_subsystems_and_ports_are_named():
     closed_loop = MakeClosedLoop(load_scenario(name="report"))
     diagram = closed_loop.diagram
     names = {system.get_name() for system in diagram.GetSystems()}
-    assert {"tvlqr_controller", "joint_integrator", "arm_kinematics", "path_source"} <= names
-    assert {f"{signal}_logger" for signal in LOGGED_SIGNALS} <= names
+    assert names == {"tvlqr_controller", "joint_integrator", "arm_kinematics"}
+    assert set(closed_loop.signals) == set(LOGGED_SIGNALS)
     controller = diagram.GetSubsystemByName("tvlqr_controller")
     assert controller.get_ee_position_input_port().get_name() == "ee_position"
     kinematics = diagram.GetSubsystemByName("arm_kinematics")
@@ -23,11 +23,14 @@ def test_subsystems_and_ports_are_named():
 def test_state_is_the_joint_angles_and_the_held_knot():
     closed_loop = MakeClosedLoop(load_scenario(name="report"))
     context = closed_loop.diagram.CreateDefaultContext()
-    assert context.num_continuous_states() == 2
-    np.testing.assert_allclose(context.get_continuous_state_vector().CopyToVector(), [0.1, 0.1])
-    # The held knot's point (2) and gain (4).
+    # θ, and the zero-dynamics state of the C++ tip kinematics.
+    assert context.num_continuous_states() == 3
+    state = context.get_continuous_state_vector().CopyToVector()
+    np.testing.assert_allclose(state[closed_loop.joint_position_indices], [0.1, 0.1])
+    # The index of the held knot, which starts at knot 1.
     assert context.num_discrete_state_groups() == 1
-    assert context.get_discrete_state(0).size() == 6
+    law = closed_loop.controller.law
+    assert law.held_knot(law.GetMyContextFromRoot(context)) == 1
 
 
 def test_derivatives_at_the_start_are_the_control_law():
@@ -36,6 +39,7 @@ def test_derivatives_at_the_start_are_the_control_law():
     diagram = closed_loop.diagram
     context = diagram.CreateDefaultContext()
     derivatives = diagram.EvalTimeDerivatives(context).CopyToVector()
+    derivatives = derivatives[closed_loop.joint_position_indices]
     controller = closed_loop.controller
     # The simulated arm (0.55/0.45) measures its own tip; the held knot is knot 1.
     x = fk(np.array([0.1, 0.1]), (0.55, 0.45))
@@ -59,15 +63,14 @@ def test_graphviz_shows_the_loop():
 def test_any_arm_closes_the_same_loop_with_its_sizes(name, n, m):
     closed_loop = MakeClosedLoop(load_scenario(name=name))
     context = closed_loop.diagram.CreateDefaultContext()
-    assert context.num_continuous_states() == n
-    # The held knot's point (m) and gain (n × m).
-    assert context.get_discrete_state(0).size() == m + n * m
+    assert context.num_continuous_states() == n + 1
     controller = closed_loop.controller
     assert controller.get_ee_position_input_port().size() == m
     assert controller.get_joint_velocity_command_output_port().size() == n
     assert controller.get_reference_output_port().size() == m
     # The derivatives at the start are the law at the home pose.
     derivatives = closed_loop.diagram.EvalTimeDerivatives(context).CopyToVector()
+    derivatives = derivatives[closed_loop.joint_position_indices]
     home = closed_loop.nominal_kinematics.home_joint_positions
     x = closed_loop.nominal_kinematics.forward(home)
     schedule = controller.schedule

@@ -21,7 +21,6 @@ def test_dot_names_every_subsystem_and_port():
         "tvlqr_controller",
         "joint_integrator",
         "arm_kinematics",
-        "path_source",
         "ee_position",
         "joint_velocity_command",
         "reference",

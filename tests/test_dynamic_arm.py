@@ -28,9 +28,10 @@ def test_dynamic_diagram_builds_with_named_ports():
     inverse_dynamics = closed_loop.inverse_dynamics
     assert inverse_dynamics.get_input_port_desired_state().get_name() == "desired_state"
     assert inverse_dynamics.get_input_port_estimated_state().get_name() == "estimated_state"
-    # θ and θ̇ of the plant, θ_d of the integrator, and the (zero-gain)
-    # integral of the inverse-dynamics controller's PID.
-    assert diagram.CreateDefaultContext().num_continuous_states() == 2 + 2 + 2 + 2
+    # θ and θ̇ of the plant, θ_d of the integrator, the (zero-gain) integral
+    # of the inverse-dynamics controller's PID, and the tip kinematics'
+    # zero-dynamics state.
+    assert diagram.CreateDefaultContext().num_continuous_states() == 2 + 2 + 2 + 2 + 1
 
 
 def test_plant_has_the_urdf_rod_inertias():

@@ -10,7 +10,9 @@ import time
 import numpy as np
 import pytest
 
-import rr_arm.kinematics
+from pydrake.systems.framework import LeafSystem
+
+import rr_arm.closed_loop
 from rr_arm import RrArmError, load_scenario
 from rr_arm.cli import main
 
@@ -22,18 +24,32 @@ def only_line(captured):
     return lines[0]
 
 
-def test_a_non_finite_signal_stops_the_run_naming_the_time(tmp_path, capsys, monkeypatch):
-    original = rr_arm.kinematics.EndEffectorPosition._CalcEePosition
+class _TipThatFailsAfterOneSecond(LeafSystem):
+    """A measured tip that is the arm's own, until it reads NaN after 1 s."""
 
-    def fails_after_one_second(self, context, output):
+    def __init__(self, *, kinematics):
+        super().__init__()
+        self._kinematics = kinematics
+        self._input = self.DeclareVectorInputPort("joint_positions", kinematics.num_joints)
+        self._output = self.DeclareVectorOutputPort(
+            "ee_position", kinematics.num_task_coordinates, self._Calc
+        )
+
+    def get_joint_positions_input_port(self):
+        return self._input
+
+    def get_ee_position_output_port(self):
+        return self._output
+
+    def _Calc(self, context, output):
         if context.get_time() > 1.0:
             output.SetFromVector([np.nan, np.nan])
         else:
-            original(self, context, output)
+            output.SetFromVector(self._kinematics.forward(self._input.Eval(context)))
 
-    monkeypatch.setattr(
-        rr_arm.kinematics.EndEffectorPosition, "_CalcEePosition", fails_after_one_second
-    )
+
+def test_a_non_finite_signal_stops_the_run_naming_the_time(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(rr_arm.closed_loop, "EndEffectorPosition", _TipThatFailsAfterOneSecond)
     output = tmp_path / "run.csv"
     assert main(["simulate", "--output", str(output)]) == 2
     line = only_line(capsys.readouterr())
@@ -64,7 +80,7 @@ def test_an_integrator_below_its_minimum_step_stops_the_run(tmp_path, capsys):
         [0.03, 0.03],
     ],
 )
-def test_a_fixed_point_near_a_singularity_is_refused_first(goal):
+def test_a_goal_near_a_singularity_is_refused_first(goal):
     with pytest.raises(RrArmError, match=r"trajectory\.goal: .* outside the constrained workspace"):
         load_scenario(text=f"trajectory: {{goal: {goal}}}")
 

@@ -1,9 +1,13 @@
 """The report's scenarios give the logs they gave before rr_arm took any arm.
 
 ``tests/data/before_*.csv.gz`` are the CSVs that ``rr-arm simulate`` wrote for
-the shipped 2R scenarios when the arm was a closed-form 2R model; the
-generalized code must reproduce them (to 1e-9 m). The independent check of
-those numbers is tests/test_simulation.py's scipy loop.
+the shipped 2R scenarios when the arm was a closed-form 2R model and every
+log sample stopped the integrator. The generalized code with logs from the
+integrator's dense output and steps of up to 0.1 s gives them to 2e-6
+(measured: 1.6e-7 m for the tip, 5.4e-7 rad for the joints, 6.1e-7 rad/s for
+the commands; the held knots to rounding): RK3's error control at 1e-6 takes
+other steps once samples no longer end them. The independent check of those
+numbers is tests/test_simulation.py's scipy loop.
 """
 
 import gzip
@@ -40,4 +44,6 @@ def test_the_csv_is_what_it_was(run, tmp_path):
     assert now_header == header
     now = np.array([row.split(",") for row in now_rows], dtype=float)
     assert now.shape == before.shape
-    np.testing.assert_allclose(now, before, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(now, before, rtol=0, atol=2e-6)
+    # The held knots (x_ref, y_ref) and the path are the same numbers.
+    np.testing.assert_allclose(now[:, 3:7], before[:, 3:7], rtol=0, atol=1e-11)
