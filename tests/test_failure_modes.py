@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-
 from pydrake.systems.framework import LeafSystem
 
 import rr_arm.closed_loop
