@@ -1,23 +1,39 @@
-"""``rr-arm bench``: how fast the loop runs, against a scipy closed loop in the same process.
+"""``rr-arm bench``: how fast the loop runs, against a scipy loop and a bare C loop.
 
-Every measurement is the median of ``repeats`` runs after a warm-up, with min
-and max. The baseline is the report's closed loop written as a scipy user
-would: closed-form kinematics in numpy, scipy's Riccati solver, and
-``solve_ivp`` (RK45, rtol 1e-6) over each knot interval; it runs interleaved
-with ours so that both see the same machine. Accuracy is measured against the
-same scipy loop at rtol 1e-10.
+Every timing is the median of ``repeats`` runs after a warm-up, with min and
+max, interleaved with the baseline in the same process so that both see the
+same machine. The baselines:
+
+- the scipy loop (rr_arm.scipy_loop at rtol 1e-6): the report's closed loop
+  as a scipy user would write it, closed-form kinematics in numpy, scipy's
+  Riccati solver (51 ``solve_continuous_are`` calls, most of its time) and
+  ``solve_ivp`` (RK45) over each knot interval;
+- a bare C loop of the same ODE (classic RK4, 1 ms steps, the gains from
+  scipy), compiled here with the system's C compiler when there is one: the
+  floor of what any implementation of this loop can cost.
+
+Accuracy is measured against the scipy loop at rtol 1e-10.
 """
 
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from rr_arm.errors import RrArmError
+
+IMPLEMENTATIONS = ("leaf_system", "compiled")
+# The cost-growth measurements: knot periods over the report's 5 s path
+# (51, 501 and 5,001 knots) and the shipped arms.
+KNOT_PERIODS = (0.1, 0.01, 0.001)
+ARMS = ("report", "planar_3r", "spatial_3r")
 
 _COLD_START = (
     "import time; start = time.perf_counter(); import rr_arm; "
@@ -25,72 +41,56 @@ _COLD_START = (
     "print(time.perf_counter() - start)"
 )
 
-
-def scipy_closed_loop(scenario, *, rtol=1e-6, atol=1e-6):
-    """The scenario's closed loop (report reference, report design model) in numpy/scipy.
-
-    Returns:
-        (sample times, end-effector positions N×2).
-    """
-    from scipy.integrate import solve_ivp
-    from scipy.linalg import solve_continuous_are
-
-    from rr_arm.arm import rr_home_bend, rr_link_lengths
-
-    (l1, l2), bend = rr_link_lengths(scenario.arm), rr_home_bend(scenario.arm)
-    plant_l1, plant_l2 = scenario.plant_link_lengths or (l1, l2)
-    h, duration = scenario.trajectory.knot_period, scenario.trajectory.duration
-    Q = np.eye(2) if scenario.controller.Q is None else np.array(scenario.controller.Q, float)
-    R = np.eye(2) if scenario.controller.R is None else np.array(scenario.controller.R, float)
-
-    def tip(q, a, b):
-        return np.array(
-            [a * np.cos(q[0]) + b * np.cos(q[0] + q[1]), a * np.sin(q[0]) + b * np.sin(q[0] + q[1])]
-        )
-
-    start = tip((bend, bend), l1, l2)
-    goal = np.array(scenario.trajectory.goal, float)
-    count = round(duration / h)
-    tau = np.arange(count + 1) / count
-    knots = start + np.outer(10 * tau**3 - 15 * tau**4 + 6 * tau**5, goal - start)
-    gains = []
-    for x in knots:
-        elbow = np.arccos(np.clip((x @ x - l1**2 - l2**2) / (2 * l1 * l2), -1, 1))
-        shoulder = np.arctan2(x[1], x[0]) - np.arctan2(l2 * np.sin(elbow), l1 + l2 * np.cos(elbow))
-        s1, s12 = np.sin(shoulder), np.sin(shoulder + elbow)
-        c1, c12 = np.cos(shoulder), np.cos(shoulder + elbow)
-        B = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
-        P = solve_continuous_are(np.eye(2), B, Q, R)
-        gains.append(np.linalg.solve(R, B.T @ P))
-
-    log_period = scenario.simulation.log_period
-    times = np.arange(round(scenario.simulation.duration / log_period) + 1) * log_period
-    edges = [k * h for k in range(count)] + [scenario.simulation.duration]
-    theta = np.array([bend, bend])
-    pieces = []
-    for i, (t0, t1) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
-        K, x_bar = gains[min(i + 1, count)], knots[min(i + 1, count)]
-        last = i == len(edges) - 2
-        inside = (times >= t0 - 1e-12) & ((times <= t1 + 1e-12) if last else (times < t1 - 1e-12))
-        samples = np.clip(times[inside], t0, t1)
-        ends_on_sample = len(samples) and samples[-1] == t1
-        solution = solve_ivp(
-            lambda t, q, K=K, x_bar=x_bar: -K @ (tip(q, plant_l1, plant_l2) - x_bar),
-            (t0, t1),
-            theta,
-            method="RK45",
-            rtol=rtol,
-            atol=atol,
-            t_eval=samples if ends_on_sample else np.append(samples, t1),
-        )
-        pieces.append(solution.y[:, : len(samples)])
-        theta = solution.y[:, -1]
-    q = np.hstack(pieces)
-    return times, np.column_stack([tip(q, plant_l1, plant_l2)[0], tip(q, plant_l1, plant_l2)[1]])
+# The report's closed loop in C: θ' = −K_k (FK(θ) − x̄_k) over each knot
+# interval, classic RK4 with 1 ms steps; reads the knots and gains on stdin,
+# prints the final tip and the seconds its loop took.
+_C_LOOP = r"""
+#include <math.h>
+#include <stdio.h>
+#include <time.h>
+static double l1, l2;
+static void rhs(const double q[2], const double K[4], const double x[2], double dq[2]) {
+  double c1 = cos(q[0]), s1 = sin(q[0]), c12 = cos(q[0] + q[1]), s12 = sin(q[0] + q[1]);
+  double e0 = l1 * c1 + l2 * c12 - x[0], e1 = l1 * s1 + l2 * s12 - x[1];
+  dq[0] = -(K[0] * e0 + K[1] * e1);
+  dq[1] = -(K[2] * e0 + K[3] * e1);
+}
+int main(void) {
+  int count, i, k;
+  double h, duration, q[2], K[4096 * 4], x[4096 * 2];
+  if (scanf("%lf %lf %d %lf %lf %lf %lf", &l1, &l2, &count, &h, &duration, &q[0], &q[1]) != 7)
+    return 1;
+  for (k = 0; k < count; ++k)
+    if (scanf("%lf %lf %lf %lf %lf %lf", &x[2 * k], &x[2 * k + 1], &K[4 * k], &K[4 * k + 1],
+              &K[4 * k + 2], &K[4 * k + 3]) != 6)
+      return 1;
+  struct timespec start, stop;
+  clock_gettime(CLOCK_MONOTONIC, &start);
+  int steps = (int)(duration / 1e-3 + 0.5);
+  double dt = duration / steps;
+  for (i = 0; i < steps; ++i) {
+    int held = (int)floor(i * dt / h + 1e-6) + 1;
+    if (held > count - 1) held = count - 1;
+    const double *Kk = &K[4 * held], *xk = &x[2 * held];
+    double k1[2], k2[2], k3[2], k4[2], t[2];
+    rhs(q, Kk, xk, k1);
+    t[0] = q[0] + 0.5 * dt * k1[0]; t[1] = q[1] + 0.5 * dt * k1[1]; rhs(t, Kk, xk, k2);
+    t[0] = q[0] + 0.5 * dt * k2[0]; t[1] = q[1] + 0.5 * dt * k2[1]; rhs(t, Kk, xk, k3);
+    t[0] = q[0] + dt * k3[0]; t[1] = q[1] + dt * k3[1]; rhs(t, Kk, xk, k4);
+    q[0] += dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    q[1] += dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+  }
+  clock_gettime(CLOCK_MONOTONIC, &stop);
+  printf("%.12g %.12g %.9g\n", l1 * cos(q[0]) + l2 * cos(q[0] + q[1]),
+         l1 * sin(q[0]) + l2 * sin(q[0] + q[1]),
+         (stop.tv_sec - start.tv_sec) + 1e-9 * (stop.tv_nsec - start.tv_nsec));
+  return 0;
+}
+"""
 
 
 def _stats(samples):
-    samples = np.asarray(samples)
+    samples = np.asarray(samples, dtype=float)
     return {
         "median_s": float(np.median(samples)),
         "min_s": float(samples.min()),
@@ -105,10 +105,101 @@ def _timed(function):
     return time.perf_counter() - start, value
 
 
-def run_benchmarks(*, repeats=7, cold_starts=7):
+def _with_implementation(scenario, implementation):
+    import copy
+
+    scenario = copy.deepcopy(scenario)
+    scenario.controller.implementation = implementation
+    return scenario
+
+
+def _c_loop(scenario):
+    """The bare C loop's seconds and final tip, or None where no C compiler is found."""
+    from rr_arm.scipy_loop import fk, gain, ik, jacobian, straight_quintic
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        return None
+    lengths, h, duration = (0.5, 0.5), 0.1, 5.0
+    start = fk(np.array([0.1, 0.1]), lengths)
+    goal = np.array(scenario.trajectory.goal, dtype=float)
+    knots = [straight_quintic(k * h, start, goal, duration) for k in range(51)]
+    lines = [f"0.5 0.5 51 {h!r} {scenario.simulation.duration!r} 0.1 0.1"]
+    for x in knots:
+        K = gain(jacobian(ik(x, lengths), lengths), np.eye(2), np.eye(2), "report", h)
+        lines.append(" ".join(repr(float(v)) for v in (*x, *K.ravel())))
+    with tempfile.TemporaryDirectory() as folder:
+        source, program = Path(folder) / "loop.c", Path(folder) / "loop"
+        source.write_text(_C_LOOP)
+        subprocess.run([compiler, "-O2", "-o", str(program), str(source), "-lm"], check=True)
+        runs = [
+            subprocess.run(
+                [str(program)], input="\n".join(lines), capture_output=True, text=True, check=True
+            ).stdout.split()
+            for _ in range(9)
+        ]
+    return {
+        **_stats([float(run[2]) for run in runs]),
+        "final_tip": [float(v) for v in runs[0][:2]],
+        "compiler": compiler,
+    }
+
+
+def _simulate_stats(scenario, repeats):
+    from rr_arm.simulation import simulate
+
+    simulate(scenario)
+    runs = [_timed(lambda: simulate(scenario)) for _ in range(repeats)]
+    result = runs[-1][1]
+    return {
+        **_stats([elapsed for elapsed, _ in runs]),
+        "integrator_steps": result.num_steps,
+        "derivative_evaluations": result.num_derivative_evaluations,
+    }
+
+
+def _monte_carlo(base, *, cases, executor):
+    """Seconds per case of a sweep of ``plant_link_lengths`` ±10% on ``executor``."""
+    from rr_arm.sweep import UniformRelative, Variations, sweep
+
+    variations = Variations(random={"plant_link_lengths": UniformRelative(0.1)}, samples=cases)
+    elapsed, rows = _timed(lambda: sweep(base, variations, executor=executor, seed=0))
+    failed = [row for row in rows if row["status"] != "ok"]
+    if failed:
+        raise RrArmError(f"rr-arm bench: a Monte Carlo case failed: {failed[0]['error']}")
+    return elapsed / cases
+
+
+def _case_breakdown(base, cases=20):
+    """Where one Monte Carlo case's time goes: loading, building, simulating (ms medians)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from rr_arm.closed_loop import MakeClosedLoop
+    from rr_arm.sweep import load_case, run_case
+
+    text = yaml_dump_typed(base)
+    rng = np.random.default_rng(1)
+    overrides = [
+        {"plant_link_lengths": (0.5 * (1 + rng.uniform(-0.1, 0.1, 2))).tolist()}
+        for _ in range(cases)
+    ]
+    total = [_timed(lambda case=case: run_case(text, case))[0] for case in overrides]
+    load, build = [], []
+    for case in overrides:
+        elapsed, scenario = _timed(lambda case=case: load_case(text, case))
+        load.append(elapsed)
+        build.append(_timed(lambda scenario=scenario: MakeClosedLoop(scenario))[0])
+    return {
+        "case_ms": 1e3 * float(np.median(total)),
+        "load_scenario_ms": 1e3 * float(np.median(load)),
+        "build_closed_loop_ms": 1e3 * float(np.median(build)),
+    }
+
+
+def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
     """Runs every measurement; returns a JSON-ready dict."""
     try:
-        import scipy  # noqa: F401
+        from rr_arm.scipy_loop import run as scipy_loop
     except ImportError:
         raise RrArmError(
             "rr-arm bench: the scipy baseline needs scipy: pip install 'rr_arm[bench]'"
@@ -117,23 +208,40 @@ def run_benchmarks(*, repeats=7, cold_starts=7):
     from rr_arm.controller import ControllerConfig, TvlqrController
     from rr_arm.scenario import load_scenario
     from rr_arm.simulation import simulate
+    from rr_arm.sweep import InlineExecutor, default_executor
 
     if repeats < 1 or cold_starts < 1:
         raise RrArmError("rr-arm bench: --repeats and --cold-starts must be at least 1")
-    scenario = load_scenario(name="report")
-    # The baseline closed loop does not need a pre-built scipy pipeline, but
-    # both get one warm-up run to load modules and fill caches.
-    simulate(scenario)
-    scipy_closed_loop(scenario)
-    ours, baseline = [], []
+    report = load_scenario(name="report")
+    scenarios = {name: _with_implementation(report, name) for name in IMPLEMENTATIONS}
+    _, tight_ee, _ = scipy_loop()
+    # One warm-up each (imports, caches), then the timed runs interleaved.
+    results = {name: simulate(scenario) for name, scenario in scenarios.items()}
+    _, baseline_ee, _ = scipy_loop(rtol=1e-6, atol=1e-6)
+    timings = {name: [] for name in (*IMPLEMENTATIONS, "scipy")}
     for _ in range(repeats):
-        elapsed, result = _timed(lambda: simulate(scenario))
-        ours.append(elapsed)
-        elapsed, (times, baseline_ee) = _timed(lambda: scipy_closed_loop(scenario))
-        baseline.append(elapsed)
-    _, tight_ee = scipy_closed_loop(scenario, rtol=1e-10, atol=1e-12)
+        for name, scenario in scenarios.items():
+            elapsed, results[name] = _timed(lambda scenario=scenario: simulate(scenario))
+            timings[name].append(elapsed)
+        timings["scipy"].append(_timed(lambda: scipy_loop(rtol=1e-6, atol=1e-6))[0])
+    baseline = _stats(timings["scipy"])
+    c_loop = _c_loop(report)
 
-    closed_loop = MakeClosedLoop(scenario)
+    simulate_report = {}
+    for name in IMPLEMENTATIONS:
+        stats = _stats(timings[name])
+        simulate_report[name] = {
+            **stats,
+            "integrator_steps": results[name].num_steps,
+            "derivative_evaluations": results[name].num_derivative_evaluations,
+            "max_error_to_tight_solution_m": float(
+                np.abs(results[name].ee_position - tight_ee).max()
+            ),
+            "ratio_to_scipy_loop": stats["median_s"] / baseline["median_s"],
+            "ratio_to_c_loop": (stats["median_s"] / c_loop["median_s"]) if c_loop else None,
+        }
+
+    closed_loop = MakeClosedLoop(report)
 
     def synthesis(**options):
         def build():
@@ -158,6 +266,45 @@ def run_benchmarks(*, repeats=7, cold_starts=7):
         for design_model in ("kinematic", "report", "discrete")
     }
 
+    cases = 10 if quick else 200
+    base = _with_implementation(report, None)
+    monte_carlo = {
+        "cases": cases,
+        "per_case_s_in_process": _monte_carlo(base, cases=cases, executor=InlineExecutor()),
+        "per_case_s_one_worker_process": _monte_carlo(
+            base, cases=cases, executor=default_executor(1)
+        ),
+        "breakdown": _case_breakdown(base, cases=5 if quick else 20),
+    }
+    monte_carlo["ratio_to_scipy_loop"] = monte_carlo["per_case_s_in_process"] / baseline["median_s"]
+
+    growth_repeats = 1 if quick else 3
+    periods = KNOT_PERIODS[:2] if quick else KNOT_PERIODS
+    cost_growth = {
+        "knots": {
+            str(round(5.0 / period) + 1): {
+                name: _simulate_stats(
+                    _with_implementation(
+                        load_scenario(name="report", text=f"trajectory: {{knot_period: {period}}}"),
+                        name,
+                    ),
+                    growth_repeats,
+                )
+                for name in IMPLEMENTATIONS
+            }
+            for period in periods
+        },
+        "arms": {
+            arm: {
+                name: _simulate_stats(
+                    _with_implementation(load_scenario(name=arm), name), growth_repeats
+                )
+                for name in IMPLEMENTATIONS
+            }
+            for arm in ARMS
+        },
+    }
+
     cold = []
     for _ in range(cold_starts):
         completed = subprocess.run(
@@ -165,27 +312,22 @@ def run_benchmarks(*, repeats=7, cold_starts=7):
         )
         cold.append(float(completed.stdout.strip().splitlines()[-1]))
 
-    simulate_stats = _stats(ours)
-    baseline_stats = _stats(baseline)
     return {
         "machine": {
             "cpu_count": os.cpu_count(),
             "platform": platform.platform(),
             "python": platform.python_version(),
         },
-        "simulate_report": {
-            **simulate_stats,
-            "integrator_steps": result.num_steps,
-            "derivative_evaluations": result.num_derivative_evaluations,
-            "max_error_to_tight_solution_m": float(np.abs(result.ee_position - tight_ee).max()),
-        },
-        "scipy_baseline": {
-            **baseline_stats,
+        "simulate_report": simulate_report,
+        "scipy_loop": {
+            **baseline,
             "max_error_to_tight_solution_m": float(np.abs(baseline_ee - tight_ee).max()),
         },
-        "ratio_ours_over_baseline": simulate_stats["median_s"] / baseline_stats["median_s"],
+        "c_loop": c_loop,
         "synthesis_knot_lqr": synthesis(),
         "synthesis_finite_horizon": finite_horizon,
+        "monte_carlo": monte_carlo,
+        "cost_growth": cost_growth,
         "cold_start_import_to_first_simulate": _stats(cold),
     }
 
@@ -195,28 +337,56 @@ def format_benchmarks(report):
 
     def line(label, stats):
         return (
-            f"  {label:<38} median {stats['median_s'] * 1e3:8.1f} ms   "
+            f"  {label:<44} median {stats['median_s'] * 1e3:8.1f} ms   "
             f"min {stats['min_s'] * 1e3:8.1f}   max {stats['max_s'] * 1e3:8.1f}   "
             f"({stats['runs']} runs)"
         )
 
-    simulate_report = report["simulate_report"]
+    machine = report["machine"]
     lines = [
-        f"machine: {report['machine']['cpu_count']} cores, {report['machine']['platform']}, "
-        f"Python {report['machine']['python']}",
-        line("simulate(report)", simulate_report),
-        f"    {simulate_report['integrator_steps']} integrator steps, "
-        f"{simulate_report['derivative_evaluations']} derivative evaluations, "
-        f"max error to the rtol 1e-10 solution "
-        f"{simulate_report['max_error_to_tight_solution_m']:.2e} m",
-        line("scipy solve_ivp baseline (RK45, 1e-6)", report["scipy_baseline"]),
-        f"    max error to the rtol 1e-10 solution "
-        f"{report['scipy_baseline']['max_error_to_tight_solution_m']:.2e} m",
-        f"  ratio ours / baseline: {report['ratio_ours_over_baseline']:.2f}",
-        line("synthesis knot_lqr (51 LQRs)", report["synthesis_knot_lqr"]),
+        f"machine: {machine['cpu_count']} cores, {machine['platform']}, Python {machine['python']}"
     ]
+    for name, stats in report["simulate_report"].items():
+        c_ratio = stats["ratio_to_c_loop"]
+        lines += [
+            line(f"simulate(report), {name}", stats),
+            f"    {stats['integrator_steps']} steps, {stats['derivative_evaluations']} "
+            f"derivative evaluations, max error to the rtol 1e-10 solution "
+            f"{stats['max_error_to_tight_solution_m']:.2e} m; "
+            f"{stats['ratio_to_scipy_loop']:.2f}× the scipy loop"
+            + (f", {c_ratio:.1f}× the C loop" if c_ratio else ""),
+        ]
+    lines += [
+        line("scipy loop (RK45, rtol 1e-6)", report["scipy_loop"]),
+        f"    max error to the rtol 1e-10 solution "
+        f"{report['scipy_loop']['max_error_to_tight_solution_m']:.2e} m",
+    ]
+    if report["c_loop"]:
+        lines.append(line("bare C loop (RK4, 1 ms steps)", report["c_loop"]))
+    else:
+        lines.append("  bare C loop: no C compiler found")
+    lines.append(line("synthesis, knot_lqr (51 LQRs)", report["synthesis_knot_lqr"]))
     for design_model, stats in report["synthesis_finite_horizon"].items():
-        lines.append(line(f"synthesis finite_horizon ({design_model})", stats))
+        lines.append(line(f"synthesis, finite_horizon ({design_model})", stats))
+    monte_carlo = report["monte_carlo"]
+    breakdown = monte_carlo["breakdown"]
+    lines += [
+        f"  Monte Carlo, {monte_carlo['cases']} cases on one worker: "
+        f"{monte_carlo['per_case_s_in_process'] * 1e3:.1f} ms per case in this process, "
+        f"{monte_carlo['ratio_to_scipy_loop']:.2f}× the scipy loop; "
+        f"{monte_carlo['per_case_s_one_worker_process'] * 1e3:.1f} ms in one worker "
+        f"process, its start-up included",
+        f"    per case: {breakdown['case_ms']:.1f} ms, of which loading the scenario "
+        f"{breakdown['load_scenario_ms']:.1f} ms and building the diagram "
+        f"{breakdown['build_closed_loop_ms']:.1f} ms",
+        "  cost growth, median ms per simulate (leaf_system / compiled):",
+    ]
+    for group, label in (("knots", "knots"), ("arms", "arm")):
+        for key, stats in report["cost_growth"][group].items():
+            lines.append(
+                f"    {label} {key:<12} "
+                + " / ".join(f"{stats[name]['median_s'] * 1e3:.1f}" for name in IMPLEMENTATIONS)
+            )
     lines.append(
         line("cold start: import → first simulate", report["cold_start_import_to_first_simulate"])
     )

@@ -204,7 +204,7 @@ def _bench(args):
     if args.json is not None:
         check_output_path(args.json, field_name="--json")
     repeats, cold_starts = (2, 1) if args.quick else (args.repeats, args.cold_starts)
-    report = run_benchmarks(repeats=repeats, cold_starts=cold_starts)
+    report = run_benchmarks(repeats=repeats, cold_starts=cold_starts, quick=args.quick)
     print(format_benchmarks(report))
     if args.json is not None:
         write_json(report, args.json)

@@ -337,20 +337,25 @@ class SymbolicKinematics:
         )
         world = plant.CalcPointsPositions(context, frame, np.zeros(3), plant.world_frame())[:, 0]
         self.position = np.array([world[row] for row in task_rows(kinematics.task_coordinates)])
-        self.jacobian_expressions = Jacobian(self.position, self.joint_positions)
-        self._forward = [_numpy_function(e, self.joint_positions) for e in self.position]
-        self._jacobian = [
-            [_numpy_function(e, self.joint_positions) for e in row]
-            for row in self.jacobian_expressions
-        ]
+        # Made when first used: a simulated arm needs the forward kinematics
+        # only.
+        self._forward = None
+        self._jacobian = None
 
     def forward(self, joint_positions):
         """The task coordinates (N×m, m) at each row of ``joint_positions`` (N×n)."""
+        if self._forward is None:
+            self._forward = [_numpy_function(e, self.joint_positions) for e in self.position]
         Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
         return np.column_stack([f(Q) for f in self._forward])
 
     def jacobian(self, joint_positions):
         """The task Jacobians (N×m×n) at each row of ``joint_positions`` (N×n)."""
+        if self._jacobian is None:
+            self._jacobian = [
+                [_numpy_function(e, self.joint_positions) for e in row]
+                for row in Jacobian(self.position, self.joint_positions)
+            ]
         Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
         return np.stack([np.column_stack([f(Q) for f in row]) for row in self._jacobian], axis=1)
 

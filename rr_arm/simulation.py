@@ -325,7 +325,12 @@ def simulate(scenario):
             next_switch[0] = next(pending, np.inf)
         return EventStatus.Succeeded()
 
-    simulator.set_monitor(monitor)
+    # A controller without discrete state (the compiled and finite-horizon
+    # laws) needs no monitor, and saves a Python call at every step.
+    if controller.CreateDefaultContext().num_discrete_state_groups():
+        simulator.set_monitor(monitor)
+    else:
+        held.append(controller.CreateDefaultContext().get_discrete_state().Clone())
     start = time.perf_counter()
     try:
         simulator.Initialize()

@@ -184,20 +184,55 @@ def case_id(base_text, case):
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
+_base_scenarios = {}
+
+
+def load_case(base_text, case):
+    """The scenario of one case: the base (parsed once per process) with the case's keys.
+
+    A controller.implementation left null is compiled here: a sweep runs
+    the compiled law unless the scenario names one.
+    """
+    from rr_arm.scenario import load_scenario
+
+    if base_text not in _base_scenarios:
+        if len(_base_scenarios) >= 8:
+            _base_scenarios.pop(next(iter(_base_scenarios)))
+        _base_scenarios[base_text] = load_scenario(text=base_text)
+    scenario = load_scenario(base=_base_scenarios[base_text], text=_overrides_text(case))
+    if scenario.controller.implementation is None:
+        scenario.controller.implementation = "compiled"
+    return scenario
+
+
 def run_case(base_text, case):
     """Runs one case (in a worker); returns its row: metrics, or the error that stopped it."""
-    from rr_arm.scenario import load_scenario
     from rr_arm.simulation import simulate
 
     row = {"status": "ok", "error": ""}
     try:
-        scenario = load_scenario(base=load_scenario(text=base_text), text=_overrides_text(case))
-        row.update(simulate(scenario).metrics())
+        row.update(simulate(load_case(base_text, case)).metrics())
     except RrArmError as e:
         row.update(status="failed", error=str(e))
     except Exception as e:  # a bug, but one case must not stop the sweep
         row.update(status="failed", error=f"internal error: {type(e).__name__}: {e}")
     return row
+
+
+class InlineExecutor(concurrent.futures.Executor):
+    """An Executor that runs each case at once, in the calling process and thread.
+
+    One worker with no process or thread of its own: for debugging a
+    sweep, or timing what a case costs.
+    """
+
+    def submit(self, function, /, *args, **kwargs):
+        future = concurrent.futures.Future()
+        try:
+            future.set_result(function(*args, **kwargs))
+        except BaseException as e:
+            future.set_exception(e)
+        return future
 
 
 def default_executor(workers=None):

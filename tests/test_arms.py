@@ -15,7 +15,6 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from independent_loop import fk as rr_fk
 from scipy.linalg import expm, solve_continuous_are
 
 from rr_arm import (
@@ -30,6 +29,7 @@ from rr_arm import (
     solve_joint_path,
 )
 from rr_arm.arm import models_directory
+from rr_arm.scipy_loop import fk as rr_fk
 
 PLANAR_LENGTHS = (0.4, 0.35, 0.25)
 # spatial_3r: joint2 sits this high above joint1; then the upper arm and the forearm.

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
-from independent_loop import fk
 
 from rr_arm import LOGGED_SIGNALS, MakeClosedLoop, load_scenario
+from rr_arm.scipy_loop import fk
 
 
 def test_subsystems_and_ports_are_named():

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from independent_loop import gain, jacobian
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
@@ -18,6 +17,7 @@ from rr_arm import (
 )
 from rr_arm.controller import FiniteHorizonLaw, HeldKnotLaw, PathLaw, check_controller_config
 from rr_arm.gains import check_design
+from rr_arm.scipy_loop import gain, jacobian
 
 ARM = ArmConfig()
 TRAJECTORY = TrajectoryConfig()

@@ -2,10 +2,10 @@ import math
 
 import numpy as np
 import pytest
-from independent_loop import fk, jacobian
 
 from rr_arm import ArmConfig, RrArmError, arm_urdf, make_arm_kinematics
 from rr_arm.kinematics import rr_inverse, rr_workspace
+from rr_arm.scipy_loop import fk, jacobian
 
 LENGTH_CASES = [(0.5, 0.5), (0.55, 0.45), (0.8, 0.3)]
 BEND = 0.1

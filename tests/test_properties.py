@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from independent_loop import fk
 
 from rr_arm import ArmConfig, RrArmError, load_scenario, make_arm_kinematics, simulate
 from rr_arm.cli import main
 from rr_arm.kinematics import rr_inverse, rr_workspace
+from rr_arm.scipy_loop import fk
 
 PROPERTY = settings(
     derandomize=True,

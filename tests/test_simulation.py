@@ -2,10 +2,10 @@ import csv
 
 import numpy as np
 import pytest
-from independent_loop import fk, gain, ik, jacobian, run
 from scipy.linalg import expm
 
 from rr_arm import CSV_COLUMNS, load_scenario, scenario_names, simulate
+from rr_arm.scipy_loop import fk, gain, ik, jacobian, run
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@ finite-horizon synthesis, joint-speed limits and an off-path start."""
 
 import numpy as np
 import pytest
-from independent_loop import fk, run
 
 from rr_arm import (
     ControllerConfig,
@@ -16,6 +15,7 @@ from rr_arm import (
 )
 from rr_arm.controller import check_controller_config
 from rr_arm.gains import NominalJointVelocity, knot_gain
+from rr_arm.scipy_loop import fk, run
 
 
 def scenario_text(**controller):

@@ -1,8 +1,11 @@
-"""The report's closed loop written again in plain numpy/scipy, sharing no rr_arm code.
+"""The report's closed loop written again in plain numpy and scipy, sharing no rr_arm code.
 
-Closed-form kinematics, the quintic in closed form, scipy's Riccati solvers and
-solve_ivp at a tight tolerance, one knot interval at a time: the expectation
-that the Drake diagram is checked against.
+Closed-form 2R kinematics, the quintic in closed form, scipy's Riccati solvers
+and ``solve_ivp`` (RK45), one knot interval at a time. At a tight tolerance it
+is the expectation that the tests check the Drake diagram against; at
+rtol 1e-6 it is the baseline ``rr-arm bench`` times rr_arm against, written as a
+scipy user would. It imports nothing of rr_arm, and needs scipy (the test and
+bench extras).
 """
 
 import numpy as np
@@ -76,11 +79,14 @@ def run(
     continuous=False,
     feedforward=False,
     joint_offset=(0.0, 0.0),
+    rtol=1e-10,
+    atol=1e-12,
 ):
     """Returns (times, ee positions, references) sampled every log_period, right-continuous.
 
     The reference is the held knot, or with ``continuous`` the path p(t); the
     gain is always the held knot's. ``feedforward`` adds J(IK(p))⁻¹ ṗ.
+    ``rtol`` and ``atol`` are solve_ivp's.
     """
     Q = np.eye(2) if Q is None else np.asarray(Q, dtype=float)
     R = np.eye(2) if R is None else np.asarray(R, dtype=float)
@@ -110,13 +116,21 @@ def run(
     for i in range(len(boundaries) - 1):
         k_held = min(i + 1, n)
         t0, t1 = boundaries[i], boundaries[i + 1]
-        solution = solve_ivp(
-            rhs, (t0, t1), theta, args=(k_held,), rtol=1e-10, atol=1e-12, dense_output=True
-        )
         last = i == len(boundaries) - 2
         inside = (times >= t0 - 1e-12) & ((times <= t1 + 1e-12) if last else (times < t1 - 1e-12))
-        for t in times[inside]:
-            ee.append(fk(solution.sol(t), plant_lengths))
+        samples = np.clip(times[inside], t0, t1)
+        ends_on_sample = len(samples) and samples[-1] == t1
+        solution = solve_ivp(
+            rhs,
+            (t0, t1),
+            theta,
+            args=(k_held,),
+            rtol=rtol,
+            atol=atol,
+            t_eval=samples if ends_on_sample else np.append(samples, t1),
+        )
+        for j, t in enumerate(samples):
+            ee.append(fk(solution.y[:, j], plant_lengths))
             held.append(reference(t, k_held))
         theta = solution.y[:, -1]
     return times, np.array(ee), np.array(held)
