@@ -19,6 +19,7 @@ from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap, Parser
 
+from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
@@ -272,8 +273,10 @@ def check_arm_plant(plant, *, source):
         raise RrArmError(f"arm.model: {source.name} has no moving joints")
 
 
-@functools.lru_cache(maxsize=32)
-def _cached_plant(source, base_frame):
+_plants = Cache("plants", size=32)
+
+
+def _plant(source, base_frame):
     from pydrake.multibody.plant import MultibodyPlant
 
     plant = MultibodyPlant(time_step=0.0)
@@ -289,4 +292,5 @@ def kinematic_plant(config):
     The plant is cached by the model's content and the base frame, so every
     caller must treat it as read-only (contexts are per caller).
     """
-    return _cached_plant(model_source(config), config.base_frame)
+    source = model_source(config)
+    return _plants.get((source, config.base_frame), lambda: _plant(source, config.base_frame))

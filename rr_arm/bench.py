@@ -27,9 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from rr_arm import caches
 from rr_arm.errors import RrArmError
 
 IMPLEMENTATIONS = ("leaf_system", "compiled")
+# What a single timed run makes afresh: the gains and what is built from them.
+# The arm's model and nominal joint path come with the loaded scenario.
+PER_RUN_CACHES = ("knot_schedules", "held_knot_trajectories")
 # The cost-growth measurements: knot periods over the report's 5 s path
 # (51, 501 and 5,001 knots) and the shipped arms.
 KNOT_PERIODS = (0.1, 0.01, 0.001)
@@ -149,7 +153,10 @@ def _simulate_stats(scenario, repeats):
     from rr_arm.simulation import simulate
 
     simulate(scenario)
-    runs = [_timed(lambda: simulate(scenario)) for _ in range(repeats)]
+    runs = []
+    for _ in range(repeats):
+        caches.clear(*PER_RUN_CACHES)
+        runs.append(_timed(lambda: simulate(scenario)))
     result = runs[-1][1]
     return {
         **_stats([elapsed for elapsed, _ in runs]),
@@ -221,6 +228,9 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
     timings = {name: [] for name in (*IMPLEMENTATIONS, "scipy")}
     for _ in range(repeats):
         for name, scenario in scenarios.items():
+            # A single run designs its gains, as the scipy loop does each time;
+            # only sweeps reuse them (see the Monte Carlo below).
+            caches.clear(*PER_RUN_CACHES)
             elapsed, results[name] = _timed(lambda scenario=scenario: simulate(scenario))
             timings[name].append(elapsed)
         timings["scipy"].append(_timed(lambda: scipy_loop(rtol=1e-6, atol=1e-6))[0])

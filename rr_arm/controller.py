@@ -36,6 +36,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.gains import (
     NominalJointVelocity,
@@ -186,7 +187,19 @@ def check_combination(config):
 SWITCH_DELAY = 1e-9
 
 
-def _held_knot_trajectory(schedule, values):
+_held_trajectories = Cache("held_knot_trajectories", size=256)
+
+
+def _held_knot_trajectory(schedule, name, values):
+    """_held_knot_values for a schedule's ``values`` of one kind (``name``), kept per process."""
+    # The schedule is kept with its entry, so its id cannot be reused.
+    entry = _held_trajectories.get(
+        (id(schedule), name), lambda: (schedule, _held_knot_values(schedule, values))
+    )
+    return entry[1]
+
+
+def _held_knot_values(schedule, values):
     """The next knot's ``values`` over each knot interval, switching just after the knot.
 
     Over [t_k + δ/2, t_{k+1} + δ/2) it is values[k + 1] (the last after the
@@ -442,13 +455,13 @@ class HeldKnotLaw(_HeldGainLaw):
         """This law as a CompiledLaw: u = −K(t) x + K(t) x̄(t), the held knot's gain and point."""
         schedule = self.schedule
         return CompiledLaw(
-            feedback=_held_knot_trajectory(schedule, -schedule.gains),
+            feedback=_held_knot_trajectory(schedule, "feedback", -schedule.gains),
             feedback_offset=_held_knot_trajectory(
-                schedule, np.einsum("kij,kj->ki", schedule.gains, schedule.points)
+                schedule, "offset", np.einsum("kij,kj->ki", schedule.gains, schedule.points)
             ),
             terms=[],
             offsets=[],
-            reference=_held_knot_trajectory(schedule, schedule.points),
+            reference=_held_knot_trajectory(schedule, "points", schedule.points),
             knot_period=schedule.knot_period,
         )
 
@@ -506,9 +519,9 @@ class PathLaw(_HeldGainLaw):
         if self.feedforward is not None:
             offsets.append(self.feedforward.spline(schedule.knot_period))
         return CompiledLaw(
-            feedback=_held_knot_trajectory(schedule, -schedule.gains),
+            feedback=_held_knot_trajectory(schedule, "feedback", -schedule.gains),
             feedback_offset=offsets.pop() if offsets else None,
-            terms=[(_held_knot_trajectory(schedule, schedule.gains), self.path)],
+            terms=[(_held_knot_trajectory(schedule, "gains", schedule.gains), self.path)],
             offsets=offsets,
             reference=self.path,
             knot_period=schedule.knot_period,

@@ -21,6 +21,7 @@ from pydrake.systems.controllers import (
 from pydrake.systems.primitives import TrajectoryAffineSystem
 from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
+from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import (
     check_times,
@@ -161,8 +162,39 @@ def knots_of(*, path, kinematics, joint_path, knot_period):
     )
 
 
+_schedules = Cache("knot_schedules", size=64)
+
+
 def make_knot_schedule(*, path, kinematics, joint_path, Q, R, design_model, knot_period):
-    """Drake's LQR at every knot, linearized at the knot's nominal joint positions."""
+    """Drake's LQR at every knot, linearized at the knot's nominal joint positions.
+
+    Kept per process: cases of a sweep that vary only the simulated arm share
+    their gains. The key is the joint path and the plant themselves (kept
+    alive in the entry; the joint path is made from the arm and the path, so
+    it stands for both) and every other input.
+    """
+    key = (
+        id(joint_path),
+        id(kinematics.plant),
+        kinematics.end_effector_frame.name(),
+        kinematics.task_coordinates,
+        np.asarray(Q, dtype=float).tobytes(),
+        np.asarray(R, dtype=float).tobytes(),
+        design_model,
+        float(knot_period),
+    )
+    entry = _schedules.get(
+        key,
+        lambda: (
+            joint_path,
+            kinematics.plant,
+            _knot_schedule(path, kinematics, joint_path, Q, R, design_model, knot_period),
+        ),
+    )
+    return entry[2]
+
+
+def _knot_schedule(path, kinematics, joint_path, Q, R, design_model, knot_period):
     knots = knots_of(
         path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
     )

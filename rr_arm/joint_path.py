@@ -18,7 +18,6 @@ Along the whole path θ̄ must stay inside the joint limits and keep the task
 Jacobian's smallest singular value at or above ``arm.min_singular_value``.
 """
 
-import collections
 import math
 
 import numpy as np
@@ -27,6 +26,7 @@ from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.arm import is_rr_arm, model_source, rr_home_bend, rr_link_lengths
+from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
 from rr_arm.kinematics import (
     make_arm_kinematics,
@@ -45,9 +45,7 @@ from rr_arm.trajectory import (
 
 # An IK solution must put the tracked point this close to the path (m).
 IK_TOLERANCE = 1e-10
-# Joint paths kept per process, most recently used last.
-_CACHE_SIZE = 64
-_cache = collections.OrderedDict()
+_joint_paths = Cache("joint_paths", size=64)
 
 
 def minimum_norm_joint_velocity(J, velocity):
@@ -291,14 +289,7 @@ def make_joint_path(arm_config, trajectory_config):
         float(trajectory_config.duration),
         float(trajectory_config.knot_period),
     )
-    if key in _cache:
-        _cache.move_to_end(key)
-        return _cache[key]
-    joint_path = _solve_joint_path(arm_config, trajectory_config)
-    _cache[key] = joint_path
-    if len(_cache) > _CACHE_SIZE:
-        _cache.popitem(last=False)
-    return joint_path
+    return _joint_paths.get(key, lambda: _solve_joint_path(arm_config, trajectory_config))
 
 
 def _check_in_ring(arm_config, trajectory_config, path):

@@ -24,6 +24,7 @@ from rr_arm.arm import (
     rr_home_bend,
     rr_link_lengths,
 )
+from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
 
 # Points on a workspace boundary (the home pose's tip is one) pass this slack (m).
@@ -360,7 +361,7 @@ class SymbolicKinematics:
         return np.stack([np.column_stack([f(Q) for f in row]) for row in self._jacobian], axis=1)
 
 
-_symbolic_kinematics = {}
+_symbolic_kinematics = Cache("symbolic_kinematics", size=64)
 
 
 def symbolic_kinematics(kinematics):
@@ -370,13 +371,10 @@ def symbolic_kinematics(kinematics):
         kinematics.end_effector_frame.name(),
         kinematics.task_coordinates,
     )
-    entry = _symbolic_kinematics.get(key)
-    if entry is None or entry[0] is not kinematics.plant:
-        # The plant is kept with its entry, so its id cannot be reused.
-        entry = (kinematics.plant, SymbolicKinematics(kinematics))
-        if len(_symbolic_kinematics) >= 64:
-            _symbolic_kinematics.pop(next(iter(_symbolic_kinematics)))
-        _symbolic_kinematics[key] = entry
+    # The plant is kept with its entry, so its id cannot be reused.
+    entry = _symbolic_kinematics.get(
+        key, lambda: (kinematics.plant, SymbolicKinematics(kinematics))
+    )
     return entry[1]
 
 

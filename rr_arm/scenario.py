@@ -6,6 +6,7 @@ reads the field types at run time.
 
 import copy
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -297,6 +298,7 @@ def _load_typed(*, raw, text, child_name, defaults, source):
         raise RrArmError(f"{source}: {str(e).splitlines()[0]}") from None
 
 
+@functools.cache
 def _fields_of(schema):
     """The (name, type) fields of a dataclass or of a pydrake config struct."""
     if dataclasses.is_dataclass(schema):

@@ -1,0 +1,48 @@
+"""Per-process caches of what does not change between runs: parsed models, joint paths, gains.
+
+A sweep's cases, or a notebook's repeated runs, share the arm's model, its
+nominal joint path and often its gains. Each cache is keyed by everything its
+value depends on (a model's content, not its file name; the objects a value
+was made from, kept alive with it so that their ids are never reused), so a
+changed input is never served a stale entry; each holds a bounded number of
+entries, the least recently used going first.
+"""
+
+import collections
+
+_caches = {}
+
+
+class Cache:
+    """A bounded map from keys to values made on demand, least recently used out first.
+
+    Args:
+        name: how clear() names it.
+        size: the most entries it holds.
+    """
+
+    def __init__(self, name, *, size):
+        self._entries = collections.OrderedDict()
+        self._size = size
+        _caches[name] = self
+
+    def get(self, key, make):
+        """The value for ``key``, made by ``make()`` if there is none yet."""
+        if key in self._entries:
+            self._entries.move_to_end(key)
+            return self._entries[key][0]
+        value = make()
+        self._entries[key] = (value,)
+        if len(self._entries) > self._size:
+            self._entries.popitem(last=False)
+        return value
+
+    def clear(self):
+        self._entries.clear()
+
+
+def clear(*names):
+    """Empties the named caches, or every cache (for timings that must start cold)."""
+    for name, cache in _caches.items():
+        if not names or name in names:
+            cache.clear()
