@@ -10,8 +10,10 @@ from pydrake.systems.planar_scenegraph_visualizer import PlanarSceneGraphVisuali
 from rr_arm.plotting import PATH_COLOUR, REFERENCE_COLOUR, TaskView, draw_workspace
 from rr_arm.replay import AddJointReplay
 
-# 1/32 s has an exact binary representation (Drake's default draw period).
-DEFAULT_FRAME_PERIOD = 1.0 / 32
+# 25 frames per second: a frame time of exactly 40 ms, which GIF stores in
+# whole milliseconds, so the animation plays in real time.
+DEFAULT_FPS = 25
+DEFAULT_FRAME_PERIOD = 1.0 / DEFAULT_FPS
 
 
 class _RunVisualizer(PlanarSceneGraphVisualizer):

@@ -128,7 +128,6 @@ def _animate_gif(scenario, output, *, fps):
     from tqdm import tqdm
 
     from rr_arm.animation import (
-        DEFAULT_FRAME_PERIOD,
         ffmpeg_available,
         record_animation,
         save_animation,
@@ -149,7 +148,7 @@ def _animate_gif(scenario, output, *, fps):
             arm_config=arm,
             kinematics=kinematics,
             workspace=rr_workspace(arm),
-            frame_period=DEFAULT_FRAME_PERIOD,
+            frame_period=1.0 / fps,
         )
         with (
             atomic_output(path) as temporary,
@@ -426,7 +425,7 @@ def make_parser():
         help="a .gif (and an .mp4 beside it), or an .html Meshcat recording (default: arm.gif)",
     )
     animate.add_argument(
-        "--fps", type=int, default=32, help="frames per second (default 32: real time)"
+        "--fps", type=int, default=25, help="frames per second (default 25: real time)"
     )
     animate.set_defaults(run=_animate)
 
