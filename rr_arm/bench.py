@@ -406,4 +406,4 @@ def format_benchmarks(report):
 def write_json(report, path):
     from rr_arm.files import write_text_atomically
 
-    write_text_atomically(path, json.dumps(report, indent=2) + "\n", field_name="--json")
+    write_text_atomically(path, json.dumps(report, indent=2) + "\n")

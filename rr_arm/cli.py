@@ -1,15 +1,21 @@
-"""The ``rr-arm`` command line.
+"""The ``rr-arm`` command line: it parses, runs a library function, and reports.
 
-Exit status: 0 on success, 2 for bad input (a one-line message naming the field),
-1 for an internal error.
+Exit status: 0 on success, 2 for bad input (one line naming the field), 1 for
+an internal error, 130 when interrupted and 143 when terminated. Every
+message is one line on stderr.
 """
 
 import argparse
+import logging
+import signal
 import sys
+from pathlib import Path
 
 EXIT_OK = 0
 EXIT_INTERNAL_ERROR = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 _EPILOG = """\
 exit status:
@@ -18,7 +24,80 @@ exit status:
   2  bad input: the message names the field and the allowed range, or a
      simulation that cannot go on (it names the simulated time and the cause)
   130  interrupted (Ctrl-C); no partial file is left
+  143  terminated (SIGTERM); no partial file is left
 """
+
+
+class _UsageError(Exception):
+    """An argument the parser refuses; reported in one line, not with the usage."""
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is so that every temporary file is removed."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _UsageError(f"{message} (see {self.prog} --help)")
+
+
+class _Outputs:
+    """The files a command will write, each with the option that named it.
+
+    Checked before any work: each must be writable as a regular file and must
+    not be one of the command's inputs. An OutputError from the library is
+    reported with its option.
+    """
+
+    def __init__(self, args):
+        self._inputs = [Path(args.scenario_file)] if getattr(args, "scenario_file", None) else []
+        self._flags = {}
+
+    def add(self, path, flag):
+        from rr_arm.files import check_output_path
+
+        path = Path(path)
+        self._flags[_same_file_key(path)] = flag
+        for given in self._inputs:
+            if _same_file_key(given) == _same_file_key(path):
+                raise _FlagError(flag, f"{path} is the scenario file; write elsewhere")
+        try:
+            check_output_path(path)
+        except Exception as e:
+            raise _FlagError(flag, str(e)) from None
+        return path
+
+    def add_folder(self, path, flag):
+        """Names the option of a folder that the command writes files into."""
+        self._flags[_same_file_key(Path(path))] = flag
+
+    def flag(self, path):
+        """The option that named ``path`` or a folder it is in, or None."""
+        path = Path(path)
+        for candidate in (path, *path.parents):
+            if _same_file_key(candidate) in self._flags:
+                return self._flags[_same_file_key(candidate)]
+        return None
+
+
+class _FlagError(Exception):
+    def __init__(self, flag, message):
+        super().__init__(f"{flag}: {message}")
+
+
+def _same_file_key(path):
+    return str(path.resolve()) if path.exists() or path.parent.exists() else str(path)
+
+
+def _command(commands, name, *, help, description, epilog=""):
+    """A subcommand with the shared epilog and help format."""
+    return commands.add_parser(
+        name,
+        help=help,
+        description=description,
+        epilog=_EPILOG + epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
 
 
 def _add_scenario_arguments(parser):
@@ -40,6 +119,10 @@ def _add_scenario_arguments(parser):
     )
 
 
+def _given_scenario(args):
+    return args.scenario_file or args.scenario_name or args.scenario_text is not None
+
+
 def _load(args):
     from rr_arm.scenario import load_scenario
 
@@ -48,12 +131,11 @@ def _load(args):
     )
 
 
-def _simulate(args):
-    from rr_arm.files import check_output_path
+def _simulate(args, outputs):
     from rr_arm.simulation import simulate
 
     if args.output is not None:
-        check_output_path(args.output)
+        outputs.add(args.output, "--output")
     scenario = _load(args)
     result = simulate(scenario)
     metrics = result.metrics()
@@ -71,9 +153,10 @@ def _simulate(args):
         print(f"wrote {args.output}")
 
 
-def _reproduce(args):
+def _reproduce(args, outputs):
     from rr_arm.reproduce import format_metrics_table, reproduce
 
+    outputs.add_folder(args.output_dir, "--output-dir")
     rows, written = reproduce(args.output_dir)
     print(format_metrics_table(rows))
     print(f"wrote {len(written)} files to {args.output_dir}/:")
@@ -81,68 +164,54 @@ def _reproduce(args):
         print(f"  {path.name}")
 
 
-def _animate(args):
-    from pathlib import Path
-
-    from rr_arm.errors import RrArmError
-    from rr_arm.files import check_output_path
+def _animate(args, outputs):
+    from rr_arm.animation import ffmpeg_available
 
     output = Path(args.output)
     if output.suffix.lower() not in (".gif", ".html"):
-        raise RrArmError(f"--output: must end in .gif or .html, got {output.name}")
+        raise _FlagError("--output", f"must end in .gif or .html, got {output.name}")
     if not 1 <= args.fps <= 120:
-        raise RrArmError(f"--fps: must lie in [1, 120] frames per second, got {args.fps}")
-    check_output_path(output)
+        raise _FlagError("--fps", f"must lie in [1, 120] frames per second, got {args.fps}")
+    paths = [outputs.add(output, "--output")]
+    if output.suffix.lower() == ".gif" and ffmpeg_available():
+        paths.append(outputs.add(output.with_suffix(".mp4"), "--output (its .mp4)"))
     scenario = _load(args)
-    if output.suffix.lower() == ".html":
-        _animate_meshcat(scenario, output)
-    else:
-        _animate_gif(scenario, output, fps=args.fps)
+    for path in _write_animation(scenario, paths, fps=args.fps):
+        print(f"wrote {path}")
+    if len(paths) == 1 and output.suffix.lower() == ".gif":
+        print("(no MP4: ffmpeg is not installed)")
 
 
-def _simulated_arm(scenario):
+def _write_animation(scenario, paths, *, fps):
+    """Simulates the scenario and writes each path: a Meshcat page, or GIF and MP4 frames."""
     from rr_arm.arm import simulated_arm_config
+    from rr_arm.simulation import simulate
 
-    return simulated_arm_config(
+    result = simulate(scenario)
+    arm = simulated_arm_config(
         scenario.arm,
         plant_model=scenario.plant_model,
         plant_link_lengths=scenario.plant_link_lengths,
     )
+    if paths[0].suffix.lower() == ".html":
+        from pydrake.geometry import StartMeshcat
 
+        from rr_arm.files import write_text_atomically
+        from rr_arm.replay import record_meshcat
 
-def _animate_meshcat(scenario, output):
-    from pydrake.geometry import StartMeshcat
-
-    from rr_arm.files import write_text_atomically
-    from rr_arm.replay import record_meshcat
-    from rr_arm.simulation import simulate
-
-    result = simulate(scenario)
-    meshcat = StartMeshcat()
-    record_meshcat(result, meshcat=meshcat, arm_config=_simulated_arm(scenario))
-    write_text_atomically(output, meshcat.StaticHtml())
-    print(f"wrote {output} (a Meshcat recording that plays offline)")
-
-
-def _animate_gif(scenario, output, *, fps):
+        meshcat = StartMeshcat()
+        record_meshcat(result, meshcat=meshcat, arm_config=arm)
+        write_text_atomically(paths[0], meshcat.StaticHtml())
+        yield paths[0]
+        return
     from tqdm import tqdm
 
-    from rr_arm.animation import (
-        ffmpeg_available,
-        record_animation,
-        save_animation,
-    )
+    from rr_arm.animation import record_animation, save_animation
     from rr_arm.files import atomic_output
     from rr_arm.kinematics import make_arm_kinematics, rr_workspace
-    from rr_arm.simulation import simulate
 
-    result = simulate(scenario)
-    arm = _simulated_arm(scenario)
     kinematics = make_arm_kinematics(arm)
-    outputs = [output]
-    if ffmpeg_available():
-        outputs.append(output.with_suffix(".mp4"))
-    for path in outputs:
+    for path in paths:
         animation = record_animation(
             result,
             arm_config=arm,
@@ -152,7 +221,7 @@ def _animate_gif(scenario, output, *, fps):
         )
         with (
             atomic_output(path) as temporary,
-            tqdm(desc=f"encoding {path.name}", unit="frame", leave=True) as bar,
+            tqdm(desc=f"encoding {path.name}", unit="frame", leave=False) as bar,
         ):
 
             def progress(frame, total, bar=bar):
@@ -160,22 +229,16 @@ def _animate_gif(scenario, output, *, fps):
                 bar.update(frame + 1 - bar.n)
 
             save_animation(animation, temporary, fps=fps, progress=progress)
-        print(f"wrote {path}")
-    if len(outputs) == 1:
-        print("(no MP4: ffmpeg is not installed)")
+        yield path
 
 
-def _compare(args):
-    import csv
-    import io
-
+def _compare(args, outputs):
     from tqdm import tqdm
 
-    from rr_arm.compare import COLUMNS, compare, format_comparison
-    from rr_arm.files import check_output_path, write_text_atomically
+    from rr_arm.compare import compare, format_comparison, write_comparison
 
     if args.output is not None:
-        check_output_path(args.output)
+        outputs.add(args.output, "--output")
     with tqdm(desc="compare", unit="run", total=None, leave=False) as bar:
         rows = compare(
             name=args.scenario_name,
@@ -185,23 +248,18 @@ def _compare(args):
         )
     print(format_comparison(rows))
     if args.output is not None:
-        buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow(
-                {k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in row.items()}
-            )
-        write_text_atomically(args.output, buffer.getvalue())
+        write_comparison(rows, args.output)
         print(f"wrote {args.output} ({len(rows)} rows)")
 
 
-def _bench(args):
+def _bench(args, outputs):
     from rr_arm.bench import format_benchmarks, run_benchmarks, write_json
-    from rr_arm.files import check_output_path
 
     if args.json is not None:
-        check_output_path(args.json, field_name="--json")
+        outputs.add(args.json, "--json")
+    for flag, value in (("--repeats", args.repeats), ("--cold-starts", args.cold_starts)):
+        if not 1 <= value <= 1000:
+            raise _FlagError(flag, f"must lie in [1, 1000], got {value}")
     repeats, cold_starts = (2, 1) if args.quick else (args.repeats, args.cold_starts)
     report = run_benchmarks(repeats=repeats, cold_starts=cold_starts, quick=args.quick)
     print(format_benchmarks(report))
@@ -213,116 +271,133 @@ def _bench(args):
 def _parse_grid(items):
     from pydrake.common.yaml import yaml_load
 
-    from rr_arm.errors import RrArmError
-
     grid = {}
     for item in items or []:
         key, _, values = item.partition("=")
         if not key or not values:
-            raise RrArmError(f"--grid: expected KEY=V1,V2,…, got {item!r}")
+            raise _FlagError("--grid", f"expected KEY=V1,V2,…, got {_shown(item)}")
         try:
             parsed = yaml_load(data=f"[{values}]")
         except Exception:
-            raise RrArmError(f"--grid {key}: cannot read the values {values!r}") from None
+            raise _FlagError(f"--grid {key}", f"cannot read the values {_shown(values)}") from None
         grid[key] = parsed
     return grid
 
 
 def _parse_random(items):
+    import math
     import re
 
-    from rr_arm.errors import RrArmError
     from rr_arm.sweep import Uniform, UniformRelative
 
+    number = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
     random = {}
     for item in items or []:
         key, _, spec = item.partition("=")
-        relative = re.fullmatch(r"(?:±|\+-|\+/-)(\d+(?:\.\d*)?)%", spec.strip())
-        uniform = re.fullmatch(r"U\(([-+\d.e]+),([-+\d.e]+)\)", spec.replace(" ", ""))
+        relative = re.fullmatch(rf"(?:±|\+-|\+/-)({number})%", spec.strip())
+        uniform = re.fullmatch(rf"U\(({number}),({number})\)", spec.replace(" ", ""))
         if key and relative:
             random[key] = UniformRelative(float(relative.group(1)) / 100.0)
         elif key and uniform:
-            random[key] = Uniform(float(uniform.group(1)), float(uniform.group(2)))
+            low, high = float(uniform.group(1)), float(uniform.group(2))
+            if not (math.isfinite(low) and math.isfinite(high) and low < high):
+                raise _FlagError(f"--random {key}", f"U(low, high) needs low < high, got {spec}")
+            random[key] = Uniform(low, high)
         else:
-            raise RrArmError(f"--random: expected KEY=±P% or KEY=U(low,high), got {item!r}")
+            raise _FlagError("--random", f"expected KEY=±P% or KEY=U(low,high), got {_shown(item)}")
     return random
 
 
-def _sweep(args):
+def _sweep(args, outputs):
     import time
 
-    import numpy as np
     from tqdm import tqdm
 
-    from rr_arm.errors import RrArmError
-    from rr_arm.files import check_output_path
-    from rr_arm.sweep import Variations, default_executor, sweep
+    from rr_arm.limits import MAX_CASES, max_workers
+    from rr_arm.sweep import (
+        Variations,
+        check_sweep,
+        check_variations,
+        default_executor,
+        summarize,
+        sweep,
+    )
 
     if args.output is not None:
-        check_output_path(args.output)
+        outputs.add(args.output, "--output")
     if args.plot is not None:
-        check_output_path(args.plot, field_name="--plot")
-    if args.workers is not None and args.workers < 1:
-        raise RrArmError(f"--workers: must be at least 1, got {args.workers}")
+        outputs.add(args.plot, "--plot")
+    if args.seed < 0:
+        raise _FlagError("--seed", f"must be a whole number ≥ 0, got {args.seed}")
+    if not 0 <= args.samples <= MAX_CASES:
+        raise _FlagError("--samples", f"must lie in [0, {MAX_CASES}], got {args.samples}")
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise _FlagError(
+            "--workers", f"must lie in [1, {max_workers()}] on this machine, got {args.workers}"
+        )
     variations = Variations(
         grid=_parse_grid(args.grid), random=_parse_random(args.random), samples=args.samples
     )
+    check_variations(variations)
     base = _load(args)
-    from pydrake.common.yaml import yaml_dump_typed
-
-    from rr_arm.sweep import expand_cases, matrix_sizes
-
-    # Refuse bad keys and counts before any worker starts.
-    count = len(
-        expand_cases(yaml_dump_typed(base), variations, seed=args.seed, sizes=matrix_sizes(base))
-    )
+    # Every check before the progress bar starts, so that no message mixes with it.
+    check_sweep(base, variations, seed=args.seed)
+    client = None
     if args.scheduler:
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise RrArmError("--scheduler: needs Dask: pip install 'rr_arm[distributed]'") from None
-        client = Client(args.scheduler)
+        client = _dask_client(args.scheduler)
         executor = client.get_executor()
     else:
-        client, executor = None, default_executor(args.workers)
+        executor = default_executor(args.workers)
     start = time.perf_counter()
     try:
-        with tqdm(desc="sweep", unit="case", total=count) as bar:
+        with tqdm(desc="sweep", unit="case", leave=False) as bar:
+
+            def progress(row):
+                bar.update()
+
             rows = sweep(
                 base,
                 variations,
                 executor=executor,
                 seed=args.seed,
                 results=args.output,
-                progress=lambda row: bar.update(),
+                progress=progress,
             )
     finally:
-        executor.shutdown()
-        if client is not None:
-            client.close()
-    elapsed = time.perf_counter() - start
-    ok = [row for row in rows if row["status"] == "ok"]
-    print(f"{len(rows)} cases in {elapsed:.1f} s: {len(ok)} ok, {len(rows) - len(ok)} failed")
-    if ok:
-        finals = np.array([row["final_error"] for row in ok]) * 1e3
-        print(
-            f"  final error (mm): median {np.median(finals):.3f}, 95th percentile "
-            f"{np.percentile(finals, 95):.3f}, max {finals.max():.3f}"
-        )
-        best = min(ok, key=lambda row: row["rms_error_to_path"])
-        varied = {k: v for k, v in best.items() if k in variations.grid or k in variations.random}
-        print(
-            f"  lowest RMS error to the path: {best['rms_error_to_path'] * 1e3:.2f} mm at {varied}"
-        )
-    for row in rows:
-        if row["status"] != "ok":
-            print(f"  case {row['case']} failed: {row['error']}")
-            break
+        _shut_down(executor, client)
+    print("\n".join(summarize(rows, variations, seconds=time.perf_counter() - start)))
     if args.output is not None:
         print(f"wrote {args.output}")
+    ok = [row for row in rows if row["status"] == "ok"]
     if args.plot is not None and ok:
         _plot_sweep(ok, variations, args.plot)
         print(f"wrote {args.plot}")
+
+
+def _dask_client(address):
+    import re
+
+    from rr_arm.limits import SCHEDULER_TIMEOUT
+
+    if not re.fullmatch(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?", address):
+        raise _FlagError("--scheduler", f"must be an address like tcp://host:8786, got {address}")
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise _FlagError("--scheduler", "needs Dask: pip install 'rr_arm[distributed]'") from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError) as e:
+        raise _FlagError(
+            "--scheduler",
+            f"cannot reach {address} within {SCHEDULER_TIMEOUT:g} s ({type(e).__name__})",
+        ) from None
+
+
+def _shut_down(executor, client):
+    executor.shutdown(wait=False, cancel_futures=True)
+    if client is not None:
+        client.close()
 
 
 def _plot_sweep(rows, variations, path):
@@ -341,7 +416,7 @@ def _plot_sweep(rows, variations, path):
         labelled = [{**row, "value": _scalar(row[key])} for row in rows]
         fig = plot_tradeoff(labelled, label="value")
         fig.axes[0].set_title(f"Tracking error against control effort, varying {key}")
-    with atomic_output(path, field_name="--plot") as temporary:
+    with atomic_output(path) as temporary:
         fig.savefig(temporary, dpi=150)
     plt.close(fig)
 
@@ -353,12 +428,11 @@ def _scalar(value):
     return float(array.ravel()[0]) if array.size else float("nan")
 
 
-def _diagram(args):
+def _diagram(args, outputs):
     from rr_arm.drawings import write_diagram_drawings
 
-    scenario = None
-    if args.scenario_file or args.scenario_name or args.scenario_text:
-        scenario = _load(args)
+    outputs.add_folder(args.output_dir, "--output-dir")
+    scenario = _load(args) if _given_scenario(args) else None
     written, rendered = write_diagram_drawings(args.output_dir, scenario)
     for path in written:
         print(f"wrote {path}")
@@ -366,23 +440,30 @@ def _diagram(args):
         print("rr-arm: note: graphviz's dot is not installed; wrote the DOT only", file=sys.stderr)
 
 
+def _shown(value):
+    from rr_arm.limits import shown
+
+    return shown(value)
+
+
 def make_parser():
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rr-arm",
         description="TVLQR tracking for an arm of your own (the report's 2R by default), "
         "on Drake's systems framework.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    simulate = commands.add_parser(
+    commands = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, parser_class=_Parser
+    )
+    simulate = _command(
+        commands,
         "simulate",
-        help="simulate one scenario; print its metrics and write its logs as CSV",
-        description="Simulate one scenario, print its metrics, and write every logged "
+        help="simulate one scenario; print its metrics and write its samples as CSV",
+        description="Simulate one scenario, print its metrics, and write every sampled "
         "signal as CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; "
         "for other arms the task coordinates and joints it has).",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_scenario_arguments(simulate)
     simulate.add_argument(
@@ -390,7 +471,8 @@ def make_parser():
     )
     simulate.set_defaults(run=_simulate)
 
-    reproduce = commands.add_parser(
+    reproduce = _command(
+        commands,
         "reproduce",
         help="run the report's cases and write its figures, metrics.csv and each run's CSV",
         description="Run report (R = I), report_low_r (R = 0.1 I) and model_uncertainty "
@@ -398,15 +480,14 @@ def make_parser():
         "arm; print their metrics, and write figure2_configurations, figure3_tracking, "
         "figure_uncertainty and figure_dynamic (PNG and SVG), metrics.csv and "
         "run_<run>.csv.",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     reproduce.add_argument(
         "--output-dir", metavar="DIR", default="figures", help="default: figures"
     )
     reproduce.set_defaults(run=_reproduce)
 
-    animate = commands.add_parser(
+    animate = _command(
+        commands,
         "animate",
         help="write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path",
         description="Simulate one scenario and animate it with Drake's "
@@ -414,8 +495,6 @@ def make_parser():
         "the path, the tip's trail, the reference and the time. Writes an MP4 beside the GIF "
         "where ffmpeg is installed. An --output ending in .html is a Meshcat recording that "
         "plays offline in a browser.",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_scenario_arguments(animate)
     animate.add_argument(
@@ -425,26 +504,30 @@ def make_parser():
         help="a .gif (and an .mp4 beside it), or an .html Meshcat recording (default: arm.gif)",
     )
     animate.add_argument(
-        "--fps", type=int, default=25, help="frames per second (default 25: real time)"
+        "--fps",
+        type=int,
+        default=25,
+        help="frames per second, recorded and played (default 25: 40 ms frames, real time)",
     )
     animate.set_defaults(run=_animate)
 
-    compare = commands.add_parser(
+    compare = _command(
+        commands,
         "compare",
         help="compare every valid controller combination and Drake's differential IK",
-        description="For R = I and R = 0.1 I, on the nominal arm and on the mismatched "
-        "0.55/0.45 m arm, run every valid combination of design_model, reference, "
-        "feedforward and synthesis, plus Drake's DifferentialInverseKinematicsIntegrator "
-        "along the same path; print the table and write it as CSV. The scenario options "
-        "give the base scenario that each row overrides.",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="For R = I and R = 0.1 I, on the nominal arm and on a mismatched arm "
+        "(0.55/0.45 m for the 2R, plant_model for others), run every valid combination of "
+        "design_model, reference, feedforward and synthesis, plus Drake's "
+        "DifferentialInverseKinematicsIntegrator along the same path; print the table and "
+        "write it as CSV. The scenario options give the base scenario that each row "
+        "overrides.",
     )
     _add_scenario_arguments(compare)
     compare.add_argument("--output", metavar="table.csv", help="CSV file to write")
     compare.set_defaults(run=_compare)
 
-    sweep = commands.add_parser(
+    sweep = _command(
+        commands,
         "sweep",
         help="run a parameter grid and/or Monte Carlo samples on every core or a Dask cluster",
         description="Run the base scenario over a grid of values (--grid, every "
@@ -452,12 +535,11 @@ def make_parser():
         "one process per core or on a running Dask scheduler (--scheduler). Each case's "
         "metrics go to --output as it finishes; a rerun skips the cases already there. "
         "Keys are dotted scenario paths; a number for controller.Q, R or Qf means that "
-        "number times I.",
-        epilog=_EPILOG
-        + "\nexamples:\n  rr-arm sweep --grid controller.R=0.01,0.1,1,10 --output sweep.csv\n"
+        "number times I. Cases run the compiled law unless the scenario names "
+        "controller.implementation.",
+        epilog="\nexamples:\n  rr-arm sweep --grid controller.R=0.01,0.1,1,10 --output sweep.csv\n"
         "  rr-arm sweep --random plant_link_lengths=±10% --samples 200 \\\n"
         "      --output mc.csv --plot mc.png\n",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_scenario_arguments(sweep)
     sweep.add_argument(
@@ -481,16 +563,16 @@ def make_parser():
     )
     sweep.set_defaults(run=_sweep)
 
-    bench = commands.add_parser(
+    bench = _command(
+        commands,
         "bench",
-        help="time simulate, gain synthesis and the cold start against a scipy baseline",
-        description="Time simulate(report) interleaved with the same closed loop in "
-        "scipy (solve_ivp RK45, rtol 1e-6), the gain synthesis (knot_lqr and "
-        "finite_horizon), and a fresh process from `import rr_arm` to the first "
-        "simulate. Each is the median of the runs after a warm-up, with min and max. "
-        "Needs scipy (pip install 'rr_arm[bench]').",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        help="time simulate, gain synthesis and the cold start against scipy and C loops",
+        description="Time simulate(report) with both implementations, interleaved with the "
+        "same closed loop in scipy (solve_ivp RK45, rtol 1e-6) and a bare C loop of the "
+        "same ODE; the gain synthesis; a 200-case Monte Carlo; the cost's growth with knots "
+        "and arms; and a fresh process from `import rr_arm` to the first simulate. Each is "
+        "the median of the runs after a warm-up, with min and max. Needs scipy "
+        "(pip install 'rr_arm[bench]').",
     )
     bench.add_argument("--json", metavar="out.json", help="also write the results as JSON")
     bench.add_argument(
@@ -500,15 +582,14 @@ def make_parser():
     bench.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats, 1 cold start")
     bench.set_defaults(run=_bench)
 
-    diagram = commands.add_parser(
+    diagram = _command(
+        commands,
         "diagram",
         help="write the closed-loop diagram as Graphviz DOT and SVG",
         description="Write a scenario's closed-loop diagrams (kinematic and dynamic arm) "
         "as Graphviz DOT (GetGraphvizString): closed_loop.dot and "
         "dynamic_closed_loop.dot, and, where graphviz's dot is installed, their SVG. "
         "Without scenario options, the report's.",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_scenario_arguments(diagram)
     diagram.add_argument(
@@ -518,23 +599,57 @@ def make_parser():
     return parser
 
 
+def _error(message):
+    # One line, always: a message that spans lines is joined.
+    print("rr-arm: " + " ".join(str(message).split()), file=sys.stderr)
+
+
 def main(argv=None):
     """Runs the command line and returns its exit status."""
-    args = make_parser().parse_args(argv)
-    from rr_arm.errors import RrArmError
-
+    parser = make_parser()
     try:
-        args.run(args)
+        args = parser.parse_args(argv)
+    except _UsageError as e:
+        _error(f"error: {e}")
+        return EXIT_BAD_INPUT
+    from rr_arm.errors import RrArmError
+    from rr_arm.files import OutputError
+
+    # Drake's warnings (e.g. about a model's inertias) would print lines of
+    # their own; the errors they lead to are reported here, in one.
+    logging.getLogger("drake").setLevel(logging.CRITICAL)
+    outputs = _Outputs(args)
+
+    def terminate(signum, frame):
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        args.run(args, outputs)
+    except _FlagError as e:
+        _error(f"error: {e}")
+        return EXIT_BAD_INPUT
+    except OutputError as e:
+        flag = outputs.flag(e.path)
+        _error(f"error: {flag + ': ' if flag else ''}{e}")
+        return EXIT_BAD_INPUT
     except RrArmError as e:
-        print(f"rr-arm: error: {e}", file=sys.stderr)
+        _error(f"error: {e}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("rr-arm: interrupted", file=sys.stderr)
-        return 130
-    except Exception as e:
-        first_line = str(e).splitlines()[0] if str(e) else ""
-        print(f"rr-arm: internal error: {type(e).__name__}: {first_line}", file=sys.stderr)
+        _error("interrupted")
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        _error("terminated")
+        return EXIT_TERMINATED
+    except (Exception, SystemExit) as e:
+        # SystemExit too: a failed assertion inside Drake ends in one.
+        text = str(e).strip()
+        first_line = text.splitlines()[0] if text else ""
+        _error(f"internal error: {type(e).__name__}: {first_line}")
         return EXIT_INTERNAL_ERROR
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return EXIT_OK
 
 

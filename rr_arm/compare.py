@@ -19,6 +19,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from rr_arm.arm import is_rr_arm
 from rr_arm.closed_loop import initial_joint_positions, make_plant_kinematics
 from rr_arm.controller import LAWS
+from rr_arm.files import write_csv
 from rr_arm.gains import DESIGN_MODELS
 from rr_arm.kinematics import EndEffectorPosition, make_arm_kinematics
 from rr_arm.reproduce import describe_matrix
@@ -247,6 +248,11 @@ def compare(*, name=None, filename=None, text=None, progress=None):
 def _with(base, values):
     """``base`` with ``values`` (a nested dict of scenario keys) merged over it."""
     return load_scenario(base=base, text=yaml_dump(values))
+
+
+def write_comparison(rows, path):
+    """Writes the comparison's rows as CSV (header COLUMNS), atomically."""
+    write_csv(path, COLUMNS, rows)
 
 
 def format_comparison(rows):

@@ -43,8 +43,16 @@ from rr_arm.gains import (
     check_design,
     finite_horizon_lqr,
     held_trajectories,
+    knot_lqr,
     make_finite_horizon_schedule,
     make_knot_schedule,
+)
+from rr_arm.limits import (
+    MAX_CLOSED_LOOP_RATE,
+    MAX_WEIGHT,
+    MIN_CLOSED_LOOP_RATE,
+    MIN_WEIGHT,
+    shown,
 )
 
 # What the law drives the tip towards: the held knot (the report), or p(t).
@@ -94,12 +102,16 @@ class ControllerConfig:
 def _check_matrix(name, matrix, size, what, *, definite):
     try:
         M = np.array(matrix, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise RrArmError(f"{name}: must be a {size}×{size} matrix of numbers") from None
     if M.shape != (size, size):
         raise RrArmError(f"{name}: must be {size}×{size} ({what}), got shape {M.shape}")
     if not np.isfinite(M).all():
         raise RrArmError(f"{name}: must be finite")
+    if np.abs(M).max() > MAX_WEIGHT:
+        raise RrArmError(
+            f"{name}: every entry must lie within ±{MAX_WEIGHT:g}, got {np.abs(M).max():.3g}"
+        )
     if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(M).max())):
         raise RrArmError(f"{name}: must be symmetric, got {M.tolist()}")
     smallest = np.linalg.eigvalsh(M).min()
@@ -107,6 +119,11 @@ def _check_matrix(name, matrix, size, what, *, definite):
         raise RrArmError(
             f"{name}: must be positive definite (smallest eigenvalue > 0), "
             f"smallest eigenvalue is {smallest:.6g}"
+        )
+    if definite and smallest < MIN_WEIGHT:
+        raise RrArmError(
+            f"{name}: its smallest eigenvalue must be at least {MIN_WEIGHT:g} (Drake's Riccati "
+            f"solvers give no usable gain below it), got {smallest:.3g}"
         )
     if not definite and smallest < -1e-12 * max(1.0, np.abs(M).max()):
         raise RrArmError(
@@ -146,7 +163,7 @@ def check_controller_config(config, *, num_task_coordinates, num_joints):
     if config.implementation is not None and config.implementation not in IMPLEMENTATIONS:
         raise RrArmError(
             f"controller.implementation: must be null or one of {', '.join(IMPLEMENTATIONS)}, "
-            f"got {config.implementation!r}"
+            f"got {shown(config.implementation)}"
         )
     if config.max_joint_speed is not None and not 0.0 < config.max_joint_speed < math.inf:
         raise RrArmError(
@@ -154,20 +171,51 @@ def check_controller_config(config, *, num_task_coordinates, num_joints):
         )
 
 
+def check_gains(config, *, kinematics, joint_path, duration, knot_period):
+    """Raises unless the LQR at the first and last knots gives a usable closed loop.
+
+    Weights far apart (a tiny R, a huge Q) make Drake's Riccati solvers
+    return gains of zero, or so high that the integrator cannot follow; the
+    closed loop's rates at the first held knot and at the goal must lie in
+    [MIN_CLOSED_LOOP_RATE, MAX_CLOSED_LOOP_RATE].
+    """
+    m, n = kinematics.num_task_coordinates, kinematics.num_joints
+    Q, R = weights(config, num_task_coordinates=m, num_joints=n)
+    for label, time in (("the first knot", min(knot_period, duration)), ("the goal", duration)):
+        J = kinematics.jacobian(joint_path.value(time))
+        K, _ = knot_lqr(
+            jacobian=J, Q=Q, R=R, design_model=config.design_model, knot_period=knot_period
+        )
+        rates = np.linalg.eigvals(J @ K).real
+        if not np.isfinite(rates).all() or rates.min() < MIN_CLOSED_LOOP_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} come out degenerate (the "
+                f"slowest closed-loop rate is {rates.min():.3g} /s, below "
+                f"{MIN_CLOSED_LOOP_RATE:g}); bring Q and R closer in scale"
+            )
+        if rates.max() > MAX_CLOSED_LOOP_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} close the loop at "
+                f"{rates.max():.3g} /s, faster than {MAX_CLOSED_LOOP_RATE:g} /s, which the "
+                f"integrator's smallest step cannot follow; raise R or lower Q"
+            )
+
+
 def check_combination(config):
     """Raises unless reference, feedforward and synthesis name one of LAWS."""
     if config.reference not in REFERENCES:
         raise RrArmError(
             f"controller.reference: must be one of {', '.join(REFERENCES)}, "
-            f"got {config.reference!r}"
+            f"got {shown(config.reference)}"
         )
     if config.synthesis not in SYNTHESES:
         raise RrArmError(
-            f"controller.synthesis: must be one of {', '.join(SYNTHESES)}, got {config.synthesis!r}"
+            f"controller.synthesis: must be one of {', '.join(SYNTHESES)}, "
+            f"got {shown(config.synthesis)}"
         )
     if not isinstance(config.feedforward, bool):
         raise RrArmError(
-            f"controller.feedforward: must be true or false, got {config.feedforward!r}"
+            f"controller.feedforward: must be true or false, got {shown(config.feedforward)}"
         )
     if (config.reference, config.feedforward, config.synthesis) in LAWS:
         return

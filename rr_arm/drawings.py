@@ -7,8 +7,7 @@ import subprocess
 from pathlib import Path
 
 from rr_arm.closed_loop import MakeClosedLoop
-from rr_arm.errors import RrArmError
-from rr_arm.files import atomic_output, write_text_atomically
+from rr_arm.files import OutputError, atomic_output, write_text_atomically
 from rr_arm.scenario import load_scenario
 
 # File stem → the scenario text over the drawn scenario (``report`` by default)
@@ -64,17 +63,17 @@ def write_diagram_drawings(output_dir, scenario=None):
     """
     output_dir = Path(output_dir)
     if output_dir.exists() and not output_dir.is_dir():
-        raise RrArmError(f"--output-dir: {output_dir} exists and is not a directory")
+        raise OutputError(output_dir, "exists and is not a directory")
     output_dir.mkdir(parents=True, exist_ok=True)
     dot_program = shutil.which("dot")
     written = []
     for stem in DRAWINGS:
         dot = drawing_dot(stem, scenario)
-        write_text_atomically(output_dir / f"{stem}.dot", dot, field_name="--output-dir")
+        write_text_atomically(output_dir / f"{stem}.dot", dot)
         written.append(output_dir / f"{stem}.dot")
         if dot_program is None:
             continue
-        with atomic_output(output_dir / f"{stem}.svg", field_name="--output-dir") as temporary:
+        with atomic_output(output_dir / f"{stem}.svg") as temporary:
             subprocess.run(
                 [dot_program, "-Tsvg", "-o", str(temporary)], input=dot, text=True, check=True
             )

@@ -1,56 +1,108 @@
-"""Writing result files atomically, so that a failed run never leaves a partial file."""
+"""Writing result files atomically, so that a failed run never leaves a partial file.
+
+Errors about an output name the path and what is wrong with it; the command
+line adds the option that gave the path.
+"""
 
 import contextlib
+import csv
+import io
+import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 
 from rr_arm.errors import RrArmError
 
 
-def check_output_path(path, *, field_name="--output"):
-    """Raises if ``path`` cannot be written: its folder is missing or it is a folder."""
+class OutputError(RrArmError):
+    """An output file that cannot or must not be written.
+
+    Attributes:
+        path: the output's path, as given.
+    """
+
+    def __init__(self, path, message):
+        super().__init__(f"{path}: {message}")
+        self.path = Path(path)
+
+
+def check_output_path(path):
+    """Raises OutputError unless ``path`` can be written as a new or replaced regular file.
+
+    It must not be a folder, its folder must exist, and if it exists it must
+    be a regular file: a device or a pipe would be replaced by a file.
+    """
     path = Path(path)
     if path.is_dir():
-        raise RrArmError(f"{field_name}: {path} is a directory; give a file name")
+        raise OutputError(path, "is a directory; give a file name")
     if not path.parent.is_dir():
-        raise RrArmError(f"{field_name}: the directory {path.parent} does not exist")
+        raise OutputError(path, f"its directory {path.parent} does not exist")
+    if path.exists() and not stat.S_ISREG(path.stat().st_mode):
+        raise OutputError(path, "exists and is not a regular file (a device, a pipe?)")
 
 
 @contextlib.contextmanager
-def atomic_output(path, *, field_name="--output"):
+def atomic_output(path):
     """Yields a temporary path beside ``path``; renames it into place if the block succeeds.
 
-    On any exception (Ctrl-C included) the temporary file is removed and
-    ``path`` is untouched, so readers only ever see a complete file.
+    On any exception (Ctrl-C and termination included) the temporary file is
+    removed and ``path`` is untouched, so readers only ever see a complete
+    file. A write that fails (a full disk, a read-only folder) is an
+    OutputError.
     """
     path = Path(path)
-    check_output_path(path, field_name=field_name)
+    check_output_path(path)
     temporary = None
     try:
         try:
             fd, temporary = tempfile.mkstemp(
                 dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix
             )
+            os.close(fd)
+            # mkstemp makes the file private (0600); give it the usual umask mode.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(temporary, 0o666 & ~umask)
         except OSError as e:
-            raise RrArmError(
-                f"{field_name}: cannot write in {path.parent} ({e.strerror})"
-            ) from None
-        os.close(fd)
-        # mkstemp makes the file private (0600); give it the usual umask mode.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        yield Path(temporary)
-        os.replace(temporary, path)
+            raise OutputError(path, f"cannot be written in {path.parent} ({e.strerror})") from None
+        try:
+            yield Path(temporary)
+            os.replace(temporary, path)
+        except OSError as e:
+            raise OutputError(path, f"cannot be written ({e.strerror})") from None
     except BaseException:
-        # Ctrl-C included: the temporary goes, the destination is untouched.
         if temporary is not None:
             Path(temporary).unlink(missing_ok=True)
         raise
 
 
-def write_text_atomically(path, text, *, field_name="--output"):
+def write_text_atomically(path, text):
     """Writes ``text`` to a temporary file beside ``path``, then renames it into place."""
-    with atomic_output(path, field_name=field_name) as temporary:
+    with atomic_output(path) as temporary:
         temporary.write_text(text)
+
+
+def format_value(value):
+    """A table cell: floats to 12 significant digits, lists as JSON, the rest as text.
+
+    The one precision rule of every CSV and table rr_arm writes.
+    """
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:.12g}"
+    if isinstance(value, (list, tuple)):
+        return json.dumps(value)
+    return str(value)
+
+
+def write_csv(path, columns, rows):
+    """Writes dict ``rows`` as CSV with the header ``columns``, atomically."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([format_value(row[column]) for column in columns])
+    write_text_atomically(path, buffer.getvalue())

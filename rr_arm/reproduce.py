@@ -1,14 +1,11 @@
 """``rr-arm reproduce``: runs the report's cases and writes its figures, metrics and logs."""
 
-import csv
-import io
 from pathlib import Path
 
 import numpy as np
 
 from rr_arm.arm import simulated_arm_config
-from rr_arm.errors import RrArmError
-from rr_arm.files import atomic_output, write_text_atomically
+from rr_arm.files import OutputError, atomic_output, write_csv
 from rr_arm.kinematics import make_arm_kinematics, rr_workspace
 from rr_arm.scenario import load_scenario
 from rr_arm.simulation import METRIC_NAMES, simulate
@@ -88,7 +85,7 @@ def save_figure(fig, path_stem):
     paths = []
     for extension in FIGURE_FORMATS:
         path = Path(f"{path_stem}.{extension}")
-        with atomic_output(path, field_name="--output-dir") as temporary:
+        with atomic_output(path) as temporary:
             fig.savefig(temporary, dpi=FIGURE_DPI)
         paths.append(path)
     return paths
@@ -114,7 +111,7 @@ def reproduce(output_dir):
 
     output_dir = Path(output_dir)
     if output_dir.exists() and not output_dir.is_dir():
-        raise RrArmError(f"--output-dir: {output_dir} exists and is not a directory")
+        raise OutputError(output_dir, "exists and is not a directory")
     runs = run_report_cases()
     output_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -156,17 +153,7 @@ def reproduce(output_dir):
     plt.close(fig)
 
     rows = metrics_rows(runs)
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=METRICS_HEADER, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow(
-            {
-                key: (f"{value:.9g}" if isinstance(value, float) else value)
-                for key, value in row.items()
-            }
-        )
-    write_text_atomically(output_dir / "metrics.csv", buffer.getvalue(), field_name="--output-dir")
+    write_csv(output_dir / "metrics.csv", METRICS_HEADER, rows)
     written.append(output_dir / "metrics.csv")
 
     for run, result in results.items():

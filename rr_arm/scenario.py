@@ -8,6 +8,7 @@ import copy
 import dataclasses
 import functools
 import math
+import os
 import types
 import typing
 from importlib import resources
@@ -16,18 +17,26 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from rr_arm.arm import ArmConfig, is_rr_arm, simulated_arm_config
-from rr_arm.controller import ControllerConfig, check_controller_config
+from rr_arm.controller import ControllerConfig, check_controller_config, check_gains
 from rr_arm.dynamic_arm import DynamicsConfig, check_dynamics_config, make_arm_plant
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import make_joint_path
 from rr_arm.kinematics import make_arm_kinematics
+from rr_arm.limits import (
+    MAX_KNOTS,
+    MAX_LINK_LENGTH,
+    MAX_PATH_DURATION,
+    MAX_SCENARIO_BYTES,
+    MAX_SCENARIO_VALUES,
+    MIN_KNOT_PERIOD,
+    MIN_LINK_LENGTH,
+    shown,
+)
 from rr_arm.simulation import SimulationConfig, check_simulation_config
 from rr_arm.trajectory import TrajectoryConfig, knot_times
 
 DEFAULT_SCENARIO_NAME = "report"
 PLANTS = ("kinematic", "dynamic")
-# Bound that keeps a run's memory and time finite: each knot solves an LQR.
-MAX_KNOTS = 10_000
 
 
 @dataclasses.dataclass
@@ -77,6 +86,18 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
         RrArmError: naming the field at fault, for malformed YAML, an unknown
             key, a wrong type or a value out of range.
     """
+    for argument, value, kinds in (
+        ("name", name, (str,)),
+        ("filename", filename, (str, os.PathLike)),
+        ("text", text, (str,)),
+        ("base", base, (Scenario,)),
+    ):
+        if value is not None and not isinstance(value, kinds):
+            raise TypeError(
+                f"load_scenario: {argument} must be "
+                f"{' or '.join(kind.__name__ for kind in kinds)} or None, "
+                f"got {type(value).__name__}"
+            )
     if base is not None:
         if name is not None or filename is not None:
             raise RrArmError("load_scenario: give base, or name/filename, not both")
@@ -84,6 +105,12 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
     else:
         scenario = _load_named(name=name, filename=filename, has_text=text is not None)
     if text is not None:
+        _check_text_size(text, "scenario text")
+        if not text.strip():
+            raise RrArmError(
+                "scenario text: is empty; give the YAML keys to change, "
+                "e.g. 'controller: {design_model: kinematic}'"
+            )
         raw = _read_yaml(text=text, source="scenario text")
         scenario = _load_typed(
             raw=raw, text=text, child_name=None, defaults=scenario, source="scenario text"
@@ -99,14 +126,13 @@ def _load_named(*, name, filename, has_text):
         if name is None and not has_text:
             name = DEFAULT_SCENARIO_NAME
     else:
-        source = str(filename)
-        try:
-            base_text = Path(filename).read_text()
-        except OSError as e:
-            raise RrArmError(f"scenario file {filename}: cannot be read ({e.strerror})") from None
+        source = f"scenario file {filename}"
+        base_text = _read_scenario_file(filename)
     if filename is None and name is None:
         return Scenario()
     raw = _read_yaml(text=base_text, source=source)
+    if not raw:
+        raise RrArmError(f"{source}: is empty; it must hold a scenario or named scenarios")
     child_name = None
     if not _is_single_scenario(raw):
         child_name = _pick_name(raw, name=name, source=source)
@@ -152,6 +178,16 @@ def validate_scenario(scenario):
     trajectory = scenario.trajectory
     _check_positive("trajectory.duration", trajectory.duration)
     _check_positive("trajectory.knot_period", trajectory.knot_period)
+    if trajectory.duration > MAX_PATH_DURATION:
+        raise RrArmError(
+            f"trajectory.duration: must be at most {MAX_PATH_DURATION:g} s (the path is checked "
+            f"every millisecond), got {trajectory.duration:g}"
+        )
+    if trajectory.knot_period < MIN_KNOT_PERIOD:
+        raise RrArmError(
+            f"trajectory.knot_period: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
+            f"spacing), got {trajectory.knot_period:g}"
+        )
     knots = trajectory.duration / trajectory.knot_period
     if knots > MAX_KNOTS:
         raise RrArmError(
@@ -165,11 +201,18 @@ def validate_scenario(scenario):
         _check_point(f"trajectory.waypoints[{i}]", waypoint, arm.task_coordinates)
 
     check_controller_config(scenario.controller, num_task_coordinates=m, num_joints=n)
-    if scenario.plant not in PLANTS:
-        raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {scenario.plant!r}")
+    if not isinstance(scenario.plant, str) or scenario.plant not in PLANTS:
+        raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {shown(scenario.plant)}")
     check_dynamics_config(scenario.dynamics)
-    check_simulation_config(scenario.simulation)
-    make_joint_path(arm, trajectory)
+    check_simulation_config(scenario.simulation, knot_period=trajectory.knot_period)
+    joint_path = make_joint_path(arm, trajectory)
+    check_gains(
+        scenario.controller,
+        kinematics=nominal,
+        joint_path=joint_path,
+        duration=trajectory.duration,
+        knot_period=trajectory.knot_period,
+    )
     if scenario.plant == "dynamic":
         make_arm_plant(arm_config=simulated, gravity_in_plane=scenario.dynamics.gravity_in_plane)
         make_arm_plant(arm_config=arm, gravity_in_plane=scenario.dynamics.gravity_in_plane)
@@ -213,17 +256,22 @@ def _check_positive(field_name, value):
 
 def _check_lengths(field_name, lengths):
     if len(lengths) != 2:
-        raise RrArmError(f"{field_name}: must hold two link lengths [L1, L2], got {lengths}")
+        raise RrArmError(f"{field_name}: must hold two link lengths [L1, L2], got {shown(lengths)}")
     for i, length in enumerate(lengths):
         if not length > 0.0:
             raise RrArmError(f"{field_name}[{i}]: must be positive (> 0 m), got {length}")
+        if not MIN_LINK_LENGTH <= length <= MAX_LINK_LENGTH:
+            raise RrArmError(
+                f"{field_name}[{i}]: must lie in [{MIN_LINK_LENGTH:g}, {MAX_LINK_LENGTH:g}] m, "
+                f"got {length:g}"
+            )
 
 
 def _check_point(field_name, point, task_coordinates):
     if len(point) != len(task_coordinates):
         raise RrArmError(
             f"{field_name}: must be a point [{', '.join(task_coordinates)}] in metres "
-            f"(arm.task_coordinates), got {point}"
+            f"(arm.task_coordinates), got {shown(point)}"
         )
 
 
@@ -235,7 +283,7 @@ def _check_finite(value, path):
         for i, item in enumerate(value):
             _check_finite(item, f"{path}[{i}]")
     elif isinstance(value, float) and not math.isfinite(value):
-        raise RrArmError(f"{path}: must be a finite number, got {value}")
+        raise RrArmError(f"{path}: must be a finite number, got {shown(value)}")
 
 
 def check_field(key, *, what="key"):
@@ -254,6 +302,45 @@ def _is_config(schema):
     return dataclasses.is_dataclass(schema) or hasattr(schema, "__fields__")
 
 
+def _check_text_size(text, source):
+    if len(text) > MAX_SCENARIO_BYTES:
+        raise RrArmError(
+            f"{source}: holds {len(text)} characters; at most {MAX_SCENARIO_BYTES} are allowed"
+        )
+
+
+def _read_scenario_file(filename):
+    """The file's text: at most MAX_SCENARIO_BYTES, UTF-8, from a file rather than a device."""
+    path = Path(filename)
+    try:
+        with path.open("rb") as f:
+            content = f.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as e:
+        raise RrArmError(f"scenario file {filename}: cannot be read ({e.strerror})") from None
+    if len(content) > MAX_SCENARIO_BYTES:
+        raise RrArmError(
+            f"scenario file {filename}: is larger than {MAX_SCENARIO_BYTES} bytes, "
+            f"the most a scenario file may hold"
+        )
+    try:
+        return content.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise RrArmError(
+            f"scenario file {filename}: is not UTF-8 text (byte {e.start} is {content[e.start]:#x})"
+        ) from None
+
+
+def _count_values(raw, counts=None):
+    """How many values ``raw`` holds once its shared parts (YAML aliases) are expanded."""
+    counts = {} if counts is None else counts
+    if id(raw) in counts:
+        return counts[id(raw)]
+    children = raw.values() if isinstance(raw, dict) else raw if isinstance(raw, list) else ()
+    count = 1 + sum(_count_values(child, counts) for child in children)
+    counts[id(raw)] = count
+    return count
+
+
 def _packaged_scenarios_text():
     return (resources.files("rr_arm") / "scenarios.yaml").read_text()
 
@@ -269,7 +356,13 @@ def _read_yaml(*, text, source):
     if raw is None:
         return {}
     if not isinstance(raw, dict):
-        raise RrArmError(f"{source}: must be a YAML mapping of keys to values, got {raw!r}")
+        raise RrArmError(f"{source}: must be a YAML mapping of keys to values, got {shown(raw)}")
+    count = _count_values(raw)
+    if count > MAX_SCENARIO_VALUES:
+        raise RrArmError(
+            f"{source}: expands to {count:.3g} values (YAML aliases?); "
+            f"at most {MAX_SCENARIO_VALUES} are allowed"
+        )
     return raw
 
 
@@ -286,7 +379,7 @@ def _pick_name(raw, *, name, source):
     if name not in raw:
         raise RrArmError(f"scenario name {name!r}: not in {source}; pick one of {', '.join(raw)}")
     if not isinstance(raw[name], dict):
-        raise RrArmError(f"{source}: scenario {name!r} must be a mapping, got {raw[name]!r}")
+        raise RrArmError(f"{source}: scenario {name!r} must be a mapping, got {shown(raw[name])}")
     return name
 
 
@@ -332,26 +425,29 @@ def _check_schema(value, schema, path):
         _check_schema(value, inner, path)
     elif origin is list:
         if not isinstance(value, list):
-            raise RrArmError(f"{where}: must be {_type_name(schema)}, got {value!r}")
+            raise RrArmError(f"{where}: must be {_type_name(schema)}, got {shown(value)}")
         for i, item in enumerate(value):
             _check_schema(item, typing.get_args(schema)[0], f"{path}[{i}]")
     elif schema is float:
         if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-            raise RrArmError(f"{where}: must be a number, got {value!r}")
-        if isinstance(value, str):
-            try:
-                float(value)
-            except ValueError:
-                raise RrArmError(f"{where}: must be a number, got {value!r}") from None
+            raise RrArmError(f"{where}: must be a number, got {shown(value)}")
+        try:
+            float(value)
+        except ValueError:
+            raise RrArmError(f"{where}: must be a number, got {shown(value)}") from None
+        except OverflowError:
+            raise RrArmError(
+                f"{where}: must be a number of at most ±1.8e308, got {shown(value)}"
+            ) from None
     elif schema is bool:
         if not isinstance(value, bool):
-            raise RrArmError(f"{where}: must be true or false, got {value!r}")
+            raise RrArmError(f"{where}: must be true or false, got {shown(value)}")
     elif schema is str:
         if not isinstance(value, str):
-            raise RrArmError(f"{where}: must be a string, got {value!r}")
+            raise RrArmError(f"{where}: must be a string, got {shown(value)}")
     else:
         if not isinstance(value, dict):
-            raise RrArmError(f"{where}: must be a mapping of keys to values, got {value!r}")
+            raise RrArmError(f"{where}: must be a mapping of keys to values, got {shown(value)}")
         fields = _fields_of(schema)
         for key, item in value.items():
             if key not in fields:

@@ -7,6 +7,7 @@ loader reads SimulationConfig's field types at run time.
 import copy
 import dataclasses
 import io
+import math
 import time
 
 import numpy as np
@@ -22,6 +23,13 @@ from rr_arm.closed_loop import MakeClosedLoop
 from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.files import write_text_atomically
 from rr_arm.kinematics import symbolic_kinematics
+from rr_arm.limits import (
+    MAX_PACED_SECONDS,
+    MAX_SAMPLES,
+    MAX_STEPS,
+    MIN_LOG_PERIOD,
+    shown,
+)
 
 # The smallest step the integrator may take (s). Normal runs step at 1–10 ms; a
 # loop that needs less is too stiff for the scenario, and stops with an error
@@ -39,9 +47,6 @@ METRIC_NAMES = (
     "control_effort",
 )
 
-# Bounds that keep a run's memory and time finite: each sample ends an
-# integrator step and is kept in memory.
-MAX_SAMPLES = 1_000_000
 # A logged row belongs to a sample time within this fraction of log_period.
 SAMPLE_TOLERANCE = 1e-6
 
@@ -68,14 +73,25 @@ class SimulationConfig:
     simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator_config)
 
 
-def check_simulation_config(config):
-    """Raises RrArmError naming the simulation field that is out of range."""
+def check_simulation_config(config, *, knot_period=None):
+    """Raises RrArmError naming the simulation field that is out of range.
+
+    The bounds of rr_arm.limits keep the run finite: at most MAX_SAMPLES
+    samples, MAX_STEPS integrator steps at the least (the simulated time over
+    the smaller of max_step_size and the knot period, whose switches are
+    events), and MAX_PACED_SECONDS of wall-clock time at a real-time rate.
+    """
     for field_name, value in (
         ("simulation.duration", config.duration),
         ("simulation.log_period", config.log_period),
     ):
         if not value > 0.0:
             raise RrArmError(f"{field_name}: must be positive (> 0), got {value}")
+    if config.log_period < MIN_LOG_PERIOD:
+        raise RrArmError(
+            f"simulation.log_period: must be at least {MIN_LOG_PERIOD:g} s, "
+            f"got {config.log_period:g}"
+        )
     if config.log_period > config.duration:
         raise RrArmError(
             f"simulation.log_period: must be at most simulation.duration "
@@ -93,7 +109,7 @@ def check_simulation_config(config):
     if simulator.integration_scheme not in schemes:
         raise RrArmError(
             f"simulation.simulator.integration_scheme: must be one of {', '.join(schemes)}, "
-            f"got {simulator.integration_scheme!r}"
+            f"got {shown(simulator.integration_scheme)}"
         )
     if not simulator.max_step_size > 0.0:
         raise RrArmError(
@@ -113,6 +129,27 @@ def check_simulation_config(config):
         raise RrArmError(
             f"simulation.simulator.target_realtime_rate: must be ≥ 0, "
             f"got {simulator.target_realtime_rate}"
+        )
+    step = min(simulator.max_step_size, knot_period or math.inf)
+    steps = config.duration / step
+    if steps > MAX_STEPS:
+        what = (
+            "simulation.simulator.max_step_size"
+            if step < (knot_period or math.inf)
+            else ("trajectory.knot_period")
+        )
+        raise RrArmError(
+            f"simulation.duration: {config.duration:g} s in steps of at most {step:g} s "
+            f"({what}) is {steps:.3g} integrator steps at the least; at most {MAX_STEPS:g} "
+            f"are allowed"
+        )
+    rate = simulator.target_realtime_rate
+    if rate > 0.0 and config.duration / rate > MAX_PACED_SECONDS:
+        raise RrArmError(
+            f"simulation.simulator.target_realtime_rate: {rate:g} paces "
+            f"simulation.duration {config.duration:g} s to {config.duration / rate:.3g} s of "
+            f"wall-clock time; at most {MAX_PACED_SECONDS:g} s are allowed (0 means as fast "
+            f"as it goes)"
         )
 
 

@@ -9,20 +9,28 @@ parameters, or the error that stopped it.
 """
 
 import concurrent.futures
+import concurrent.futures.process
+import contextlib
 import csv
+import ctypes
 import dataclasses
+import fcntl
 import hashlib
-import io
 import itertools
 import json
 import math
 import multiprocessing
 import os
+import signal
+import threading
+import time
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from rr_arm.errors import RrArmError
+from rr_arm.limits import MAX_CASES, MAX_WORKERS_PER_CORE, max_workers, shown
 from rr_arm.simulation import METRIC_NAMES as METRIC_COLUMNS
 
 # Matrix-valued keys: a number r given for one of them means r · I.
@@ -92,55 +100,115 @@ def _plain(value):
     return value
 
 
+def count_cases(variations):
+    """How many cases ``variations`` makes, without making them."""
+    count = max(variations.samples, 1) if variations.random else 1
+    for values in variations.grid.values():
+        count *= len(values)
+    return count
+
+
+def check_variations(variations):
+    """Raises RrArmError for variations that are malformed or make too many cases."""
+    if not isinstance(variations, Variations):
+        raise TypeError(f"sweep: variations must be a Variations, got {type(variations).__name__}")
+    samples = variations.samples
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+        raise RrArmError(f"sweep samples: must be a whole number ≥ 0, got {shown(samples)}")
+    if variations.random and samples < 1:
+        raise RrArmError("sweep samples: random variations need samples ≥ 1")
+    if samples and not variations.random:
+        raise RrArmError("sweep samples: given without random variations")
+    for key, values in variations.grid.items():
+        if not isinstance(values, (list, tuple)) or not values:
+            raise RrArmError(f"sweep grid {key}: needs a list of at least one value")
+    for key, distribution in variations.random.items():
+        if isinstance(distribution, UniformRelative):
+            fraction = distribution.fraction
+            if not (isinstance(fraction, (int, float)) and 0.0 <= fraction < 1.0):
+                raise RrArmError(
+                    f"sweep random {key}: the fraction of ±P% must lie in [0, 1), "
+                    f"got {shown(fraction)}"
+                )
+        elif isinstance(distribution, Uniform):
+            low, high = distribution.low, distribution.high
+            numbers = all(isinstance(v, (int, float)) and math.isfinite(v) for v in (low, high))
+            if not numbers or not low < high:
+                raise RrArmError(
+                    f"sweep random {key}: U(low, high) needs finite numbers with low < high, "
+                    f"got U({shown(low)}, {shown(high)})"
+                )
+        else:
+            raise RrArmError(f"sweep random {key}: needs UniformRelative or Uniform")
+    count = count_cases(variations)
+    if count > MAX_CASES:
+        raise RrArmError(
+            f"sweep: {count:.3g} cases (grid values × samples); at most {MAX_CASES} are allowed"
+        )
+
+
 def expand_cases(base_text, variations, *, seed=0, sizes=None):
-    """The sweep's cases, in a fixed order: a list of {dotted key: value}.
+    """The sweep's distinct cases, in a fixed order: a list of {dotted key: value}.
 
     Grid values for Q, R or Qf may be numbers r, meaning r · I of the size
     ``sizes`` gives (see matrix_sizes; 2 each when None). Random draws come
     from ``numpy.random.default_rng(seed)``, in case order, so the same call
-    gives the same cases.
+    gives the same cases. A case that repeats an earlier one (the same grid
+    value twice, or a ±0% draw) is left out: each distinct case runs once.
     """
     from pydrake.common.yaml import yaml_load
 
+    check_variations(variations)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise RrArmError(f"sweep seed: must be a whole number ≥ 0, got {shown(seed)}")
     sizes = sizes or dict.fromkeys(MATRIX_KEYS, 2)
     base = yaml_load(data=base_text)
     for key in list(variations.grid) + list(variations.random):
         _get(base, key)
-    if variations.random and variations.samples < 1:
-        raise RrArmError("sweep samples: random variations need samples ≥ 1")
-    if variations.samples and not variations.random:
-        raise RrArmError("sweep samples: given without random variations")
     grid_keys = list(variations.grid)
     grid_values = []
     for key in grid_keys:
         values = list(variations.grid[key])
-        if not values:
-            raise RrArmError(f"sweep grid {key}: needs at least one value")
         if key in MATRIX_KEYS:
             values = [
-                (float(v) * np.eye(sizes[key])).tolist() if np.ndim(v) == 0 else _plain(v)
+                (float(v) * np.eye(sizes[key])).tolist()
+                if isinstance(v, (int, float)) and not isinstance(v, bool)
+                else _plain(v)
                 for v in values
             ]
         grid_values.append([_plain(v) for v in values])
     rng = np.random.default_rng(seed)
-    cases = []
+    cases, seen = [], set()
     for combination in itertools.product(*grid_values):
         fixed = dict(zip(grid_keys, combination, strict=True))
         for _ in range(max(variations.samples, 1) if variations.random else 1):
             case = dict(fixed)
             for key, distribution in variations.random.items():
-                nominal = np.asarray(_base_value(base, key, case, sizes), dtype=float)
+                nominal = _numeric_base_value(base, key, case, sizes)
                 if isinstance(distribution, UniformRelative):
                     draw = nominal * (
                         1.0 + rng.uniform(-1, 1, nominal.shape) * distribution.fraction
                     )
-                elif isinstance(distribution, Uniform):
-                    draw = rng.uniform(distribution.low, distribution.high, nominal.shape)
                 else:
-                    raise RrArmError(f"sweep random {key}: needs UniformRelative or Uniform")
+                    draw = rng.uniform(distribution.low, distribution.high, nominal.shape)
                 case[key] = _plain(draw)
-            cases.append(case)
+            identity = json.dumps(case, sort_keys=True)
+            if identity not in seen:
+                seen.add(identity)
+                cases.append(case)
     return cases
+
+
+def _numeric_base_value(base, key, case, sizes):
+    value = _base_value(base, key, case, sizes)
+    try:
+        nominal = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RrArmError(
+            f"sweep random {key}: varies numbers only, and the base scenario's value is "
+            f"{shown(value)}"
+        ) from None
+    return nominal
 
 
 def _base_value(base, key, case, sizes):
@@ -176,6 +244,35 @@ def _overrides_text(case):
             target = target.setdefault(part, {})
         target[last] = value
     return yaml_dump(nested) if nested else None
+
+
+def check_case_values(base_scenario, variations, *, sizes):
+    """Raises RrArmError naming a grid value that the scenario refuses, before any case runs.
+
+    Each distinct grid value is loaded over the base scenario on its own;
+    random draws are numbers of the base value's shape and need no check.
+    """
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from rr_arm.scenario import load_scenario
+
+    text = yaml_dump_typed(base_scenario)
+    for key, values in variations.grid.items():
+        single = Variations(grid={key: list(values)})
+        for case in expand_cases(text, single, sizes=sizes):
+            try:
+                load_scenario(base=base_scenario, text=_overrides_text(case))
+            except RrArmError as e:
+                raise RrArmError(f"sweep grid {key} = {shown(case[key])}: {e}") from None
+
+
+def check_sweep(base_scenario, variations, *, seed=0):
+    """Raises for what sweep() would refuse, without running a case: keys, counts, values."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    sizes = matrix_sizes(base_scenario)
+    expand_cases(yaml_dump_typed(base_scenario), variations, seed=seed, sizes=sizes)
+    check_case_values(base_scenario, variations, sizes=sizes)
 
 
 def case_id(base_text, case):
@@ -214,8 +311,11 @@ def run_case(base_text, case):
         row.update(simulate(load_case(base_text, case)).metrics())
     except RrArmError as e:
         row.update(status="failed", error=str(e))
-    except Exception as e:  # a bug, but one case must not stop the sweep
-        row.update(status="failed", error=f"internal error: {type(e).__name__}: {e}")
+    except (Exception, SystemExit) as e:
+        # A bug, or an assertion inside Drake (which ends in SystemExit): one
+        # case must not stop the sweep.
+        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        row.update(status="failed", error=f"internal error: {type(e).__name__}: {first}")
     return row
 
 
@@ -235,46 +335,126 @@ class InlineExecutor(concurrent.futures.Executor):
         return future
 
 
+def _start_worker(parent):
+    """In each worker process: leave Ctrl-C to the parent, and end when the parent does."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        # Linux: the kernel sends SIGTERM to the worker when its parent dies.
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+    def watch():
+        # Elsewhere, and in case the parent died before prctl: poll.
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def default_executor(workers=None):
-    """A process pool with one worker per core (``spawn``, which pydrake is safe with)."""
+    """A process pool with one worker per core (``spawn``, which pydrake is safe with).
+
+    The workers ignore Ctrl-C, which the sweep handles, and end when the
+    process that started them does.
+    """
+    if workers is not None and not 1 <= workers <= max_workers():
+        raise RrArmError(
+            f"sweep workers: must lie in [1, {max_workers()}] ({MAX_WORKERS_PER_CORE} per core), "
+            f"got {workers}"
+        )
     return concurrent.futures.ProcessPoolExecutor(
         max_workers=workers or os.cpu_count() or 1,
         mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(os.getpid(),),
     )
 
 
+def _stop(executor):
+    """Cancels what has not started and ends the worker processes now, not after their cases."""
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in list(getattr(executor, "_processes", {}).values()):
+        if process.is_alive():
+            process.terminate()
+    for process in list(getattr(executor, "_processes", {}).values()):
+        process.join(timeout=5)
+
+
 def _columns(keys):
-    return ("case", "case_id", *keys, "status", "error", *METRIC_COLUMNS)
+    # The last column is a checksum of the others: a line cut short by an
+    # interrupted write fails it, whatever it was cut in.
+    return ("case", "case_id", *keys, "status", "error", *METRIC_COLUMNS, "check")
 
 
-def _read_recorded(path, columns):
-    """Rows already in ``path`` that are complete, by case id; rewrites the file cleanly."""
-    from rr_arm.files import write_text_atomically
+def _checksum(fields):
+    return f"{zlib.crc32(chr(31).join(fields).encode()):08x}"
 
-    path = Path(path)
-    if not path.exists():
+
+def _read_recorded(results, path, columns):
+    """Rows already in the results whose checksum holds, by case id.
+
+    An empty file is a new one: it gets the header. A row that fails its
+    checksum (a line cut short by an interrupted write) is dropped, the file
+    rewritten without it, and its case runs again.
+    """
+    results.seek(0)
+    try:
+        text = results.read()
+    except UnicodeDecodeError:
+        raise RrArmError(f"sweep results {path}: is not a sweep's CSV; use a new file") from None
+    if not text:
+        results.write(",".join(columns) + "\n")
+        results.flush()
         return {}
-    with path.open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None:
-            return {}
-        if tuple(header) != columns:
-            raise RrArmError(
-                f"sweep results {path}: its columns are those of another sweep; use a new file"
-            )
-        rows = [row for row in reader if len(row) == len(columns) and row[1]]
+    lines = text.splitlines()
+    try:
+        header, *rows = csv.reader(lines)
+    except csv.Error:
+        raise RrArmError(f"sweep results {path}: is not a sweep's CSV; use a new file") from None
+    if tuple(header) != columns:
+        raise RrArmError(
+            f"sweep results {path}: its columns are those of another sweep (or of no sweep); "
+            f"use a new file"
+        )
     recorded = {}
     for row in rows:
-        recorded.setdefault(row[1], dict(zip(columns, row, strict=True)))
-    # An interrupted append may have left a partial last line: drop it.
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(columns)
-    for row in recorded.values():
-        writer.writerow([row[c] for c in columns])
-    write_text_atomically(path, buffer.getvalue(), field_name="sweep results")
+        if len(row) == len(columns) and row[-1] == _checksum(row[:-1]):
+            recorded.setdefault(row[1], dict(zip(columns, row, strict=True)))
+    if len(recorded) != len(rows) or not text.endswith("\n"):
+        # Torn or repeated rows: rewrite the file with the good ones, in place
+        # (it is locked; at worst an interruption here costs the rows' reruns).
+        results.seek(0)
+        results.truncate()
+        writer = csv.writer(results, lineterminator="\n")
+        writer.writerow(columns)
+        for row in recorded.values():
+            writer.writerow([row[c] for c in columns])
+        results.flush()
     return recorded
+
+
+@contextlib.contextmanager
+def _locked(path):
+    """The results file, opened for reading and appending and locked while the sweep runs."""
+    path = Path(path)
+    try:
+        handle = path.open("a+", newline="", encoding="utf-8")
+    except OSError as e:
+        raise RrArmError(f"sweep results {path}: cannot be opened ({e.strerror})") from None
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RrArmError(
+                f"sweep results {path}: another sweep is writing it; wait for it or use "
+                f"another file"
+            ) from None
+        yield handle
+    finally:
+        handle.close()
 
 
 def _csv_value(value):
@@ -289,7 +469,11 @@ def _parse(row, keys):
     parsed = dict(row)
     parsed["case"] = int(row["case"])
     for key in keys:
-        parsed[key] = json.loads(row[key]) if isinstance(row[key], str) else row[key]
+        try:
+            parsed[key] = json.loads(row[key])
+        except (TypeError, ValueError):
+            # A text value (e.g. a design model's name) is written as itself.
+            parsed[key] = row[key]
     for metric in METRIC_COLUMNS:
         value = row.get(metric, "")
         parsed[metric] = float(value) if value not in ("", None) else math.nan
@@ -316,36 +500,75 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
     """
     from pydrake.common.yaml import yaml_dump_typed
 
+    from rr_arm.scenario import Scenario
+
+    if not isinstance(base_scenario, Scenario):
+        raise TypeError(
+            f"sweep: base_scenario must be a Scenario (from load_scenario), "
+            f"got {type(base_scenario).__name__}"
+        )
+    check_variations(variations)
     base_text = yaml_dump_typed(base_scenario)
-    cases = expand_cases(base_text, variations, seed=seed, sizes=matrix_sizes(base_scenario))
+    sizes = matrix_sizes(base_scenario)
+    cases = expand_cases(base_text, variations, seed=seed, sizes=sizes)
+    check_case_values(base_scenario, variations, sizes=sizes)
     keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
     columns = _columns(keys)
     ids = [case_id(base_text, case) for case in cases]
-    recorded = _read_recorded(results, columns) if results else {}
-    if results and not Path(results).exists():
-        Path(results).write_text(",".join(columns) + "\n")
-
-    rows = {case_id_: _parse(row, keys) for case_id_, row in recorded.items() if case_id_ in ids}
-    pending = [(i, ids[i], cases[i]) for i in range(len(cases)) if ids[i] not in rows]
-    owned = executor is None
-    executor = executor or default_executor()
-    try:
-        futures = {
-            executor.submit(run_case, base_text, case): (index, case_id_, case)
-            for index, case_id_, case in pending
-        }
-        for future in concurrent.futures.as_completed(futures):
-            index, case_id_, case = futures[future]
-            row = {"case": index, "case_id": case_id_, **case, **future.result()}
-            if results:
-                with open(results, "a", newline="") as f:
-                    csv.writer(f, lineterminator="\n").writerow(
-                        [_csv_value(row.get(c, "")) for c in columns]
-                    )
-            rows[case_id_] = _parse({k: _csv_value(v) for k, v in row.items()}, keys)
-            if progress:
-                progress(rows[case_id_])
-    finally:
+    with _locked(results) if results else contextlib.nullcontext() as handle:
+        recorded = _read_recorded(handle, results, columns) if results else {}
+        rows = {key: _parse(row, keys) for key, row in recorded.items() if key in ids}
+        pending = [(i, ids[i], cases[i]) for i in range(len(cases)) if ids[i] not in rows]
+        owned = executor is None
+        executor = executor or default_executor()
+        try:
+            futures = {
+                executor.submit(run_case, base_text, case): (index, key, case)
+                for index, key, case in pending
+            }
+            for future in concurrent.futures.as_completed(futures):
+                index, key, case = futures[future]
+                row = {"case": index, "case_id": key, **case, **future.result()}
+                fields = [_csv_value(row.get(c, "")) for c in columns[:-1]]
+                if results:
+                    csv.writer(handle, lineterminator="\n").writerow([*fields, _checksum(fields)])
+                    handle.flush()
+                rows[key] = _parse(dict(zip(columns, fields, strict=False)), keys)
+                if progress:
+                    progress(rows[key])
+        except concurrent.futures.process.BrokenProcessPool:
+            raise RrArmError(
+                "sweep: the worker processes could not start or died; in a script, call "
+                'sweep() under `if __name__ == "__main__":` (the workers import the script)'
+            ) from None
+        except BaseException:
+            # Ctrl-C and the like: stop at once, keeping the rows written so far.
+            if owned:
+                _stop(executor)
+            raise
         if owned:
             executor.shutdown(cancel_futures=True)
-    return [rows[case_id_] for case_id_ in ids]
+    return [rows[key] for key in ids]
+
+
+def summarize(rows, variations, *, seconds=None):
+    """Lines that sum a sweep's table up: counts, final errors, the best case, a failure."""
+    ok = [row for row in rows if row["status"] == "ok"]
+    took = "" if seconds is None else f" in {seconds:.1f} s"
+    lines = [f"{len(rows)} cases{took}: {len(ok)} ok, {len(rows) - len(ok)} failed"]
+    if ok:
+        finals = np.array([row["final_error"] for row in ok]) * 1e3
+        lines.append(
+            f"  final error (mm): median {np.median(finals):.3f}, 95th percentile "
+            f"{np.percentile(finals, 95):.3f}, max {finals.max():.3f}"
+        )
+        best = min(ok, key=lambda row: row["rms_error_to_path"])
+        varied = {k: v for k, v in best.items() if k in variations.grid or k in variations.random}
+        lines.append(
+            f"  lowest RMS error to the path: {best['rms_error_to_path'] * 1e3:.2f} mm "
+            f"at {shown(varied)}"
+        )
+    failed = [row for row in rows if row["status"] != "ok"]
+    if failed:
+        lines.append(f"  case {failed[0]['case']} failed: {failed[0]['error']}")
+    return lines

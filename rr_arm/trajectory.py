@@ -114,6 +114,11 @@ def knot_times(*, duration, knot_period):
         RrArmError: knot_period does not divide duration.
     """
     count = duration / knot_period
+    if count < 1.0 - 1e-9:
+        raise RrArmError(
+            f"trajectory.duration: must be at least trajectory.knot_period ({knot_period} s), "
+            f"got {duration}"
+        )
     if abs(count - round(count)) > 1e-9 * max(1.0, count):
         raise RrArmError(
             f"trajectory.knot_period: {knot_period} s does not divide "

@@ -41,7 +41,7 @@ def test_animate_also_writes_mp4_with_ffmpeg(tmp_path):
         (["--fps", "0"], "--fps: must lie in [1, 120]"),
         (
             ["--output", "/no/such/dir/arm.gif"],
-            "--output: the directory /no/such/dir does not exist",
+            "--output: /no/such/dir/arm.gif: its directory /no/such/dir does not exist",
         ),
     ],
 )

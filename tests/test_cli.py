@@ -75,7 +75,7 @@ def test_bad_input_is_one_line_exit_2_and_no_file(tmp_path, capsys, text, match)
         (["--scenario-file", "/no/such.yaml"], "scenario file /no/such.yaml: cannot be read"),
         (
             ["--output", "/no/such/dir/run.csv"],
-            "--output: the directory /no/such/dir does not exist",
+            "--output: /no/such/dir/run.csv: its directory /no/such/dir does not exist",
         ),
     ],
 )

@@ -2,6 +2,7 @@
 concurrent writers. None may leave a traceback, a hang or a partial file."""
 
 import csv
+import re
 import signal
 import subprocess
 import sys
@@ -57,16 +58,33 @@ def test_a_non_finite_signal_stops_the_run_naming_the_time(tmp_path, capsys, mon
     assert not list(tmp_path.iterdir())
 
 
-def test_an_integrator_below_its_minimum_step_stops_the_run(tmp_path, capsys):
-    # R = 1e-14 I makes gains of ~10^7 /s: error control wants steps far below 1 µs.
+def test_an_integrator_below_its_minimum_step_stops_the_run(tmp_path, capsys, monkeypatch):
+    # Scenarios whose loop is too stiff for 1 µs steps are refused when loaded
+    # (their gains are checked); a minimum step of 50 ms makes RK3 at 1e-6 hit
+    # it at once.
+    import rr_arm.simulation
+
+    monkeypatch.setattr(rr_arm.simulation, "MINIMUM_STEP_SIZE", 0.05)
     output = tmp_path / "run.csv"
-    text = "controller: {R: [[1.0e-14, 0], [0, 1.0e-14]]}"
     start = time.perf_counter()
-    assert main(["simulate", "--scenario-text", text, "--output", str(output)]) == 2
+    assert main(["simulate", "--output", str(output)]) == 2
     assert time.perf_counter() - start < 30, "it stops instead of crawling"
     line = only_line(capsys.readouterr())
-    assert "simulation failed at t = " in line and "steps below 1e-06 s" in line
+    assert "simulation failed at t = " in line and "steps below 0.05 s" in line
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "R, match",
+    [
+        ("1.0e-14", r"controller\.R: its smallest eigenvalue must be at least 1e-12"),
+        ("1.0e-11", r"the gains at the first knot close the loop at .* faster than 100000 /s"),
+    ],
+)
+def test_weights_too_stiff_for_the_integrator_are_refused(R, match, capsys):
+    text = f"controller: {{R: [[{R}, 0], [0, {R}]]}}"
+    assert main(["simulate", "--scenario-text", text]) == 2
+    assert re.search(match, only_line(capsys.readouterr()))
 
 
 @pytest.mark.parametrize(

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump_typed
 
-from rr_arm import UniformRelative, Variations, load_scenario, simulate, sweep
-from rr_arm.sweep import Uniform, expand_cases
+from rr_arm import RrArmError, UniformRelative, Variations, load_scenario, simulate, sweep
+from rr_arm.sweep import InlineExecutor, Uniform, expand_cases
 
 BASE = load_scenario(name="report", text="simulation: {duration: 2.0}")
 VARIATIONS = Variations(
@@ -94,22 +94,39 @@ def test_resume_after_an_interruption_skips_completed_cases(tmp_path):
     assert [row["case"] for row in rows] == list(range(6))
 
 
-def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path):
+def test_a_grid_value_the_scenario_refuses_is_refused_before_any_case_runs(tmp_path):
     results = tmp_path / "sweep.csv"
     variations = Variations(grid={"controller.R": [1.0, 0.0, 0.1]})
-    with concurrent.futures.ThreadPoolExecutor(2) as executor:
-        rows = sweep(BASE, variations, executor=executor, results=results)
+    with pytest.raises(
+        RrArmError, match=r"sweep grid controller\.R = .*: controller\.R: must be positive definite"
+    ):
+        sweep(BASE, variations, executor=InlineExecutor(), results=results)
+    assert not results.exists()
+
+
+def test_a_case_that_fails_while_running_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import rr_arm.simulation
+
+    simulate = rr_arm.simulation.simulate
+
+    def aborts_at_r_one_tenth(scenario):
+        if scenario.controller.R[0][0] == 0.1:
+            # What a failed assertion inside Drake raises.
+            raise SystemExit("Failure at drake/foo.cc:1 in Bar(): condition 'x' failed.")
+        return simulate(scenario)
+
+    monkeypatch.setattr(rr_arm.simulation, "simulate", aborts_at_r_one_tenth)
+    results = tmp_path / "sweep.csv"
+    variations = Variations(grid={"controller.R": [1.0, 0.1, 0.5]})
+    rows = sweep(BASE, variations, executor=InlineExecutor(), results=results)
     assert [row["status"] for row in rows] == ["ok", "failed", "ok"]
-    assert "controller.R: must be positive definite" in rows[1]["error"]
+    assert "SystemExit: Failure at drake/foo.cc:1" in rows[1]["error"]
     assert np.isnan(rows[1]["final_error"]) and np.isfinite(rows[2]["final_error"])
     with open(results) as f:
-        assert [
+        statuses = [
             row["status"] for row in sorted(csv.DictReader(f), key=lambda r: int(r["case"]))
-        ] == [
-            "ok",
-            "failed",
-            "ok",
         ]
+    assert statuses == ["ok", "failed", "ok"]
 
 
 def test_dask_local_cluster_gives_the_same_table_as_the_process_pool():
@@ -162,7 +179,7 @@ def test_sweep_cli_writes_its_table_and_plot(tmp_path, capsys):
             ["--random", "plant_link_lengths=±10%"],
             "sweep samples: random variations need samples ≥ 1",
         ),
-        (["--workers", "0", "--grid", "controller.R=1"], "--workers: must be at least 1"),
+        (["--workers", "0", "--grid", "controller.R=1"], "--workers: must lie in [1, "),
     ],
 )
 def test_sweep_cli_bad_arguments(capsys, args, match):

@@ -1,0 +1,73 @@
+"""The bounds that keep the work of every input finite, in one place.
+
+Each is enforced where its input is checked, by an error that names the
+field and the bound; the README lists them all.
+"""
+
+import os
+import reprlib
+
+# A scenario file or text (bytes), and its values once YAML aliases are
+# expanded (an alias "bomb" of a few hundred bytes can stand for billions).
+MAX_SCENARIO_BYTES = 1_000_000
+MAX_SCENARIO_VALUES = 100_000
+# Values shown in a message are cut to this many characters.
+MAX_SHOWN_CHARACTERS = 80
+
+# The path: checked every millisecond (by Drake's InverseKinematics at each
+# point for any arm but the 2R), so its duration is bounded; each knot
+# solves an LQR.
+MAX_PATH_DURATION = 120.0
+MAX_KNOTS = 10_000
+MIN_KNOT_PERIOD = 1e-3
+
+# The simulation: samples are kept in memory; the integrator takes at least
+# duration / min(max_step_size, knot_period) steps (the knots are events);
+# a real-time rate paces the run to the wall clock.
+MAX_SAMPLES = 1_000_000
+MIN_LOG_PERIOD = 1e-4
+MAX_STEPS = 1_000_000
+MAX_PACED_SECONDS = 600.0
+
+# The weights: every entry of Q, R and Qf within ±MAX_WEIGHT, and R's (and
+# Q's) smallest eigenvalue at least MIN_WEIGHT; beyond these Drake's Riccati
+# solvers return zero gains or abort.
+MAX_WEIGHT = 1e12
+MIN_WEIGHT = 1e-12
+# The closed loop at the knots must close at a rate in this range (1/s): a
+# slower one is no feedback, a faster one needs steps below the integrator's
+# minimum.
+MIN_CLOSED_LOOP_RATE = 1e-6
+MAX_CLOSED_LOOP_RATE = 1e5
+
+# The shipped 2R's link lengths (m).
+MIN_LINK_LENGTH = 1e-3
+MAX_LINK_LENGTH = 100.0
+
+# Sweeps: cases in all (grid combinations × random draws), and worker
+# processes per core.
+MAX_CASES = 100_000
+MAX_WORKERS_PER_CORE = 4
+# How long to wait for a Dask scheduler (s).
+SCHEDULER_TIMEOUT = 5.0
+
+
+def max_workers():
+    """The most worker processes a sweep may start on this machine."""
+    return MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)
+
+
+# A repr that stops at a few levels and items, so that even a value that
+# YAML aliases made exponentially large is shown in bounded time.
+_repr = reprlib.Repr()
+_repr.maxlevel = 3
+_repr.maxlist = _repr.maxtuple = _repr.maxdict = 6
+_repr.maxstring = _repr.maxother = 40
+
+
+def shown(value):
+    """``value`` for a message: a repr bounded in depth, items and MAX_SHOWN_CHARACTERS."""
+    text = _repr.repr(value)
+    if len(text) > MAX_SHOWN_CHARACTERS:
+        return text[: MAX_SHOWN_CHARACTERS - 1] + "…"
+    return text
