@@ -89,8 +89,8 @@ def test_scenario_files_with_one_or_several_scenarios(tmp_path):
         load_scenario(filename=several)
 
 
-# (scenario text, what the one-line message must say). Each is one of the
-# issue's bad inputs.
+# (scenario text, what the one-line message must say): one of each kind of
+# mistake a user makes in a scenario.
 BAD_SCENARIOS = [
     (
         "trajectory: {goal: [1.5, 0.0]}",
