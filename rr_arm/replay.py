@@ -46,10 +46,108 @@ def path_in_world(result):
     return points
 
 
+# How far (rad) the top-down camera leans from the vertical, towards −y. Looking
+# exactly along −z makes the view direction parallel to Meshcat's camera up
+# (+z), which three.js's OrbitControls and lookAt only resolve by clamping the
+# polar angle to 1e-6 and nudging the degenerate axes; this lean makes +y the
+# image's up by construction and moves no point by as much as a pixel.
+_TOP_DOWN_LEAN = 1e-4
+
+
+def run_extent(result, *, arm_config):
+    """The world box (m) that holds the arm throughout a run and its path.
+
+    The joints and the tracked point at every logged sample
+    (``ArmKinematics.link_points``) and the path of ``path_in_world``.
+
+    Returns:
+        (lower, upper): the box's corners, each a length-3 array.
+    """
+    from rr_arm.kinematics import make_arm_kinematics
+
+    kinematics = make_arm_kinematics(arm_config)
+    points = np.vstack(
+        [kinematics.link_points(q) for q in result.joint_positions] + [path_in_world(result).T]
+    )
+    return points.min(axis=0), points.max(axis=0)
+
+
+def _margin(lower, upper):
+    # Room for the links' thickness (the shipped models' parts are at most
+    # 0.04 m in radius) and a border around the motion.
+    return 0.05 + 0.05 * float(np.max(upper - lower))
+
+
+def top_down_camera(result, *, arm_config):
+    """The orthographic camera that ``record_meshcat`` looks down on an x–y task with.
+
+    It looks straight down, to within ``_TOP_DOWN_LEAN`` (1e-4 rad), at the
+    middle of ``run_extent``: world +x is the image's right and +y its up, at
+    the same scale along both. Its view is a square about the target, as wide
+    as the box's larger side plus a margin each side (the links' thickness and
+    a border): the image shows x − target_x from ``camera.left`` and
+    y − target_y over [``camera.bottom``, ``camera.top``]. Meshcat fits an orthographic camera to
+    its pane by keeping left, bottom and top and moving right (to
+    left + (top − bottom)·width/height), so the square fills the pane's height
+    from its left edge: it is all in view in any pane at least as wide as it
+    is tall, and the pane's extra width lies to the right, where Meshcat's
+    control panel is. Meshcat's orbit controls still turn, pan and zoom the
+    view in the browser.
+
+    Returns:
+        (camera, camera_in_world, target_in_world): a
+        ``pydrake.geometry.Meshcat.OrthographicCamera`` and the two points (m)
+        for ``Meshcat.SetCameraPose``.
+    """
+    from pydrake.geometry import Meshcat
+
+    lower, upper = run_extent(result, arm_config=arm_config)
+    half = 0.5 * float(np.max(upper[:2] - lower[:2])) + _margin(lower, upper)
+    centre = 0.5 * (lower + upper)
+    camera = Meshcat.OrthographicCamera()
+    camera.left, camera.right, camera.bottom, camera.top = -half, half, -half, half
+    height = float(upper[2] - lower[2]) + 1.0
+    target_in_world = np.array([centre[0], centre[1], lower[2]])
+    camera_in_world = target_in_world + height * np.array(
+        [0.0, -np.sin(_TOP_DOWN_LEAN), np.cos(_TOP_DOWN_LEAN)]
+    )
+    return camera, camera_in_world, target_in_world
+
+
+def oblique_camera(result, *, arm_config):
+    """The perspective camera that ``record_meshcat`` shows a spatial task with.
+
+    It looks at the middle of ``run_extent`` from the front (−y), the right
+    (+x) and above (+z), far enough back that the box's bounding sphere (plus
+    a margin) fits the vertical field of view, so the whole run is in view in
+    any pane at least as wide as it is tall.
+
+    Returns:
+        (camera, camera_in_world, target_in_world): a
+        ``pydrake.geometry.Meshcat.PerspectiveCamera`` and the two points (m)
+        for ``Meshcat.SetCameraPose``.
+    """
+    from pydrake.geometry import Meshcat
+
+    lower, upper = run_extent(result, arm_config=arm_config)
+    radius = 0.5 * float(np.linalg.norm(upper - lower)) + _margin(lower, upper)
+    camera = Meshcat.PerspectiveCamera(fov=60.0)
+    distance = radius / np.sin(np.radians(camera.fov) / 2)
+    direction = np.array([0.6, -1.5, 0.6]) / np.linalg.norm([0.6, -1.5, 0.6])
+    target_in_world = 0.5 * (lower + upper)
+    return camera, target_in_world + distance * direction, target_in_world
+
+
 def record_meshcat(result, *, meshcat, arm_config, path_colour=(0.17, 0.63, 0.17, 1.0)):
     """Replays a run in Drake's Meshcat, records it, and publishes the recording.
 
-    The path is drawn as a line; a planar x–y task is seen from above.
+    The path is drawn as a line. A planar x–y task is seen straight from
+    above through an orthographic camera (``top_down_camera``: +x right, +y
+    up, with Meshcat's grid and axes); any other task through a perspective
+    camera from the front, right and above (``oblique_camera``). Either frames
+    the arm throughout the run and the path. (Meshcat's own 2D mode,
+    ``Set2dRenderMode``, looks along +y at the x–z plane by default, and hides
+    the grid and the axes.)
     Nothing waits for a browser: Meshcat serves whoever connects, and
     ``meshcat.StaticHtml()`` afterwards gives a page that plays the recording
     offline.
@@ -70,11 +168,14 @@ def record_meshcat(result, *, meshcat, arm_config, path_colour=(0.17, 0.63, 0.17
     diagram = builder.Build()
     meshcat.SetLine("/path", path_in_world(result), line_width=3.0, rgba=Rgba(*path_colour))
     if tuple(result.task_coordinates) == ("x", "y"):
-        # Meshcat's 2D mode looks along +y at the x–z plane; this arm lies in
-        # x–y, so look down on it from above and a little in front instead.
-        meshcat.SetCameraPose(camera_in_world=[0.0, -0.4, 1.1], target_in_world=[0.0, 0.15, 0.0])
+        view = top_down_camera(result, arm_config=arm_config)
     else:
-        meshcat.SetCameraPose(camera_in_world=[0.9, -1.3, 0.9], target_in_world=[0.3, 0.2, 0.3])
+        view = oblique_camera(result, arm_config=arm_config)
+    camera, camera_in_world, target_in_world = view
+    # SetCamera before SetCameraPose: a new camera gets new orbit controls,
+    # whose target SetCameraPose then sets (it orients orthographic cameras too).
+    meshcat.SetCamera(camera)
+    meshcat.SetCameraPose(camera_in_world=camera_in_world, target_in_world=target_in_world)
     simulator = Simulator(diagram)
     visualizer.StartRecording()
     simulator.AdvanceTo(result.time[-1])
