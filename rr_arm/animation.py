@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.planar_scenegraph_visualizer import PlanarSceneGraphVisualizer
 
-from rr_arm.plotting import PATH_COLOUR, REFERENCE_COLOUR, TaskView, draw_workspace
+from rr_arm.plotting import PATH_COLOR, PLOT_STYLE, REFERENCE_COLOR, TaskView, draw_workspace
 from rr_arm.replay import AddJointReplay
 
 # 25 frames per second: a frame time of exactly 40 ms, which GIF stores in
@@ -15,11 +15,17 @@ from rr_arm.replay import AddJointReplay
 DEFAULT_FPS = 25
 DEFAULT_FRAME_PERIOD = 1.0 / DEFAULT_FPS
 
+# The plots' style, without their grid: the arm's geometry is drawn on plain axes.
+ANIMATION_STYLE = {**PLOT_STYLE, "axes.grid": False}
+# How far the arm's geometry reaches either side of its links' centre lines (m),
+# at least its joints' and base's radii: what the direction arrows keep clear of.
+ARM_HALF_WIDTH = 0.05
+
 
 class _RunVisualizer(PlanarSceneGraphVisualizer):
     """Drake's planar visualizer, plus the tip's trail and the reference of a run.
 
-    The base class draws the arm's geometry and writes the time in the title.
+    The base class draws the arm's geometry; the title is the time, in s.
     """
 
     def __init__(self, scene_graph, *, result, view, **kwargs):
@@ -29,14 +35,28 @@ class _RunVisualizer(PlanarSceneGraphVisualizer):
         self._reference = view.task(result.reference)
         (self._trail,) = self.ax.plot([], [], ":", color="k", lw=1.2, label="end effector")
         (self._held,) = self.ax.plot(
-            [], [], "x", color=REFERENCE_COLOUR, ms=10, mew=2, label="reference x̄"
+            [], [], "x", color=REFERENCE_COLOR, ms=10, mew=2, label="reference x̄"
         )
 
     def draw(self, context):
         super().draw(context)
-        count = int(np.searchsorted(self._result.time, context.get_time(), side="right"))
+        time = context.get_time()
+        # The base class titles the frame "t = 1.5"; this one gives the unit.
+        self.ax.set_title(f"t = {time:.1f} s")
+        count = int(np.searchsorted(self._result.time, time, side="right"))
         self._trail.set_data(self._ee[:count, 0], self._ee[:count, 1])
         self._held.set_data([self._reference[count - 1, 0]], [self._reference[count - 1, 1]])
+
+
+def _arm_at_frames(result, kinematics, view, frame_period):
+    """The arm's links (view coordinates, one k×2 polyline per frame) at every frame's time.
+
+    The joint positions are the replay's first-order hold of the logged ones.
+    """
+    times = np.arange(0.0, result.time[-1] + 0.5 * frame_period, frame_period)
+    times = np.minimum(times, result.time[-1])
+    joints = np.column_stack([np.interp(times, result.time, q) for q in result.joint_positions.T])
+    return [view.world(kinematics.link_points(q)) for q in joints]
 
 
 def record_animation(
@@ -47,7 +67,9 @@ def record_animation(
     The replay diagram is rr_arm.replay.AddJointReplay →
     PlanarSceneGraphVisualizer, with the arm's model geometry seen in its
     task plane (or, for a spatial task, an oblique projection). The path and
-    the workspace are drawn underneath.
+    the workspace are drawn underneath, the legend below the axes; an
+    oblique view's x, y, z arrows go in a corner that the arm reaches in no
+    frame.
 
     Args:
         result: a SimulationResult.
@@ -59,18 +81,22 @@ def record_animation(
     Returns:
         A matplotlib FuncAnimation, one frame per ``frame_period``.
     """
+    import matplotlib
+
+    with matplotlib.rc_context(ANIMATION_STYLE):
+        return _record_animation(result, arm_config, kinematics, workspace, frame_period)
+
+
+def _record_animation(result, arm_config, kinematics, workspace, frame_period):
     builder = DiagramBuilder()
     scene_graph = AddJointReplay(builder=builder, result=result, arm_config=arm_config)
     view = TaskView(result.task_coordinates)
+    arms = _arm_at_frames(result, kinematics, view, frame_period)
     if workspace is not None:
         reach = 1.1 * workspace.outer_radius
         xlim, ylim = [-reach, reach], [-reach, reach]
     else:
-        step = max(1, len(result.time) // 50)
-        points = np.vstack(
-            [view.task(result.path)]
-            + [view.world(kinematics.link_points(q)) for q in result.joint_positions[::step]]
-        )
+        points = np.vstack([view.task(result.path), *arms])
         low, high = points.min(axis=0), points.max(axis=0)
         half = 0.6 * (high - low).max() + 0.05
         centre = 0.5 * (low + high)
@@ -89,7 +115,8 @@ def record_animation(
         ),
     )
     builder.Connect(scene_graph.get_query_output_port(), visualizer.get_geometry_query_input_port())
-    ax = visualizer.ax
+    fig, ax = visualizer.fig, visualizer.ax
+    geometry = list(ax.patches)  # Drake's, posed at the start; the arms above stand in for them
     ax.axis("on")
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlim(*xlim)
@@ -98,13 +125,33 @@ def record_animation(
     ax.set_ylabel(view.labels[1])
     if workspace is not None:
         draw_workspace(ax, workspace)
-    view.draw_axes(ax)
     path = view.task(result.path)
-    ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOUR, lw=2, zorder=-1, label="path")
-    ax.plot(*path[0], "s", color=PATH_COLOUR, mec="k", ms=8, zorder=-1)
-    ax.plot(*view.task(result.goal)[0], "*", color=PATH_COLOUR, mec="k", ms=14, zorder=-1)
-    ax.legend(loc="lower left", fontsize="small")
-    visualizer.fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.94)
+    ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOR, lw=2, zorder=-1, label="path")
+    ax.plot(*path[0], "s", color=PATH_COLOR, mec="k", ms=8, zorder=-1)
+    ax.plot(*view.task(result.goal)[0], "*", color=PATH_COLOR, mec="k", ms=14, zorder=-1)
+
+    # The legend goes in a band below the axes, which the figure grows to hold:
+    # off the arm in every frame.
+    width, height = fig.get_size_inches()
+    margins = {"left": 0.12, "right": 0.97, "bottom": 0.09, "top": 0.94}
+    legend = fig.legend(loc="lower center", ncols=2, frameon=False)
+    fig.draw_without_rendering()
+    band = legend.get_window_extent().height / fig.dpi + 0.05
+    band = np.ceil(band * 10.0) / 10.0  # whole pixels at 80 dpi, and an even count
+    fig.set_size_inches(width, height + band)
+    fig.subplots_adjust(
+        left=margins["left"],
+        right=margins["right"],
+        bottom=(margins["bottom"] * height + band) / (height + band),
+        top=1.0 - (1.0 - margins["top"]) * height / (height + band),
+    )
+    # x, y, z arrows of an oblique view, in a corner clear of every frame's arm.
+    view.draw_axes(
+        ax,
+        ignore=geometry,
+        avoid=[*arms, view.task(result.reference)],
+        avoid_width=ARM_HALF_WIDTH,
+    )
 
     simulator = Simulator(builder.Build())
     visualizer.start_recording()
