@@ -7,14 +7,15 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Demultiplexer, Integrator, Multiplexer
+from pydrake.systems.primitives import Demultiplexer, Integrator, Multiplexer, Saturation
 
 from rr_arm.arm import simulated_arm_config
 from rr_arm.controller import TvlqrController
-from rr_arm.dynamic_arm import make_arm_plant, make_inverse_dynamics_controller
+from rr_arm.dynamic_arm import make_arm_plant, make_inverse_dynamics_controller, torque_limits
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import make_joint_path
 from rr_arm.kinematics import ArmKinematics, EndEffectorPosition, make_arm_kinematics
+from rr_arm.sensor import Sensor, has_effect
 from rr_arm.trajectory import make_path
 
 # The signals simulate() samples, as ClosedLoop.signals names them.
@@ -35,19 +36,25 @@ class ClosedLoop:
         ee_kinematics: the simulated arm's tip kinematics.
         signals: the output port of each of LOGGED_SIGNALS: the command is
             the one the arm receives (after any speed limit), the joint
-            positions are the arm's own. simulate() samples them from the
-            integrator's dense output (see rr_arm.simulation); the diagram
-            has no loggers, as every system in it costs time at every
-            derivative evaluation.
+            positions are the arm's own; on the dynamic plant also
+            ``joint_torques``, the torques the plant receives (after any
+            torque limit). simulate() samples them from the integrator's
+            dense output (see rr_arm.simulation); the diagram has no
+            loggers, as every system in it costs time at every derivative
+            evaluation.
         joint_position_indices: where the arm's joint positions sit in the
             diagram's continuous state vector.
         nominal_kinematics: the controller's model of the arm.
         plant_kinematics: the simulated arm's kinematics.
+        initial_ee_position: x(0), the simulated arm's tracked point at the start (m).
         path: the PiecewisePolynomial p(t).
         joint_path: the nominal joint path θ̄(t) along it.
         synthesis_wall_time: the seconds the controller took to build (its gains).
         plant: the dynamic arm's MultibodyPlant, or None on the kinematic plant.
         inverse_dynamics: the InverseDynamicsController, or None.
+        sensor: the Sensor between the tip and a sampled controller, or None
+            when the measurement is the tip itself.
+        torque_limit: the Saturation of the dynamic arm's joint torques, or None.
     """
 
     diagram: Diagram
@@ -58,11 +65,14 @@ class ClosedLoop:
     joint_position_indices: np.ndarray
     nominal_kinematics: ArmKinematics
     plant_kinematics: ArmKinematics
+    initial_ee_position: np.ndarray
     path: object
     joint_path: object
     synthesis_wall_time: float
     plant: MultibodyPlant | None = None
     inverse_dynamics: InverseDynamicsController | None = None
+    sensor: Sensor | None = None
+    torque_limit: Saturation | None = None
 
 
 def make_plant_kinematics(scenario, nominal):
@@ -102,8 +112,11 @@ def MakeClosedLoop(scenario):
     pose plus ``initial_joint_offset``. On the kinematic plant its output is
     the arm's θ; on the dynamic plant it is θ_d, and [θ_d, u] is the desired
     state of Drake's InverseDynamicsController, which drives a MultibodyPlant
-    with torques (see rr_arm.dynamic_arm). Either way the tip is computed
-    from the arm's own joint positions and fed back to the controller.
+    with torques (see rr_arm.dynamic_arm), through a Saturation at
+    ``dynamics.torque_limits`` when set. Either way the tip is computed from
+    the arm's own joint positions and fed back to the controller, through
+    the Sensor (rr_arm.sensor) when a sampled controller's measurement is
+    delayed or noisy.
 
     The scenario must be checked (load_scenario does it); this trusts it.
     """
@@ -135,7 +148,7 @@ def MakeClosedLoop(scenario):
     command = controller.get_joint_velocity_command_output_port()
     builder.Connect(command, integrator.get_input_port())
 
-    plant = inverse_dynamics = None
+    plant = inverse_dynamics = torque_limit = None
     if scenario.plant == "kinematic":
         joint_positions = integrator.get_output_port()
     else:
@@ -155,6 +168,12 @@ def MakeClosedLoop(scenario):
             "inverse_dynamics_controller",
             make_inverse_dynamics_controller(arm_config=scenario.arm, config=scenario.dynamics),
         )
+        torques = inverse_dynamics.get_output_port_control()
+        limits = torque_limits(scenario.dynamics, plant)
+        if limits is not None:
+            torque_limit = builder.AddNamedSystem("torque_limit", Saturation(-limits, limits))
+            builder.Connect(torques, torque_limit.get_input_port())
+            torques = torque_limit.get_output_port()
         desired_state = builder.AddNamedSystem("desired_joint_state", Multiplexer([n, n]))
         plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([n, n]))
         builder.Connect(integrator.get_output_port(), desired_state.get_input_port(0))
@@ -165,15 +184,23 @@ def MakeClosedLoop(scenario):
         builder.Connect(
             plant.get_state_output_port(), inverse_dynamics.get_input_port_estimated_state()
         )
-        builder.Connect(
-            inverse_dynamics.get_output_port_control(), plant.get_actuation_input_port()
-        )
+        builder.Connect(torques, plant.get_actuation_input_port())
         builder.Connect(plant.get_state_output_port(), plant_state.get_input_port())
         joint_positions = plant_state.get_output_port(0)
     builder.Connect(joint_positions, ee_kinematics.get_joint_positions_input_port())
-    builder.Connect(
-        ee_kinematics.get_ee_position_output_port(), controller.get_ee_position_input_port()
-    )
+    measured = ee_kinematics.get_ee_position_output_port()
+    sensor = None
+    period = scenario.controller.control_period
+    if period is not None and has_effect(scenario.sensor):
+        sensor = builder.AddNamedSystem(
+            "sensor",
+            Sensor(
+                config=scenario.sensor, control_period=period, size=nominal.num_task_coordinates
+            ),
+        )
+        builder.Connect(measured, sensor.get_ee_position_input_port())
+        measured = sensor.get_measurement_output_port()
+    builder.Connect(measured, controller.get_ee_position_input_port())
 
     signals = {
         "ee_position": ee_kinematics.get_ee_position_output_port(),
@@ -181,6 +208,8 @@ def MakeClosedLoop(scenario):
         "joint_positions": joint_positions,
         "joint_velocity_command": command,
     }
+    if plant is not None:
+        signals["joint_torques"] = torques
 
     diagram = builder.Build()
     diagram.set_name(f"rr_arm_{scenario.plant}_closed_loop")
@@ -201,9 +230,12 @@ def MakeClosedLoop(scenario):
         joint_position_indices=offset + np.arange(n),
         nominal_kinematics=nominal,
         plant_kinematics=plant_kinematics,
+        initial_ee_position=plant_kinematics.forward(initial),
         path=path,
         joint_path=joint_path,
         synthesis_wall_time=synthesis_wall_time,
         plant=plant,
         inverse_dynamics=inverse_dynamics,
+        sensor=sensor,
+        torque_limit=torque_limit,
     )

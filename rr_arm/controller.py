@@ -33,6 +33,7 @@ from pydrake.systems.primitives import (
     Saturation,
     TrajectoryAffineSystem,
     TrajectorySource,
+    ZeroOrderHold,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -49,8 +50,10 @@ from rr_arm.gains import (
 )
 from rr_arm.limits import (
     MAX_CLOSED_LOOP_RATE,
+    MAX_FINITE_HORIZON_RATE,
     MAX_WEIGHT,
     MIN_CLOSED_LOOP_RATE,
+    MIN_CONTROL_PERIOD,
     MIN_WEIGHT,
     shown,
 )
@@ -97,6 +100,11 @@ class ControllerConfig:
     # Python only at knot switches). null means leaf_system for a single run
     # and compiled inside a sweep.
     implementation: str | None = None
+    # The controller's sample period T (s): at each t_n = n·T it reads the
+    # measurement and sets a command held until t_{n+1}; it must divide
+    # trajectory.knot_period. null means the law acts continuously (the
+    # report).
+    control_period: float | None = None
 
 
 def _check_matrix(name, matrix, size, what, *, definite):
@@ -110,7 +118,7 @@ def _check_matrix(name, matrix, size, what, *, definite):
         raise RrArmError(f"{name}: must be finite")
     if np.abs(M).max() > MAX_WEIGHT:
         raise RrArmError(
-            f"{name}: every entry must lie within ±{MAX_WEIGHT:g}, got {np.abs(M).max():.3g}"
+            f"{name}: every entry must lie within ±{MAX_WEIGHT:g}, got {float(np.abs(M).max())!r}"
         )
     if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(M).max())):
         raise RrArmError(f"{name}: must be symmetric, got {M.tolist()}")
@@ -123,7 +131,7 @@ def _check_matrix(name, matrix, size, what, *, definite):
     if definite and smallest < MIN_WEIGHT:
         raise RrArmError(
             f"{name}: its smallest eigenvalue must be at least {MIN_WEIGHT:g} (Drake's Riccati "
-            f"solvers give no usable gain below it), got {smallest:.3g}"
+            f"solvers give no usable gain below it), got {float(smallest)!r}"
         )
     if not definite and smallest < -1e-12 * max(1.0, np.abs(M).max()):
         raise RrArmError(
@@ -134,18 +142,22 @@ def _check_matrix(name, matrix, size, what, *, definite):
 
 
 def weights(config, *, num_task_coordinates, num_joints):
-    """Q (m×m) and R (n×n) of a checked ControllerConfig, as arrays (I where null)."""
+    """Q (m×m) and R (n×n) of a checked ControllerConfig, as arrays (I where null).
+
+    Each is made symmetric to the last bit (the check allows rounding), as
+    Drake's solvers check symmetry with an absolute tolerance.
+    """
     Q = np.eye(num_task_coordinates) if config.Q is None else np.array(config.Q, dtype=float)
     R = np.eye(num_joints) if config.R is None else np.array(config.R, dtype=float)
-    return Q, R
+    return 0.5 * (Q + Q.T), 0.5 * (R + R.T)
 
 
-def check_controller_config(config, *, num_task_coordinates, num_joints):
+def check_controller_config(config, *, num_task_coordinates, num_joints, knot_period):
     """Raises RrArmError naming the first controller field that is out of range.
 
     Q and Qf must be m×m and R n×n for an arm with m task coordinates and n
     joints; the combination of reference, feedforward and synthesis must be
-    one of LAWS.
+    one of LAWS; a control period must divide ``knot_period``.
     """
     m, n = num_task_coordinates, num_joints
     tracked = f"one row and column per task coordinate, {m} here"
@@ -168,6 +180,32 @@ def check_controller_config(config, *, num_task_coordinates, num_joints):
     if config.max_joint_speed is not None and not 0.0 < config.max_joint_speed < math.inf:
         raise RrArmError(
             f"controller.max_joint_speed: must be positive and finite, got {config.max_joint_speed}"
+        )
+    check_control_period(config.control_period, knot_period=knot_period)
+
+
+def check_control_period(period, *, knot_period):
+    """Raises unless ``period`` is None or at least MIN_CONTROL_PERIOD and divides ``knot_period``.
+
+    Dividing the knot period puts a control sample on every knot, where the
+    held gain changes.
+    """
+    if period is None:
+        return
+    if not (math.isfinite(period) and period > 0.0):
+        raise RrArmError(
+            f"controller.control_period: must be null or positive and finite (s), got {period}"
+        )
+    if period < MIN_CONTROL_PERIOD:
+        raise RrArmError(
+            f"controller.control_period: must be at least {MIN_CONTROL_PERIOD:g} s, "
+            f"got {float(period)!r}"
+        )
+    count = knot_period / period
+    if count < 1.0 - 1e-9 or abs(count - round(count)) > 1e-9 * count:
+        raise RrArmError(
+            f"controller.control_period: must divide trajectory.knot_period ({knot_period:g} s) "
+            f"a whole number of times, got {float(period)!r} s ({count:.6g} per knot period)"
         )
 
 
@@ -198,6 +236,13 @@ def check_gains(config, *, kinematics, joint_path, duration, knot_period):
                 f"controller.Q/controller.R: the gains at {label} close the loop at "
                 f"{rates.max():.3g} /s, faster than {MAX_CLOSED_LOOP_RATE:g} /s, which the "
                 f"integrator's smallest step cannot follow; raise R or lower Q"
+            )
+        if config.synthesis == "finite_horizon" and rates.max() > MAX_FINITE_HORIZON_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} close the loop at "
+                f"{rates.max():.3g} /s; the finite-horizon synthesis allows at most "
+                f"{MAX_FINITE_HORIZON_RATE:g} /s (its Riccati equation is as stiff as the "
+                f"loop); raise R or lower Q"
             )
 
 
@@ -238,26 +283,29 @@ SWITCH_DELAY = 1e-9
 _held_trajectories = Cache("held_knot_trajectories", size=256)
 
 
-def _held_knot_trajectory(schedule, name, values):
+def _held_knot_trajectory(schedule, name, values, *, switch):
     """_held_knot_values for a schedule's ``values`` of one kind (``name``), kept per process."""
     # The schedule is kept with its entry, so its id cannot be reused.
     entry = _held_trajectories.get(
-        (id(schedule), name), lambda: (schedule, _held_knot_values(schedule, values))
+        (id(schedule), name, switch),
+        lambda: (schedule, _held_knot_values(schedule, values, switch=switch)),
     )
     return entry[1]
 
 
-def _held_knot_values(schedule, values):
-    """The next knot's ``values`` over each knot interval, switching just after the knot.
+def _held_knot_values(schedule, values, *, switch):
+    """The next knot's ``values`` over each knot interval, switching ``switch`` after the knot.
 
-    Over [t_k + δ/2, t_{k+1} + δ/2) it is values[k + 1] (the last after the
-    last knot), δ = SWITCH_DELAY. A step that ends at t_k sees the value
-    before the switch and a step from t_k + δ the one after, as the
-    LeafSystem's discrete state gives them; the step [t_k, t_k + δ] between
-    is too short to matter (δ |Δu| ~ 1e-9 rad).
+    Over [t_k + switch, t_{k+1} + switch) it is values[k + 1] (the last
+    after the last knot). For a law applied continuously, switch = δ/2
+    (δ = SWITCH_DELAY): a step that ends at t_k sees the value before the
+    switch and a step from t_k + δ the one after, as the LeafSystem's
+    discrete state gives them; the step [t_k, t_k + δ] between is too short
+    to matter (δ |Δu| ~ 1e-9 rad). For a sampled law, switch = −δ/2: a
+    sample at t_k sees the new knot even if its time is an ulp early.
     """
     count = len(schedule.times)
-    breaks = schedule.times + 0.5 * SWITCH_DELAY
+    breaks = schedule.times + switch
     breaks[0] = schedule.times[0]
     values = np.asarray(values, dtype=float)
     if values.ndim == 2:
@@ -265,6 +313,11 @@ def _held_knot_values(schedule, values):
         values = values[:, :, None]
     samples = [values[min(k + 1, count - 1)] for k in range(count)]
     return PiecewisePolynomial.ZeroOrderHold(breaks, samples)
+
+
+def _switch(sampled):
+    """Where the compiled held-knot laws switch, relative to the knot (see _held_knot_values)."""
+    return -0.5 * SWITCH_DELAY if sampled else 0.5 * SWITCH_DELAY
 
 
 def _constant(value):
@@ -446,6 +499,18 @@ class _HeldGainLaw(LeafSystem):
         """The index of the knot held in ``context``."""
         return int(context.get_discrete_state(self._held_index).GetAtIndex(0))
 
+    def command(self, time, x):
+        """u at ``time`` (s) for the measured ``x``, holding the knot held at ``time``.
+
+        The same arithmetic as the output port, for a sampled controller: at
+        a knot time t_k it holds the new knot k + 1.
+        """
+        return self._command(self.schedule.held_index(time), time, x)
+
+    def reference_at(self, time):
+        """The reference output's value at ``time`` (s), holding the knot held then."""
+        return self._reference(self.schedule.held_index(time), time)
+
     def _HoldNextKnot(self, context, discrete_state):
         index = self.schedule.held_index(context.get_time())
         discrete_state.set_value(self._held_index, [float(index)])
@@ -490,6 +555,12 @@ class HeldKnotLaw(_HeldGainLaw):
     def _reference_ticket(self):
         return self.xd_ticket()
 
+    def _command(self, k, time, x):
+        return self._gains[k].dot(self._points[k] - x)
+
+    def _reference(self, k, time):
+        return self._points[k]
+
     def _CalcJointVelocityCommand(self, context, output):
         # Called at every derivative evaluation: kept to the arithmetic.
         x = self._ee_position_input_port.Eval(context)
@@ -499,18 +570,26 @@ class HeldKnotLaw(_HeldGainLaw):
     def _CalcReference(self, context, output):
         output.SetFromVector(self._points[self.held_knot(context)])
 
-    def compiled(self):
-        """This law as a CompiledLaw: u = −K(t) x + K(t) x̄(t), the held knot's gain and point."""
+    def compiled(self, *, sampled=False):
+        """This law as a CompiledLaw: u = −K(t) x + K(t) x̄(t), the held knot's gain and point.
+
+        ``sampled``: for a controller that samples the law, which needs the
+        new knot at each knot time and no step landings of its own.
+        """
         schedule = self.schedule
+        switch = _switch(sampled)
         return CompiledLaw(
-            feedback=_held_knot_trajectory(schedule, "feedback", -schedule.gains),
+            feedback=_held_knot_trajectory(schedule, "feedback", -schedule.gains, switch=switch),
             feedback_offset=_held_knot_trajectory(
-                schedule, "offset", np.einsum("kij,kj->ki", schedule.gains, schedule.points)
+                schedule,
+                "offset",
+                np.einsum("kij,kj->ki", schedule.gains, schedule.points),
+                switch=switch,
             ),
             terms=[],
             offsets=[],
-            reference=_held_knot_trajectory(schedule, "points", schedule.points),
-            knot_period=schedule.knot_period,
+            reference=_held_knot_trajectory(schedule, "points", schedule.points, switch=switch),
+            knot_period=None if sampled else schedule.knot_period,
         )
 
 
@@ -545,34 +624,44 @@ class PathLaw(_HeldGainLaw):
     def _reference_ticket(self):
         return self.time_ticket()
 
+    def _command(self, k, time, x):
+        u = self._gains[k].dot(self.path.value(time)[:, 0] - x)
+        if self.feedforward is not None:
+            u = u + self.feedforward.value(time)
+        return u
+
+    def _reference(self, k, time):
+        return self.path.value(time)[:, 0]
+
     def _CalcJointVelocityCommand(self, context, output):
         x = self._ee_position_input_port.Eval(context)
-        t = context.get_time()
-        u = self._gains[self.held_knot(context)].dot(self.path.value(t)[:, 0] - x)
-        if self.feedforward is not None:
-            u = u + self.feedforward.value(t)
+        u = self._command(self.held_knot(context), context.get_time(), x)
         output.SetFromVector(self._checked(context, u))
 
     def _CalcReference(self, context, output):
         output.SetFromVector(self.path.value(context.get_time())[:, 0])
 
-    def compiled(self):
+    def compiled(self, *, sampled=False):
         """This law as a CompiledLaw: u = −K(t) x + K(t) p(t) + u_ff(t).
 
         u_ff(t) is the cubic spline of the nominal joint velocity every
-        millisecond (NominalJointVelocity.spline).
+        millisecond (NominalJointVelocity.spline). ``sampled``: as for
+        HeldKnotLaw.compiled.
         """
         schedule = self.schedule
+        switch = _switch(sampled)
         offsets = []
         if self.feedforward is not None:
             offsets.append(self.feedforward.spline(schedule.knot_period))
         return CompiledLaw(
-            feedback=_held_knot_trajectory(schedule, "feedback", -schedule.gains),
+            feedback=_held_knot_trajectory(schedule, "feedback", -schedule.gains, switch=switch),
             feedback_offset=offsets.pop() if offsets else None,
-            terms=[(_held_knot_trajectory(schedule, "gains", schedule.gains), self.path)],
+            terms=[
+                (_held_knot_trajectory(schedule, "gains", schedule.gains, switch=switch), self.path)
+            ],
             offsets=offsets,
             reference=self.path,
-            knot_period=schedule.knot_period,
+            knot_period=None if sampled else schedule.knot_period,
         )
 
 
@@ -603,6 +692,9 @@ class FiniteHorizonLaw(LeafSystem):
         self.result = result
         self.schedule = schedule
         self._K, self._k0 = held_trajectories(result)
+        # For a sampled controller, a discrete-time result's K[n] and k0[n]
+        # switch a hair before their sample times (see _held_knot_values).
+        self._sampled_K, self._sampled_k0 = held_trajectories(result, lead=0.5 * SWITCH_DELAY)
         m, n = schedule.points.shape[1], schedule.gains.shape[1]
         self._ee_position_input_port = self.DeclareVectorInputPort("ee_position", m)
         self._joint_velocity_command_output_port = self.DeclareVectorOutputPort(
@@ -634,34 +726,116 @@ class FiniteHorizonLaw(LeafSystem):
             raise SimulationError(
                 f"simulation failed at t = {t:.6g} s: the ee_position input is not finite ({x})"
             )
+        output.SetFromVector(self._command(self._K, self._k0, t, x))
+
+    def _command(self, K, k0, time, x):
         result = self.result
-        u = (
-            result.u0.value(t)[:, 0]
-            - self._K.value(t) @ (x - result.x0.value(t)[:, 0])
-            - self._k0.value(t)[:, 0]
+        return (
+            result.u0.value(time)[:, 0]
+            - K.value(time) @ (x - result.x0.value(time)[:, 0])
+            - k0.value(time)[:, 0]
         )
-        output.SetFromVector(u)
+
+    def command(self, time, x):
+        """u at ``time`` (s) for the measured ``x``, for a sampled controller."""
+        return self._command(self._sampled_K, self._sampled_k0, time, x)
+
+    def reference_at(self, time):
+        """x0(t) at ``time`` (s)."""
+        return self.result.x0.value(time)[:, 0]
 
     def _CalcReference(self, context, output):
         output.SetFromVector(self.result.x0.value(context.get_time())[:, 0])
 
-    def compiled(self):
+    def compiled(self, *, sampled=False):
         """This law as a CompiledLaw: u = −K(t) x + K(t) x0(t) + u0(t) − k0(t).
 
         The same trajectories as this LeafSystem evaluates, not Drake's
         MakeFiniteHorizonLinearQuadraticRegulator: that solves the Riccati
         equation again, and for the discrete design model makes a sampled
-        system, where this law applies the gains continuously.
+        system, where this law applies the gains continuously. ``sampled``:
+        for a controller that samples the law (see __init__).
         """
         result = self.result
+        K, k0 = (self._sampled_K, self._sampled_k0) if sampled else (self._K, self._k0)
         return CompiledLaw(
-            feedback=_scaled(self._K, -1.0),
+            feedback=_scaled(K, -1.0),
             feedback_offset=result.u0,
-            terms=[(self._K, result.x0)],
-            offsets=[_scaled(self._k0, -1.0)],
+            terms=[(K, result.x0)],
+            offsets=[_scaled(k0, -1.0)],
             reference=result.x0,
             knot_period=None,
         )
+
+
+class SampledLaw(LeafSystem):
+    """A law applied by a sampled controller: u_n = law(t_n, y_n), held over [t_n, t_{n+1}).
+
+    .. pydrake_system::
+
+        name: SampledLaw
+        input_ports:
+        - ee_position
+        output_ports:
+        - joint_velocity_command
+        - reference
+        - measurement
+
+    At each t_n = n·T a periodic discrete update reads the measurement y_n
+    on ``ee_position``, and stores the law's command and reference at t_n
+    for it (the law's ``command`` and ``reference_at``: at a knot time, the
+    newly held knot). The outputs are that state, so none is direct
+    feedthrough, and the integrator between samples sees a constant command.
+
+    - ``measurement``: y_n, the measurement the command was computed from.
+
+    Args:
+        law: a HeldKnotLaw, PathLaw or FiniteHorizonLaw, which holds the gains.
+        control_period: T (s).
+    """
+
+    def __init__(self, *, law, control_period):
+        super().__init__()
+        self.law = law
+        self.control_period = control_period
+        m, n = law.schedule.points.shape[1], law.schedule.gains.shape[1]
+        self._ee_position_input_port = self.DeclareVectorInputPort("ee_position", m)
+        self._command = self.DeclareDiscreteState(n)
+        self._reference = self.DeclareDiscreteState(m)
+        self._measurement = self.DeclareDiscreteState(m)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=control_period, offset_sec=0.0, update=self._Sample
+        )
+        self._joint_velocity_command_output_port = self.DeclareStateOutputPort(
+            "joint_velocity_command", self._command
+        )
+        self._reference_output_port = self.DeclareStateOutputPort("reference", self._reference)
+        self._measurement_output_port = self.DeclareStateOutputPort(
+            "measurement", self._measurement
+        )
+
+    def get_ee_position_input_port(self):
+        return self._ee_position_input_port
+
+    def get_joint_velocity_command_output_port(self):
+        return self._joint_velocity_command_output_port
+
+    def get_reference_output_port(self):
+        return self._reference_output_port
+
+    def get_measurement_output_port(self):
+        return self._measurement_output_port
+
+    def _Sample(self, context, discrete_state):
+        y = self._ee_position_input_port.Eval(context)
+        t = context.get_time()
+        if not _finite(y):
+            raise SimulationError(
+                f"simulation failed at t = {t:.6g} s: the ee_position input is not finite ({y})"
+            )
+        discrete_state.set_value(self._command, self.law.command(t, y))
+        discrete_state.set_value(self._reference, self.law.reference_at(t))
+        discrete_state.set_value(self._measurement, y)
 
 
 def _scaled(trajectory, factor):
@@ -749,7 +923,11 @@ class TvlqrController(Diagram):
     """The TVLQR block: the law that the config names, then the joint speed limit if any.
 
     The law is its LeafSystem, or with ``implementation: compiled`` the
-    systems of its CompiledLaw, built from the same gains.
+    systems of its CompiledLaw, built from the same gains. With a
+    ``control_period`` T the law is sampled: at each t_n = n·T the command
+    u_n = law(t_n, y_n) is computed from the measurement y_n on
+    ``ee_position`` and held until t_{n+1} (a SampledLaw, or the compiled
+    law followed by Drake's ZeroOrderHold).
 
     .. pydrake_system::
 
@@ -759,13 +937,16 @@ class TvlqrController(Diagram):
         output_ports:
         - joint_velocity_command
         - reference
+        - measurement
 
     - ``ee_position``: the measured tracked point x (m, the task coordinates).
     - ``joint_velocity_command``: u (rad/s or m/s, one per joint), after
       Drake's Saturation at ``config.max_joint_speed`` when one is set; direct
-      feedthrough of ``ee_position``.
+      feedthrough of ``ee_position`` unless sampled.
     - ``reference``: what the law drives x towards (m): the held knot's point
-      or p(t); not direct feedthrough.
+      or p(t) (at t_n, when sampled); not direct feedthrough.
+    - ``measurement``: only when sampled: y_n, the input the command was
+      computed from.
 
     Args:
         config: a ControllerConfig, checked (check_controller_config).
@@ -777,8 +958,10 @@ class TvlqrController(Diagram):
 
     Attributes:
         law: the law's LeafSystem (HeldKnotLaw, PathLaw or FiniteHorizonLaw),
-            which holds its gains; in the diagram only for leaf_system.
+            which holds its gains; in the diagram only for leaf_system,
+            within a SampledLaw when sampled.
         implementation: leaf_system or compiled.
+        control_period: T (s), or None for a law applied continuously.
         schedule: the law's KnotSchedule (knot times, points, gains).
     """
 
@@ -793,13 +976,37 @@ class TvlqrController(Diagram):
             knot_period=knot_period,
         )
         self.implementation = config.implementation or "leaf_system"
-        if self.implementation == "leaf_system":
+        self.control_period = period = config.control_period
+        measurement = None
+        if self.implementation == "leaf_system" and period is None:
             builder.AddNamedSystem("law", self.law)
             ee_position = self.law.get_ee_position_input_port()
             command = self.law.get_joint_velocity_command_output_port()
             reference = self.law.get_reference_output_port()
+        elif self.implementation == "leaf_system":
+            sampled = builder.AddNamedSystem(
+                "sampled_law", SampledLaw(law=self.law, control_period=period)
+            )
+            ee_position = sampled.get_ee_position_input_port()
+            command = sampled.get_joint_velocity_command_output_port()
+            reference = sampled.get_reference_output_port()
+            measurement = sampled.get_measurement_output_port()
         else:
-            ee_position, command, reference = self.law.compiled().AddTo(builder)
+            ee_position, command, reference = self.law.compiled(sampled=period is not None).AddTo(
+                builder
+            )
+        builder.ExportInput(ee_position, "ee_position")
+        if self.implementation == "compiled" and period is not None:
+            m, n = kinematics.num_task_coordinates, kinematics.num_joints
+            holds = {}
+            for name, size in (("command", n), ("reference", m), ("measurement", m)):
+                holds[name] = builder.AddNamedSystem(f"{name}_hold", ZeroOrderHold(period, size))
+            builder.Connect(command, holds["command"].get_input_port())
+            builder.Connect(reference, holds["reference"].get_input_port())
+            builder.ConnectInput("ee_position", holds["measurement"].get_input_port())
+            command = holds["command"].get_output_port()
+            reference = holds["reference"].get_output_port()
+            measurement = holds["measurement"].get_output_port()
         self.schedule = self.law.schedule
         self.saturation = None
         if config.max_joint_speed is not None:
@@ -808,9 +1015,10 @@ class TvlqrController(Diagram):
             self.saturation = builder.AddNamedSystem("joint_speed_limit", Saturation(-limit, limit))
             builder.Connect(command, self.saturation.get_input_port())
             command = self.saturation.get_output_port()
-        builder.ExportInput(ee_position, "ee_position")
         builder.ExportOutput(command, "joint_velocity_command")
         builder.ExportOutput(reference, "reference")
+        if measurement is not None:
+            builder.ExportOutput(measurement, "measurement")
         builder.BuildInto(self)
 
     @property
@@ -826,7 +1034,7 @@ class TvlqrController(Diagram):
         evaluated through the system, sample by sample; the compiled law's
         trajectories are evaluated for all the times at once.
         """
-        if self.implementation == "compiled":
+        if self.implementation == "compiled" and self.control_period is None:
             law = self.law.compiled()
             commands = law.evaluate(times, ee_position)
             if self.saturation is not None:
@@ -852,17 +1060,51 @@ class TvlqrController(Diagram):
             commands[i] = command_port.Eval(context)
         return reference, commands
 
-    @property
-    def update_times(self):
-        """When the law switches knots (s): t_k, t_k + SWITCH_DELAY compiled, or none.
+    def update_times(self, end_time):
+        """When the controller's outputs change by an event, up to ``end_time`` (s).
 
-        A sample at a knot time must show the values after the switch;
-        simulate() publishes each sample again at these times.
+        The knot switches t_k (t_k + SWITCH_DELAY compiled) of a law applied
+        continuously, none for the finite-horizon law, and every control
+        sample t_n = n·T of a sampled one. A sample at such a time must show
+        the values after the event; simulate() reads them after it.
         """
+        if self.control_period is not None:
+            # Drake's periodic events fall at n·T, computed so.
+            count = math.floor(end_time / self.control_period + 1e-9)
+            return np.arange(count + 1) * self.control_period
         if isinstance(self.law, FiniteHorizonLaw):
             return np.array([])
         delay = SWITCH_DELAY if self.implementation == "compiled" else 0.0
         return self.schedule.times + delay
+
+    def sample_times(self, end_time):
+        """The event times that a log sample within a hair of is taken at.
+
+        The knot times, or the control samples of a sampled controller: a
+        knot time k·h and a sample time i·log_period may differ in their
+        last bit.
+        """
+        if self.control_period is not None:
+            return self.update_times(end_time)
+        return self.schedule.times
+
+    def get_measurement_output_port(self):
+        """y_n, the measurement of the last sample; only for a sampled controller."""
+        return self.GetOutputPort("measurement")
+
+    def measurements(self, states):
+        """The measurement y_n (one row per state) held in each of ``states``, for a sampled one.
+
+        ``states`` are the controller's discrete states after its samples,
+        as simulate() records them.
+        """
+        context = self.CreateDefaultContext()
+        port = self.get_measurement_output_port()
+        values = np.empty((len(states), port.size()))
+        for i, state in enumerate(states):
+            context.get_mutable_discrete_state().SetFrom(state)
+            values[i] = port.Eval(context)
+        return values
 
     def get_ee_position_input_port(self):
         return self.GetInputPort("ee_position")
@@ -925,6 +1167,15 @@ def AddTvlqrController(
     from rr_arm.joint_path import solve_joint_path
     from rr_arm.kinematics import ArmKinematics, check_task_coordinates
 
+    _check_arguments(
+        builder=builder,
+        plant=plant,
+        end_effector_frame=end_effector_frame,
+        path=path,
+        config=config,
+        knot_period=knot_period,
+        home=home,
+    )
     check_task_coordinates(task_coordinates)
     kinematics = ArmKinematics(
         plant=plant,
@@ -936,6 +1187,7 @@ def AddTvlqrController(
         config,
         num_task_coordinates=kinematics.num_task_coordinates,
         num_joints=kinematics.num_joints,
+        knot_period=knot_period,
     )
     joint_path = solve_joint_path(
         kinematics=kinematics,
@@ -953,3 +1205,49 @@ def AddTvlqrController(
             knot_period=knot_period,
         ),
     )
+
+
+def _check_arguments(*, builder, plant, end_effector_frame, path, config, knot_period, home):
+    """Raises TypeError naming the first of AddTvlqrController's arguments of the wrong kind."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import Frame
+    from pydrake.trajectories import Trajectory
+
+    def refuse(argument, expected, value):
+        raise TypeError(
+            f"AddTvlqrController: {argument} must be {expected}, got {type(value).__name__}"
+        )
+
+    if not isinstance(builder, DiagramBuilder):
+        refuse("builder", "a DiagramBuilder", builder)
+    if not isinstance(plant, MultibodyPlant):
+        refuse("plant", "a finalized MultibodyPlant of the arm", plant)
+    if not isinstance(end_effector_frame, Frame):
+        refuse(
+            "end_effector_frame",
+            "a Frame of plant (e.g. plant.GetFrameByName(...))",
+            end_effector_frame,
+        )
+    if not isinstance(path, Trajectory):
+        refuse("path", "a Drake Trajectory, e.g. a PiecewisePolynomial", path)
+    if not isinstance(config, ControllerConfig):
+        refuse("config", "a ControllerConfig", config)
+    if isinstance(knot_period, bool) or not isinstance(knot_period, (int, float)):
+        refuse("knot_period", "a number of seconds", knot_period)
+    if home is not None and (isinstance(home, str) or not np.iterable(home)):
+        refuse("home", "None or one position per joint", home)
+    if not plant.is_finalized():
+        raise RrArmError(
+            "plant: must be finalized (plant.Finalize()) before the controller is added"
+        )
+    if end_effector_frame.GetParentPlant() is not plant:
+        raise RrArmError(
+            f"end_effector_frame: {shown(end_effector_frame.name())} is a frame of another plant"
+        )
+    if home is not None and len(home) != plant.num_positions():
+        raise RrArmError(
+            f"home: must hold one position per joint of plant ({plant.num_positions()}), "
+            f"got {len(home)}"
+        )
+    if not (math.isfinite(knot_period) and knot_period > 0.0):
+        raise RrArmError(f"knot_period: must be positive and finite (s), got {knot_period!r}")

@@ -16,6 +16,7 @@ loader reads DynamicsConfig's field types at run time.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
@@ -23,6 +24,7 @@ from pydrake.systems.controllers import InverseDynamicsController
 
 from rr_arm.arm import AddArm, check_arm_plant, model_source
 from rr_arm.errors import RrArmError
+from rr_arm.limits import shown
 
 # Gravity along world −z: for the planar arms, which move in the x–y plane,
 # it lies along the joint axes and makes no torque. In their plane of motion
@@ -44,16 +46,71 @@ class DynamicsConfig:
     # ζ of each joint's error: kd = 2 ζ ω; 1 is critically damped. Allowed
     # range (0, 10].
     damping_ratio: float = 1.0
+    # The largest torque |τ_i| (N·m, or N for a prismatic joint) the plant
+    # receives, one per joint, applied by a Drake Saturation on the
+    # inverse-dynamics torques; "urdf" takes the model's effort limits.
+    # null means none beyond the model's own (Drake's plant clamps its
+    # actuation to the model's effort limits in any case).
+    torque_limits: list[float] | str | None = None
 
 
-def check_dynamics_config(config):
-    """Raises RrArmError naming the dynamics field that is out of range."""
+def check_dynamics_config(config, *, plant_name, num_joints):
+    """Raises RrArmError naming the dynamics field that is out of range.
+
+    ``plant_name`` is the scenario's plant (torque limits need the dynamic
+    one) and ``num_joints`` the arm's number of joints.
+    """
     for field_name, value, top in (
         ("dynamics.natural_frequency", config.natural_frequency, 1000.0),
         ("dynamics.damping_ratio", config.damping_ratio, 10.0),
     ):
         if not 0.0 < value <= top:
             raise RrArmError(f"{field_name}: must be positive and at most {top:g}, got {value}")
+    limits = config.torque_limits
+    if limits is None:
+        return
+    if plant_name != "dynamic":
+        raise RrArmError(
+            f"dynamics.torque_limits: need plant: dynamic (the kinematic plant has no "
+            f"torques), got plant: {plant_name}"
+        )
+    if isinstance(limits, str):
+        if limits != "urdf":
+            raise RrArmError(
+                f'dynamics.torque_limits: must be null, "urdf" or one limit per joint (N·m), '
+                f"got {shown(limits)}"
+            )
+        return
+    if len(limits) != num_joints:
+        raise RrArmError(
+            f"dynamics.torque_limits: must hold one limit per joint ({num_joints}), "
+            f"got {len(limits)}"
+        )
+    for i, value in enumerate(limits):
+        if not 0.0 < value < math.inf:
+            raise RrArmError(
+                f"dynamics.torque_limits[{i}]: must be positive and finite (N·m), got {value}"
+            )
+
+
+def torque_limits(config, plant):
+    """The torque limits (one per joint) of a checked DynamicsConfig for ``plant``, or None.
+
+    Raises:
+        RrArmError: "urdf" for a model whose joints give no effort limit.
+    """
+    if config.torque_limits is None:
+        return None
+    if config.torque_limits != "urdf":
+        return np.array(config.torque_limits, dtype=float)
+    limits = plant.GetEffortUpperLimits()
+    if not np.isfinite(limits).all():
+        missing = [i for i, value in enumerate(limits) if not math.isfinite(value)]
+        raise RrArmError(
+            f"dynamics.torque_limits: urdf needs an effort limit on every joint of the model; "
+            f"joints {missing} have none"
+        )
+    return np.asarray(limits, dtype=float)
 
 
 def make_arm_plant(*, arm_config, gravity_in_plane, initial_joint_positions=None):

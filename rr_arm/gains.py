@@ -30,6 +30,7 @@ from rr_arm.joint_path import (
     minimum_norm_joint_velocity,
 )
 from rr_arm.kinematics import symbolic_kinematics
+from rr_arm.limits import shown
 from rr_arm.trajectory import knot_times as make_knot_times
 
 # How each knot's linear model x_dot = A x + B u is read; see knot_lqr().
@@ -51,7 +52,7 @@ def check_design(*, Q, design_model):
     if design_model not in DESIGN_MODELS:
         raise RrArmError(
             f"controller.design_model: must be one of {', '.join(DESIGN_MODELS)}, "
-            f"got {design_model!r}"
+            f"got {shown(design_model)}"
         )
     smallest = np.linalg.eigvalsh(np.asarray(Q, dtype=float)).min()
     if smallest <= 0.0:
@@ -300,7 +301,26 @@ def finite_horizon_lqr(
     velocity = path.derivative(1)
     jacobians = [kinematics.jacobian(joint_path.value(t)) for t in times]
     zero_mn = np.zeros((m, n))
-    if feedforward:
+    if design_model == "discrete":
+        # The arm under a held joint velocity u over [t_n, t_{n+1}) moves
+        # its tip by exactly h J̄_n u along the nominal step, J̄_n the mean
+        # Jacobian from θ̄(t_n) to θ̄(t_{n+1}); the nominal input is that
+        # step, (θ̄(t_{n+1}) − θ̄(t_n)) / h. So (x0, u0) is a trajectory of
+        # the design model, k0 vanishes on it, and the arm sampled and held
+        # at the knot period lands on the path at every knot.
+        steps = make_knot_times(duration=duration, knot_period=knot_period)
+        joints = joint_path.values(steps)
+        step_jacobians = _mean_jacobians(kinematics, joints)
+        u_steps = np.diff(joints, axis=0) / knot_period
+        if feedforward:
+            # Zero from the last knot on: the arm holds the goal.
+            u0 = PiecewisePolynomial.ZeroOrderHold(
+                np.append(steps, steps[-1] + knot_period),
+                np.vstack([u_steps, np.zeros((2, n))]).T,
+            )
+        else:
+            u0 = _constant(np.zeros((n, 1)))
+    elif feedforward:
         u_ff = np.column_stack(
             [
                 minimum_norm_joint_velocity(J, velocity.value(t)[:, 0])
@@ -314,8 +334,8 @@ def finite_horizon_lqr(
         u0 = _constant(np.zeros((n, 1)))
     identity, zero = np.eye(m), np.zeros((m, m))
     if design_model == "discrete":
-        B = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-            times, [knot_period * J for J in jacobians], zero_mn, zero_mn
+        B = PiecewisePolynomial.ZeroOrderHold(
+            steps, [knot_period * J for J in [*step_jacobians, step_jacobians[-1]]]
         )
         system = TrajectoryAffineSystem(
             _constant(identity),
@@ -351,7 +371,10 @@ def finite_horizon_lqr(
     )
     options.x0 = path
     options.u0 = u0
-    options.Qf = np.asarray(Qf, dtype=float)
+    # Symmetric to the last bit: Drake's check of Qf uses an absolute
+    # tolerance, which a cost-to-go of large entries can miss by rounding.
+    Qf = np.asarray(Qf, dtype=float)
+    options.Qf = 0.5 * (Qf + Qf.T)
     try:
         return FiniteHorizonLinearQuadraticRegulator(
             system, system.CreateDefaultContext(), 0.0, duration, Q, R, options
@@ -362,18 +385,46 @@ def finite_horizon_lqr(
         ) from None
 
 
-def held_trajectories(result):
+# Gauss–Legendre nodes and weights on [0, 1] for the mean Jacobian of a step.
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(5)
+_NODES, _WEIGHTS = 0.5 * (_NODES + 1.0), 0.5 * _WEIGHTS
+
+
+def _mean_jacobians(kinematics, joints):
+    """J̄_n = ∫₀¹ J(θ_n + s (θ_{n+1} − θ_n)) ds for each step of ``joints`` (N×n): (N−1)×m×n.
+
+    The tip's displacement over a step at constant joint velocity is
+    exactly J̄_n (θ_{n+1} − θ_n); five Gauss–Legendre nodes give it to
+    round-off for steps of a tenth of a radian.
+    """
+    kinematics = symbolic_kinematics(kinematics)
+    steps = np.diff(joints, axis=0)
+    mean = 0.0
+    for node, weight in zip(_NODES, _WEIGHTS, strict=True):
+        mean = mean + weight * kinematics.jacobian(joints[:-1] + node * steps)
+    return mean
+
+
+def held_trajectories(result, *, lead=0.0):
     """The finite-horizon result's K(t) and k0(t), zero-order held for a discrete-time result.
 
     A discrete-time result holds K[n] and k0[n] at the sample times only; the
-    law applies them continuously, held between samples.
+    law applies them held between samples, each from ``lead`` seconds before
+    its sample time (the first from the start).
     """
     return tuple(
-        trajectory.ToZeroOrderHold()
+        _zero_order_hold(trajectory, lead)
         if isinstance(trajectory, DiscreteTimeTrajectory)
         else trajectory
         for trajectory in (result.K, result.k0)
     )
+
+
+def _zero_order_hold(trajectory, lead):
+    times = np.array(trajectory.get_times())
+    breaks = times - lead
+    breaks[0] = times[0]
+    return PiecewisePolynomial.ZeroOrderHold(breaks, [trajectory.value(t) for t in times])
 
 
 def make_finite_horizon_schedule(*, result, path, kinematics, joint_path, knot_period):

@@ -29,16 +29,30 @@ MIN_LOG_PERIOD = 1e-4
 MAX_STEPS = 1_000_000
 MAX_PACED_SECONDS = 600.0
 
+# Sampled control: the control period's smallest value (s), and the
+# measurement delay's largest, in control periods (its buffer is state).
+MIN_CONTROL_PERIOD = 1e-4
+MAX_DELAY_SAMPLES = 10_000
+
 # The weights: every entry of Q, R and Qf within ±MAX_WEIGHT, and R's (and
 # Q's) smallest eigenvalue at least MIN_WEIGHT; beyond these Drake's Riccati
 # solvers return zero gains or abort.
 MAX_WEIGHT = 1e12
 MIN_WEIGHT = 1e-12
+# The integrator's accuracy: below this its steps shrink to nothing.
+MIN_ACCURACY = 1e-12
 # The closed loop at the knots must close at a rate in this range (1/s): a
 # slower one is no feedback, a faster one needs steps below the integrator's
 # minimum.
 MIN_CLOSED_LOOP_RATE = 1e-6
 MAX_CLOSED_LOOP_RATE = 1e5
+# The finite-horizon synthesis integrates a Riccati equation as stiff as the
+# loop it designs: beyond this rate (1/s) it takes minutes, or fails.
+MAX_FINITE_HORIZON_RATE = 1e3
+
+# A point of the path (the goal, a waypoint): each coordinate within this
+# distance of the world origin (m).
+MAX_POINT_COORDINATE = 1000.0
 
 # The shipped 2R's link lengths (m).
 MIN_LINK_LENGTH = 1e-3
@@ -62,12 +76,21 @@ def max_workers():
 _repr = reprlib.Repr()
 _repr.maxlevel = 3
 _repr.maxlist = _repr.maxtuple = _repr.maxdict = 6
-_repr.maxstring = _repr.maxother = 40
+_repr.maxstring = MAX_SHOWN_CHARACTERS
+_repr.maxother = 40
 
 
 def shown(value):
     """``value`` for a message: a repr bounded in depth, items and MAX_SHOWN_CHARACTERS."""
     text = _repr.repr(value)
+    if len(text) > MAX_SHOWN_CHARACTERS:
+        return text[: MAX_SHOWN_CHARACTERS - 1] + "…"
+    return text
+
+
+def shown_text(text):
+    """A name or path for a message: as it is, or cut to MAX_SHOWN_CHARACTERS."""
+    text = str(text)
     if len(text) > MAX_SHOWN_CHARACTERS:
         return text[: MAX_SHOWN_CHARACTERS - 1] + "…"
     return text

@@ -928,3 +928,60 @@ def plot_dynamic(rows, *, fig=None):
         ax_gap.set_title(f"({next(letters)}) what the torque loop costs, {title}")
     _place_legends(fig, [(ax, {}) for ax in axes[0]])
     return fig
+
+
+@_styled
+def plot_delay_boundary(rows, *, predicted, ax=None):
+    """Swept (control period, delay) cases against the predicted largest stable delay.
+
+    Args:
+        rows: sweep rows with ``controller.control_period``, ``sensor.delay``
+            and ``final_error`` (m).
+        predicted: {label: (control periods, largest stable delays)} (s), each
+            drawn as a line.
+    """
+    fig, ax = _new_axes(ax, (8, 4.5))
+    periods = np.array([row["controller.control_period"] for row in rows]) * 1e3
+    delays = np.array([row["sensor.delay"] for row in rows])
+    errors = np.array([row["final_error"] for row in rows]) * 1e3
+    points = ax.scatter(
+        delays,
+        periods,
+        c=np.log10(np.maximum(errors, 1e-3)),
+        cmap="viridis",
+        s=60,
+        edgecolor="k",
+        zorder=3,
+    )
+    colorbar = fig.colorbar(points, ax=ax)
+    colorbar.set_label("log10 final error (mm)")
+    for (label, (line_periods, line_delays)), style in zip(
+        predicted.items(), ("-", "--", ":"), strict=False
+    ):
+        ax.plot(line_delays, np.asarray(line_periods) * 1e3, style, color="tab:red", label=label)
+    ax.set_xlabel("sensor delay d (s)")
+    ax.set_ylabel("control period T (ms)")
+    ax.set_title("Final error, and the predicted stability boundary")
+    place_legend(ax)
+    return fig
+
+
+@_styled
+def plot_noise_response(sigmas, measured, predicted, *, ax=None):
+    """The tip's error deviation while the goal is held against the measurement noise σ.
+
+    Args:
+        sigmas: the noise standard deviations (m).
+        measured: the tip's deviation from the goal per σ (m).
+        predicted: {label: deviations per σ (m)}, drawn as lines.
+    """
+    fig, ax = _new_axes(ax, (7, 4))
+    sigmas = np.asarray(sigmas) * 1e3
+    ax.plot(sigmas, np.asarray(measured) * 1e3, "o", color="k", label="simulated", zorder=3)
+    for (label, values), style in zip(predicted.items(), ("-", "--", ":"), strict=False):
+        ax.plot(sigmas, np.asarray(values) * 1e3, style, label=label)
+    ax.set_xlabel("measurement noise σ (mm)")
+    ax.set_ylabel("tip deviation at the goal (mm)")
+    ax.set_title("Noise through the sampled loop")
+    place_legend(ax)
+    return fig

@@ -18,7 +18,12 @@ from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from rr_arm.arm import ArmConfig, is_rr_arm, simulated_arm_config
 from rr_arm.controller import ControllerConfig, check_controller_config, check_gains
-from rr_arm.dynamic_arm import DynamicsConfig, check_dynamics_config, make_arm_plant
+from rr_arm.dynamic_arm import (
+    DynamicsConfig,
+    check_dynamics_config,
+    make_arm_plant,
+    torque_limits,
+)
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import make_joint_path
 from rr_arm.kinematics import make_arm_kinematics
@@ -26,12 +31,15 @@ from rr_arm.limits import (
     MAX_KNOTS,
     MAX_LINK_LENGTH,
     MAX_PATH_DURATION,
+    MAX_POINT_COORDINATE,
     MAX_SCENARIO_BYTES,
     MAX_SCENARIO_VALUES,
     MIN_KNOT_PERIOD,
     MIN_LINK_LENGTH,
     shown,
+    shown_text,
 )
+from rr_arm.sensor import SensorConfig, check_sensor_config
 from rr_arm.simulation import SimulationConfig, check_simulation_config
 from rr_arm.trajectory import TrajectoryConfig, knot_times
 
@@ -60,6 +68,8 @@ class Scenario:
     dynamics: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig)
     trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
+    # The measurement a sampled controller reads: its delay and noise.
+    sensor: SensorConfig = dataclasses.field(default_factory=SensorConfig)
     simulation: SimulationConfig = dataclasses.field(default_factory=SimulationConfig)
 
 
@@ -181,12 +191,12 @@ def validate_scenario(scenario):
     if trajectory.duration > MAX_PATH_DURATION:
         raise RrArmError(
             f"trajectory.duration: must be at most {MAX_PATH_DURATION:g} s (the path is checked "
-            f"every millisecond), got {trajectory.duration:g}"
+            f"every millisecond), got {float(trajectory.duration)!r}"
         )
     if trajectory.knot_period < MIN_KNOT_PERIOD:
         raise RrArmError(
             f"trajectory.knot_period: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
-            f"spacing), got {trajectory.knot_period:g}"
+            f"spacing), got {float(trajectory.knot_period)!r}"
         )
     knots = trajectory.duration / trajectory.knot_period
     if knots > MAX_KNOTS:
@@ -200,11 +210,21 @@ def validate_scenario(scenario):
     for i, waypoint in enumerate(trajectory.waypoints):
         _check_point(f"trajectory.waypoints[{i}]", waypoint, arm.task_coordinates)
 
-    check_controller_config(scenario.controller, num_task_coordinates=m, num_joints=n)
+    check_controller_config(
+        scenario.controller,
+        num_task_coordinates=m,
+        num_joints=n,
+        knot_period=trajectory.knot_period,
+    )
     if not isinstance(scenario.plant, str) or scenario.plant not in PLANTS:
         raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {shown(scenario.plant)}")
-    check_dynamics_config(scenario.dynamics)
-    check_simulation_config(scenario.simulation, knot_period=trajectory.knot_period)
+    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant, num_joints=n)
+    check_sensor_config(scenario.sensor, control_period=scenario.controller.control_period)
+    check_simulation_config(
+        scenario.simulation,
+        knot_period=trajectory.knot_period,
+        control_period=scenario.controller.control_period,
+    )
     joint_path = make_joint_path(arm, trajectory)
     check_gains(
         scenario.controller,
@@ -214,8 +234,11 @@ def validate_scenario(scenario):
         knot_period=trajectory.knot_period,
     )
     if scenario.plant == "dynamic":
-        make_arm_plant(arm_config=simulated, gravity_in_plane=scenario.dynamics.gravity_in_plane)
+        plant = make_arm_plant(
+            arm_config=simulated, gravity_in_plane=scenario.dynamics.gravity_in_plane
+        )
         make_arm_plant(arm_config=arm, gravity_in_plane=scenario.dynamics.gravity_in_plane)
+        torque_limits(scenario.dynamics, plant)
 
 
 def _check_arm_keys(scenario):
@@ -263,7 +286,7 @@ def _check_lengths(field_name, lengths):
         if not MIN_LINK_LENGTH <= length <= MAX_LINK_LENGTH:
             raise RrArmError(
                 f"{field_name}[{i}]: must lie in [{MIN_LINK_LENGTH:g}, {MAX_LINK_LENGTH:g}] m, "
-                f"got {length:g}"
+                f"got {float(length)!r}"
             )
 
 
@@ -273,6 +296,11 @@ def _check_point(field_name, point, task_coordinates):
             f"{field_name}: must be a point [{', '.join(task_coordinates)}] in metres "
             f"(arm.task_coordinates), got {shown(point)}"
         )
+    for i, value in enumerate(point):
+        if not abs(value) <= MAX_POINT_COORDINATE:
+            raise RrArmError(
+                f"{field_name}[{i}]: must lie within ±{MAX_POINT_COORDINATE:g} m, got {value!r}"
+            )
 
 
 def _check_finite(value, path):
@@ -290,12 +318,29 @@ def check_field(key, *, what="key"):
     """Raises unless ``key`` (dotted, e.g. ``controller.R``) names a scenario field."""
     schema = Scenario
     for part in key.split("."):
-        while _is_optional(schema):
-            (schema,) = [arg for arg in typing.get_args(schema) if arg is not type(None)]
+        while _is_optional(schema) and len(_alternatives(schema)) == 1:
+            (schema,) = _alternatives(schema)
         fields = _fields_of(schema) if _is_config(schema) else {}
         if part not in fields:
             raise RrArmError(f"{what} {key}: not a scenario field")
         schema = fields[part]
+
+
+def _key_name(key):
+    """A YAML key for a message: as it is, or cut short if it is long or not a string."""
+    text = str(key)
+    return text if isinstance(key, str) and len(text) <= 40 else shown(key)
+
+
+def field_type(schema, key):
+    """The type of the field ``key`` (dotted) of a config ``schema``, or None if it has none."""
+    for part in key.split("."):
+        while _is_optional(schema) and len(_alternatives(schema)) == 1:
+            (schema,) = _alternatives(schema)
+        if not _is_config(schema) or part not in _fields_of(schema):
+            return None
+        schema = _fields_of(schema)[part]
+    return schema
 
 
 def _is_config(schema):
@@ -313,7 +358,12 @@ def _read_scenario_file(filename):
     """The file's text: at most MAX_SCENARIO_BYTES, UTF-8, from a file rather than a device."""
     path = Path(filename)
     try:
-        with path.open("rb") as f:
+        # Opened without blocking, so that a named pipe with no writer reads
+        # as empty instead of waiting for one for ever; then read as usual
+        # (a pipe with a writer, e.g. a shell's <(…), waits for its text).
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        os.set_blocking(descriptor, True)
+        with os.fdopen(descriptor, "rb") as f:
             content = f.read(MAX_SCENARIO_BYTES + 1)
     except OSError as e:
         raise RrArmError(f"scenario file {filename}: cannot be read ({e.strerror})") from None
@@ -321,6 +371,10 @@ def _read_scenario_file(filename):
         raise RrArmError(
             f"scenario file {filename}: is larger than {MAX_SCENARIO_BYTES} bytes, "
             f"the most a scenario file may hold"
+        )
+    if not content.strip():
+        raise RrArmError(
+            f"scenario file {filename}: is empty; it must hold a scenario or named scenarios"
         )
     try:
         return content.decode("utf-8")
@@ -371,13 +425,20 @@ def _is_single_scenario(raw):
     return bool(raw) and set(raw) <= names
 
 
+def _names(raw, count=20):
+    """The scenario names of ``raw`` for a message: the first ``count``, each cut short."""
+    names = [shown_text(key) for key in raw]
+    more = f", … ({len(names)} in all)" if len(names) > count else ""
+    return ", ".join(names[:count]) + more
+
+
 def _pick_name(raw, *, name, source):
     if name is None:
         if len(raw) == 1:
             return next(iter(raw))
-        raise RrArmError(f"{source}: holds several scenarios; pick one of {', '.join(raw)}")
+        raise RrArmError(f"{source}: holds several scenarios; pick one of {_names(raw)}")
     if name not in raw:
-        raise RrArmError(f"scenario name {name!r}: not in {source}; pick one of {', '.join(raw)}")
+        raise RrArmError(f"scenario name {shown(name)}: not in {source}; pick one of {_names(raw)}")
     if not isinstance(raw[name], dict):
         raise RrArmError(f"{source}: scenario {name!r} must be a mapping, got {shown(raw[name])}")
     return name
@@ -404,14 +465,24 @@ def _is_optional(schema):
     return typing.get_origin(schema) in (typing.Union, types.UnionType)
 
 
+def _alternatives(schema):
+    """The types a union admits besides None."""
+    return [arg for arg in typing.get_args(schema) if arg is not type(None)]
+
+
 def _type_name(schema):
     origin = typing.get_origin(schema)
     if _is_optional(schema):
-        (inner,) = [arg for arg in typing.get_args(schema) if arg is not type(None)]
-        return f"null or {_type_name(inner)}"
+        names = " or ".join(_type_name(inner) for inner in _alternatives(schema))
+        return f"null or {names}" if type(None) in typing.get_args(schema) else names
     if origin is list:
         return f"a list of {_type_name(typing.get_args(schema)[0])}s"
-    return {float: "number", str: "string", bool: "true/false"}.get(schema, "mapping")
+    return {float: "number", int: "integer", str: "string", bool: "true/false"}.get(
+        schema, "mapping"
+    )
+
+
+_KINDS = {str: str, list: list, float: (int, float), int: int, bool: bool}
 
 
 def _check_schema(value, schema, path):
@@ -421,8 +492,15 @@ def _check_schema(value, schema, path):
     if _is_optional(schema):
         if value is None:
             return
-        (inner,) = [arg for arg in typing.get_args(schema) if arg is not type(None)]
-        _check_schema(value, inner, path)
+        alternatives = _alternatives(schema)
+        if len(alternatives) > 1:
+            # A union of kinds (e.g. a list or a string): the value's own kind picks one.
+            for inner in alternatives:
+                kind = _KINDS.get(typing.get_origin(inner) or inner, dict)
+                if isinstance(value, kind) and (kind is bool or not isinstance(value, bool)):
+                    return _check_schema(value, inner, path)
+            raise RrArmError(f"{where}: must be {_type_name(schema)}, got {shown(value)}")
+        _check_schema(value, alternatives[0], path)
     elif origin is list:
         if not isinstance(value, list):
             raise RrArmError(f"{where}: must be {_type_name(schema)}, got {shown(value)}")
@@ -439,6 +517,9 @@ def _check_schema(value, schema, path):
             raise RrArmError(
                 f"{where}: must be a number of at most ±1.8e308, got {shown(value)}"
             ) from None
+    elif schema is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise RrArmError(f"{where}: must be an integer, got {shown(value)}")
     elif schema is bool:
         if not isinstance(value, bool):
             raise RrArmError(f"{where}: must be true or false, got {shown(value)}")
@@ -452,7 +533,7 @@ def _check_schema(value, schema, path):
         for key, item in value.items():
             if key not in fields:
                 raise RrArmError(
-                    f"{path + '.' if path else ''}{key}: unknown key; "
+                    f"{path + '.' if path else ''}{_key_name(key)}: unknown key; "
                     f"allowed keys here are {', '.join(fields)}"
                 )
             _check_schema(item, fields[key], f"{path + '.' if path else ''}{key}")

@@ -100,3 +100,29 @@ spatial_3r:
     Q: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
     R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
     design_model: report
+
+# The report's controller as it runs on an arm: sampled at 100 Hz on a
+# measurement 20 ms old with 1 mm of noise. `rr-arm margins` says how much
+# slower and later it may act.
+sampled:
+  <<: *report
+  controller: {control_period: 0.01}
+  sensor: {delay: 0.02, noise_std: 0.001, seed: 0}
+
+# Drake's finite-horizon LQR on the discrete model, sampled and held at the
+# knot period it is designed for: the tip lands on the path at every knot.
+discrete_sampled:
+  <<: *report
+  controller:
+    design_model: discrete
+    reference: continuous
+    feedforward: true
+    synthesis: finite_horizon
+    control_period: 0.1
+
+# The report's arm with mass under torque limits of 2 N·m per joint: they clip
+# the torque spikes with which the inverse dynamics answers each knot switch.
+torque_limited:
+  <<: *report
+  plant: dynamic
+  dynamics: {torque_limits: [2.0, 2.0]}

@@ -11,6 +11,7 @@ import math
 import time
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import (
     ApplySimulatorConfig,
     GetIntegrationSchemes,
@@ -27,9 +28,11 @@ from rr_arm.limits import (
     MAX_PACED_SECONDS,
     MAX_SAMPLES,
     MAX_STEPS,
+    MIN_ACCURACY,
     MIN_LOG_PERIOD,
     shown,
 )
+from rr_arm.margins import sampling_margins
 
 # The smallest step the integrator may take (s). Normal runs step at 1–10 ms; a
 # loop that needs less is too stiff for the scenario, and stops with an error
@@ -73,13 +76,14 @@ class SimulationConfig:
     simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator_config)
 
 
-def check_simulation_config(config, *, knot_period=None):
+def check_simulation_config(config, *, knot_period=None, control_period=None):
     """Raises RrArmError naming the simulation field that is out of range.
 
     The bounds of rr_arm.limits keep the run finite: at most MAX_SAMPLES
     samples, MAX_STEPS integrator steps at the least (the simulated time over
-    the smaller of max_step_size and the knot period, whose switches are
-    events), and MAX_PACED_SECONDS of wall-clock time at a real-time rate.
+    the smallest of max_step_size, the knot period and the control period,
+    whose switches and samples are events), and MAX_PACED_SECONDS of
+    wall-clock time at a real-time rate.
     """
     for field_name, value in (
         ("simulation.duration", config.duration),
@@ -90,7 +94,7 @@ def check_simulation_config(config, *, knot_period=None):
     if config.log_period < MIN_LOG_PERIOD:
         raise RrArmError(
             f"simulation.log_period: must be at least {MIN_LOG_PERIOD:g} s, "
-            f"got {config.log_period:g}"
+            f"got {float(config.log_period)!r}"
         )
     if config.log_period > config.duration:
         raise RrArmError(
@@ -116,9 +120,10 @@ def check_simulation_config(config, *, knot_period=None):
             f"simulation.simulator.max_step_size: must be positive (> 0), "
             f"got {simulator.max_step_size}"
         )
-    if not 0.0 < simulator.accuracy <= 1.0:
+    if not MIN_ACCURACY <= simulator.accuracy <= 1.0:
         raise RrArmError(
-            f"simulation.simulator.accuracy: must lie in (0, 1], got {simulator.accuracy}"
+            f"simulation.simulator.accuracy: must lie in [{MIN_ACCURACY:g}, 1], "
+            f"got {simulator.accuracy!r}"
         )
     if simulator.start_time != 0.0:
         raise RrArmError(
@@ -130,14 +135,14 @@ def check_simulation_config(config, *, knot_period=None):
             f"simulation.simulator.target_realtime_rate: must be ≥ 0, "
             f"got {simulator.target_realtime_rate}"
         )
-    step = min(simulator.max_step_size, knot_period or math.inf)
+    bounds = (
+        ("simulation.simulator.max_step_size", simulator.max_step_size),
+        ("trajectory.knot_period", knot_period or math.inf),
+        ("controller.control_period", control_period or math.inf),
+    )
+    what, step = min(bounds, key=lambda bound: bound[1])
     steps = config.duration / step
     if steps > MAX_STEPS:
-        what = (
-            "simulation.simulator.max_step_size"
-            if step < (knot_period or math.inf)
-            else ("trajectory.knot_period")
-        )
         raise RrArmError(
             f"simulation.duration: {config.duration:g} s in steps of at most {step:g} s "
             f"({what}) is {steps:.3g} integrator steps at the least; at most {MAX_STEPS:g} "
@@ -192,6 +197,13 @@ class SimulationResult:
         goal_convergence_rate: the slowest rate (1/s) at which the nominal
             closed loop closes on the goal with the last gain, or None.
         task_coordinates: the names of x's coordinates, e.g. ("x", "y").
+        measurement_times: a sampled controller's sample times t_n (s), or None.
+        measurements: the measurements y_n it read then (m), one row per
+            t_n, or None.
+        joint_torques: the dynamic arm's joint torques at the sample times
+            (N·m), after any torque limit, N×n; None on the kinematic plant.
+        margins: rr_arm.margins.SamplingMargins of a sampled controller: the
+            stability its control period and delay are predicted to have.
     """
 
     time: np.ndarray
@@ -208,6 +220,10 @@ class SimulationResult:
     simulation_wall_time: float
     goal_convergence_rate: float | None = None
     task_coordinates: tuple = ("x", "y")
+    measurement_times: np.ndarray | None = None
+    measurements: np.ndarray | None = None
+    joint_torques: np.ndarray | None = None
+    margins: object = None
 
     def metrics(self):
         """Tracking and effort metrics of the run, a dict of floats.
@@ -249,6 +265,8 @@ class SimulationResult:
             float(np.linalg.norm(self.ee_position[ended][0] - self.goal)) if ended.any() else final
         )
         why = f"final error {final * 1e3:.1f} mm > {tolerance * 1e3:g} mm"
+        if self.margins is not None and self.margins.goal_stable is False:
+            return f"{why}: {self.margins.note()}"
         if self.goal_convergence_rate is None or hold <= 0.0:
             return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
         rate = self.goal_convergence_rate
@@ -318,15 +336,24 @@ def simulate(scenario):
     events at t, so a sample at a knot time holds the new knot, as
     [t_k, t_{k+1}) says.
     """
+    from rr_arm.scenario import Scenario
+
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"simulate: scenario must be a Scenario (from load_scenario), "
+            f"got {type(scenario).__name__}"
+        )
     closed_loop = MakeClosedLoop(scenario)
     config = scenario.simulation
     times = sample_times(duration=config.duration, log_period=config.log_period)
     diagram = closed_loop.diagram
-    updates = closed_loop.controller.update_times
-    # A sample within a hair of a knot is taken at the knot: the knot time
-    # k·h and the sample time i·log_period may differ in their last bit.
-    knots = closed_loop.controller.knot_times
-    nearest = knots[_nearest(knots, times)]
+    controller = closed_loop.controller
+    updates = controller.update_times(times[-1])
+    # A sample within a hair of a knot (or of a control sample) is taken at
+    # it: the knot time k·h and the sample time i·log_period may differ in
+    # their last bit.
+    events = controller.sample_times(times[-1])
+    nearest = events[_nearest(events, times)]
     times = np.where(np.abs(nearest - times) < SAMPLE_TOLERANCE * config.log_period, nearest, times)
 
     simulator = Simulator(diagram)
@@ -341,13 +368,16 @@ def simulate(scenario):
     integrator.set_requested_minimum_step_size(MINIMUM_STEP_SIZE)
     integrator.set_throw_on_minimum_step_size_violation(True)
     context = simulator.get_mutable_context()
-    controller = closed_loop.controller
-    # The controller's discrete state after each switch, labelled with the
-    # switch's time (-inf: after initialization). A step runs with the
+    if closed_loop.sensor is not None:
+        if scenario.sensor.noise_std > 0.0:
+            diagram.SetRandomContext(context, RandomGenerator(scenario.sensor.seed))
+        closed_loop.sensor.SetInitialMeasurement(context, closed_loop.initial_ee_position)
+    # The controller's discrete state after each event, labelled with the
+    # event's time (-inf: after initialization). A step runs with the
     # discrete state that the events at its start left, so the monitor reads
-    # it after the first step that ends later than the switch.
+    # it after the first step that ends later than the event.
     switched, held = [-np.inf], []
-    pending = iter(updates[updates > 0.0])
+    pending = iter(updates[updates >= 0.0])
     next_switch = [next(pending, np.inf)]
 
     def record(context):
@@ -356,14 +386,17 @@ def simulate(scenario):
     def monitor(context):
         if not held:
             record(context)
-        elif context.get_time() > next_switch[0]:
+            return EventStatus.Succeeded()
+        # Every event ends a step, so this passes at most one.
+        while context.get_time() > next_switch[0]:
             switched.append(next_switch[0])
             record(context)
             next_switch[0] = next(pending, np.inf)
         return EventStatus.Succeeded()
 
     # A controller without discrete state (the compiled and finite-horizon
-    # laws) needs no monitor, and saves a Python call at every step.
+    # laws applied continuously) needs no monitor, and saves a Python call at
+    # every step.
     if controller.CreateDefaultContext().num_discrete_state_groups():
         simulator.set_monitor(monitor)
     else:
@@ -381,9 +414,10 @@ def simulate(scenario):
             f"simulation failed at t = {context.get_time():.6g} s: {_cause(str(e))}"
         ) from None
     simulator.set_monitor(None)
-    if next_switch[0] <= times[-1]:
+    while next_switch[0] <= times[-1]:
         switched.append(next_switch[0])
         record(context)
+        next_switch[0] = next(pending, np.inf)
     continuous = dense.vector_values(times)
     finite = np.isfinite(continuous).all(axis=0)
     if not finite.all():
@@ -392,12 +426,30 @@ def simulate(scenario):
         )
     joint_positions = continuous[closed_loop.joint_position_indices].T
     ee_position = symbolic_kinematics(closed_loop.plant_kinematics).forward(joint_positions)
+    switched = np.array(switched)
+    evaluation_times = _just_after_switches(updates, times, config.log_period)
     reference, commands = controller.sample(
-        times=_just_after_switches(updates, times, config.log_period),
-        ee_position=ee_position,
-        switched=np.array(switched),
-        held=held,
+        times=evaluation_times, ee_position=ee_position, switched=switched, held=held
     )
+    measurement_times = measurements = margins = None
+    if controller.control_period is not None:
+        measurement_times = switched[1:]
+        measurements = controller.measurements(held[1:])
+        margins = sampling_margins(
+            controller.schedule,
+            control_period=controller.control_period,
+            delay=scenario.sensor.delay,
+        )
+    joint_torques = None
+    if "joint_torques" in closed_loop.signals:
+        joint_torques = _evaluate_at_samples(
+            closed_loop,
+            closed_loop.signals["joint_torques"],
+            times=evaluation_times,
+            continuous=continuous,
+            switched=switched,
+            held=held,
+        )
     simulation_wall_time = time.perf_counter() - start
     return SimulationResult(
         time=times,
@@ -414,7 +466,30 @@ def simulate(scenario):
         simulation_wall_time=simulation_wall_time,
         goal_convergence_rate=closed_loop.controller.schedule.goal_rate(),
         task_coordinates=closed_loop.nominal_kinematics.task_coordinates,
+        measurement_times=measurement_times,
+        measurements=measurements,
+        joint_torques=joint_torques,
+        margins=margins,
     )
+
+
+def _evaluate_at_samples(closed_loop, port, *, times, continuous, switched, held):
+    """``port`` of the closed loop at each sample time, from the dense state and the held state."""
+    diagram = closed_loop.diagram
+    context = diagram.CreateDefaultContext()
+    controller_context = closed_loop.controller.GetMyMutableContextFromRoot(context)
+    port_context = port.get_system().GetMyContextFromRoot(context)
+    rows = np.searchsorted(switched, times, side="right") - 1
+    values = np.empty((len(times), port.size()))
+    current = None
+    for i, t in enumerate(times):
+        context.SetTime(t)
+        context.SetContinuousState(continuous[:, i])
+        if rows[i] != current:
+            current = rows[i]
+            controller_context.get_mutable_discrete_state().SetFrom(held[current])
+        values[i] = port.Eval(port_context)
+    return values
 
 
 def _just_after_switches(updates, times, log_period):

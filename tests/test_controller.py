@@ -32,7 +32,7 @@ def make_controller(R=None, design_model="report", **options):
     config = ControllerConfig(
         R=None if R is None else np.asarray(R).tolist(), design_model=design_model, **options
     )
-    check_controller_config(config, num_task_coordinates=2, num_joints=2)
+    check_controller_config(config, num_task_coordinates=2, num_joints=2, knot_period=0.1)
     return TvlqrController(
         config=config, kinematics=KINEMATICS, path=PATH, joint_path=JOINT_PATH, knot_period=0.1
     )
@@ -175,7 +175,9 @@ def test_initialization_picks_the_knot_of_the_start_time():
 )
 def test_bad_weights_name_the_matrix(Q, R, match):
     with pytest.raises(RrArmError, match=match):
-        check_controller_config(ControllerConfig(Q=Q, R=R), num_task_coordinates=2, num_joints=2)
+        check_controller_config(
+            ControllerConfig(Q=Q, R=R), num_task_coordinates=2, num_joints=2, knot_period=0.1
+        )
 
 
 @pytest.mark.parametrize("design_model", ["report", "kinematic", "discrete"])

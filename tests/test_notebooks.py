@@ -8,7 +8,7 @@ import pytest
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_the_four_notebooks_exist():
+def test_the_notebooks_exist():
     assert [path.name for path in NOTEBOOKS] == [
         "01_reproduce_report.ipynb",
         "02_tuning_q_r.ipynb",
@@ -16,6 +16,7 @@ def test_the_four_notebooks_exist():
         "04_meshcat.ipynb",
         "05_dynamic_arm.ipynb",
         "06_any_arm.ipynb",
+        "07_sampling_delay_noise.ipynb",
     ]
 
 

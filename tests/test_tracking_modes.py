@@ -60,8 +60,8 @@ def test_feedforward_is_the_nominal_joint_velocity(name):
 
 @pytest.mark.parametrize("name", ["feedforward", "finite_horizon"])
 def test_feedforward_tracks_within_a_millimetre_after_half_a_second(name):
-    # The target: Q = I, R = I, kinematic model, continuous reference
-    # and feedforward, on the nominal arm.
+    # What feedforward is for: with Q = I, R = I, the kinematic model, a continuous
+    # reference and feedforward, the nominal arm tracks the path within 1 mm.
     result = simulate(load_scenario(name=name))
     assert path_error_after(result, 0.5) <= 1e-3
     assert result.metrics()["final_error"] < 1e-4
@@ -188,5 +188,8 @@ def test_bad_options_are_refused(text, match):
 def test_the_config_check_refuses_feedforward_on_knots():
     with pytest.raises(RrArmError, match="feedforward"):
         check_controller_config(
-            ControllerConfig(feedforward=True), num_task_coordinates=2, num_joints=2
+            ControllerConfig(feedforward=True),
+            num_task_coordinates=2,
+            num_joints=2,
+            knot_period=0.1,
         )

@@ -1,0 +1,162 @@
+"""The measurement of the tracked point as a sampled controller sees it: delayed and noisy.
+
+With a control period T (rr_arm.controller.ControllerConfig.control_period),
+the controller reads a measurement y_n at each t_n = n·T:
+
+    y_n = x(t_n − d) + w_n,   d = m·T,   w_n ~ N(0, σ² I),
+
+with x(t) = x(0) for t < 0. The Sensor is that chain in Drake's systems: a
+DiscreteTimeDelay of the tracked point and a RandomSource of the noise, both
+updated every T. It sits between the arm's tip kinematics and the
+controller; the controller's own sample at t_n reads it.
+
+This module must not use ``from __future__ import annotations``: the scenario
+loader reads SensorConfig's field types at run time.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder, DiscreteTimeDelay, Gain, RandomSource
+
+from rr_arm.errors import RrArmError
+from rr_arm.limits import MAX_DELAY_SAMPLES, shown
+
+
+@dataclasses.dataclass
+class SensorConfig:
+    # The measurement's delay d (s): a whole multiple of
+    # controller.control_period, which it needs. 0 means none.
+    delay: float = 0.0
+    # The standard deviation σ (m) of Gaussian noise on each task coordinate,
+    # drawn independently at each control sample; needs
+    # controller.control_period. 0 means none.
+    noise_std: float = 0.0
+    # The noise's seed, a non-negative integer: the same seed gives the same
+    # run, bit for bit.
+    seed: int = 0
+
+
+def delay_samples(config, control_period):
+    """The delay in control samples, m = d / T (0 without a control period)."""
+    if control_period is None:
+        return 0
+    return round(config.delay / control_period)
+
+
+def has_effect(config):
+    """Whether the sensor delays or disturbs the measurement at all."""
+    return config.delay > 0.0 or config.noise_std > 0.0
+
+
+def check_sensor_config(config, *, control_period):
+    """Raises RrArmError naming the sensor field that is out of range."""
+    if isinstance(config.seed, bool) or not isinstance(config.seed, int) or config.seed < 0:
+        raise RrArmError(f"sensor.seed: must be a non-negative integer, got {shown(config.seed)}")
+    if config.seed >= 2**32:
+        raise RrArmError(f"sensor.seed: must be below 2^32, got {config.seed}")
+    if not (math.isfinite(config.noise_std) and config.noise_std >= 0.0):
+        raise RrArmError(
+            f"sensor.noise_std: must be finite and non-negative (m), got {config.noise_std}"
+        )
+    if not (math.isfinite(config.delay) and config.delay >= 0.0):
+        raise RrArmError(f"sensor.delay: must be finite and non-negative (s), got {config.delay}")
+    if control_period is None:
+        for field_name, value in (("delay", config.delay), ("noise_std", config.noise_std)):
+            if value > 0.0:
+                raise RrArmError(
+                    f"sensor.{field_name}: needs controller.control_period (the measurement "
+                    f"is sampled at the control rate), got {field_name} {value:g} with "
+                    f"control_period null"
+                )
+        return
+    samples = config.delay / control_period
+    if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
+        raise RrArmError(
+            f"sensor.delay: must be a whole multiple of controller.control_period "
+            f"({control_period:g} s), got {float(config.delay)!r} s = {samples:.6g} periods"
+        )
+    if round(samples) > MAX_DELAY_SAMPLES:
+        raise RrArmError(
+            f"sensor.delay: {config.delay:g} s is {round(samples)} control periods; at most "
+            f"{MAX_DELAY_SAMPLES} are allowed"
+        )
+
+
+class Sensor(Diagram):
+    """The tracked point, delayed by m control periods, plus Gaussian noise.
+
+    .. pydrake_system::
+
+        name: Sensor
+        input_ports:
+        - ee_position
+        output_ports:
+        - measurement
+
+    Read at t_n = n·T by a controller that samples every T, ``measurement``
+    is y_n = x(t_n − m·T) + w_n. Drake's DiscreteTimeDelay (m − 1 steps) and
+    RandomSource (standard normal, scaled by σ) are both updated at the
+    t_n; a sample at t_n sees their values from before the update, which
+    are x(t_{n−m}) and a draw no sample has seen.
+
+    The delay buffer starts at zero, Drake's default: call
+    SetInitialMeasurement with x(0) before simulating. The noise is drawn
+    from the context's random state: set it with
+    ``diagram.SetRandomContext(context, RandomGenerator(seed))``.
+
+    Args:
+        config: a SensorConfig, checked (check_sensor_config).
+        control_period: T (s).
+        size: the number of task coordinates m.
+    """
+
+    def __init__(self, *, config, control_period, size):
+        super().__init__()
+        builder = DiagramBuilder()
+        samples = delay_samples(config, control_period)
+        self.delay = None
+        self.noise = None
+        signal = None
+        if samples > 0:
+            self.delay = builder.AddNamedSystem(
+                "measurement_delay", DiscreteTimeDelay(control_period, samples - 1, size)
+            )
+            builder.ExportInput(self.delay.get_input_port(), "ee_position")
+            signal = self.delay.get_output_port()
+        if config.noise_std > 0.0:
+            self.noise = builder.AddNamedSystem(
+                "measurement_noise",
+                RandomSource(RandomDistribution.kGaussian, size, control_period),
+            )
+            scale = builder.AddNamedSystem("noise_std", Gain(config.noise_std, size))
+            adder = builder.AddNamedSystem("noisy_measurement", Adder(2, size))
+            builder.Connect(self.noise.get_output_port(), scale.get_input_port())
+            builder.Connect(scale.get_output_port(), adder.get_input_port(1))
+            if signal is None:
+                builder.ExportInput(adder.get_input_port(0), "ee_position")
+            else:
+                builder.Connect(signal, adder.get_input_port(0))
+            signal = adder.get_output_port()
+        if signal is None:
+            raise RrArmError("sensor: neither delays nor disturbs the measurement; leave it out")
+        builder.ExportOutput(signal, "measurement")
+        builder.BuildInto(self)
+        self._size = size
+        self._buffer_length = samples
+
+    def SetInitialMeasurement(self, context, ee_position):
+        """Fills the delay buffer with x(0) = ``ee_position``; ``context`` is the root context."""
+        if self.delay is None:
+            return
+        buffer = np.tile(np.asarray(ee_position, dtype=float), self._buffer_length)
+        self.delay.GetMyMutableContextFromRoot(context).SetDiscreteState(buffer)
+
+    def get_ee_position_input_port(self):
+        return self.GetInputPort("ee_position")
+
+    def get_measurement_output_port(self):
+        return self.GetOutputPort("measurement")
