@@ -21,6 +21,7 @@ from pydrake.multibody.parsing import PackageMap, Parser
 
 from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
+from rr_arm.limits import shown, shown_text
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
 PLANAR_3R_MODEL = "package://rr_arm/models/planar_3r.urdf"
@@ -126,6 +127,9 @@ def _rewritten_urdf(lengths):
         rod = LINK_MASS * length**2 / 12.0
         inertia.set("iyy", repr(rod))
         inertia.set("izz", repr(rod))
+        # The moment about the link's own axis may not exceed the other two's
+        # sum (the triangle inequality), which a short link's would.
+        inertia.set("ixx", repr(min(float(inertia.get("ixx")), rod)))
         for visual in link.findall("visual"):
             cylinder = visual.find("geometry/cylinder")
             origin = visual.find("origin")
@@ -178,16 +182,18 @@ def model_source(config):
         try:
             filename = _package_map().ResolveUrl(name)
         except RuntimeError as e:
-            raise RrArmError(f"arm.model: {name} cannot be found: {_first_line(e)}") from None
+            raise RrArmError(
+                f"arm.model: {shown_text(name)} cannot be found: {_first_line(e)}"
+            ) from None
     else:
         filename = name
     path = Path(filename)
     if path.suffix.lower() not in (".urdf", ".sdf"):
-        raise RrArmError(f"arm.model: must be a .urdf or .sdf file, got {name}")
+        raise RrArmError(f"arm.model: must be a .urdf or .sdf file, got {shown_text(name)}")
     try:
         content = path.read_bytes()
     except OSError as e:
-        raise RrArmError(f"arm.model: {name} cannot be read ({e.strerror})") from None
+        raise RrArmError(f"arm.model: {shown_text(name)} cannot be read ({e.strerror})") from None
     return ModelSource(name, str(path.resolve()), None, hashlib.sha1(content).hexdigest())
 
 
@@ -222,15 +228,18 @@ def AddArm(*, plant, source, base_frame, model_name=None):
         else:
             models = parser.AddModels(file_name=source.filename)
     except Exception as e:
-        raise RrArmError(f"arm.model: {source.name} does not parse: {_first_line(e)}") from None
+        raise RrArmError(
+            f"arm.model: {shown_text(source.name)} does not parse: {_first_line(e)}"
+        ) from None
     if len(models) != 1:
         raise RrArmError(
-            f"arm.model: {source.name} holds {len(models)} models; it must hold exactly one arm"
+            f"arm.model: {shown_text(source.name)} holds {len(models)} models; "
+            f"it must hold exactly one arm"
         )
     (model,) = models
     if not plant.HasFrameNamed(base_frame, model):
         raise RrArmError(
-            f"arm.base_frame: {source.name} has no frame {base_frame!r}; "
+            f"arm.base_frame: {shown_text(source.name)} has no frame {shown(base_frame)}; "
             f"its frames are {_frame_names(plant, model)}"
         )
     base = plant.GetFrameByName(base_frame, model)
@@ -243,8 +252,8 @@ def AddArm(*, plant, source, base_frame, model_name=None):
         plant.WeldFrames(plant.world_frame(), base)
     elif not (parents[0].type_name() == "weld" and parents[0].parent_body().index() == 0):
         raise RrArmError(
-            f"arm.base_frame: {base_frame!r} is moved by joint {parents[0].name()!r} of "
-            f"{source.name}; the base must be the root of the arm"
+            f"arm.base_frame: {shown(base_frame)} is moved by joint {parents[0].name()!r} of "
+            f"{shown_text(source.name)}; the base must be the root of the arm"
         )
     return model
 
@@ -259,18 +268,19 @@ def check_arm_plant(plant, *, source):
     """Raises unless the finalized plant is an arm: revolute or prismatic joints only, n ≥ 1."""
     if plant.GetFloatingBaseBodies():
         raise RrArmError(
-            f"arm.model: {source.name} has bodies that are not attached to the base; "
+            f"arm.model: {shown_text(source.name)} has bodies that are not attached to the base; "
             f"every link must hang from arm.base_frame"
         )
     joints = [plant.get_joint(index) for index in plant.GetJointIndices()]
     for joint in joints:
         if joint.num_positions() and joint.type_name() not in SUPPORTED_JOINT_TYPES:
             raise RrArmError(
-                f"arm.model: joint {joint.name()!r} of {source.name} is a {joint.type_name()} "
+                f"arm.model: joint {joint.name()!r} of {shown_text(source.name)} is a "
+                f"{joint.type_name()} "
                 f"joint; only {' and '.join(SUPPORTED_JOINT_TYPES)} joints are supported"
             )
     if plant.num_positions() == 0:
-        raise RrArmError(f"arm.model: {source.name} has no moving joints")
+        raise RrArmError(f"arm.model: {shown_text(source.name)} has no moving joints")
 
 
 _plants = Cache("plants", size=32)

@@ -6,6 +6,7 @@ message is one line on stderr.
 """
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
@@ -53,23 +54,41 @@ class _Outputs:
         self._inputs = [Path(args.scenario_file)] if getattr(args, "scenario_file", None) else []
         self._flags = {}
 
-    def add(self, path, flag):
+    def add(self, path, flag, *, in_place=False):
+        """Checks a file the command writes (appends to, ``in_place``); returns its Path."""
         from rr_arm.files import check_output_path
 
         path = Path(path)
         self._flags[_same_file_key(path)] = flag
-        for given in self._inputs:
-            if _same_file_key(given) == _same_file_key(path):
-                raise _FlagError(flag, f"{path} is the scenario file; write elsewhere")
+        self._check_not_input(path, flag)
         try:
-            check_output_path(path)
+            check_output_path(path, in_place=in_place)
         except Exception as e:
             raise _FlagError(flag, str(e)) from None
         return path
 
-    def add_folder(self, path, flag):
-        """Names the option of a folder that the command writes files into."""
-        self._flags[_same_file_key(Path(path))] = flag
+    def add_folder(self, path, flag, names=()):
+        """Checks a folder that the command writes files into, and the ``names`` it writes there.
+
+        The folder may not exist yet (the command makes it).
+        """
+        from rr_arm.files import check_output_folder
+
+        path = Path(path)
+        self._flags[_same_file_key(path)] = flag
+        try:
+            check_output_folder(path)
+        except Exception as e:
+            raise _FlagError(flag, str(e)) from None
+        for name in names:
+            self._check_not_input(path / name, flag)
+            if path.is_dir():
+                self.add(path / name, flag)
+
+    def _check_not_input(self, path, flag):
+        for given in self._inputs:
+            if _same_file_key(given) == _same_file_key(path):
+                raise _FlagError(flag, f"{path} is the scenario file; write elsewhere")
 
     def flag(self, path):
         """The option that named ``path`` or a folder it is in, or None."""
@@ -145,18 +164,55 @@ def _simulate(args, outputs):
     print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
     print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
     print(f"  peak joint speed        {metrics['peak_joint_speed']:9.3f} rad/s")
-    note = result.convergence_note()
-    if note:
+    notes = [result.convergence_note(), result.margins and result.margins.note()]
+    if notes[0] and notes[1] and notes[1] in notes[0]:
+        notes.pop()
+    for note in filter(None, notes):
         print(f"note: {note}")
     if args.output is not None:
         result.to_csv(args.output)
         print(f"wrote {args.output}")
 
 
-def _reproduce(args, outputs):
-    from rr_arm.reproduce import format_metrics_table, reproduce
+def _margins(args, outputs):
+    from rr_arm.margins import (
+        control_periods,
+        largest_stable_delay_samples,
+        sampling_margins,
+        scenario_schedule,
+    )
 
-    outputs.add_folder(args.output_dir, "--output-dir")
+    scenario = _load(args)
+    schedule = scenario_schedule(scenario)
+    margins = sampling_margins(
+        schedule, control_period=scenario.controller.control_period, delay=scenario.sensor.delay
+    )
+    for line in margins.lines():
+        print(line)
+    print("control period (s)  largest stable delay (s)  (along the path / at the goal)")
+    for period in control_periods(scenario.trajectory.knot_period):
+        at = sampling_margins(schedule, control_period=period)
+        goal = largest_stable_delay_samples(period * at.goal_rate)
+        path = "unstable" if at.largest_stable_delay is None else f"{at.largest_stable_delay:.4g}"
+        goal = "unstable" if goal < 0 else f"{goal * period:.4g}"
+        print(f"  {period:<17.4g} {path:>10} / {goal}")
+
+
+# The figures `rr-arm reproduce` writes (its help names them), each in FIGURE_FORMATS.
+_REPRODUCE_FIGURES = (
+    "figure2_configurations",
+    "figure3_tracking",
+    "figure_uncertainty",
+    "figure_dynamic",
+)
+
+
+def _reproduce(args, outputs):
+    from rr_arm.reproduce import FIGURE_FORMATS, RUNS, format_metrics_table, reproduce
+
+    names = [f"{stem}.{suffix}" for stem in _REPRODUCE_FIGURES for suffix in FIGURE_FORMATS]
+    names += ["metrics.csv", *(f"run_{run}.csv" for run, *_ in RUNS)]
+    outputs.add_folder(args.output_dir, "--output-dir", names)
     rows, written = reproduce(args.output_dir)
     print(format_metrics_table(rows))
     print(f"wrote {len(written)} files to {args.output_dir}/:")
@@ -232,31 +288,76 @@ def _write_animation(scenario, paths, *, fps):
         yield path
 
 
-def _compare(args, outputs):
+@contextlib.contextmanager
+def _progress(desc, unit):
+    """Yields a progress callback whose bar appears with the first finished unit.
+
+    So an error before any unit is done (a bad scenario, a locked results
+    file) prints alone on its line, not after a bar.
+    """
     from tqdm import tqdm
 
+    bar = None
+
+    def update(row):
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(desc=desc, unit=unit, leave=False)
+        bar.update()
+
+    try:
+        yield update
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _compare(args, outputs):
     from rr_arm.compare import compare, format_comparison, write_comparison
+    from rr_arm.tables import RESULTS_TABLE, results_markdown, write_block
 
     if args.output is not None:
         outputs.add(args.output, "--output")
-    with tqdm(desc="compare", unit="run", total=None, leave=False) as bar:
+    _check_markdown(args.markdown, RESULTS_TABLE, outputs)
+    with _progress("compare", "run") as progress:
         rows = compare(
             name=args.scenario_name,
             filename=args.scenario_file,
             text=args.scenario_text,
-            progress=lambda row: bar.update(),
+            progress=progress,
         )
     print(format_comparison(rows))
     if args.output is not None:
         write_comparison(rows, args.output)
         print(f"wrote {args.output} ({len(rows)} rows)")
+    if args.markdown is not None:
+        write_block(args.markdown, RESULTS_TABLE, results_markdown(rows))
+        print(f"wrote the table in {args.markdown}")
+
+
+def _check_markdown(path, name, outputs):
+    """Checks, before any work, that ``path`` (--markdown) holds the markers of table ``name``."""
+    from rr_arm.errors import RrArmError
+    from rr_arm.tables import generated_block
+
+    if path is None:
+        return
+    outputs.add(path, "--markdown")
+    try:
+        generated_block(Path(path).read_text(encoding="utf-8"), name)
+    except (OSError, UnicodeDecodeError) as e:
+        raise _FlagError("--markdown", f"{path} cannot be read ({e})") from None
+    except RrArmError as e:
+        raise _FlagError("--markdown", f"{path}: {e}") from None
 
 
 def _bench(args, outputs):
     from rr_arm.bench import format_benchmarks, run_benchmarks, write_json
+    from rr_arm.tables import PERFORMANCE_TABLE, performance_markdown, write_block
 
     if args.json is not None:
         outputs.add(args.json, "--json")
+    _check_markdown(args.markdown, PERFORMANCE_TABLE, outputs)
     for flag, value in (("--repeats", args.repeats), ("--cold-starts", args.cold_starts)):
         if not 1 <= value <= 1000:
             raise _FlagError(flag, f"must lie in [1, 1000], got {value}")
@@ -266,6 +367,9 @@ def _bench(args, outputs):
     if args.json is not None:
         write_json(report, args.json)
         print(f"wrote {args.json}")
+    if args.markdown is not None:
+        write_block(args.markdown, PERFORMANCE_TABLE, performance_markdown(report))
+        print(f"wrote the table in {args.markdown}")
 
 
 def _parse_grid(items):
@@ -311,20 +415,19 @@ def _parse_random(items):
 def _sweep(args, outputs):
     import time
 
-    from tqdm import tqdm
-
     from rr_arm.limits import MAX_CASES, max_workers
     from rr_arm.sweep import (
         Variations,
         check_sweep,
         check_variations,
         default_executor,
+        stop_executor,
         summarize,
         sweep,
     )
 
     if args.output is not None:
-        outputs.add(args.output, "--output")
+        outputs.add(args.output, "--output", in_place=True)
     if args.plot is not None:
         outputs.add(args.plot, "--plot")
     if args.seed < 0:
@@ -350,11 +453,7 @@ def _sweep(args, outputs):
         executor = default_executor(args.workers)
     start = time.perf_counter()
     try:
-        with tqdm(desc="sweep", unit="case", leave=False) as bar:
-
-            def progress(row):
-                bar.update()
-
+        with _progress("sweep", "case") as progress:
             rows = sweep(
                 base,
                 variations,
@@ -363,6 +462,10 @@ def _sweep(args, outputs):
                 results=args.output,
                 progress=progress,
             )
+    except BaseException:
+        # Ctrl-C or SIGTERM: end the workers now, not after their cases.
+        stop_executor(executor)
+        raise
     finally:
         _shut_down(executor, client)
     print("\n".join(summarize(rows, variations, seconds=time.perf_counter() - start)))
@@ -374,13 +477,26 @@ def _sweep(args, outputs):
         print(f"wrote {args.plot}")
 
 
+# A scheduler's address: a protocol that reaches another machine, a host name
+# (dot-separated labels), an IPv4 or a bracketed IPv6 address, and the port,
+# which Dask needs.
+_SCHEDULER_ADDRESS = (
+    r"(tcp|tls|ws|wss)://([A-Za-z0-9_-]+(\.[A-Za-z0-9_-]+)*|\[[0-9A-Fa-f:.]+\]):(?P<port>\d+)"
+)
+
+
 def _dask_client(address):
     import re
 
     from rr_arm.limits import SCHEDULER_TIMEOUT
 
-    if not re.fullmatch(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?", address):
-        raise _FlagError("--scheduler", f"must be an address like tcp://host:8786, got {address}")
+    match = re.fullmatch(_SCHEDULER_ADDRESS, address)
+    if not match or not 1 <= int(match["port"]) <= 65535:
+        raise _FlagError(
+            "--scheduler",
+            f"must be an address like tcp://host:8786 (tcp, tls, ws or wss; port in "
+            f"[1, 65535]), got {_shown(address)}",
+        )
     try:
         from dask.distributed import Client
     except ImportError:
@@ -392,6 +508,9 @@ def _dask_client(address):
             "--scheduler",
             f"cannot reach {address} within {SCHEDULER_TIMEOUT:g} s ({type(e).__name__})",
         ) from None
+    except (ValueError, TypeError) as e:
+        # Dask's own parsing of the address (UnicodeError for a bad host name is a ValueError).
+        raise _FlagError("--scheduler", f"{_shown(address)} is not an address: {e}") from None
 
 
 def _shut_down(executor, client):
@@ -429,9 +548,10 @@ def _scalar(value):
 
 
 def _diagram(args, outputs):
-    from rr_arm.drawings import write_diagram_drawings
+    from rr_arm.drawings import DRAWINGS, write_diagram_drawings
 
-    outputs.add_folder(args.output_dir, "--output-dir")
+    names = [f"{stem}.{suffix}" for stem in DRAWINGS for suffix in ("dot", "svg")]
+    outputs.add_folder(args.output_dir, "--output-dir", names)
     scenario = _load(args) if _given_scenario(args) else None
     written, rendered = write_diagram_drawings(args.output_dir, scenario)
     for path in written:
@@ -524,6 +644,12 @@ def make_parser():
     )
     _add_scenario_arguments(compare)
     compare.add_argument("--output", metavar="table.csv", help="CSV file to write")
+    compare.add_argument(
+        "--markdown",
+        metavar="results.md",
+        help="rewrite the generated table between its markers in this Markdown file "
+        "(docs/results.md)",
+    )
     compare.set_defaults(run=_compare)
 
     sweep = _command(
@@ -576,11 +702,30 @@ def make_parser():
     )
     bench.add_argument("--json", metavar="out.json", help="also write the results as JSON")
     bench.add_argument(
+        "--markdown",
+        metavar="performance.md",
+        help="rewrite the generated table between its markers in this Markdown file "
+        "(docs/performance.md)",
+    )
+    bench.add_argument(
         "--repeats", type=int, default=9, help="timed runs per measurement (default 9)"
     )
     bench.add_argument("--cold-starts", type=int, default=7, help="fresh processes (default 7)")
     bench.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats, 1 cold start")
     bench.set_defaults(run=_bench)
+
+    margins = _command(
+        commands,
+        "margins",
+        help="print how slowly and how late the sampled controller may act",
+        description="Print the stability margins of a scenario's controller when it samples "
+        "at a fixed rate on a delayed measurement: the largest stable control period, the "
+        "largest stable delay at the scenario's period, and a table over periods that divide "
+        "the knot period. Predicted from the gains at every held knot (rr_arm.margins); "
+        "without scenario options, the report's.",
+    )
+    _add_scenario_arguments(margins)
+    margins.set_defaults(run=_margins)
 
     diagram = _command(
         commands,

@@ -28,11 +28,13 @@ class OutputError(RrArmError):
         self.path = Path(path)
 
 
-def check_output_path(path):
+def check_output_path(path, *, in_place=False):
     """Raises OutputError unless ``path`` can be written as a new or replaced regular file.
 
     It must not be a folder, its folder must exist, and if it exists it must
-    be a regular file: a device or a pipe would be replaced by a file.
+    be a regular file: a device or a pipe would be replaced by a file. Its
+    folder must take new files, as the temporary beside it is one; a file
+    written ``in_place`` (appended to) needs that only while it does not exist.
     """
     path = Path(path)
     if path.is_dir():
@@ -41,6 +43,28 @@ def check_output_path(path):
         raise OutputError(path, f"its directory {path.parent} does not exist")
     if path.exists() and not stat.S_ISREG(path.stat().st_mode):
         raise OutputError(path, "exists and is not a regular file (a device, a pipe?)")
+    if not (in_place and path.exists()):
+        _check_takes_new_files(path.parent, path)
+
+
+def check_output_folder(path):
+    """Raises OutputError unless ``path`` is a folder that takes new files, or does not exist."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(path, "exists and is not a directory")
+    if path.is_dir():
+        _check_takes_new_files(path, path)
+
+
+def _check_takes_new_files(folder, path):
+    # A file with no name (O_TMPFILE where the system has it), so that the
+    # check leaves nothing behind; access() would pass for root in a
+    # read-only or immutable folder.
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        raise OutputError(path, f"cannot be written in {folder} ({e.strerror})") from None
 
 
 @contextlib.contextmanager

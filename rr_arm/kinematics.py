@@ -26,6 +26,7 @@ from rr_arm.arm import (
 )
 from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
+from rr_arm.limits import shown, shown_text
 
 # Points on a workspace boundary (the home pose's tip is one) pass this slack (m).
 _BOUNDARY_TOLERANCE = 1e-9
@@ -147,14 +148,15 @@ def make_arm_kinematics(config):
     if not plant.HasFrameNamed(config.end_effector_frame):
         names = sorted({plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())})
         raise RrArmError(
-            f"arm.end_effector_frame: {config.model} has no frame "
-            f"{config.end_effector_frame!r}; its frames are {', '.join(names[:20])}"
+            f"arm.end_effector_frame: {shown_text(config.model)} has no frame "
+            f"{shown(config.end_effector_frame)}; its frames are {', '.join(names[:20])}"
         )
     n, m = plant.num_positions(), len(config.task_coordinates)
     if m > n:
         raise RrArmError(
-            f"arm.task_coordinates: {m} coordinates {list(config.task_coordinates)} are more "
-            f"than the {n} joints of {config.model} can track"
+            f"arm.task_coordinates: {m} coordinates "
+            f"{shown(list(config.task_coordinates))} are more "
+            f"than the {n} joints of {shown_text(config.model)} can track"
         )
     kinematics = ArmKinematics(
         plant=plant,
@@ -182,7 +184,7 @@ def check_task_coordinates(task_coordinates):
     ):
         raise RrArmError(
             f"arm.task_coordinates: must be a non-empty subset of x, y, z in that order "
-            f"(e.g. [x, y] or [x, y, z]), got {coordinates}"
+            f"(e.g. [x, y] or [x, y, z]), got {shown(coordinates)}"
         )
 
 
@@ -193,7 +195,8 @@ def _home(config, num_joints):
         return None
     if len(config.home) != num_joints:
         raise RrArmError(
-            f"arm.home: must hold one position per joint ({num_joints} for {config.model}), "
+            f"arm.home: must hold one position per joint ({num_joints} for "
+            f"{shown_text(config.model)}), "
             f"got {len(config.home)}"
         )
     return np.asarray(config.home, dtype=float)

@@ -18,6 +18,7 @@ import fcntl
 import hashlib
 import itertools
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -30,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rr_arm.errors import RrArmError
+from rr_arm.files import OutputError
 from rr_arm.limits import MAX_CASES, MAX_WORKERS_PER_CORE, max_workers, shown
 from rr_arm.simulation import METRIC_NAMES as METRIC_COLUMNS
 
@@ -192,15 +194,35 @@ def expand_cases(base_text, variations, *, seed=0, sizes=None):
                 else:
                     draw = rng.uniform(distribution.low, distribution.high, nominal.shape)
                 case[key] = _plain(draw)
-            identity = json.dumps(case, sort_keys=True)
+            identity = json.dumps(_as_floats(case), sort_keys=True)
             if identity not in seen:
                 seen.add(identity)
                 cases.append(case)
     return cases
 
 
+def _as_floats(value):
+    """``value`` with whole numbers as floats, so that 1, 1.0 and [[1, 0], [0, 1]] are one case.
+
+    Every numeric scenario field is a float.
+    """
+    if isinstance(value, dict):
+        return {key: _as_floats(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_as_floats(item) for item in value]
+    if isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
 def _numeric_base_value(base, key, case, sizes):
     value = _base_value(base, key, case, sizes)
+    if isinstance(value, bool) or isinstance(value, int) and _is_integer_field(key):
+        raise RrArmError(
+            f"sweep random {key}: draws real numbers, and {key} is "
+            f"{'true/false' if isinstance(value, bool) else 'an integer'}; give its values "
+            f"with a grid"
+        )
     try:
         nominal = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -209,6 +231,13 @@ def _numeric_base_value(base, key, case, sizes):
             f"{shown(value)}"
         ) from None
     return nominal
+
+
+def _is_integer_field(key):
+    """Whether the scenario field ``key`` (dotted) holds an integer, e.g. sensor.seed."""
+    from rr_arm.scenario import Scenario, field_type
+
+    return field_type(Scenario, key) is int
 
 
 def _base_value(base, key, case, sizes):
@@ -249,20 +278,28 @@ def _overrides_text(case):
 def check_case_values(base_scenario, variations, *, sizes):
     """Raises RrArmError naming a grid value that the scenario refuses, before any case runs.
 
-    Each distinct grid value is loaded over the base scenario on its own;
-    random draws are numbers of the base value's shape and need no check.
+    Each distinct grid value is loaded over the base scenario on its own,
+    and refused when the error is about that key alone. An error that names
+    another grid key (a control period that the base's delay does not fit,
+    say) may not hold in combination with that key's values: such cases run,
+    and fail one by one if they must. Random draws are numbers of the base
+    value's shape and need no check.
     """
     from pydrake.common.yaml import yaml_dump_typed
 
     from rr_arm.scenario import load_scenario
 
     text = yaml_dump_typed(base_scenario)
+    others = {key: [k for k in variations.grid if k != key] for key in variations.grid}
     for key, values in variations.grid.items():
         single = Variations(grid={key: list(values)})
         for case in expand_cases(text, single, sizes=sizes):
             try:
                 load_scenario(base=base_scenario, text=_overrides_text(case))
             except RrArmError as e:
+                message = str(e)
+                if any(other in message for other in others[key]):
+                    continue
                 raise RrArmError(f"sweep grid {key} = {shown(case[key])}: {e}") from None
 
 
@@ -335,9 +372,14 @@ class InlineExecutor(concurrent.futures.Executor):
         return future
 
 
-def _start_worker(parent):
-    """In each worker process: leave Ctrl-C to the parent, and end when the parent does."""
+def _start_worker(parent, drake_log_level):
+    """In each worker process: leave Ctrl-C to the parent, and end when the parent does.
+
+    Drake's messages are logged as the parent logs them (the command line
+    keeps them quiet).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.getLogger("drake").setLevel(drake_log_level)
     try:
         # Linux: the kernel sends SIGTERM to the worker when its parent dies.
         libc = ctypes.CDLL(None, use_errno=True)
@@ -369,17 +411,22 @@ def default_executor(workers=None):
         max_workers=workers or os.cpu_count() or 1,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_start_worker,
-        initargs=(os.getpid(),),
+        initargs=(os.getpid(), logging.getLogger("drake").level),
     )
 
 
-def _stop(executor):
-    """Cancels what has not started and ends the worker processes now, not after their cases."""
+def stop_executor(executor):
+    """Cancels what has not started and ends a process pool's workers now, not after their cases.
+
+    For an interrupted sweep: the pool cannot be used again.
+    """
+    # Taken first: shutdown() forgets a process pool's processes.
+    processes = list((getattr(executor, "_processes", None) or {}).values())
     executor.shutdown(wait=False, cancel_futures=True)
-    for process in list(getattr(executor, "_processes", {}).values()):
+    for process in processes:
         if process.is_alive():
             process.terminate()
-    for process in list(getattr(executor, "_processes", {}).values()):
+    for process in processes:
         process.join(timeout=5)
 
 
@@ -404,7 +451,7 @@ def _read_recorded(results, path, columns):
     try:
         text = results.read()
     except UnicodeDecodeError:
-        raise RrArmError(f"sweep results {path}: is not a sweep's CSV; use a new file") from None
+        raise OutputError(path, "is not a sweep's results CSV; use a new file") from None
     if not text:
         results.write(",".join(columns) + "\n")
         results.flush()
@@ -413,11 +460,10 @@ def _read_recorded(results, path, columns):
     try:
         header, *rows = csv.reader(lines)
     except csv.Error:
-        raise RrArmError(f"sweep results {path}: is not a sweep's CSV; use a new file") from None
+        raise OutputError(path, "is not a sweep's results CSV; use a new file") from None
     if tuple(header) != columns:
-        raise RrArmError(
-            f"sweep results {path}: its columns are those of another sweep (or of no sweep); "
-            f"use a new file"
+        raise OutputError(
+            path, "its columns are those of another sweep (or of no sweep); use a new file"
         )
     recorded = {}
     for row in rows:
@@ -443,14 +489,13 @@ def _locked(path):
     try:
         handle = path.open("a+", newline="", encoding="utf-8")
     except OSError as e:
-        raise RrArmError(f"sweep results {path}: cannot be opened ({e.strerror})") from None
+        raise OutputError(path, f"cannot be opened for the results ({e.strerror})") from None
     try:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise RrArmError(
-                f"sweep results {path}: another sweep is writing it; wait for it or use "
-                f"another file"
+            raise OutputError(
+                path, "another sweep is writing it; wait for it or use another file"
             ) from None
         yield handle
     finally:
@@ -466,7 +511,8 @@ def _csv_value(value):
 
 
 def _parse(row, keys):
-    parsed = dict(row)
+    # A row read back from the results file has its checksum; a new one has not.
+    parsed = {column: value for column, value in row.items() if column != "check"}
     parsed["case"] = int(row["case"])
     for key in keys:
         try:
@@ -502,6 +548,13 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
 
     from rr_arm.scenario import Scenario
 
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        # A worker importing a script that calls sweep() at its top level
+        # would start a sweep of its own (and find the results file locked).
+        raise RrArmError(
+            "sweep: called while a worker process imports the script; in a script, call "
+            'sweep() under `if __name__ == "__main__":`'
+        )
     if not isinstance(base_scenario, Scenario):
         raise TypeError(
             f"sweep: base_scenario must be a Scenario (from load_scenario), "
@@ -521,11 +574,10 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
         pending = [(i, ids[i], cases[i]) for i in range(len(cases)) if ids[i] not in rows]
         owned = executor is None
         executor = executor or default_executor()
+        futures = {}
         try:
-            futures = {
-                executor.submit(run_case, base_text, case): (index, key, case)
-                for index, key, case in pending
-            }
+            for index, key, case in pending:
+                futures[executor.submit(run_case, base_text, case)] = (index, key, case)
             for future in concurrent.futures.as_completed(futures):
                 index, key, case = futures[future]
                 row = {"case": index, "case_id": key, **case, **future.result()}
@@ -543,8 +595,10 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
             ) from None
         except BaseException:
             # Ctrl-C and the like: stop at once, keeping the rows written so far.
+            for future in futures:
+                future.cancel()
             if owned:
-                _stop(executor)
+                stop_executor(executor)
             raise
         if owned:
             executor.shutdown(cancel_futures=True)
