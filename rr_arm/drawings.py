@@ -51,6 +51,23 @@ def drawing_dot(stem, scenario=None):
     return closed_loop_dot(load_scenario(base=base, text=DRAWINGS[stem]))
 
 
+def drawing_svg(stem, scenario=None):
+    """One of DRAWINGS as SVG text, rendered by graphviz's ``dot``; None where it is missing.
+
+    For a notebook: ``display(SVG(drawing_svg("closed_loop")))``.
+    """
+    dot_program = shutil.which("dot")
+    if dot_program is None:
+        return None
+    return subprocess.run(
+        [dot_program, "-Tsvg"],
+        input=drawing_dot(stem, scenario),
+        text=True,
+        check=True,
+        capture_output=True,
+    ).stdout
+
+
 def write_diagram_drawings(output_dir, scenario=None):
     """Writes each of DRAWINGS of ``scenario`` as DOT and, where graphviz's ``dot`` is, SVG.
 

@@ -138,7 +138,7 @@ def oblique_camera(result, *, arm_config):
     return camera, target_in_world + distance * direction, target_in_world
 
 
-def record_meshcat(result, *, meshcat, arm_config, path_colour=(0.17, 0.63, 0.17, 1.0)):
+def record_meshcat(result, *, meshcat, arm_config, path_color=(0.17, 0.63, 0.17, 1.0)):
     """Replays a run in Drake's Meshcat, records it, and publishes the recording.
 
     The path is drawn as a line. A planar x–y task is seen straight from
@@ -156,7 +156,7 @@ def record_meshcat(result, *, meshcat, arm_config, path_colour=(0.17, 0.63, 0.17
         result: a SimulationResult.
         meshcat: a pydrake.geometry.Meshcat (e.g. from StartMeshcat()).
         arm_config: the simulated arm's ArmConfig.
-        path_colour: RGBA of the path line.
+        path_color: RGBA of the path line.
     """
     from pydrake.geometry import MeshcatVisualizer, Rgba
     from pydrake.systems.analysis import Simulator
@@ -166,7 +166,7 @@ def record_meshcat(result, *, meshcat, arm_config, path_colour=(0.17, 0.63, 0.17
     scene_graph = AddJointReplay(builder=builder, result=result, arm_config=arm_config)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
-    meshcat.SetLine("/path", path_in_world(result), line_width=3.0, rgba=Rgba(*path_colour))
+    meshcat.SetLine("/path", path_in_world(result), line_width=3.0, rgba=Rgba(*path_color))
     if tuple(result.task_coordinates) == ("x", "y"):
         view = top_down_camera(result, arm_config=arm_config)
     else:

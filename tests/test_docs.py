@@ -1,0 +1,92 @@
+"""The README and docs/ say what the code does: their tables are what it produces now.
+
+The tables of docs/ are generated (rr_arm.tables); these tests fail when a
+committed table differs from what the code gives, so a table cannot go stale.
+"""
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rr_arm.compare import compare
+from rr_arm.tables import (
+    PERFORMANCE_TABLE,
+    RESULTS_LABELS,
+    RESULTS_NUMBERS,
+    RESULTS_TABLE,
+    generated_block,
+    performance_markdown,
+    results_markdown,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+DOCS = ROOT / "docs"
+
+
+def _cells(table):
+    """The body rows of a Markdown table, as lists of cell strings."""
+    lines = [line for line in table.splitlines() if line.startswith("|")]
+    return [[cell.strip() for cell in line.strip("|").split("|")] for line in lines[2:]]
+
+
+def test_the_readme_is_a_front_door():
+    text = README.read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 250
+    # The two commands that work on a fresh machine.
+    assert "pip install . && rr-arm reproduce" in text
+    assert re.search(r"<!-- test-command -->\n```bash\n.*pip install -e '\.\[test\]'.*pytest", text)
+    for page in ("docs/design.md", "docs/results.md", "docs/performance.md"):
+        assert f"({page})" in text
+        assert (ROOT / page).is_file()
+
+
+def test_the_readme_links_and_images_exist():
+    for page in [README, *DOCS.glob("*.md")]:
+        for target in re.findall(r"\]\(([^)#]+)\)", page.read_text(encoding="utf-8")):
+            if target.startswith(("http://", "https://")):
+                continue
+            assert (page.parent / target).exists(), f"{page.name} links to missing {target}"
+
+
+def test_the_readme_sweep_example_runs_as_a_script(tmp_path):
+    text = README.read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, re.DOTALL)
+    (example,) = [block for block in blocks if "sweep(" in block]
+    assert 'if __name__ == "__main__":' in example
+    script = tmp_path / "sweep_example.py"
+    script.write_text(example)
+    run = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "60 of 60 cases ran"
+    assert len((tmp_path / "sweep.csv").read_text().splitlines()) == 61
+
+
+def test_the_results_table_is_what_compare_gives():
+    committed = _cells(generated_block((DOCS / "results.md").read_text("utf-8"), RESULTS_TABLE))
+    now = _cells(results_markdown(compare()))
+    assert len(committed) == len(now)
+    labels = len(RESULTS_LABELS)
+    for old, new in zip(committed, now, strict=True):
+        assert old[:labels] == new[:labels]
+        for (_, heading, _, decimals), a, b in zip(
+            RESULTS_NUMBERS, old[labels:], new[labels:], strict=True
+        ):
+            # Equal to the printed precision; across machines the last digit
+            # may round the other way.
+            assert float(a) == pytest.approx(float(b), abs=1.01 * 10.0**-decimals), (
+                old[:labels],
+                heading,
+            )
+
+
+def test_the_performance_table_is_the_committed_benchmarks():
+    report = json.loads((DOCS / "benchmarks.json").read_text("utf-8"))
+    committed = generated_block((DOCS / "performance.md").read_text("utf-8"), PERFORMANCE_TABLE)
+    assert committed == performance_markdown(report)
