@@ -255,6 +255,8 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
 
     def synthesis(**options):
         def build():
+            # The gains, made afresh each time.
+            caches.clear(*PER_RUN_CACHES)
             TvlqrController(
                 config=ControllerConfig(**options),
                 kinematics=closed_loop.nominal_kinematics,
