@@ -1,5 +1,6 @@
 """An animation of a run, drawn by Drake's PlanarSceneGraphVisualizer from the URDF geometry."""
 
+import contextlib
 import shutil
 
 import numpy as np
@@ -185,3 +186,54 @@ def save_animation(animation, path, *, fps, progress=None):
         if isinstance(e.__context__, KeyboardInterrupt):
             raise e.__context__ from None
         raise
+
+
+def write_animation(scenario, paths, *, fps=DEFAULT_FPS, progress=None):
+    """Simulates ``scenario`` and writes each of ``paths``; yields each path once written.
+
+    A path ending in ``.html`` is a Meshcat recording (a self-contained
+    page, rr_arm.replay.record_meshcat, and the only path); any other is an
+    animation file of Drake's PlanarSceneGraphVisualizer (GIF, or MP4 with
+    ffmpeg), written atomically.
+
+    Args:
+        scenario: a checked Scenario.
+        paths: the files to write.
+        fps: frames per second.
+        progress: None, or a function of a path returning a context manager
+            that yields a (frame, total) callback for its encoding.
+    """
+    from rr_arm.arm import simulated_arm_config
+    from rr_arm.files import atomic_output, write_text_atomically
+    from rr_arm.kinematics import make_arm_kinematics, rr_workspace
+    from rr_arm.simulation import simulate
+
+    result = simulate(scenario)
+    arm = simulated_arm_config(
+        scenario.arm,
+        plant_model=scenario.plant_model,
+        plant_link_lengths=scenario.plant_link_lengths,
+    )
+    if paths[0].suffix.lower() == ".html":
+        from pydrake.geometry import StartMeshcat
+
+        from rr_arm.replay import record_meshcat
+
+        meshcat = StartMeshcat()
+        record_meshcat(result, meshcat=meshcat, arm_config=arm)
+        write_text_atomically(paths[0], meshcat.StaticHtml())
+        yield paths[0]
+        return
+    kinematics = make_arm_kinematics(arm)
+    for path in paths:
+        animation = record_animation(
+            result,
+            arm_config=arm,
+            kinematics=kinematics,
+            workspace=rr_workspace(arm),
+            frame_period=1.0 / fps,
+        )
+        bar = progress(path) if progress else contextlib.nullcontext(None)
+        with atomic_output(path) as temporary, bar as update:
+            save_animation(animation, temporary, fps=fps, progress=update)
+        yield path

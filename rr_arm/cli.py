@@ -221,7 +221,7 @@ def _reproduce(args, outputs):
 
 
 def _animate(args, outputs):
-    from rr_arm.animation import ffmpeg_available
+    from rr_arm.animation import ffmpeg_available, write_animation
 
     output = Path(args.output)
     if output.suffix.lower() not in (".gif", ".html"):
@@ -232,60 +232,27 @@ def _animate(args, outputs):
     if output.suffix.lower() == ".gif" and ffmpeg_available():
         paths.append(outputs.add(output.with_suffix(".mp4"), "--output (its .mp4)"))
     scenario = _load(args)
-    for path in _write_animation(scenario, paths, fps=args.fps):
+    for path in write_animation(scenario, paths, fps=args.fps, progress=_encoding_bar):
         print(f"wrote {path}")
     if len(paths) == 1 and output.suffix.lower() == ".gif":
         print("(no MP4: ffmpeg is not installed)")
 
 
-def _write_animation(scenario, paths, *, fps):
-    """Simulates the scenario and writes each path: a Meshcat page, or GIF and MP4 frames."""
-    from rr_arm.arm import simulated_arm_config
-    from rr_arm.simulation import simulate
-
-    result = simulate(scenario)
-    arm = simulated_arm_config(
-        scenario.arm,
-        plant_model=scenario.plant_model,
-        plant_link_lengths=scenario.plant_link_lengths,
-    )
-    if paths[0].suffix.lower() == ".html":
-        from pydrake.geometry import StartMeshcat
-
-        from rr_arm.files import write_text_atomically
-        from rr_arm.replay import record_meshcat
-
-        meshcat = StartMeshcat()
-        record_meshcat(result, meshcat=meshcat, arm_config=arm)
-        write_text_atomically(paths[0], meshcat.StaticHtml())
-        yield paths[0]
-        return
+def _encoding_bar(path):
+    """A tqdm bar for encoding ``path``: a context manager yielding a (frame, total) callback."""
     from tqdm import tqdm
 
-    from rr_arm.animation import record_animation, save_animation
-    from rr_arm.files import atomic_output
-    from rr_arm.kinematics import make_arm_kinematics, rr_workspace
+    @contextlib.contextmanager
+    def bar():
+        with tqdm(desc=f"encoding {path.name}", unit="frame", leave=False) as progress:
 
-    kinematics = make_arm_kinematics(arm)
-    for path in paths:
-        animation = record_animation(
-            result,
-            arm_config=arm,
-            kinematics=kinematics,
-            workspace=rr_workspace(arm),
-            frame_period=1.0 / fps,
-        )
-        with (
-            atomic_output(path) as temporary,
-            tqdm(desc=f"encoding {path.name}", unit="frame", leave=False) as bar,
-        ):
+            def update(frame, total):
+                progress.total = total
+                progress.update(frame + 1 - progress.n)
 
-            def progress(frame, total, bar=bar):
-                bar.total = total
-                bar.update(frame + 1 - bar.n)
+            yield update
 
-            save_animation(animation, temporary, fps=fps, progress=progress)
-        yield path
+    return bar()
 
 
 @contextlib.contextmanager
@@ -526,25 +493,12 @@ def _plot_sweep(rows, variations, path):
     import matplotlib.pyplot as plt
 
     from rr_arm.files import atomic_output
-    from rr_arm.plotting import plot_final_error_histogram, plot_tradeoff
+    from rr_arm.plotting import plot_sweep
 
-    if variations.random:
-        fig = plot_final_error_histogram([row["final_error"] for row in rows])
-    else:
-        key = next(iter(variations.grid))
-        labelled = [{**row, "value": _scalar(row[key])} for row in rows]
-        fig = plot_tradeoff(labelled, label="value")
-        fig.axes[0].set_title(f"Tracking error against control effort, varying {key}")
+    fig = plot_sweep(rows, variations)
     with atomic_output(path) as temporary:
         fig.savefig(temporary, dpi=150)
     plt.close(fig)
-
-
-def _scalar(value):
-    import numpy as np
-
-    array = np.asarray(value, dtype=float)
-    return float(array.ravel()[0]) if array.size else float("nan")
 
 
 def _diagram(args, outputs):

@@ -985,3 +985,25 @@ def plot_noise_response(sigmas, measured, predicted, *, ax=None):
     ax.set_title("Noise through the sampled loop")
     place_legend(ax)
     return fig
+
+
+@_styled
+def plot_sweep(rows, variations):
+    """A sweep's rows: the final errors' histogram for random draws, else the grid's trade-off.
+
+    For a grid, the points are labelled by the first varied key's value (its
+    first number, for a matrix such as controller.R).
+    """
+    if variations.random:
+        return plot_final_error_histogram([row["final_error"] for row in rows])
+    key = next(iter(variations.grid))
+    name = key.rsplit(".", 1)[-1]
+    labelled = [{**row, name: _first_number(row[key])} for row in rows]
+    fig = plot_tradeoff(labelled, label=name)
+    fig.axes[0].set_title(f"Tracking error against control effort, varying {key}")
+    return fig
+
+
+def _first_number(value):
+    array = np.asarray(value, dtype=float)
+    return float(array.ravel()[0]) if array.size else float("nan")
