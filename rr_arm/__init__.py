@@ -12,6 +12,7 @@ from rr_arm.controller import (
     HeldKnotLaw,
     MakeTvlqrLaw,
     PathLaw,
+    SampledLaw,
     TvlqrController,
 )
 from rr_arm.dynamic_arm import DynamicsConfig
@@ -19,7 +20,9 @@ from rr_arm.errors import RrArmError
 from rr_arm.gains import DESIGN_MODELS, KnotSchedule, knot_gain, make_knot_schedule
 from rr_arm.joint_path import make_joint_path, solve_joint_path
 from rr_arm.kinematics import ArmKinematics, EndEffectorPosition, Workspace, make_arm_kinematics
+from rr_arm.margins import SamplingMargins, sampling_margins
 from rr_arm.scenario import Scenario, load_scenario, scenario_names
+from rr_arm.sensor import Sensor, SensorConfig
 from rr_arm.simulation import (
     CSV_COLUMNS,
     SimulationConfig,
@@ -58,8 +61,12 @@ __all__ = [
     "REFERENCES",
     "RR_ARM_MODEL",
     "RrArmError",
+    "SampledLaw",
+    "SamplingMargins",
     "SYNTHESES",
     "Scenario",
+    "Sensor",
+    "SensorConfig",
     "SimulationConfig",
     "SimulationResult",
     "TrajectoryConfig",
@@ -82,5 +89,6 @@ __all__ = [
     "scenario_names",
     "simulate",
     "solve_joint_path",
+    "sampling_margins",
     "sweep",
 ]

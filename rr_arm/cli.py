@@ -8,6 +8,7 @@ message is one line on stderr.
 import argparse
 import contextlib
 import logging
+import os
 import signal
 import sys
 from pathlib import Path
@@ -17,6 +18,9 @@ EXIT_INTERNAL_ERROR = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+EXIT_BROKEN_PIPE = 141
+# The image formats a plot is written in.
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 
 _EPILOG = """\
 exit status:
@@ -25,6 +29,7 @@ exit status:
   2  bad input: the message names the field and the allowed range, or a
      simulation that cannot go on (it names the simulated time and the cause)
   130  interrupted (Ctrl-C); no partial file is left
+  141  the reader of the output went away (e.g. `| head`)
   143  terminated (SIGTERM); no partial file is left
 """
 
@@ -53,13 +58,21 @@ class _Outputs:
     def __init__(self, args):
         self._inputs = [Path(args.scenario_file)] if getattr(args, "scenario_file", None) else []
         self._flags = {}
+        # Every file the command writes: key → (path, option).
+        self._files = {}
 
     def add(self, path, flag, *, in_place=False):
         """Checks a file the command writes (appends to, ``in_place``); returns its Path."""
         from rr_arm.files import check_output_path
 
         path = Path(path)
-        self._flags[_same_file_key(path)] = flag
+        key = _same_file_key(path)
+        if key in self._files and self._files[key][1] != flag:
+            raise _FlagError(
+                flag, f"{path} is also {self._files[key][1]}; give each output a file of its own"
+            )
+        self._files[key] = (path, flag)
+        self._flags[key] = flag
         self._check_not_input(path, flag)
         try:
             check_output_path(path, in_place=in_place)
@@ -82,8 +95,22 @@ class _Outputs:
             raise _FlagError(flag, str(e)) from None
         for name in names:
             self._check_not_input(path / name, flag)
+            self._files.setdefault(_same_file_key(path / name), (path / name, flag))
             if path.is_dir():
                 self.add(path / name, flag)
+
+    def check_scenario(self, scenario):
+        """Refuses an output that is one of ``scenario``'s model files (arm.model, plant_model)."""
+        for field_name, model in (
+            ("arm.model", scenario.arm.model),
+            ("plant_model", scenario.plant_model),
+        ):
+            if model is None or model.startswith("package://"):
+                continue
+            key = _same_file_key(Path(model))
+            if key in self._files:
+                path, flag = self._files[key]
+                raise _FlagError(flag, f"{path} is the scenario's {field_name}; write elsewhere")
 
     def _check_not_input(self, path, flag):
         for given in self._inputs:
@@ -142,12 +169,15 @@ def _given_scenario(args):
     return args.scenario_file or args.scenario_name or args.scenario_text is not None
 
 
-def _load(args):
+def _load(args, outputs):
+    """The scenario the arguments name; no output may be one of its model files."""
     from rr_arm.scenario import load_scenario
 
-    return load_scenario(
+    scenario = load_scenario(
         name=args.scenario_name, filename=args.scenario_file, text=args.scenario_text
     )
+    outputs.check_scenario(scenario)
+    return scenario
 
 
 def _simulate(args, outputs):
@@ -155,7 +185,7 @@ def _simulate(args, outputs):
 
     if args.output is not None:
         outputs.add(args.output, "--output")
-    scenario = _load(args)
+    scenario = _load(args, outputs)
     result = simulate(scenario)
     metrics = result.metrics()
     name = args.scenario_name or ("report" if args.scenario_file is None else args.scenario_file)
@@ -182,7 +212,7 @@ def _margins(args, outputs):
         scenario_schedule,
     )
 
-    scenario = _load(args)
+    scenario = _load(args, outputs)
     schedule = scenario_schedule(scenario)
     margins = sampling_margins(
         schedule, control_period=scenario.controller.control_period, delay=scenario.sensor.delay
@@ -231,7 +261,7 @@ def _animate(args, outputs):
     paths = [outputs.add(output, "--output")]
     if output.suffix.lower() == ".gif" and ffmpeg_available():
         paths.append(outputs.add(output.with_suffix(".mp4"), "--output (its .mp4)"))
-    scenario = _load(args)
+    scenario = _load(args, outputs)
     for path in write_animation(scenario, paths, fps=args.fps, progress=_encoding_bar):
         print(f"wrote {path}")
     if len(paths) == 1 and output.suffix.lower() == ".gif":
@@ -244,7 +274,9 @@ def _encoding_bar(path):
 
     @contextlib.contextmanager
     def bar():
-        with tqdm(desc=f"encoding {path.name}", unit="frame", leave=False) as progress:
+        with tqdm(
+            desc=f"encoding {path.name}", unit="frame", leave=False, disable=None
+        ) as progress:
 
             def update(frame, total):
                 progress.total = total
@@ -269,7 +301,7 @@ def _progress(desc, unit):
     def update(row):
         nonlocal bar
         if bar is None:
-            bar = tqdm(desc=desc, unit=unit, leave=False)
+            bar = tqdm(desc=desc, unit=unit, leave=False, disable=None)
         bar.update()
 
     try:
@@ -286,6 +318,8 @@ def _compare(args, outputs):
     if args.output is not None:
         outputs.add(args.output, "--output")
     _check_markdown(args.markdown, RESULTS_TABLE, outputs)
+    # Checked once here, before the long loop (compare loads it again).
+    _load(args, outputs)
     with _progress("compare", "run") as progress:
         rows = compare(
             name=args.scenario_name,
@@ -325,6 +359,10 @@ def _bench(args, outputs):
     if args.json is not None:
         outputs.add(args.json, "--json")
     _check_markdown(args.markdown, PERFORMANCE_TABLE, outputs)
+    if args.quick and args.markdown is not None:
+        raise _FlagError(
+            "--markdown", "takes a full run's numbers, not a --quick smoke run's; drop --quick"
+        )
     for flag, value in (("--repeats", args.repeats), ("--cold-starts", args.cold_starts)):
         if not 1 <= value <= 1000:
             raise _FlagError(flag, f"must lie in [1, 1000], got {value}")
@@ -397,6 +435,10 @@ def _sweep(args, outputs):
         outputs.add(args.output, "--output", in_place=True)
     if args.plot is not None:
         outputs.add(args.plot, "--plot")
+        if Path(args.plot).suffix.lower() not in PLOT_SUFFIXES:
+            raise _FlagError(
+                "--plot", f"must end in {', '.join(PLOT_SUFFIXES)}, got {Path(args.plot).name}"
+            )
     if args.seed < 0:
         raise _FlagError("--seed", f"must be a whole number ≥ 0, got {args.seed}")
     if not 0 <= args.samples <= MAX_CASES:
@@ -409,7 +451,7 @@ def _sweep(args, outputs):
         grid=_parse_grid(args.grid), random=_parse_random(args.random), samples=args.samples
     )
     check_variations(variations)
-    base = _load(args)
+    base = _load(args, outputs)
     # Every check before the progress bar starts, so that no message mixes with it.
     check_sweep(base, variations, seed=args.seed)
     client = None
@@ -506,7 +548,7 @@ def _diagram(args, outputs):
 
     names = [f"{stem}.{suffix}" for stem in DRAWINGS for suffix in ("dot", "svg")]
     outputs.add_folder(args.output_dir, "--output-dir", names)
-    scenario = _load(args) if _given_scenario(args) else None
+    scenario = _load(args, outputs) if _given_scenario(args) else None
     written, rendered = write_diagram_drawings(args.output_dir, scenario)
     for path in written:
         print(f"wrote {path}")
@@ -738,6 +780,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         _error("interrupted")
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader of our output went away (e.g. `| head`): stop quietly.
+        # Python would report the failed flush at exit, so stdout goes nowhere.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except _Terminated:
         _error("terminated")
         return EXIT_TERMINATED

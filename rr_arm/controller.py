@@ -192,6 +192,10 @@ def check_control_period(period, *, knot_period):
     """
     if period is None:
         return
+    if isinstance(period, bool) or not isinstance(period, (int, float)):
+        raise RrArmError(
+            f"controller.control_period: must be null or a number of seconds, got {shown(period)}"
+        )
     if not (math.isfinite(period) and period > 0.0):
         raise RrArmError(
             f"controller.control_period: must be null or positive and finite (s), got {period}"
@@ -205,7 +209,7 @@ def check_control_period(period, *, knot_period):
     if count < 1.0 - 1e-9 or abs(count - round(count)) > 1e-9 * count:
         raise RrArmError(
             f"controller.control_period: must divide trajectory.knot_period ({knot_period:g} s) "
-            f"a whole number of times, got {float(period)!r} s ({count:.6g} per knot period)"
+            f"a whole number of times, got {float(period)!r} s ({count:.12g} per knot period)"
         )
 
 

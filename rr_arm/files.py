@@ -43,6 +43,8 @@ def check_output_path(path, *, in_place=False):
         raise OutputError(path, f"its directory {path.parent} does not exist")
     if path.exists() and not stat.S_ISREG(path.stat().st_mode):
         raise OutputError(path, "exists and is not a regular file (a device, a pipe?)")
+    if path.exists() and not path.stat().st_mode & stat.S_IWUSR:
+        raise OutputError(path, "is read-only; make it writable or write elsewhere")
     if not (in_place and path.exists()):
         _check_takes_new_files(path.parent, path)
 
@@ -73,10 +75,12 @@ def atomic_output(path):
 
     On any exception (Ctrl-C and termination included) the temporary file is
     removed and ``path`` is untouched, so readers only ever see a complete
-    file. A write that fails (a full disk, a read-only folder) is an
-    OutputError.
+    file. A replaced file keeps its permissions; a symbolic link stays a
+    link to the rewritten target. A write that fails (a full disk, a
+    read-only folder) is an OutputError.
     """
-    path = Path(path)
+    # A symbolic link is followed: its target is replaced, the link kept.
+    path = Path(os.path.realpath(path)) if Path(path).is_symlink() else Path(path)
     check_output_path(path)
     temporary = None
     try:
@@ -85,10 +89,15 @@ def atomic_output(path):
                 dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix
             )
             os.close(fd)
-            # mkstemp makes the file private (0600); give it the usual umask mode.
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(temporary, 0o666 & ~umask)
+            # mkstemp makes the file private (0600): keep the replaced file's
+            # mode, or give a new one the usual umask mode.
+            if path.exists():
+                mode = stat.S_IMODE(path.stat().st_mode)
+            else:
+                umask = os.umask(0)
+                os.umask(umask)
+                mode = 0o666 & ~umask
+            os.chmod(temporary, mode)
         except OSError as e:
             raise OutputError(path, f"cannot be written in {path.parent} ({e.strerror})") from None
         try:

@@ -348,6 +348,14 @@ def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analy
             f"(m = {len(start)} rows), got {path.rows()} rows starting at "
             f"{format_point(path.value(0.0)[:, 0])}"
         )
+    home = kinematics.home_joint_positions
+    smallest = np.linalg.svd(kinematics.jacobian(home), compute_uv=False).min()
+    if not smallest >= min_singular_value:
+        raise RrArmError(
+            f"arm.home: the home pose {format_point(home)} is too near a singularity: the task "
+            f"Jacobian's smallest singular value there is {smallest:.3g} < "
+            f"arm.min_singular_value {min_singular_value:g}; choose another home"
+        )
     duration = path.end_time()
     knots = knot_times(duration=duration, knot_period=knot_period)
     times = check_times(duration=duration, knots=knots)

@@ -33,6 +33,8 @@ MAX_PACED_SECONDS = 600.0
 # measurement delay's largest, in control periods (its buffer is state).
 MIN_CONTROL_PERIOD = 1e-4
 MAX_DELAY_SAMPLES = 10_000
+# The measurement noise's standard deviation (m): more is not a sensor.
+MAX_NOISE_STD = 1.0
 
 # The weights: every entry of Q, R and Qf within ±MAX_WEIGHT, and R's (and
 # Q's) smallest eigenvalue at least MIN_WEIGHT; beyond these Drake's Riccati

@@ -82,6 +82,13 @@ class SamplingMargins:
         goal_rate: the largest eigenvalue at the goal's knot (1/s).
         goal_stable: whether (T, d) is predicted stable at the goal, held
             for good after the path; None for a law applied continuously.
+        goal_largest_stable_delay: the largest stable d at the goal at this
+            control period (s), or None when T itself is unstable there; for
+            a continuous law, π / (2 λ_goal).
+
+    The prediction linearizes each knot: it holds for small errors. An
+    error that has grown large (near a delay or period bound, where the loop
+    is barely damped) may not come back even where it predicts stability.
     """
 
     control_period: float | None
@@ -93,33 +100,45 @@ class SamplingMargins:
     fastest_rate: float
     goal_rate: float
     goal_stable: bool | None
+    goal_largest_stable_delay: float | None
 
     def note(self):
         """None when predicted stable (or continuous), else one line saying why not."""
         if self.stable is None or self.stable:
             return None
         T = self.control_period
-        if T >= self.largest_stable_control_period:
+        if self.goal_stable:
+            if T >= self.largest_stable_control_period:
+                why = (
+                    f"controller.control_period {T:g} s is above the largest stable period "
+                    f"{self.largest_stable_control_period:.4g} s (set by the gain at "
+                    f"t = {self.limiting_time:g} s)"
+                )
+            else:
+                why = (
+                    f"sensor.delay {self.delay:g} s is above the largest stable delay "
+                    f"{self.largest_stable_delay:.4g} s at controller.control_period {T:g} s"
+                )
+            return (
+                f"predicted unstable along the path: {why}; the goal's hold is stable for "
+                f"small errors, so expect a transient"
+            )
+        if T >= 2.0 / self.goal_rate:
             why = (
-                f"controller.control_period {T:g} s is above the largest stable period "
-                f"{self.largest_stable_control_period:.4g} s (set by the gain at "
-                f"t = {self.limiting_time:g} s)"
+                f"controller.control_period {T:g} s is above the goal's largest stable period "
+                f"{2.0 / self.goal_rate:.4g} s"
             )
         else:
             why = (
-                f"sensor.delay {self.delay:g} s is above the largest stable delay "
-                f"{self.largest_stable_delay:.4g} s at controller.control_period {T:g} s"
-            )
-        if self.goal_stable:
-            return (
-                f"predicted unstable along the path: {why}; the goal's hold is stable, so "
-                f"expect a transient"
+                f"sensor.delay {self.delay:g} s is above the goal's largest stable delay "
+                f"{self.goal_largest_stable_delay:.4g} s at controller.control_period {T:g} s"
             )
         return f"predicted unstable: {why}; the error grows while the goal is held"
 
     def lines(self):
         """The margins as lines of text, for ``rr-arm margins``."""
         lines = [
+            "(linearized at each held knot: for small errors)",
             f"fastest closed-loop rate along the path: {self.fastest_rate:.4g} /s",
             f"largest stable control period (no delay): "
             f"{self.largest_stable_control_period:.4g} s (the gain at t = "
@@ -182,22 +201,28 @@ def sampling_margins(schedule, *, control_period, delay=0.0):
             largest_stable_delay=math.pi / (2.0 * fastest_rate),
             stable=None,
             goal_stable=None,
+            goal_largest_stable_delay=math.pi / (2.0 * goal_rate),
             **common,
         )
     samples = largest_stable_delay_samples(control_period * fastest_rate)
+    goal_samples = largest_stable_delay_samples(control_period * goal_rate)
     delay_samples = round(delay / control_period)
     return SamplingMargins(
         control_period=control_period,
         largest_stable_delay=None if samples < 0 else samples * control_period,
         stable=delay_samples <= samples,
-        goal_stable=delay_samples <= largest_stable_delay_samples(control_period * goal_rate),
+        goal_stable=delay_samples <= goal_samples,
+        goal_largest_stable_delay=None if goal_samples < 0 else goal_samples * control_period,
         **common,
     )
 
 
 def control_periods(knot_period, *, count=6):
-    """The first ``count`` of h, h/2, h/4, h/5, h/10, h/20: control periods dividing h."""
-    return [knot_period / divisor for divisor in (1, 2, 4, 5, 10, 20)[:count]]
+    """The first ``count`` of h, h/2, h/4, h/5, h/10, h/20 that a control period may be."""
+    from rr_arm.limits import MIN_CONTROL_PERIOD
+
+    periods = [knot_period / divisor for divisor in (1, 2, 4, 5, 10, 20)]
+    return [period for period in periods if period >= MIN_CONTROL_PERIOD][:count]
 
 
 def scenario_schedule(scenario):

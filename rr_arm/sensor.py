@@ -23,7 +23,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, DiscreteTimeDelay, Gain, RandomSource
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import MAX_DELAY_SAMPLES, shown
+from rr_arm.limits import MAX_DELAY_SAMPLES, MAX_NOISE_STD, shown
 
 
 @dataclasses.dataclass
@@ -58,9 +58,9 @@ def check_sensor_config(config, *, control_period):
         raise RrArmError(f"sensor.seed: must be a non-negative integer, got {shown(config.seed)}")
     if config.seed >= 2**32:
         raise RrArmError(f"sensor.seed: must be below 2^32, got {config.seed}")
-    if not (math.isfinite(config.noise_std) and config.noise_std >= 0.0):
+    if not 0.0 <= config.noise_std <= MAX_NOISE_STD:
         raise RrArmError(
-            f"sensor.noise_std: must be finite and non-negative (m), got {config.noise_std}"
+            f"sensor.noise_std: must lie in [0, {MAX_NOISE_STD:g}] m, got {config.noise_std!r}"
         )
     if not (math.isfinite(config.delay) and config.delay >= 0.0):
         raise RrArmError(f"sensor.delay: must be finite and non-negative (s), got {config.delay}")

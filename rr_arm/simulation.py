@@ -277,6 +277,15 @@ class SimulationResult:
                 f"at the goal's linearization, to bring it back; lower controller.R, use the "
                 f"report design model, or use feedforward so the tip keeps up with the path"
             )
+        expected = left * np.exp(-rate * hold)
+        if final > 2.0 * expected + 1e-3:
+            return (
+                f"{why}: {left * 1e3:.1f} mm were left when the path ended, and at the goal's "
+                f"designed rate {rate:.3g} /s the {hold:g} s hold would leave "
+                f"{expected * 1e3:.2g} mm: the loop is slower than its design (a measurement "
+                f"delay or noise, torque limits, the dynamic arm's joint loop or a mismatched "
+                f"arm; see rr-arm margins for a sampled controller)"
+            )
         return (
             f"{why}: {left * 1e3:.1f} mm were left when the path ended and the loop closes on "
             f"the goal at {rate:.3g} /s, so the {hold:g} s hold removes only a factor "

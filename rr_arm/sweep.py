@@ -215,8 +215,21 @@ def _as_floats(value):
     return value
 
 
+# Numeric fields that take only whole multiples of another: no random draw.
+WHOLE_MULTIPLES = {
+    "trajectory.knot_period": "a whole fraction of trajectory.duration",
+    "controller.control_period": "a whole fraction of trajectory.knot_period",
+    "sensor.delay": "a whole multiple of controller.control_period",
+}
+
+
 def _numeric_base_value(base, key, case, sizes):
     value = _base_value(base, key, case, sizes)
+    if key in WHOLE_MULTIPLES:
+        raise RrArmError(
+            f"sweep random {key}: draws real numbers, and {key} must be {WHOLE_MULTIPLES[key]}, "
+            f"which a draw almost never is; give its values with a grid"
+        )
     if isinstance(value, bool) or isinstance(value, int) and _is_integer_field(key):
         raise RrArmError(
             f"sweep random {key}: draws real numbers, and {key} is "

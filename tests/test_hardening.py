@@ -1439,6 +1439,18 @@ if hasattr(L, "MAX_DELAY_SAMPLES"):
 
 BOUNDS.append(
     Bound(
+        "MAX_NOISE_STD",
+        "sensor.noise_std",
+        f"must lie in [0, {L.MAX_NOISE_STD:g}] m",
+        lambda sigma: (
+            f"controller: {{control_period: 0.01}}\nsensor: {{noise_std: {number(sigma)}}}"
+        ),
+        below(L.MAX_NOISE_STD),
+        above(L.MAX_NOISE_STD),
+    )
+)
+BOUNDS.append(
+    Bound(
         "MIN_ACCURACY",
         "simulation.simulator.accuracy",
         f"must lie in [{L.MIN_ACCURACY:g}, 1]",

@@ -303,9 +303,11 @@ def test_urdf_torque_limits_are_the_models_effort_limits():
         ("controller: {control_period: 0.02}\nsensor: {delay: -0.02}", "sensor.delay: must be"),
         (
             "controller: {control_period: 0.02}\nsensor: {noise_std: -1}",
-            "sensor.noise_std: must be finite and non-negative",
+            r"sensor.noise_std: must lie in \[0, 1\] m",
         ),
         ("controller: {control_period: 0.02}\nsensor: {noise_std: .inf}", "sensor.noise_std"),
+        ("controller: {control_period: 0.02}\nsensor: {noise_std: 1.5}", "sensor.noise_std"),
+        ("controller: {control_period: true}", "controller.control_period: must be a number"),
         ("sensor: {seed: -1}", "sensor.seed: must be a non-negative integer"),
         ("sensor: {seed: 1.5}", "sensor.seed: must be an integer"),
         ("sensor: {seed: true}", "sensor.seed: must be an integer"),

@@ -259,7 +259,8 @@ BAD_ARMS = [
     ("arm: {min_singular_value: 0}", r"arm\.min_singular_value: must lie in \(0, 1000\]"),
     (
         "arm: {min_singular_value: 0.05}",
-        r"trajectory: the nominal joint path comes too near a singularity at t = 0\.000 s",
+        r"arm\.home: the home pose \(0\.1, 0\.1\) is too near a singularity: .* 0\.0224 < "
+        r"arm\.min_singular_value 0\.05",
     ),
     (
         "initial_joint_offset: [0.1]",
