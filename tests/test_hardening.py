@@ -1725,3 +1725,108 @@ def test_a_finite_horizon_with_weights_far_apart_runs_on_a_symmetric_final_cost(
         )
     )
     assert result.metrics()["final_error"] < 0.01
+
+
+@pytest.mark.parametrize(
+    "args, flag",
+    [
+        (["compare", "--output", "{dir}/same.md", "--markdown", "{dir}/same.md"], "--markdown"),
+        (
+            ["sweep", "--grid", "controller.R=1,2", "--output", "{dir}/s", "--plot", "{dir}/s"],
+            "--plot",
+        ),
+    ],
+)
+def test_two_outputs_of_one_command_may_not_share_a_file(tmp_path, args, flag):
+    (tmp_path / "same.md").write_text("# notes\n")
+    line = refused_fast(*[arg.format(dir=tmp_path) for arg in args])
+    assert line.startswith(f"rr-arm: error: {flag}: ") and "is also --output" in line
+    assert (tmp_path / "same.md").read_text() == "# notes\n"
+
+
+def test_an_output_may_not_be_the_arms_model_file(tmp_path):
+    model = tmp_path / "arm.urdf"
+    model.write_text(
+        (Path(rr_arm.simulation.__file__).parent / "models" / "rr_arm.urdf").read_text()
+    )
+    text = f"arm: {{model: {model}, home: [0.1, 0.1]}}"
+    line = refused("simulate", "--scenario-text", text, "--output", str(model))
+    assert "is the scenario's arm.model" in line
+    assert model.read_text().startswith("<?xml") or "<robot" in model.read_text()
+
+
+def test_an_output_through_a_link_rewrites_its_target_and_keeps_its_mode(tmp_path):
+    target = tmp_path / "run.csv"
+    target.write_text("old\n")
+    target.chmod(0o640)
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    status, _, err = cli(
+        "simulate", "--scenario-text", "simulation: {duration: 0.1}", "--output", str(link)
+    )
+    assert status == 0, err
+    assert link.is_symlink() and target.read_text().startswith("time,x,y")
+    assert stat.S_IMODE(target.stat().st_mode) == 0o640
+
+
+def test_a_read_only_output_is_refused(tmp_path):
+    output = tmp_path / "run.csv"
+    output.write_text("keep\n")
+    output.chmod(0o444)
+    line = refused_fast("simulate", "--output", str(output))
+    assert "is read-only" in line and output.read_text() == "keep\n"
+
+
+@pytest.mark.parametrize("name", ["planar_3r", "spatial_3r"])
+def test_a_home_at_a_singularity_names_arm_home(name):
+    line = refused_fast(
+        "simulate", "--scenario-name", name, "--scenario-text", "arm: {home: [0, 0, 0]}"
+    )
+    assert "arm.home: the home pose (0, 0, 0) is too near a singularity" in line
+
+
+def test_a_plot_in_an_unknown_format_is_refused_before_the_sweep(tmp_path):
+    line = refused_fast("sweep", "--grid", "controller.R=1,2", "--plot", str(tmp_path / "plot.txt"))
+    assert line.startswith("rr-arm: error: --plot: must end in .png, .svg, .pdf")
+
+
+@pytest.mark.parametrize(
+    "key", ["controller.control_period", "sensor.delay", "trajectory.knot_period"]
+)
+def test_random_draws_on_whole_multiples_are_refused(key):
+    line = refused_fast(
+        "sweep", "--scenario-name", "sampled", "--random", f"{key}=±10%", "--samples", "3"
+    )
+    assert f"sweep random {key}: draws real numbers" in line
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    process = subprocess.Popen(
+        [sys.executable, "-m", "rr_arm", "margins"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    process.stdout.close()  # the reader goes away before the first line
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 141
+    assert err == b""
+
+
+def test_a_quick_bench_does_not_write_the_docs_table(tmp_path):
+    page = tmp_path / "performance.md"
+    page.write_text(
+        (Path(__file__).resolve().parent.parent / "docs" / "performance.md").read_text()
+    )
+    line = refused_fast("bench", "--quick", "--markdown", str(page))
+    assert "--markdown: takes a full run's numbers" in line
+
+
+def test_a_loop_slower_than_its_design_is_said_so_not_blamed_on_the_hold():
+    result = simulate(
+        load_scenario(
+            text="controller: {control_period: 0.01}\nsensor: {delay: 0.6}\n"
+            "simulation: {duration: 12}"
+        )
+    )
+    note = result.convergence_note()
+    assert "the loop is slower than its design" in note
