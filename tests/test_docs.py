@@ -90,3 +90,12 @@ def test_the_performance_table_is_the_committed_benchmarks():
     report = json.loads((DOCS / "benchmarks.json").read_text("utf-8"))
     committed = generated_block((DOCS / "performance.md").read_text("utf-8"), PERFORMANCE_TABLE)
     assert committed == performance_markdown(report)
+
+
+def test_the_margins_shown_in_the_results_are_what_the_command_prints(capsys):
+    from rr_arm.cli import main
+
+    text = (DOCS / "results.md").read_text("utf-8")
+    (shown,) = re.findall(r"```\n\$ rr-arm margins\n(.*?)```", text, re.DOTALL)
+    assert main(["margins"]) == 0
+    assert capsys.readouterr().out == shown
