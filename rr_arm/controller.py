@@ -967,6 +967,7 @@ class TvlqrController(Diagram):
         implementation: leaf_system or compiled.
         control_period: T (s), or None for a law applied continuously.
         schedule: the law's KnotSchedule (knot times, points, gains).
+        compiled_law: the CompiledLaw in the diagram, or None for leaf_system.
     """
 
     def __init__(self, *, config, kinematics, path, joint_path, knot_period):
@@ -981,6 +982,7 @@ class TvlqrController(Diagram):
         )
         self.implementation = config.implementation or "leaf_system"
         self.control_period = period = config.control_period
+        self.compiled_law = None
         measurement = None
         if self.implementation == "leaf_system" and period is None:
             builder.AddNamedSystem("law", self.law)
@@ -996,9 +998,10 @@ class TvlqrController(Diagram):
             reference = sampled.get_reference_output_port()
             measurement = sampled.get_measurement_output_port()
         else:
-            ee_position, command, reference = self.law.compiled(sampled=period is not None).AddTo(
-                builder
-            )
+            # Kept for sample(): some laws' compiled form (a feedforward
+            # spline) is costly to make.
+            self.compiled_law = self.law.compiled(sampled=period is not None)
+            ee_position, command, reference = self.compiled_law.AddTo(builder)
         builder.ExportInput(ee_position, "ee_position")
         if self.implementation == "compiled" and period is not None:
             m, n = kinematics.num_task_coordinates, kinematics.num_joints
@@ -1039,7 +1042,7 @@ class TvlqrController(Diagram):
         trajectories are evaluated for all the times at once.
         """
         if self.implementation == "compiled" and self.control_period is None:
-            law = self.law.compiled()
+            law = self.compiled_law
             commands = law.evaluate(times, ee_position)
             if self.saturation is not None:
                 limit = self.saturation_limit

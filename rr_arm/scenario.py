@@ -316,14 +316,8 @@ def _check_finite(value, path):
 
 def check_field(key, *, what="key"):
     """Raises unless ``key`` (dotted, e.g. ``controller.R``) names a scenario field."""
-    schema = Scenario
-    for part in key.split("."):
-        while _is_optional(schema) and len(_alternatives(schema)) == 1:
-            (schema,) = _alternatives(schema)
-        fields = _fields_of(schema) if _is_config(schema) else {}
-        if part not in fields:
-            raise RrArmError(f"{what} {key}: not a scenario field")
-        schema = fields[part]
+    if field_type(Scenario, key) is None:
+        raise RrArmError(f"{what} {key}: not a scenario field")
 
 
 def _key_name(key):

@@ -14,6 +14,7 @@ produces.
 """
 
 import re
+from pathlib import Path
 
 from rr_arm.errors import RrArmError
 from rr_arm.files import write_text_atomically
@@ -164,8 +165,6 @@ def generated_block(text, name):
 
 def write_block(path, name, table):
     """Replaces the table ``name`` between its markers in the Markdown file ``path``."""
-    from pathlib import Path
-
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
