@@ -203,17 +203,13 @@ def write_animation(scenario, paths, *, fps=DEFAULT_FPS, progress=None):
         progress: None, or a function of a path returning a context manager
             that yields a (frame, total) callback for its encoding.
     """
-    from rr_arm.arm import simulated_arm_config
+    from rr_arm.design import make_design
     from rr_arm.files import atomic_output, write_text_atomically
-    from rr_arm.kinematics import make_arm_kinematics, rr_workspace
-    from rr_arm.simulation import simulate
+    from rr_arm.simulation import simulate_design
 
-    result = simulate(scenario)
-    arm = simulated_arm_config(
-        scenario.arm,
-        plant_model=scenario.plant_model,
-        plant_link_lengths=scenario.plant_link_lengths,
-    )
+    design = make_design(scenario)
+    result = simulate_design(design)
+    arm = design.simulated_arm.config
     if paths[0].suffix.lower() == ".html":
         from pydrake.geometry import StartMeshcat
 
@@ -224,13 +220,13 @@ def write_animation(scenario, paths, *, fps=DEFAULT_FPS, progress=None):
         write_text_atomically(paths[0], meshcat.StaticHtml())
         yield paths[0]
         return
-    kinematics = make_arm_kinematics(arm)
+    kinematics = design.simulated_kinematics
     for path in paths:
         animation = record_animation(
             result,
             arm_config=arm,
             kinematics=kinematics,
-            workspace=rr_workspace(arm),
+            workspace=design.simulated_arm.workspace,
             frame_period=1.0 / fps,
         )
         bar = progress(path) if progress else contextlib.nullcontext(None)

@@ -1,38 +1,33 @@
-"""The arm: a URDF or SDF model in a MultibodyPlant, its config, and the shipped models.
+"""The arm: its config, its URDF or SDF model in a MultibodyPlant, and what rr_arm knows of it.
 
 Any model whose joints are revolute or prismatic works: its ``base_frame`` is
 welded to the world and the origin of its ``end_effector_frame`` is the
-tracked point. The shipped 2R of the report (``RR_ARM_MODEL``) is the default;
-for it alone, ``link_lengths`` and ``home_bend`` rewrite and place the arm.
+tracked point. An ``ArmModel`` is such an arm: where its model comes from, its
+plant, its kinematics and how its nominal joint path is found. The shipped 2R
+of the report is an ArmModel that knows more in closed form
+(rr_arm.planar_2r.Planar2R); ``rr_arm.planar_2r.make_arm_model`` is the one
+place that tells the two apart.
 
 This module must not use ``from __future__ import annotations``: the scenario
 loader reads ArmConfig's field types at run time.
 """
 
 import dataclasses
-import functools
 import hashlib
-import math
-import xml.etree.ElementTree as ET
 from importlib import resources
 from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap, Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import FrameIndex
 
-from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
+from rr_arm.joint_path import solve_joint_path
+from rr_arm.kinematics import ArmKinematics
 from rr_arm.limits import shown, shown_text
+from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
-PLANAR_3R_MODEL = "package://rr_arm/models/planar_3r.urdf"
-SPATIAL_3R_MODEL = "package://rr_arm/models/spatial_3r.urdf"
-# The report's arm: 0.5 m links, home θ1 = θ2 = δθ = 0.1 rad.
-RR_ARM_LINK_LENGTHS = (0.5, 0.5)
-RR_ARM_HOME_BEND = 0.1
-# Each link's mass in the 2R's URDF (kg); the inertia is that of a uniform rod.
-LINK_MASS = 1.0
-# The world coordinates a task may track, in the order they must be listed.
-TASK_AXES = ("x", "y", "z")
 SUPPORTED_JOINT_TYPES = ("revolute", "prismatic")
 
 
@@ -67,19 +62,13 @@ class ArmConfig:
     home_bend: float | None = None
 
 
-def is_rr_arm(config):
-    """Whether ``config`` is the shipped 2R, for which the analytic IK and the ring apply."""
-    return config.model == RR_ARM_MODEL
-
-
-def rr_link_lengths(config):
-    """[L1, L2] (m) of the shipped 2R."""
-    return tuple(config.link_lengths) if config.link_lengths is not None else RR_ARM_LINK_LENGTHS
-
-
-def rr_home_bend(config):
-    """δθ (rad) of the shipped 2R."""
-    return config.home_bend if config.home_bend is not None else RR_ARM_HOME_BEND
+def check_arm_config(config):
+    """Raises RrArmError naming the ArmConfig field that is out of range (no model is read)."""
+    TaskSpace(config.task_coordinates)
+    if not 0.0 < config.min_singular_value <= 1e3:
+        raise RrArmError(
+            f"arm.min_singular_value: must lie in (0, 1000], got {config.min_singular_value}"
+        )
 
 
 def simulated_arm_config(config, *, plant_model=None, plant_link_lengths=None):
@@ -102,64 +91,16 @@ def _package_xml():
     return str(resources.files("rr_arm") / "package.xml")
 
 
-def arm_urdf(*, link_lengths):
-    """Returns the URDF text of the shipped 2R with the given link lengths (m).
-
-    The shipped URDF is for 0.5 m links; this rewrites joint2's origin, the
-    ``ee`` joint and each link's visual and inertial so that one file
-    describes every such arm.
-    """
-    lengths = [float(length) for length in link_lengths]
-    if len(lengths) != 2 or not all(0 < length < math.inf for length in lengths):
-        raise RrArmError(
-            f"arm.link_lengths: need two positive lengths in metres, got {list(link_lengths)}"
-        )
-    return _rewritten_urdf(tuple(lengths))
-
-
-@functools.lru_cache(maxsize=64)
-def _rewritten_urdf(lengths):
-    robot = ET.fromstring((models_directory() / "rr_arm.urdf").read_text())
-    for name, length in zip(("link1", "link2"), lengths, strict=True):
-        link = robot.find(f"link[@name='{name}']")
-        link.find("inertial/origin").set("xyz", f"{length / 2!r} 0 0")
-        inertia = link.find("inertial/inertia")
-        rod = LINK_MASS * length**2 / 12.0
-        inertia.set("iyy", repr(rod))
-        inertia.set("izz", repr(rod))
-        # The moment about the link's own axis may not exceed the other two's
-        # sum (the triangle inequality), which a short link's would.
-        inertia.set("ixx", repr(min(float(inertia.get("ixx")), rod)))
-        for visual in link.findall("visual"):
-            cylinder = visual.find("geometry/cylinder")
-            origin = visual.find("origin")
-            if cylinder is not None:
-                cylinder.set("length", repr(length))
-                origin.set("xyz", f"{length / 2!r} 0 0")
-            elif origin is not None:
-                # The sphere that marks the tip of the link.
-                origin.set("xyz", f"{length!r} 0 0")
-    robot.find("joint[@name='joint2']/origin").set("xyz", f"{lengths[0]!r} 0 0")
-    robot.find("joint[@name='ee_joint']/origin").set("xyz", f"{lengths[1]!r} 0 0")
-    return ET.tostring(robot, encoding="unicode")
-
-
-def _package_map():
-    package_map = PackageMap()
-    package_map.AddPackageXml(_package_xml())
-    return package_map
-
-
 @dataclasses.dataclass(frozen=True)
 class ModelSource:
-    """Where a model comes from: a file, or the 2R's rewritten URDF text.
+    """Where a model comes from: a file, or a model's text.
 
     Attributes:
         name: the scenario's ``model`` string, for messages.
         filename: the model file, or None for ``text``.
-        text: the 2R's URDF text, or None for ``filename``.
-        digest: a hash of the model's content, so that a cache keyed by it
-            never reuses an entry for a changed file.
+        text: the model's URDF text (the 2R's, rewritten), or None for ``filename``.
+        digest: a hash of the model's content, so that anything kept for a
+            model is never reused for a changed file.
     """
 
     name: str
@@ -168,16 +109,17 @@ class ModelSource:
     digest: str
 
 
-def model_source(config):
-    """Finds ``config``'s model: the 2R's URDF with its lengths, or a file or package URL.
+def text_source(name, text):
+    """The ModelSource of a URDF given as text."""
+    return ModelSource(name, None, text, hashlib.sha1(text.encode()).hexdigest())
+
+
+def file_source(name):
+    """Finds and reads a model file or package URL once.
 
     Raises:
         RrArmError: the file is missing or unreadable, or a package is unknown.
     """
-    if is_rr_arm(config):
-        text = arm_urdf(link_lengths=rr_link_lengths(config))
-        return ModelSource(config.model, None, text, hashlib.sha1(text.encode()).hexdigest())
-    name = config.model
     if name.startswith("package://"):
         try:
             filename = _package_map().ResolveUrl(name)
@@ -197,6 +139,12 @@ def model_source(config):
     return ModelSource(name, str(path.resolve()), None, hashlib.sha1(content).hexdigest())
 
 
+def _package_map():
+    package_map = PackageMap()
+    package_map.AddPackageXml(_package_xml())
+    return package_map
+
+
 def _first_line(error):
     text = str(error).strip()
     return text.splitlines()[0] if text else type(error).__name__
@@ -207,7 +155,7 @@ def AddArm(*, plant, source, base_frame, model_name=None):
 
     Args:
         plant: a MultibodyPlant that is not finalized.
-        source: the ModelSource (see model_source).
+        source: the ModelSource (see ArmModel.source).
         base_frame: the name of the model's frame to weld to the world; if
             the model already welds it to the world, it is left as it is.
         model_name: the model instance's name, to add more than one arm;
@@ -283,24 +231,148 @@ def check_arm_plant(plant, *, source):
         raise RrArmError(f"arm.model: {shown_text(source.name)} has no moving joints")
 
 
-_plants = Cache("plants", size=32)
+class ArmModel:
+    """An arm of a URDF or SDF model file, and what rr_arm knows of it beyond the plant.
 
+    The model file is found and read once, when the ArmModel is made; its
+    kinematic plant is parsed when first asked for. What a subclass may
+    change (rr_arm.planar_2r.Planar2R does): where the model's text comes
+    from (``_make_source``), the home pose when ``home`` is null
+    (``default_home``), a workspace to draw (``workspace``), how the nominal
+    joint path is found (``solve_joint_path``), the config keys it accepts
+    (``check_config``) and how ``rr-arm compare`` mismatches it
+    (``mismatched``).
 
-def _plant(source, base_frame):
-    from pydrake.multibody.plant import MultibodyPlant
+    Args:
+        config: the arm's ArmConfig, checked (check_arm_config).
 
-    plant = MultibodyPlant(time_step=0.0)
-    AddArm(plant=plant, source=source, base_frame=base_frame)
-    plant.Finalize()
-    check_arm_plant(plant, source=source)
-    return plant
-
-
-def kinematic_plant(config):
-    """A finalized MultibodyPlant of ``config``'s arm, for kinematics; shared per process.
-
-    The plant is cached by the model's content and the base frame, so every
-    caller must treat it as read-only (contexts are per caller).
+    Raises:
+        RrArmError: the model file cannot be found or read.
     """
-    source = model_source(config)
-    return _plants.get((source, config.base_frame), lambda: _plant(source, config.base_frame))
+
+    # The model's workspace for figures (a Workspace ring), or None.
+    workspace = None
+
+    def __init__(self, config):
+        self.config = config
+        self.source = self._make_source()
+        self._plant = None
+        self._kinematics = None
+
+    def _make_source(self):
+        return file_source(self.config.model)
+
+    @property
+    def name(self):
+        """The model as the scenario names it, for messages."""
+        return self.config.model
+
+    @classmethod
+    def check_config(cls, config, *, plant_link_lengths=None):
+        """Raises RrArmError for keys of the shipped 2R's given for another model."""
+        for field_name, value in (
+            ("arm.link_lengths", config.link_lengths),
+            ("arm.home_bend", config.home_bend),
+            ("plant_link_lengths", plant_link_lengths),
+        ):
+            if value is not None:
+                hint = " and use plant_model" if field_name == "plant_link_lengths" else ""
+                raise RrArmError(
+                    f"{field_name}: parameterizes the shipped 2R (arm.model: "
+                    f"{RR_ARM_MODEL}) only; with arm.model {config.model} leave it null{hint}"
+                )
+
+    def plant(self):
+        """The arm's finalized MultibodyPlant for kinematics, parsed once; read-only."""
+        if self._plant is None:
+            plant = MultibodyPlant(time_step=0.0)
+            AddArm(plant=plant, source=self.source, base_frame=self.config.base_frame)
+            plant.Finalize()
+            check_arm_plant(plant, source=self.source)
+            self._plant = plant
+        return self._plant
+
+    def default_home(self):
+        """The home pose when ``home`` is null: None, the plant's default positions."""
+        return None
+
+    def kinematics(self):
+        """The arm's ArmKinematics for its task, with its home pose checked; made once.
+
+        Raises:
+            RrArmError: naming the arm field at fault: a model that does not
+                load, an unknown frame, more task coordinates than joints, a
+                home of the wrong length or outside the joint limits.
+        """
+        if self._kinematics is None:
+            self._kinematics = self._make_kinematics()
+        return self._kinematics
+
+    def _make_kinematics(self):
+        config = self.config
+        task = TaskSpace(config.task_coordinates)
+        plant = self.plant()
+        if not plant.HasFrameNamed(config.end_effector_frame):
+            names = sorted(
+                {plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())}
+            )
+            raise RrArmError(
+                f"arm.end_effector_frame: {shown_text(config.model)} has no frame "
+                f"{shown(config.end_effector_frame)}; its frames are {', '.join(names[:20])}"
+            )
+        n, m = plant.num_positions(), task.size
+        if m > n:
+            raise RrArmError(
+                f"arm.task_coordinates: {m} coordinates {shown(list(task.coordinates))} are "
+                f"more than the {n} joints of {shown_text(config.model)} can track"
+            )
+        home = self.default_home() if config.home is None else config.home
+        if home is not None and len(home) != n:
+            raise RrArmError(
+                f"arm.home: must hold one position per joint ({n} for "
+                f"{shown_text(config.model)}), got {len(home)}"
+            )
+        kinematics = ArmKinematics(
+            plant=plant,
+            end_effector_frame=plant.GetFrameByName(config.end_effector_frame),
+            task_coordinates=task,
+            home=home,
+        )
+        joint = kinematics.limits_violation(kinematics.home_joint_positions)
+        if joint is not None:
+            raise RrArmError(
+                f"arm.home[{joint}]: {kinematics.home_joint_positions[joint]:.6g} lies outside "
+                f"{kinematics.joint_names[joint]}'s limits "
+                f"[{kinematics.lower_limits[joint]:.6g}, {kinematics.upper_limits[joint]:.6g}]"
+            )
+        return kinematics
+
+    def solve_joint_path(self, *, path, trajectory, knot_period):
+        """The nominal joint path along ``path`` (from the home pose's tracked point), checked.
+
+        Drake's InverseKinematics at every millisecond (rr_arm.joint_path).
+        ``trajectory`` is the TrajectoryConfig the path was made from.
+
+        Raises:
+            RrArmError: IK fails, or the path leaves the joint limits or the
+                singularity margin (naming the time and the point).
+        """
+        return solve_joint_path(
+            kinematics=self.kinematics(),
+            path=path,
+            knot_period=knot_period,
+            min_singular_value=self.config.min_singular_value,
+        )
+
+    def mismatched(self, scenario):
+        """Scenario keys that run this arm's model mismatched (``rr-arm compare``), or None.
+
+        A model file's arm: the scenario's own ``plant_model``, if it has one.
+        """
+        if scenario.plant_model is None:
+            return None
+        return {"plant_model": scenario.plant_model}
+
+    def null_values(self):
+        """What each of this arm's config keys left null means, for keys that a sweep varies."""
+        return {}

@@ -31,9 +31,10 @@ from rr_arm import caches
 from rr_arm.errors import RrArmError
 
 IMPLEMENTATIONS = ("leaf_system", "compiled")
-# What a single timed run makes afresh: the gains and what is built from them.
-# The arm's model and nominal joint path come with the loaded scenario.
-PER_RUN_CACHES = ("knot_schedules", "held_knot_trajectories")
+# What a single timed run makes afresh: the law (its gains). The arm's model
+# and nominal joint path are kept per process (rr_arm.design), as the scipy
+# loop's closed-form kinematics need no solving.
+PER_RUN_CACHES = ("laws",)
 # The cost-growth measurements: knot periods over the report's 5 s path
 # (51, 501 and 5,001 knots) and the shipped arms.
 KNOT_PERIODS = (0.1, 0.01, 0.001)
@@ -110,11 +111,11 @@ def _timed(function):
 
 
 def _with_implementation(scenario, implementation):
-    import copy
+    """``scenario`` with ``controller.implementation`` set (null for None)."""
+    from rr_arm.scenario import load_scenario
 
-    scenario = copy.deepcopy(scenario)
-    scenario.controller.implementation = implementation
-    return scenario
+    value = "null" if implementation is None else implementation
+    return load_scenario(base=scenario, text=f"controller: {{implementation: {value}}}")
 
 
 def _c_loop(scenario):
@@ -150,7 +151,7 @@ def _c_loop(scenario):
 
 
 def _simulate_stats(scenario, repeats):
-    from rr_arm.simulation import simulate
+    from rr_arm.run import simulate
 
     simulate(scenario)
     runs = []
@@ -182,6 +183,7 @@ def _case_breakdown(base, cases=20):
     from pydrake.common.yaml import yaml_dump_typed
 
     from rr_arm.closed_loop import MakeClosedLoop
+    from rr_arm.design import make_design
     from rr_arm.sweep import load_case, run_case
 
     text = yaml_dump_typed(base)
@@ -195,7 +197,11 @@ def _case_breakdown(base, cases=20):
     for case in overrides:
         elapsed, scenario = _timed(lambda case=case: load_case(text, case))
         load.append(elapsed)
-        build.append(_timed(lambda scenario=scenario: MakeClosedLoop(scenario))[0])
+        build.append(
+            _timed(lambda scenario=scenario: MakeClosedLoop(make_design(scenario, where="sweep")))[
+                0
+            ]
+        )
     return {
         "case_ms": 1e3 * float(np.median(total)),
         "load_scenario_ms": 1e3 * float(np.median(load)),
@@ -211,10 +217,11 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
         raise RrArmError(
             "rr-arm bench: the scipy baseline needs scipy: pip install 'rr_arm[bench]'"
         ) from None
-    from rr_arm.closed_loop import MakeClosedLoop
-    from rr_arm.controller import ControllerConfig, TvlqrController
+    from rr_arm.controller import ControllerConfig
+    from rr_arm.design import make_design
+    from rr_arm.laws import synthesize
+    from rr_arm.run import simulate
     from rr_arm.scenario import load_scenario
-    from rr_arm.simulation import simulate
     from rr_arm.sweep import InlineExecutor, default_executor
 
     if repeats < 1 or cold_starts < 1:
@@ -251,17 +258,16 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
             "ratio_to_c_loop": (stats["median_s"] / c_loop["median_s"]) if c_loop else None,
         }
 
-    closed_loop = MakeClosedLoop(report)
+    design = make_design(report)
 
     def synthesis(**options):
         def build():
             # The gains, made afresh each time.
-            caches.clear(*PER_RUN_CACHES)
-            TvlqrController(
-                config=ControllerConfig(**options),
-                kinematics=closed_loop.nominal_kinematics,
-                path=closed_loop.path,
-                joint_path=closed_loop.joint_path,
+            synthesize(
+                ControllerConfig(**options),
+                path=design.path,
+                kinematics=design.kinematics,
+                joint_path=design.joint_path,
                 knot_period=0.1,
             )
 

@@ -16,22 +16,19 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
-from rr_arm.arm import is_rr_arm
-from rr_arm.closed_loop import initial_joint_positions, make_plant_kinematics
-from rr_arm.controller import LAWS
+from rr_arm.design import make_design
 from rr_arm.files import write_csv
 from rr_arm.gains import DESIGN_MODELS
-from rr_arm.kinematics import EndEffectorPosition, make_arm_kinematics
+from rr_arm.kinematics import EndEffectorPosition
+from rr_arm.laws import LAWS
 from rr_arm.reproduce import describe_matrix
+from rr_arm.results import SimulationResult
 from rr_arm.scenario import load_scenario
-from rr_arm.simulation import SimulationResult, sample_times, simulate
-from rr_arm.trajectory import make_path
+from rr_arm.simulation import sample_times, simulate_design
 
-# (reference, feedforward, synthesis): the valid combinations, as the
-# controller defines them.
+# (reference, feedforward, synthesis): the valid combinations, as the laws
+# define them.
 COMBINATIONS = tuple(LAWS)
-# The shipped 2R's mismatched arm: the report's 0.55/0.45 m links.
-RR_MISMATCHED_LINK_LENGTHS = [0.55, 0.45]
 R_SCALES = (1.0, 0.1)
 # The path error is judged after this settling time (s).
 SETTLING_TIME = 0.5
@@ -54,18 +51,21 @@ COLUMNS = (
 
 
 def arms(base):
-    """The arms each combination runs on: (label, scenario overrides).
+    """The arms each combination runs on: (label, scenario overrides), for a base Design.
 
-    The nominal arm; and a mismatched one: the report's 0.55/0.45 m links for
-    the shipped 2R, or the base scenario's own ``plant_model`` for any other
-    arm (none without one).
+    The nominal arm; and a mismatched one, as its arm model says
+    (ArmModel.mismatched): the report's 0.55/0.45 m links for the shipped
+    2R, the base scenario's own ``plant_model`` for any other arm (none
+    without one).
     """
     nominal = ("nominal", {"plant_model": None, "plant_link_lengths": None})
-    if is_rr_arm(base.arm):
-        return (nominal, ("mismatched", {"plant_link_lengths": RR_MISMATCHED_LINK_LENGTHS}))
-    if base.plant_model is not None:
-        return (nominal, ("mismatched", {"plant_model": base.plant_model}))
-    return (nominal,)
+    mismatched = base.arm.mismatched(base.scenario)
+    if mismatched is None:
+        return (nominal,)
+    return (
+        nominal,
+        ("mismatched", {"plant_model": None, "plant_link_lengths": None, **mismatched}),
+    )
 
 
 class _PositionToPose(LeafSystem):
@@ -87,8 +87,8 @@ class _PositionToPose(LeafSystem):
         output.set_value(RigidTransform(translation))
 
 
-def simulate_differential_ik(scenario):
-    """Follows the scenario's path with Drake's DifferentialInverseKinematicsIntegrator.
+def simulate_differential_ik(design):
+    """Follows a Design's path with Drake's DifferentialInverseKinematicsIntegrator.
 
     The integrator works on the *nominal* plant, tracking only the task
     coordinates of the tip, with a time step of ``simulation.log_period``;
@@ -100,12 +100,11 @@ def simulate_differential_ik(scenario):
         A SimulationResult; its commands are the joint-angle differences over
         each step, its reference is p(t).
     """
-    nominal = make_arm_kinematics(scenario.arm)
-    plant = make_plant_kinematics(scenario, nominal)
-    path = make_path(scenario.trajectory, start=nominal.forward(nominal.home_joint_positions))
+    scenario = design.scenario
+    nominal, plant, path = design.kinematics, design.simulated_kinematics, design.path
     step = scenario.simulation.log_period
     n = nominal.num_joints
-    rows = [("x", "y", "z").index(axis) for axis in nominal.task_coordinates]
+    rows = design.task.rows
     parameters = DifferentialInverseKinematicsParameters(num_positions=n, num_velocities=n)
     parameters.set_end_effector_velocity_flag([False] * 3 + [i in rows for i in range(3)])
     parameters.set_nominal_joint_position(nominal.home_joint_positions)
@@ -134,7 +133,12 @@ def simulate_differential_ik(scenario):
     context = simulator.get_mutable_context()
     diff_ik.SetPositions(
         diff_ik.GetMyMutableContextFromRoot(context),
-        initial_joint_positions(scenario, nominal),
+        nominal.home_joint_positions
+        + (
+            0.0
+            if scenario.initial_joint_offset is None
+            else np.asarray(scenario.initial_joint_offset)
+        ),
     )
     times = sample_times(duration=scenario.simulation.duration, log_period=step)
     start = time.perf_counter()
@@ -159,7 +163,7 @@ def simulate_differential_ik(scenario):
         num_derivative_evaluations=0,
         synthesis_wall_time=synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
-        task_coordinates=nominal.task_coordinates,
+        task=design.task,
     )
 
 
@@ -179,24 +183,24 @@ def _row(result, **labels):
     }
 
 
-def compare(*, name=None, filename=None, text=None, progress=None):
+def compare(base=None, *, progress=None):
     """Runs every valid combination for R = I and 0.1 I on the nominal and mismatched arm.
 
-    The base scenario is ``load_scenario(name=name, filename=filename, text=text)``;
-    each row overrides R (scaled identity), the simulated arm (see arms),
-    design_model, reference, feedforward and synthesis. A row per arm
-    follows Drake's DifferentialInverseKinematicsIntegrator along the same
-    path.
+    Each row overrides the base design's scenario: R (scaled identity), the
+    simulated arm (see arms), design_model, reference, feedforward and
+    synthesis. A row per arm follows Drake's
+    DifferentialInverseKinematicsIntegrator along the same path.
 
     Args:
+        base: the base Design (rr_arm.design.make_design); None for the
+            report's.
         progress: called with each finished row, e.g. to print it.
 
     Returns:
         A list of dicts with COLUMNS' keys.
     """
-    # Loaded once, so a bad base scenario is refused before the long loop.
-    base = load_scenario(name=name, filename=filename, text=text)
-    num_joints = make_arm_kinematics(base.arm).num_joints
+    base = base or make_design(load_scenario(name="report"))
+    num_joints = base.kinematics.num_joints
     rows = []
     for (arm, overrides), r, design_model, (reference, feedforward, synthesis) in itertools.product(
         arms(base), R_SCALES, DESIGN_MODELS, COMBINATIONS
@@ -215,7 +219,7 @@ def compare(*, name=None, filename=None, text=None, progress=None):
             },
         )
         row = _row(
-            simulate(scenario),
+            simulate_design(make_design(scenario)),
             plant=scenario.plant,
             arm=arm,
             R=describe_matrix(scenario.controller.R),
@@ -230,7 +234,7 @@ def compare(*, name=None, filename=None, text=None, progress=None):
     for arm, overrides in arms(base):
         scenario = _with(base, overrides)
         row = _row(
-            simulate_differential_ik(scenario),
+            simulate_differential_ik(make_design(scenario)),
             plant="kinematic",
             arm=arm,
             R="-",
@@ -246,8 +250,8 @@ def compare(*, name=None, filename=None, text=None, progress=None):
 
 
 def _with(base, values):
-    """``base`` with ``values`` (a nested dict of scenario keys) merged over it."""
-    return load_scenario(base=base, text=yaml_dump(values))
+    """The base Design's scenario with ``values`` (nested scenario keys) merged over it."""
+    return load_scenario(base=base.scenario, text=yaml_dump(values))
 
 
 def write_comparison(rows, path):

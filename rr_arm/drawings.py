@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 from rr_arm.closed_loop import MakeClosedLoop
+from rr_arm.design import make_design
 from rr_arm.files import OutputError, atomic_output, write_text_atomically
 from rr_arm.scenario import load_scenario
 
@@ -42,7 +43,7 @@ def normalize_graphviz(dot):
 def closed_loop_dot(scenario=None):
     """A closed-loop diagram's Graphviz DOT (``GetGraphvizString``), ids renumbered."""
     scenario = scenario or load_scenario(name="report")
-    return normalize_graphviz(MakeClosedLoop(scenario).diagram.GetGraphvizString())
+    return normalize_graphviz(MakeClosedLoop(make_design(scenario)).diagram.GetGraphvizString())
 
 
 def drawing_dot(stem, scenario=None):

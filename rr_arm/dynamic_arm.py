@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamicsController
 
-from rr_arm.arm import AddArm, check_arm_plant, model_source
+from rr_arm.arm import AddArm, check_arm_plant
 from rr_arm.errors import RrArmError
 from rr_arm.limits import shown
 
@@ -54,11 +54,12 @@ class DynamicsConfig:
     torque_limits: list[float] | str | None = None
 
 
-def check_dynamics_config(config, *, plant_name, num_joints):
+def check_dynamics_config(config, *, plant_name, num_joints=None):
     """Raises RrArmError naming the dynamics field that is out of range.
 
     ``plant_name`` is the scenario's plant (torque limits need the dynamic
-    one) and ``num_joints`` the arm's number of joints.
+    one) and ``num_joints`` the arm's number of joints (None: the arm's model
+    is not read, and the torque limits' count is not checked).
     """
     for field_name, value, top in (
         ("dynamics.natural_frequency", config.natural_frequency, 1000.0),
@@ -81,7 +82,7 @@ def check_dynamics_config(config, *, plant_name, num_joints):
                 f"got {shown(limits)}"
             )
         return
-    if len(limits) != num_joints:
+    if num_joints is not None and len(limits) != num_joints:
         raise RrArmError(
             f"dynamics.torque_limits: must hold one limit per joint ({num_joints}), "
             f"got {len(limits)}"
@@ -113,14 +114,14 @@ def torque_limits(config, plant):
     return np.asarray(limits, dtype=float)
 
 
-def make_arm_plant(*, arm_config, gravity_in_plane, initial_joint_positions=None):
+def make_arm_plant(*, arm, gravity_in_plane, initial_joint_positions=None):
     """A finalized continuous-time MultibodyPlant of the arm, with dynamics and actuators.
 
     A model without actuators gets one per joint; a model with some must
     actuate every joint, in the order of the joints.
 
     Args:
-        arm_config: the ArmConfig of the arm.
+        arm: the arm's ArmModel (rr_arm.arm).
         gravity_in_plane: whether gravity acts along −y rather than −z.
         initial_joint_positions: the plant's default θ, if given.
 
@@ -128,9 +129,9 @@ def make_arm_plant(*, arm_config, gravity_in_plane, initial_joint_positions=None
         RrArmError: the model has a joint without an actuator, or a link
             without mass that leaves its mass matrix singular.
     """
-    source = model_source(arm_config)
+    source = arm.source
     plant = MultibodyPlant(time_step=0.0)
-    model = AddArm(plant=plant, source=source, base_frame=arm_config.base_frame)
+    model = AddArm(plant=plant, source=source, base_frame=arm.config.base_frame)
     if plant.num_actuators() == 0:
         # Before Finalize a joint's place in the positions is unknown; the
         # joints' own order is the file's, which the actuators then follow.
@@ -173,7 +174,7 @@ def inverse_dynamics_gains(*, natural_frequency, damping_ratio, num_joints):
     return kp, np.zeros(num_joints), kd
 
 
-def make_inverse_dynamics_controller(*, arm_config, config):
+def make_inverse_dynamics_controller(*, model, config):
     """Drake's InverseDynamicsController on a model of the arm (the controller's belief).
 
     Its inputs are ``estimated_state`` and ``desired_state`` ([θ, θ̇], 2n
@@ -181,10 +182,10 @@ def make_inverse_dynamics_controller(*, arm_config, config):
     input.
 
     Args:
-        arm_config: the ArmConfig of the nominal arm.
+        model: the nominal arm's dynamic MultibodyPlant (make_arm_plant); the
+            controller computes with it, and it is in no diagram.
         config: the DynamicsConfig.
     """
-    model = make_arm_plant(arm_config=arm_config, gravity_in_plane=config.gravity_in_plane)
     kp, ki, kd = inverse_dynamics_gains(
         natural_frequency=config.natural_frequency,
         damping_ratio=config.damping_ratio,

@@ -3,8 +3,8 @@
 Everything here is data made once from the arm's nominal model, before any
 system is built: the knot schedule (knot times, the path's points there, the
 nominal joint positions and Jacobians, and the gains), the nominal joint
-velocity for feedforward, and Drake's finite-horizon LQR result. The laws in
-rr_arm.controller are small systems built from that data.
+velocity for feedforward, and Drake's finite-horizon LQR result. The laws
+(rr_arm.laws) are made from them.
 """
 
 import dataclasses
@@ -21,15 +21,12 @@ from pydrake.systems.controllers import (
 from pydrake.systems.primitives import TrajectoryAffineSystem
 from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
-from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import (
     check_times,
-    jacobians_at,
     minimum_norm_joint_velocities,
     minimum_norm_joint_velocity,
 )
-from rr_arm.kinematics import symbolic_kinematics
 from rr_arm.limits import shown
 from rr_arm.trajectory import knot_times as make_knot_times
 
@@ -159,43 +156,12 @@ def knots_of(*, path, kinematics, joint_path, knot_period):
         times=times,
         points=path.vector_values(times).T,
         joint_positions=joint_positions,
-        jacobians=jacobians_at(kinematics, joint_positions),
+        jacobians=kinematics.jacobians(joint_positions),
     )
-
-
-_schedules = Cache("knot_schedules", size=64)
 
 
 def make_knot_schedule(*, path, kinematics, joint_path, Q, R, design_model, knot_period):
-    """Drake's LQR at every knot, linearized at the knot's nominal joint positions.
-
-    Kept per process: cases of a sweep that vary only the simulated arm share
-    their gains. The key is the joint path and the plant themselves (kept
-    alive in the entry; the joint path is made from the arm and the path, so
-    it stands for both) and every other input.
-    """
-    key = (
-        id(joint_path),
-        id(kinematics.plant),
-        kinematics.end_effector_frame.name(),
-        kinematics.task_coordinates,
-        np.asarray(Q, dtype=float).tobytes(),
-        np.asarray(R, dtype=float).tobytes(),
-        design_model,
-        float(knot_period),
-    )
-    entry = _schedules.get(
-        key,
-        lambda: (
-            joint_path,
-            kinematics.plant,
-            _knot_schedule(path, kinematics, joint_path, Q, R, design_model, knot_period),
-        ),
-    )
-    return entry[2]
-
-
-def _knot_schedule(path, kinematics, joint_path, Q, R, design_model, knot_period):
+    """Drake's LQR at every knot, linearized at the knot's nominal joint positions."""
     knots = knots_of(
         path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
     )
@@ -238,7 +204,7 @@ class NominalJointVelocity:
         times = check_times(
             duration=duration, knots=make_knot_times(duration=duration, knot_period=knot_period)
         )
-        J = symbolic_kinematics(self._kinematics).jacobian(self._joint_path.values(times))
+        J = self._kinematics.jacobians(self._joint_path.values(times))
         values = minimum_norm_joint_velocities(J, self._velocity.vector_values(times).T).T
 
         def slope(i0, i1, i2):
@@ -397,11 +363,10 @@ def _mean_jacobians(kinematics, joints):
     exactly J̄_n (θ_{n+1} − θ_n); five Gauss–Legendre nodes give it to
     round-off for steps of a tenth of a radian.
     """
-    kinematics = symbolic_kinematics(kinematics)
     steps = np.diff(joints, axis=0)
     mean = 0.0
     for node, weight in zip(_NODES, _WEIGHTS, strict=True):
-        mean = mean + weight * kinematics.jacobian(joints[:-1] + node * steps)
+        mean = mean + weight * kinematics.jacobians(joints[:-1] + node * steps)
     return mean
 
 

@@ -3,7 +3,8 @@
 The controller linearizes the arm at θ̄(t): at each knot, and along the whole
 path for the finite-horizon synthesis and the feedforward. How θ̄ is found:
 
-- the shipped 2R keeps its analytic IK on the home pose's elbow branch;
+- an arm with a closed-form inverse (the shipped 2R, rr_arm.planar_2r)
+  gives it, and it is checked here like any other;
 - any other arm uses Drake's ``InverseKinematics`` (SNOPT, or IPOPT where
   SNOPT is missing) at every point of the check grid (every millisecond, and
   every knot time), each solve warm-started from the point before and
@@ -25,27 +26,11 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from pydrake.trajectories import PiecewisePolynomial
 
-from rr_arm.arm import is_rr_arm, model_source, rr_home_bend, rr_link_lengths
-from rr_arm.caches import Cache
 from rr_arm.errors import RrArmError
-from rr_arm.kinematics import (
-    make_arm_kinematics,
-    rr_inverse,
-    rr_inverse_many,
-    rr_workspace,
-    symbolic_kinematics,
-)
-from rr_arm.trajectory import (
-    PATH_CHECK_SPACING,
-    check_path_in_workspace,
-    format_point,
-    knot_times,
-    make_path,
-)
+from rr_arm.trajectory import PATH_CHECK_SPACING, format_point, knot_times
 
 # An IK solution must put the tracked point this close to the path (m).
 IK_TOLERANCE = 1e-10
-_joint_paths = Cache("joint_paths", size=64)
 
 
 def minimum_norm_joint_velocity(J, velocity):
@@ -64,37 +49,6 @@ def minimum_norm_joint_velocities(J, velocities):
         return np.linalg.solve(J, v)[:, :, 0]
     Jt = np.swapaxes(J, 1, 2)
     return (Jt @ np.linalg.solve(J @ Jt, v))[:, :, 0]
-
-
-class AnalyticJointPath:
-    """θ̄(t) = IK(p(t)) for the shipped 2R, in closed form at any time.
-
-    Args:
-        path: p(t), a 2×1 trajectory (m).
-        link_lengths: [L1, L2] (m).
-        home_bend: δθ (rad), which bounds the elbow angle.
-    """
-
-    def __init__(self, *, path, link_lengths, home_bend):
-        self._path = path
-        self._link_lengths = tuple(link_lengths)
-        self._home_bend = home_bend
-
-    def value(self, time):
-        """θ̄(t) (rad)."""
-        return rr_inverse(
-            self._path.value(time)[:, 0],
-            link_lengths=self._link_lengths,
-            home_bend=self._home_bend,
-        )
-
-    def values(self, times):
-        """θ̄ at each of ``times`` (N×2, rad)."""
-        return rr_inverse_many(
-            self._path.vector_values(np.asarray(times, dtype=float)).T,
-            link_lengths=self._link_lengths,
-            home_bend=self._home_bend,
-        )
 
 
 class SampledJointPath:
@@ -136,7 +90,7 @@ class _InverseKinematics:
         self._with_joint_limits = with_joint_limits
         self._ik = InverseKinematics(plant, with_joint_limits=with_joint_limits)
         self._q = self._ik.q()
-        self._rows = [("x", "y", "z").index(axis) for axis in kinematics.task_coordinates]
+        self._rows = kinematics.task.rows
         self._position = self._ik.AddPositionConstraint(
             kinematics.end_effector_frame,
             np.zeros(3),
@@ -220,15 +174,6 @@ def _ik_failure(kinematics, path, time, previous):
     )
 
 
-def jacobians_at(kinematics, positions):
-    """The task Jacobian at each row of ``positions``: vectorized where the plant allows."""
-    try:
-        return symbolic_kinematics(kinematics).jacobian(positions)
-    except (RuntimeError, NotImplementedError):
-        # A user's plant that does not convert to symbolic scalars.
-        return np.array([kinematics.jacobian(theta) for theta in positions])
-
-
 def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singular_value):
     """Raises if θ̄ leaves the joint limits or the singularity margin anywhere on the grid.
 
@@ -259,71 +204,6 @@ def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singu
             f"task Jacobian's smallest singular value is {smallest[i]:.3g} < "
             f"arm.min_singular_value {min_singular_value:g}; move the goal or waypoints"
         )
-
-
-def make_joint_path(arm_config, trajectory_config):
-    """The nominal joint path of a scenario's arm along its path, checked.
-
-    Kept per process, keyed by the model's content and every config value it
-    depends on, so a repeated call is free and a changed input is never
-    served a stale path.
-
-    Returns:
-        An AnalyticJointPath (the shipped 2R) or a SampledJointPath.
-
-    Raises:
-        RrArmError: a goal or waypoint outside the 2R's ring, IK fails
-            (naming the time and the point), or the path leaves the joint
-            limits or the singularity margin.
-    """
-    key = (
-        model_source(arm_config),
-        arm_config.base_frame,
-        arm_config.end_effector_frame,
-        tuple(arm_config.task_coordinates),
-        None if arm_config.home is None else tuple(arm_config.home),
-        arm_config.home_bend,
-        float(arm_config.min_singular_value),
-        tuple(float(v) for v in trajectory_config.goal),
-        tuple(tuple(float(v) for v in point) for point in trajectory_config.waypoints),
-        float(trajectory_config.duration),
-        float(trajectory_config.knot_period),
-    )
-    return _joint_paths.get(key, lambda: _solve_joint_path(arm_config, trajectory_config))
-
-
-def _check_in_ring(arm_config, trajectory_config, path):
-    workspace = rr_workspace(arm_config)
-    named_points = [("trajectory.goal", trajectory_config.goal)] + [
-        (f"trajectory.waypoints[{i}]", p) for i, p in enumerate(trajectory_config.waypoints)
-    ]
-    for field_name, p in named_points:
-        if not workspace.contains(p):
-            raise RrArmError(
-                f"{field_name}: ({p[0]:.6g}, {p[1]:.6g}) has radius {math.hypot(*p):.6g} m, "
-                f"outside the constrained workspace: allowed radius {workspace.describe()}"
-            )
-    check_path_in_workspace(path=path, workspace=workspace)
-
-
-def _solve_joint_path(arm_config, trajectory_config):
-    kinematics = make_arm_kinematics(arm_config)
-    path = make_path(trajectory_config, start=kinematics.forward(kinematics.home_joint_positions))
-    analytic = None
-    if is_rr_arm(arm_config):
-        _check_in_ring(arm_config, trajectory_config, path)
-        analytic = AnalyticJointPath(
-            path=path,
-            link_lengths=rr_link_lengths(arm_config),
-            home_bend=rr_home_bend(arm_config),
-        )
-    return solve_joint_path(
-        kinematics=kinematics,
-        path=path,
-        knot_period=trajectory_config.knot_period,
-        min_singular_value=arm_config.min_singular_value,
-        analytic=analytic,
-    )
 
 
 def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analytic=None):
@@ -364,7 +244,7 @@ def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analy
         positions = analytic.values(times)
     else:
         positions, failure = _solve_along(kinematics, path, times)
-    jacobians = jacobians_at(kinematics, positions)
+    jacobians = kinematics.jacobians(positions)
     # Where IK fails, what came before says why first: a path that runs into
     # a singularity is out of reach beyond it.
     check_joint_path(

@@ -223,22 +223,3 @@ def control_periods(knot_period, *, count=6):
 
     periods = [knot_period / divisor for divisor in (1, 2, 4, 5, 10, 20)]
     return [period for period in periods if period >= MIN_CONTROL_PERIOD][:count]
-
-
-def scenario_schedule(scenario):
-    """The knot schedule (gains along the path) of a checked scenario's controller."""
-    from rr_arm.controller import MakeTvlqrLaw
-    from rr_arm.joint_path import make_joint_path
-    from rr_arm.kinematics import make_arm_kinematics
-    from rr_arm.trajectory import make_path
-
-    kinematics = make_arm_kinematics(scenario.arm)
-    path = make_path(scenario.trajectory, start=kinematics.forward(kinematics.home_joint_positions))
-    law = MakeTvlqrLaw(
-        config=scenario.controller,
-        kinematics=kinematics,
-        path=path,
-        joint_path=make_joint_path(scenario.arm, scenario.trajectory),
-        knot_period=scenario.trajectory.knot_period,
-    )
-    return law.schedule

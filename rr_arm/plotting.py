@@ -12,7 +12,7 @@ import itertools
 
 import numpy as np
 
-from rr_arm.arm import TASK_AXES
+from rr_arm.task import TASK_AXES
 
 # Colors shared across figures.
 PATH_COLOR = "tab:green"

@@ -7,7 +7,8 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
-from rr_arm.arm import AddArm, model_source
+from rr_arm.arm import AddArm
+from rr_arm.planar_2r import make_arm_model
 
 
 def AddJointReplay(*, builder, result, arm_config):
@@ -24,7 +25,7 @@ def AddJointReplay(*, builder, result, arm_config):
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     plant = MultibodyPlant(time_step=0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    AddArm(plant=plant, source=model_source(arm_config), base_frame=arm_config.base_frame)
+    AddArm(plant=plant, source=make_arm_model(arm_config).source, base_frame=arm_config.base_frame)
     plant.Finalize()
     joints = PiecewisePolynomial.FirstOrderHold(result.time, result.joint_positions.T)
     source = builder.AddNamedSystem("joint_positions_replay", TrajectorySource(joints))
@@ -38,12 +39,7 @@ def AddJointReplay(*, builder, result, arm_config):
 
 def path_in_world(result):
     """The logged path p(t) as world points, 3×N, untracked coordinates at 0 (m)."""
-    from rr_arm.arm import TASK_AXES
-
-    points = np.zeros((3, len(result.time)))
-    for row, axis in enumerate(result.task_coordinates):
-        points[TASK_AXES.index(axis)] = result.path[:, row]
-    return points
+    return result.task.to_world(result.path).T
 
 
 # How far (rad) the top-down camera leans from the vertical, towards −y. Looking
@@ -63,9 +59,7 @@ def run_extent(result, *, arm_config):
     Returns:
         (lower, upper): the box's corners, each a length-3 array.
     """
-    from rr_arm.kinematics import make_arm_kinematics
-
-    kinematics = make_arm_kinematics(arm_config)
+    kinematics = make_arm_model(arm_config).kinematics()
     points = np.vstack(
         [kinematics.link_points(q) for q in result.joint_positions] + [path_in_world(result).T]
     )

@@ -4,11 +4,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rr_arm.arm import simulated_arm_config
+from rr_arm.design import make_design
 from rr_arm.files import OutputError, atomic_output, write_csv
-from rr_arm.kinematics import make_arm_kinematics, rr_workspace
+from rr_arm.results import METRIC_NAMES
 from rr_arm.scenario import load_scenario
-from rr_arm.simulation import METRIC_NAMES, simulate
+from rr_arm.simulation import simulate_design
 
 # The runs behind the report's pictures: (run name, scenario name, scenario
 # text over it, figure label).
@@ -36,18 +36,19 @@ def describe_matrix(matrix):
 
 
 def run_report_cases():
-    """Simulates RUNS; returns {run name: (scenario name, scenario, SimulationResult)}."""
+    """Simulates RUNS; returns {run name: (scenario name, Design, SimulationResult)}."""
     runs = {}
     for run, name, text, _ in RUNS:
-        scenario = load_scenario(name=name, text=text)
-        runs[run] = (name, scenario, simulate(scenario))
+        design = make_design(load_scenario(name=name, text=text))
+        runs[run] = (name, design, simulate_design(design))
     return runs
 
 
 def metrics_rows(runs):
     """One dict per run with METRICS_HEADER's keys."""
     rows = []
-    for run, (name, scenario, result) in runs.items():
+    for run, (name, design, result) in runs.items():
+        scenario = design.scenario
         row = {
             "run": run,
             "scenario": name,
@@ -91,8 +92,63 @@ def save_figure(fig, path_stem):
     return paths
 
 
+def _configurations(runs, labels):
+    from rr_arm.plotting import plot_configurations
+
+    _, design, result = runs["report"]
+    return plot_configurations(
+        result,
+        design.simulated_kinematics,
+        workspace=design.simulated_arm.workspace,
+        waypoints=design.scenario.trajectory.waypoints,
+    )
+
+
+def _tracking(runs, labels):
+    from rr_arm.plotting import plot_tracking
+
+    return plot_tracking([(labels[run], runs[run][2]) for run in ("report", "report_low_r")])
+
+
+def _uncertainty(runs, labels):
+    from rr_arm.plotting import plot_uncertainty
+
+    return plot_uncertainty(
+        runs["report"][2],
+        runs["model_uncertainty"][2],
+        labels=("nominal arm 0.5/0.5 m", "mismatched arm 0.55/0.45 m"),
+    )
+
+
+def _dynamic(runs, labels):
+    from rr_arm.plotting import plot_dynamic
+
+    return plot_dynamic(
+        [
+            (labels[run], runs[run][2], runs[f"{run}_dynamic"][2])
+            for run in ("report", "report_low_r")
+        ]
+    )
+
+
+# The figures reproduce writes, each in FIGURE_FORMATS: file stem → what draws
+# it from the runs.
+FIGURES = {
+    "figure2_configurations": _configurations,
+    "figure3_tracking": _tracking,
+    "figure_uncertainty": _uncertainty,
+    "figure_dynamic": _dynamic,
+}
+
+
+def output_names():
+    """The files reproduce writes: the figures, ``metrics.csv`` and each run's CSV."""
+    figures = [f"{stem}.{suffix}" for stem in FIGURES for suffix in FIGURE_FORMATS]
+    return (*figures, "metrics.csv", *(f"run_{run}.csv" for run, *_ in RUNS))
+
+
 def reproduce(output_dir):
-    """Runs RUNS and writes the figures, ``metrics.csv`` and each run's CSV.
+    """Runs RUNS and writes the FIGURES, ``metrics.csv`` and each run's CSV.
 
     Returns:
         (metrics rows, list of written paths).
@@ -102,13 +158,6 @@ def reproduce(output_dir):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rr_arm.plotting import (
-        plot_configurations,
-        plot_dynamic,
-        plot_tracking,
-        plot_uncertainty,
-    )
-
     output_dir = Path(output_dir)
     if output_dir.exists() and not output_dir.is_dir():
         raise OutputError(output_dir, "exists and is not a directory")
@@ -116,47 +165,16 @@ def reproduce(output_dir):
     output_dir.mkdir(parents=True, exist_ok=True)
     written = []
     labels = {run: label for run, _, _, label in RUNS}
-    results = {run: result for run, (_, _, result) in runs.items()}
-
-    _, report_scenario, report_result = runs["report"]
-    plant = simulated_arm_config(
-        report_scenario.arm, plant_link_lengths=report_scenario.plant_link_lengths
-    )
-    fig = plot_configurations(
-        report_result,
-        make_arm_kinematics(plant),
-        workspace=rr_workspace(plant),
-        waypoints=report_scenario.trajectory.waypoints,
-    )
-    written += save_figure(fig, output_dir / "figure2_configurations")
-    plt.close(fig)
-
-    fig = plot_tracking([(labels[run], results[run]) for run in ("report", "report_low_r")])
-    written += save_figure(fig, output_dir / "figure3_tracking")
-    plt.close(fig)
-
-    fig = plot_uncertainty(
-        report_result,
-        results["model_uncertainty"],
-        labels=("nominal arm 0.5/0.5 m", "mismatched arm 0.55/0.45 m"),
-    )
-    written += save_figure(fig, output_dir / "figure_uncertainty")
-    plt.close(fig)
-
-    fig = plot_dynamic(
-        [
-            (labels[run], results[run], results[f"{run}_dynamic"])
-            for run in ("report", "report_low_r")
-        ]
-    )
-    written += save_figure(fig, output_dir / "figure_dynamic")
-    plt.close(fig)
+    for stem, draw in FIGURES.items():
+        fig = draw(runs, labels)
+        written += save_figure(fig, output_dir / stem)
+        plt.close(fig)
 
     rows = metrics_rows(runs)
     write_csv(output_dir / "metrics.csv", METRICS_HEADER, rows)
     written.append(output_dir / "metrics.csv")
 
-    for run, result in results.items():
+    for run, (_, _, result) in runs.items():
         path = output_dir / f"run_{run}.csv"
         result.to_csv(path)
         written.append(path)

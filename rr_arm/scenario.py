@@ -1,4 +1,7 @@
-"""Scenario configs (dataclasses loaded with Drake's yaml_load_typed) and their checks.
+"""The scenario: one config per component, loaded with Drake's yaml_load_typed, and checked.
+
+Loading checks what needs no model (schema, types, shapes, ranges) and is
+cheap; rr_arm.design.make_design builds the design once and checks the rest.
 
 This module must not use ``from __future__ import annotations``: yaml_load_typed
 reads the field types at run time.
@@ -16,31 +19,23 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
-from rr_arm.arm import ArmConfig, is_rr_arm, simulated_arm_config
-from rr_arm.controller import ControllerConfig, check_controller_config, check_gains
-from rr_arm.dynamic_arm import (
-    DynamicsConfig,
-    check_dynamics_config,
-    make_arm_plant,
-    torque_limits,
-)
+from rr_arm.arm import ArmConfig, check_arm_config
+from rr_arm.controller import ControllerConfig, check_controller_config
+from rr_arm.dynamic_arm import DynamicsConfig, check_dynamics_config
 from rr_arm.errors import RrArmError
-from rr_arm.joint_path import make_joint_path
-from rr_arm.kinematics import make_arm_kinematics
 from rr_arm.limits import (
     MAX_KNOTS,
-    MAX_LINK_LENGTH,
     MAX_PATH_DURATION,
-    MAX_POINT_COORDINATE,
     MAX_SCENARIO_BYTES,
     MAX_SCENARIO_VALUES,
     MIN_KNOT_PERIOD,
-    MIN_LINK_LENGTH,
     shown,
     shown_text,
 )
+from rr_arm.planar_2r import arm_model_class
 from rr_arm.sensor import SensorConfig, check_sensor_config
 from rr_arm.simulation import SimulationConfig, check_simulation_config
+from rr_arm.task import TaskSpace
 from rr_arm.trajectory import TrajectoryConfig, knot_times
 
 DEFAULT_SCENARIO_NAME = "report"
@@ -125,7 +120,7 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
         scenario = _load_typed(
             raw=raw, text=text, child_name=None, defaults=scenario, source="scenario text"
         )
-    validate_scenario(scenario)
+    check_scenario(scenario)
     return scenario
 
 
@@ -152,38 +147,27 @@ def _load_named(*, name, filename, has_text):
     )
 
 
-def validate_scenario(scenario):
-    """Raises RrArmError naming the first field that is out of range.
+def check_scenario(scenario):
+    """Raises RrArmError naming the first field whose type, shape or range is wrong.
 
-    The arm's model is loaded, the path built and its nominal joint path
-    solved and checked (all kept per process, see rr_arm.joint_path), so
-    that building and simulating the scenario cannot fail on its input.
+    Only what needs no model: the arm's model file is not read, the path not
+    built (rr_arm.design.make_design checks the rest: the model, the shapes
+    that depend on its joints, and the path's geometry).
     """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"scenario must be a Scenario (from load_scenario), got {type(scenario).__name__}"
+        )
     _check_finite(scenario, "")
     arm = scenario.arm
-    _check_arm_keys(scenario)
-    nominal = make_arm_kinematics(arm)
-    n, m = nominal.num_joints, nominal.num_task_coordinates
-    simulated = simulated_arm_config(
-        arm, plant_model=scenario.plant_model, plant_link_lengths=scenario.plant_link_lengths
-    )
-    if simulated is not arm:
-        field_name = "plant_model" if scenario.plant_model is not None else "plant_link_lengths"
-        plant = make_arm_kinematics(simulated)
-        if plant.joint_names != nominal.joint_names:
-            raise RrArmError(
-                f"{field_name}: must have the joints of arm.model {list(nominal.joint_names)}, "
-                f"got {list(plant.joint_names)}"
-            )
-    offset = scenario.initial_joint_offset
-    if offset is not None:
-        if len(offset) != n:
-            raise RrArmError(
-                f"initial_joint_offset: must hold one offset per joint ({n}), got {len(offset)}"
-            )
-        for i, value in enumerate(offset):
-            if not -math.pi / 2 <= value <= math.pi / 2:
-                raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2], got {value}")
+    check_arm_config(arm)
+    arm_model_class(arm).check_config(arm, plant_link_lengths=scenario.plant_link_lengths)
+    if scenario.plant_model is not None and scenario.plant_link_lengths is not None:
+        raise RrArmError("plant_model: give plant_model or plant_link_lengths, not both")
+    for i, value in enumerate(scenario.initial_joint_offset or ()):
+        if not -math.pi / 2 <= value <= math.pi / 2:
+            raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2], got {value}")
+    task = TaskSpace(arm.task_coordinates)
 
     trajectory = scenario.trajectory
     _check_positive("trajectory.duration", trajectory.duration)
@@ -206,101 +190,27 @@ def validate_scenario(scenario):
             f"so knot_period ≥ {trajectory.duration / MAX_KNOTS:.3g} s"
         )
     knot_times(duration=trajectory.duration, knot_period=trajectory.knot_period)
-    _check_point("trajectory.goal", trajectory.goal, arm.task_coordinates)
+    task.check_point("trajectory.goal", trajectory.goal)
     for i, waypoint in enumerate(trajectory.waypoints):
-        _check_point(f"trajectory.waypoints[{i}]", waypoint, arm.task_coordinates)
+        task.check_point(f"trajectory.waypoints[{i}]", waypoint)
 
     check_controller_config(
-        scenario.controller,
-        num_task_coordinates=m,
-        num_joints=n,
-        knot_period=trajectory.knot_period,
+        scenario.controller, num_task_coordinates=task.size, knot_period=trajectory.knot_period
     )
     if not isinstance(scenario.plant, str) or scenario.plant not in PLANTS:
         raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {shown(scenario.plant)}")
-    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant, num_joints=n)
+    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
     check_sensor_config(scenario.sensor, control_period=scenario.controller.control_period)
     check_simulation_config(
         scenario.simulation,
         knot_period=trajectory.knot_period,
         control_period=scenario.controller.control_period,
     )
-    joint_path = make_joint_path(arm, trajectory)
-    check_gains(
-        scenario.controller,
-        kinematics=nominal,
-        joint_path=joint_path,
-        duration=trajectory.duration,
-        knot_period=trajectory.knot_period,
-    )
-    if scenario.plant == "dynamic":
-        plant = make_arm_plant(
-            arm_config=simulated, gravity_in_plane=scenario.dynamics.gravity_in_plane
-        )
-        make_arm_plant(arm_config=arm, gravity_in_plane=scenario.dynamics.gravity_in_plane)
-        torque_limits(scenario.dynamics, plant)
-
-
-def _check_arm_keys(scenario):
-    arm = scenario.arm
-    if is_rr_arm(arm):
-        if arm.link_lengths is not None:
-            _check_lengths("arm.link_lengths", arm.link_lengths)
-        if scenario.plant_link_lengths is not None:
-            _check_lengths("plant_link_lengths", scenario.plant_link_lengths)
-        if arm.home_bend is not None and not 0.0 < arm.home_bend < math.pi / 2:
-            raise RrArmError(
-                f"arm.home_bend: must lie in (0, π/2) = (0, 1.5708) rad, got {arm.home_bend}"
-            )
-    else:
-        for field_name, value in (
-            ("arm.link_lengths", arm.link_lengths),
-            ("arm.home_bend", arm.home_bend),
-            ("plant_link_lengths", scenario.plant_link_lengths),
-        ):
-            if value is not None:
-                hint = " and use plant_model" if field_name == "plant_link_lengths" else ""
-                raise RrArmError(
-                    f"{field_name}: parameterizes the shipped 2R (arm.model: "
-                    f"{ArmConfig.model}) only; with arm.model {arm.model} leave it null{hint}"
-                )
-    if scenario.plant_model is not None and scenario.plant_link_lengths is not None:
-        raise RrArmError("plant_model: give plant_model or plant_link_lengths, not both")
-    if not 0.0 < arm.min_singular_value <= 1e3:
-        raise RrArmError(
-            f"arm.min_singular_value: must lie in (0, 1000], got {arm.min_singular_value}"
-        )
 
 
 def _check_positive(field_name, value):
     if not value > 0.0:
         raise RrArmError(f"{field_name}: must be positive (> 0), got {value}")
-
-
-def _check_lengths(field_name, lengths):
-    if len(lengths) != 2:
-        raise RrArmError(f"{field_name}: must hold two link lengths [L1, L2], got {shown(lengths)}")
-    for i, length in enumerate(lengths):
-        if not length > 0.0:
-            raise RrArmError(f"{field_name}[{i}]: must be positive (> 0 m), got {length}")
-        if not MIN_LINK_LENGTH <= length <= MAX_LINK_LENGTH:
-            raise RrArmError(
-                f"{field_name}[{i}]: must lie in [{MIN_LINK_LENGTH:g}, {MAX_LINK_LENGTH:g}] m, "
-                f"got {float(length)!r}"
-            )
-
-
-def _check_point(field_name, point, task_coordinates):
-    if len(point) != len(task_coordinates):
-        raise RrArmError(
-            f"{field_name}: must be a point [{', '.join(task_coordinates)}] in metres "
-            f"(arm.task_coordinates), got {shown(point)}"
-        )
-    for i, value in enumerate(point):
-        if not abs(value) <= MAX_POINT_COORDINATE:
-            raise RrArmError(
-                f"{field_name}[{i}]: must lie within ±{MAX_POINT_COORDINATE:g} m, got {value!r}"
-            )
 
 
 def _check_finite(value, path):

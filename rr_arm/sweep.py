@@ -29,11 +29,15 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load
 
+from rr_arm.design import make_design
 from rr_arm.errors import RrArmError
 from rr_arm.files import OutputError
 from rr_arm.limits import MAX_CASES, MAX_WORKERS_PER_CORE, max_workers, shown
-from rr_arm.simulation import METRIC_NAMES as METRIC_COLUMNS
+from rr_arm.results import METRIC_NAMES as METRIC_COLUMNS
+from rr_arm.scenario import Scenario, check_field, field_type, load_scenario
+from rr_arm.simulation import simulate_design
 
 # Matrix-valued keys: a number r given for one of them means r · I.
 MATRIX_KEYS = {"controller.Q", "controller.R", "controller.Qf"}
@@ -73,8 +77,6 @@ class Variations:
 
 def _get(scenario_dict, key):
     """The value of a dotted key in a dumped scenario; None where the dump leaves it out."""
-    from rr_arm.scenario import check_field
-
     check_field(key, what="sweep key")
     value = scenario_dict
     for part in key.split("."):
@@ -82,12 +84,9 @@ def _get(scenario_dict, key):
     return value
 
 
-def matrix_sizes(scenario):
-    """The size of each of MATRIX_KEYS for the scenario's arm: m for Q and Qf, n for R."""
-    from rr_arm.kinematics import make_arm_kinematics
-
-    kinematics = make_arm_kinematics(scenario.arm)
-    m, n = kinematics.num_task_coordinates, kinematics.num_joints
+def matrix_sizes(design):
+    """The size of each of MATRIX_KEYS for a Design's arm: m for Q and Qf, n for R."""
+    m, n = design.kinematics.num_task_coordinates, design.kinematics.num_joints
     return {"controller.Q": m, "controller.R": n, "controller.Qf": m}
 
 
@@ -149,7 +148,7 @@ def check_variations(variations):
         )
 
 
-def expand_cases(base_text, variations, *, seed=0, sizes=None):
+def expand_cases(base_text, variations, *, seed=0, sizes=None, null_values=None):
     """The sweep's distinct cases, in a fixed order: a list of {dotted key: value}.
 
     Grid values for Q, R or Qf may be numbers r, meaning r · I of the size
@@ -157,9 +156,9 @@ def expand_cases(base_text, variations, *, seed=0, sizes=None):
     from ``numpy.random.default_rng(seed)``, in case order, so the same call
     gives the same cases. A case that repeats an earlier one (the same grid
     value twice, or a ±0% draw) is left out: each distinct case runs once.
+    ``null_values`` says what a key the base leaves null means, for a random
+    draw around it (ArmModel.null_values).
     """
-    from pydrake.common.yaml import yaml_load
-
     check_variations(variations)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise RrArmError(f"sweep seed: must be a whole number ≥ 0, got {shown(seed)}")
@@ -186,7 +185,7 @@ def expand_cases(base_text, variations, *, seed=0, sizes=None):
         for _ in range(max(variations.samples, 1) if variations.random else 1):
             case = dict(fixed)
             for key, distribution in variations.random.items():
-                nominal = _numeric_base_value(base, key, case, sizes)
+                nominal = _numeric_base_value(base, key, case, sizes, null_values or {})
                 if isinstance(distribution, UniformRelative):
                     draw = nominal * (
                         1.0 + rng.uniform(-1, 1, nominal.shape) * distribution.fraction
@@ -223,8 +222,8 @@ WHOLE_MULTIPLES = {
 }
 
 
-def _numeric_base_value(base, key, case, sizes):
-    value = _base_value(base, key, case, sizes)
+def _numeric_base_value(base, key, case, sizes, null_values):
+    value = _base_value(base, key, case, sizes, null_values)
     if key in WHOLE_MULTIPLES:
         raise RrArmError(
             f"sweep random {key}: draws real numbers, and {key} must be {WHOLE_MULTIPLES[key]}, "
@@ -248,26 +247,18 @@ def _numeric_base_value(base, key, case, sizes):
 
 def _is_integer_field(key):
     """Whether the scenario field ``key`` (dotted) holds an integer, e.g. sensor.seed."""
-    from rr_arm.scenario import Scenario, field_type
-
     return field_type(Scenario, key) is int
 
 
-def _base_value(base, key, case, sizes):
+def _base_value(base, key, case, sizes, null_values):
     """The value a random draw varies: the case's, else the base's, with null's meaning."""
-    from rr_arm.arm import RR_ARM_HOME_BEND, RR_ARM_LINK_LENGTHS
-
     if key in case:
         return case[key]
     value = _get(base, key)
-    if value is None and key == "plant_link_lengths":
-        value = _get(base, "arm.link_lengths")
     if value is not None:
         return value
     defaults = {
-        "plant_link_lengths": list(RR_ARM_LINK_LENGTHS),
-        "arm.link_lengths": list(RR_ARM_LINK_LENGTHS),
-        "arm.home_bend": RR_ARM_HOME_BEND,
+        **null_values,
         **{k: np.eye(size).tolist() for k, size in sizes.items() if k != "controller.Qf"},
     }
     if key not in defaults:
@@ -276,8 +267,6 @@ def _base_value(base, key, case, sizes):
 
 
 def _overrides_text(case):
-    from pydrake.common.yaml import yaml_dump
-
     nested = {}
     for key, value in case.items():
         target = nested
@@ -291,17 +280,16 @@ def _overrides_text(case):
 def check_case_values(base_scenario, variations, *, sizes):
     """Raises RrArmError naming a grid value that the scenario refuses, before any case runs.
 
-    Each distinct grid value is loaded over the base scenario on its own,
-    and refused when the error is about that key alone. An error that names
-    another grid key (a control period that the base's delay does not fit,
-    say) may not hold in combination with that key's values: such cases run,
-    and fail one by one if they must. Random draws are numbers of the base
-    value's shape and need no check.
+    Each distinct grid value is loaded over the base scenario on its own
+    (load_scenario's checks of types, shapes and ranges; the design of each
+    case, its geometry and gains, is checked when the case runs, and a case
+    that fails there is a failed row), and refused when the error is about
+    that key alone. An error that names another grid key (a control period
+    that the base's delay does not fit, say) may not hold in combination
+    with that key's values: such cases run, and fail one by one if they
+    must. Random draws are numbers of the base value's shape and need no
+    check.
     """
-    from pydrake.common.yaml import yaml_dump_typed
-
-    from rr_arm.scenario import load_scenario
-
     text = yaml_dump_typed(base_scenario)
     others = {key: [k for k in variations.grid if k != key] for key in variations.grid}
     for key, values in variations.grid.items():
@@ -317,12 +305,22 @@ def check_case_values(base_scenario, variations, *, sizes):
 
 
 def check_sweep(base_scenario, variations, *, seed=0):
-    """Raises for what sweep() would refuse, without running a case: keys, counts, values."""
-    from pydrake.common.yaml import yaml_dump_typed
+    """Raises for what sweep() would refuse, without running a case: keys, counts, values.
 
-    sizes = matrix_sizes(base_scenario)
-    expand_cases(yaml_dump_typed(base_scenario), variations, seed=seed, sizes=sizes)
+    Returns:
+        The base scenario's Design (rr_arm.design.make_design).
+    """
+    design = make_design(base_scenario, where="sweep")
+    sizes = matrix_sizes(design)
+    expand_cases(
+        yaml_dump_typed(base_scenario),
+        variations,
+        seed=seed,
+        sizes=sizes,
+        null_values=design.arm.null_values(),
+    )
     check_case_values(base_scenario, variations, sizes=sizes)
+    return design
 
 
 def case_id(base_text, case):
@@ -335,30 +333,24 @@ _base_scenarios = {}
 
 
 def load_case(base_text, case):
-    """The scenario of one case: the base (parsed once per process) with the case's keys.
-
-    A controller.implementation left null is compiled here: a sweep runs
-    the compiled law unless the scenario names one.
-    """
-    from rr_arm.scenario import load_scenario
-
+    """The scenario of one case: the base (parsed once per process) with the case's keys."""
     if base_text not in _base_scenarios:
         if len(_base_scenarios) >= 8:
             _base_scenarios.pop(next(iter(_base_scenarios)))
         _base_scenarios[base_text] = load_scenario(text=base_text)
-    scenario = load_scenario(base=_base_scenarios[base_text], text=_overrides_text(case))
-    if scenario.controller.implementation is None:
-        scenario.controller.implementation = "compiled"
-    return scenario
+    return load_scenario(base=_base_scenarios[base_text], text=_overrides_text(case))
 
 
 def run_case(base_text, case):
-    """Runs one case (in a worker); returns its row: metrics, or the error that stopped it."""
-    from rr_arm.simulation import simulate
+    """Runs one case (in a worker); returns its row: metrics, or the error that stopped it.
 
+    The case is designed as a sweep's (make_design, where="sweep"): the
+    compiled law unless the scenario names an implementation.
+    """
     row = {"status": "ok", "error": ""}
     try:
-        row.update(simulate(load_case(base_text, case)).metrics())
+        design = make_design(load_case(base_text, case), where="sweep")
+        row.update(simulate_design(design).metrics())
     except RrArmError as e:
         row.update(status="failed", error=str(e))
     except (Exception, SystemExit) as e:
@@ -557,10 +549,6 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
         A list of dicts, one per case in case order: ``case``, ``case_id``,
         the varied keys, ``status`` (ok or failed), ``error`` and the metrics.
     """
-    from pydrake.common.yaml import yaml_dump_typed
-
-    from rr_arm.scenario import Scenario
-
     if getattr(multiprocessing.current_process(), "_inheriting", False):
         # A worker importing a script that calls sweep() at its top level
         # would start a sweep of its own (and find the results file locked).
@@ -575,9 +563,14 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
         )
     check_variations(variations)
     base_text = yaml_dump_typed(base_scenario)
-    sizes = matrix_sizes(base_scenario)
-    cases = expand_cases(base_text, variations, seed=seed, sizes=sizes)
-    check_case_values(base_scenario, variations, sizes=sizes)
+    design = check_sweep(base_scenario, variations, seed=seed)
+    cases = expand_cases(
+        base_text,
+        variations,
+        seed=seed,
+        sizes=matrix_sizes(design),
+        null_values=design.arm.null_values(),
+    )
     keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
     columns = _columns(keys)
     ids = [case_id(base_text, case) for case in cases]

@@ -5,7 +5,6 @@ loader reads TrajectoryConfig's field types at run time.
 """
 
 import dataclasses
-import math
 
 import numpy as np
 from pydrake.polynomial import Polynomial
@@ -127,30 +126,3 @@ def knot_times(*, duration, knot_period):
     # k · h, computed as Drake computes its periodic event times, so that the
     # controller's knot switches and these times are the same floats.
     return np.arange(round(count) + 1) * knot_period
-
-
-def check_path_in_workspace(*, path, workspace):
-    """Raises if the shipped 2R's path leaves its ring, checked every millisecond.
-
-    Raises:
-        RrArmError: naming the first time and point where the path leaves the
-            ring, and whether it crosses the hole or leaves the outer boundary.
-    """
-    count = max(2, math.ceil(path.end_time() / PATH_CHECK_SPACING) + 1)
-    times = np.linspace(path.start_time(), path.end_time(), count)
-    p = path.vector_values(times)
-    radius = np.hypot(p[0], p[1])
-    inside = workspace.inner_radius - 1e-9 <= radius
-    within = radius <= workspace.outer_radius + 1e-9
-    for ok, what in ((inside, "crosses the inner hole"), (within, "leaves the outer ring")):
-        if not ok.all():
-            i = int(np.argmin(ok))
-            breaks = path.get_segment_times()
-            segment = min(int(np.searchsorted(breaks, times[i], side="right")) - 1, len(breaks) - 2)
-            a, b = path.value(breaks[segment]).ravel(), path.value(breaks[segment + 1]).ravel()
-            raise RrArmError(
-                f"trajectory: the straight segment from ({a[0]:.4g}, {a[1]:.4g}) to "
-                f"({b[0]:.4g}, {b[1]:.4g}) {what} at t = {times[i]:.3f} s, "
-                f"point ({p[0, i]:.4g}, {p[1, i]:.4g}) with radius {radius[i]:.4g} m; "
-                f"allowed radius {workspace.describe()}"
-            )

@@ -23,6 +23,7 @@ from rr_arm import (
     TrajectoryConfig,
     load_scenario,
     make_arm_kinematics,
+    make_design,
     make_joint_path,
     make_path,
     simulate,
@@ -429,7 +430,7 @@ def test_arm_converges_to_its_goal_as_the_closed_loop_predicts(results, name):
     the few millimetres (and milliradians) of error left at 5 s.
     """
     result, arm = results[name], nominal(name)
-    schedule = MakeClosedLoop(arm["scenario"]).controller.schedule
+    schedule = MakeClosedLoop(make_design(arm["scenario"])).controller.schedule
     J, K = schedule.jacobians[-1], schedule.gains[-1]
     _, jacobian_of, _ = CLOSED_FORMS[name]
     # The model behind the bound: J at the goal's nominal pose, and K the

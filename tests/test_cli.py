@@ -1,18 +1,9 @@
 import csv
-import subprocess
-import sys
 
 import pytest
-from test_scenario import BAD_SCENARIOS
+from helpers import BAD_SCENARIOS, run_cli
 
 from rr_arm.cli import main
-
-
-def run_cli(*args):
-    """Runs ``python -m rr_arm`` as a user would, in a fresh process."""
-    return subprocess.run(
-        [sys.executable, "-m", "rr_arm", *args], capture_output=True, text=True, timeout=120
-    )
 
 
 def test_help_lists_the_subcommands_and_exit_codes():

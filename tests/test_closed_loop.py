@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
 
-from rr_arm import LOGGED_SIGNALS, MakeClosedLoop, load_scenario
+from rr_arm import LOGGED_SIGNALS, MakeClosedLoop, load_scenario, make_design
 from rr_arm.scipy_loop import fk
 
 
 def test_subsystems_and_ports_are_named():
-    closed_loop = MakeClosedLoop(load_scenario(name="report"))
+    closed_loop = MakeClosedLoop(make_design(load_scenario(name="report")))
     diagram = closed_loop.diagram
     names = {system.get_name() for system in diagram.GetSystems()}
     assert names == {"tvlqr_controller", "joint_integrator", "arm_kinematics"}
@@ -21,21 +21,21 @@ def test_subsystems_and_ports_are_named():
 
 
 def test_state_is_the_joint_angles_and_the_held_knot():
-    closed_loop = MakeClosedLoop(load_scenario(name="report"))
+    closed_loop = MakeClosedLoop(make_design(load_scenario(name="report")))
     context = closed_loop.diagram.CreateDefaultContext()
     # θ, and the zero-dynamics state of the C++ tip kinematics.
     assert context.num_continuous_states() == 3
     state = context.get_continuous_state_vector().CopyToVector()
     np.testing.assert_allclose(state[closed_loop.joint_position_indices], [0.1, 0.1])
-    # The index of the held knot, which starts at knot 1.
+    # The index of the knot interval, which starts at [t_0, t_1): knot 1 is held.
     assert context.num_discrete_state_groups() == 1
-    law = closed_loop.controller.law
-    assert law.held_knot(law.GetMyContextFromRoot(context)) == 1
+    (law,) = closed_loop.controller.GetSystems()
+    assert law.knot_interval(law.GetMyContextFromRoot(context)) == 0
 
 
 def test_derivatives_at_the_start_are_the_control_law():
     scenario = load_scenario(name="model_uncertainty")
-    closed_loop = MakeClosedLoop(scenario)
+    closed_loop = MakeClosedLoop(make_design(scenario))
     diagram = closed_loop.diagram
     context = diagram.CreateDefaultContext()
     derivatives = diagram.EvalTimeDerivatives(context).CopyToVector()
@@ -49,7 +49,7 @@ def test_derivatives_at_the_start_are_the_control_law():
 
 
 def test_graphviz_shows_the_loop():
-    dot = MakeClosedLoop(load_scenario(name="report")).diagram.GetGraphvizString()
+    dot = MakeClosedLoop(make_design(load_scenario(name="report"))).diagram.GetGraphvizString()
     for name in (
         "tvlqr_controller",
         "joint_integrator",
@@ -61,7 +61,7 @@ def test_graphviz_shows_the_loop():
 
 @pytest.mark.parametrize("name, n, m", [("planar_3r", 3, 2), ("spatial_3r", 3, 3)])
 def test_any_arm_closes_the_same_loop_with_its_sizes(name, n, m):
-    closed_loop = MakeClosedLoop(load_scenario(name=name))
+    closed_loop = MakeClosedLoop(make_design(load_scenario(name=name)))
     context = closed_loop.diagram.CreateDefaultContext()
     assert context.num_continuous_states() == n + 1
     controller = closed_loop.controller
@@ -71,8 +71,8 @@ def test_any_arm_closes_the_same_loop_with_its_sizes(name, n, m):
     # The derivatives at the start are the law at the home pose.
     derivatives = closed_loop.diagram.EvalTimeDerivatives(context).CopyToVector()
     derivatives = derivatives[closed_loop.joint_position_indices]
-    home = closed_loop.nominal_kinematics.home_joint_positions
-    x = closed_loop.nominal_kinematics.forward(home)
+    home = closed_loop.design.kinematics.home_joint_positions
+    x = closed_loop.design.kinematics.forward(home)
     schedule = controller.schedule
     np.testing.assert_allclose(
         derivatives, -schedule.gains[1] @ (x - schedule.points[1]), rtol=1e-12

@@ -1,12 +1,12 @@
 import csv
 
 import numpy as np
+from helpers import designed
 
 from rr_arm.cli import main
 from rr_arm.compare import COLUMNS, COMBINATIONS, compare, simulate_differential_ik
 from rr_arm.controller import LAWS
 from rr_arm.gains import DESIGN_MODELS
-from rr_arm.scenario import load_scenario
 
 
 def test_compare_writes_a_table_with_every_row(tmp_path, capsys):
@@ -34,8 +34,8 @@ def test_compare_writes_a_table_with_every_row(tmp_path, capsys):
 
 
 def test_differential_ik_follows_the_nominal_path_but_not_a_mismatched_arm():
-    nominal = simulate_differential_ik(load_scenario(name="report")).metrics()
-    mismatched = simulate_differential_ik(load_scenario(name="model_uncertainty")).metrics()
+    nominal = simulate_differential_ik(designed(name="report")).metrics()
+    mismatched = simulate_differential_ik(designed(name="model_uncertainty")).metrics()
     # One 10 ms step behind the path at up to 0.58 m/s.
     assert nominal["max_error_to_path"] < 0.01
     assert nominal["final_error"] < 1e-6
@@ -48,7 +48,7 @@ def test_the_rows_are_the_controllers_own_combinations():
 
 
 def test_compare_runs_on_another_arm():
-    rows = compare(name="planar_3r", text="simulation: {duration: 0.6}")
+    rows = compare(designed(name="planar_3r", text="simulation: {duration: 0.6}"))
     # No plant_model: the nominal arm only, for R = I and 0.1 I, and differential IK.
     assert len(rows) == 2 * len(DESIGN_MODELS) * len(COMBINATIONS) + 1
     assert {row["arm"] for row in rows} == {"nominal"}

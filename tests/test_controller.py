@@ -11,12 +11,15 @@ from rr_arm import (
     RrArmError,
     TrajectoryConfig,
     TvlqrController,
+    TvlqrLaw,
     make_arm_kinematics,
     make_joint_path,
     make_path,
+    synthesize,
 )
-from rr_arm.controller import FiniteHorizonLaw, HeldKnotLaw, PathLaw, check_controller_config
+from rr_arm.controller import check_controller_config
 from rr_arm.gains import check_design
+from rr_arm.laws import finite_horizon_law, held_knot_law, path_law
 from rr_arm.scipy_loop import gain, jacobian
 
 ARM = ArmConfig()
@@ -28,14 +31,23 @@ PATH = make_path(TRAJECTORY, start=START)
 JOINT_PATH = make_joint_path(ARM, TRAJECTORY)
 
 
-def make_controller(R=None, design_model="report", **options):
+def make_config(R=None, design_model="report", **options):
     config = ControllerConfig(
         R=None if R is None else np.asarray(R).tolist(), design_model=design_model, **options
     )
     check_controller_config(config, num_task_coordinates=2, num_joints=2, knot_period=0.1)
-    return TvlqrController(
-        config=config, kinematics=KINEMATICS, path=PATH, joint_path=JOINT_PATH, knot_period=0.1
+    return config
+
+
+def make_law(config):
+    return synthesize(
+        config, path=PATH, kinematics=KINEMATICS, joint_path=JOINT_PATH, knot_period=0.1
     )
+
+
+def make_controller(R=None, design_model="report", **options):
+    config = make_config(R, design_model, **options)
+    return TvlqrController(law=make_law(config), config=config)
 
 
 @pytest.mark.parametrize("r", [1.0, 0.1, 4.0])
@@ -75,7 +87,7 @@ def test_knots_are_the_path_at_knot_times_and_their_ik():
 )
 def test_ports_are_named_and_only_the_command_is_feedthrough(options):
     controller = make_controller(**options)
-    for system in (controller, controller.law):
+    for system in (controller, TvlqrLaw(law=controller.law)):
         assert system.num_input_ports() == 1
         assert system.num_output_ports() == 2
         ee = system.GetInputPort("ee_position")
@@ -87,29 +99,63 @@ def test_ports_are_named_and_only_the_command_is_feedthrough(options):
 
 
 @pytest.mark.parametrize(
-    "options, law",
+    "options, synthesis",
     [
-        ({}, HeldKnotLaw),
-        ({"reference": "continuous"}, PathLaw),
-        ({"reference": "continuous", "feedforward": True}, PathLaw),
-        ({"reference": "continuous", "synthesis": "finite_horizon"}, FiniteHorizonLaw),
+        ({}, held_knot_law),
+        ({"reference": "continuous"}, path_law),
+        ({"reference": "continuous", "feedforward": True}, path_law),
+        ({"reference": "continuous", "synthesis": "finite_horizon"}, finite_horizon_law),
         (
             {"reference": "continuous", "feedforward": True, "synthesis": "finite_horizon"},
-            FiniteHorizonLaw,
+            finite_horizon_law,
         ),
     ],
 )
-def test_each_valid_combination_is_one_law(options, law):
+def test_each_valid_combination_is_one_synthesis(options, synthesis):
     config = ControllerConfig(**options)
-    assert (config.reference, config.feedforward, config.synthesis) in LAWS
-    assert type(make_controller(**options).law) is law
+    assert LAWS[(config.reference, config.feedforward, config.synthesis)] is synthesis
+
+
+def test_the_held_knot_law_is_the_next_knot_held_and_nothing_else():
+    law = make_controller().law
+    schedule = law.schedule
+    for k in range(len(schedule.times) - 1):
+        t = schedule.times[k]
+        np.testing.assert_array_equal(law.x0.value(t)[:, 0], schedule.points[k + 1])
+        np.testing.assert_array_equal(law.K.value(t), schedule.gains[k + 1])
+    np.testing.assert_array_equal(law.x0.value(9.0)[:, 0], schedule.points[-1])
+    for part in (law.u0, law.k0):
+        assert not part.value(1.0).any()
+    assert law.switch_period == 0.1
+
+
+def test_the_path_law_tracks_the_path_with_the_nominal_velocity():
+    law = make_controller(reference="continuous", feedforward=True).law
+    velocity = PATH.derivative(1)
+    for t in (0.3, 2.5, 4.71):
+        np.testing.assert_array_equal(law.x0.value(t), PATH.value(t))
+        theta = JOINT_PATH.value(t)
+        np.testing.assert_allclose(
+            law.u0.value(t)[:, 0],
+            np.linalg.solve(jacobian(theta, (0.5, 0.5)), velocity.value(t)[:, 0]),
+            atol=1e-9,
+        )
+
+
+def test_the_old_constructor_designs_the_law_and_warns():
+    config = make_config()
+    with pytest.warns(DeprecationWarning, match="TvlqrController.*deprecated"):
+        controller = TvlqrController(
+            config=config, kinematics=KINEMATICS, path=PATH, joint_path=JOINT_PATH, knot_period=0.1
+        )
+    np.testing.assert_array_equal(controller.law.schedule.gains, make_law(config).schedule.gains)
 
 
 def test_the_joint_speed_limit_is_drakes_saturation_after_the_law():
     controller = make_controller(max_joint_speed=0.3)
     names = {system.get_name() for system in controller.GetSystems()}
     assert names == {"law", "joint_speed_limit"}
-    assert make_controller().saturation is None
+    assert {system.get_name() for system in make_controller().GetSystems()} == {"law"}
 
 
 def held_after_events(simulator, controller, time):

@@ -2,15 +2,17 @@
 
 import numpy as np
 import pytest
+from helpers import designed
 
-from rr_arm import ArmConfig, MakeClosedLoop, load_scenario, simulate
+from rr_arm import ArmConfig, MakeClosedLoop, load_scenario, make_design, simulate
 from rr_arm.dynamic_arm import inverse_dynamics_gains, make_arm_plant
+from rr_arm.planar_2r import make_arm_model
 
 DYNAMIC = "plant: dynamic"
 
 
 def test_dynamic_diagram_builds_with_named_ports():
-    closed_loop = MakeClosedLoop(load_scenario(name="report", text=DYNAMIC))
+    closed_loop = MakeClosedLoop(make_design(load_scenario(name="report", text=DYNAMIC)))
     diagram = closed_loop.diagram
     names = {system.get_name() for system in diagram.GetSystems()}
     assert {
@@ -35,7 +37,7 @@ def test_dynamic_diagram_builds_with_named_ports():
 
 
 def test_plant_has_the_urdf_rod_inertias():
-    plant = make_arm_plant(arm_config=ArmConfig(), gravity_in_plane=False)
+    plant = make_arm_plant(arm=make_arm_model(ArmConfig()), gravity_in_plane=False)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, [0.0, 0.0])
     M = plant.CalcMassMatrix(context)
@@ -103,7 +105,7 @@ def test_gravity_in_the_plane_still_converges_to_the_goal(name):
     assert errors[-1] < 5e-3
     assert errors[-1] < 0.2 * errors[result.time == 5.0][0]
     # Gravity is really on: held still, the arm would fall.
-    plant = make_arm_plant(arm_config=ArmConfig(), gravity_in_plane=True)
+    plant = make_arm_plant(arm=make_arm_model(ArmConfig()), gravity_in_plane=True)
     context = plant.CreateDefaultContext()
     assert np.abs(plant.CalcGravityGeneralizedForces(context)).max() > 1.0
 
@@ -144,4 +146,4 @@ def test_bad_dynamics_keys_are_refused(text, match):
     from rr_arm import RrArmError
 
     with pytest.raises(RrArmError, match=match):
-        load_scenario(text=text)
+        designed(text=text)

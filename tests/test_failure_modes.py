@@ -4,16 +4,15 @@ concurrent writers. None may leave a traceback, a hang or a partial file."""
 import csv
 import re
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+from helpers import assert_no_partial_files, designed, start_cli
 from pydrake.systems.framework import LeafSystem
 
 import rr_arm.closed_loop
-from rr_arm import RrArmError, load_scenario
+from rr_arm import RrArmError
 from rr_arm.cli import main
 
 
@@ -99,42 +98,18 @@ def test_weights_too_stiff_for_the_integrator_are_refused(R, match, capsys):
 )
 def test_a_goal_near_a_singularity_is_refused_first(goal):
     with pytest.raises(RrArmError, match=r"trajectory\.goal: .* outside the constrained workspace"):
-        load_scenario(text=f"trajectory: {{goal: {goal}}}")
+        designed(text=f"trajectory: {{goal: {goal}}}")
 
 
 def test_an_internal_error_is_one_line_and_exit_1(capsys, monkeypatch):
-    import rr_arm.simulation
+    from rr_arm.commands import simulate
 
     def broken(scenario):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(rr_arm.simulation, "simulate", broken)
+    monkeypatch.setattr(simulate, "simulate", broken)
     assert main(["simulate"]) == 1
     assert only_line(capsys.readouterr()) == "rr-arm: internal error: ZeroDivisionError: a bug"
-
-
-def start_cli(*args):
-    return subprocess.Popen(
-        [sys.executable, "-m", "rr_arm", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def assert_no_partial_files(folder):
-    for path in folder.iterdir():
-        assert not path.name.startswith("."), f"temporary file left: {path.name}"
-        if path.suffix == ".png":
-            assert path.read_bytes().endswith(b"IEND\xaeB`\x82"), f"truncated {path.name}"
-        elif path.suffix == ".gif":
-            assert path.read_bytes().endswith(b";"), f"truncated {path.name}"
-        elif path.suffix == ".csv":
-            with path.open() as f:
-                rows = list(csv.reader(f))
-            assert all(len(row) == len(rows[0]) for row in rows), f"truncated {path.name}"
-        elif path.suffix == ".svg":
-            assert path.read_text().rstrip().endswith("</svg>"), f"truncated {path.name}"
 
 
 @pytest.mark.parametrize(

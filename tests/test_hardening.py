@@ -28,11 +28,9 @@ import typing
 from pathlib import Path
 
 import pytest
+from helpers import PROPERTY, assert_no_partial_files, designed, run_cli, start_cli
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from test_cli import run_cli
-from test_failure_modes import assert_no_partial_files, start_cli
-from test_properties import PROPERTY
 
 import rr_arm.simulation
 from rr_arm import (
@@ -46,7 +44,7 @@ from rr_arm import (
     simulate,
     sweep,
 )
-from rr_arm.cli import main, make_parser
+from rr_arm.cli import COMMANDS, main
 from rr_arm.scenario import Scenario
 from rr_arm.sweep import InlineExecutor, _checksum, check_variations, default_executor
 
@@ -85,19 +83,21 @@ def refused_fast(*args, seconds=3.0):
 
 def inline_sweeps(monkeypatch):
     """Makes the command line's sweeps run each case in this process, in order."""
-    monkeypatch.setattr(sweep_module, "default_executor", lambda workers=None: InlineExecutor())
+    from rr_arm.commands import sweep as sweep_command
+
+    monkeypatch.setattr(sweep_command, "default_executor", lambda workers=None: InlineExecutor())
 
 
 def counting_simulations(monkeypatch):
-    """Counts the cases that reach simulate() (inline sweeps only)."""
+    """Counts the cases that reach simulate_design() (inline sweeps only)."""
     calls = []
-    real = rr_arm.simulation.simulate
+    real = sweep_module.simulate_design
 
-    def counted(scenario):
-        calls.append(scenario)
-        return real(scenario)
+    def counted(design):
+        calls.append(design.scenario)
+        return real(design)
 
-    monkeypatch.setattr(rr_arm.simulation, "simulate", counted)
+    monkeypatch.setattr(sweep_module, "simulate_design", counted)
     return calls
 
 
@@ -143,7 +143,7 @@ def test_an_alias_bomb_fails_fast_in_one_short_line(tmp_path, monkeypatch, where
 def test_an_alias_bomb_through_the_api_and_a_real_process():
     start = time.perf_counter()
     with pytest.raises(RrArmError, match=rf"at most {limits.MAX_SCENARIO_VALUES} are allowed"):
-        load_scenario(text=alias_bomb())
+        designed(text=alias_bomb())
     assert time.perf_counter() - start < 1
     completed = run_cli("simulate", "--scenario-text", alias_bomb())
     assert completed.returncode == 2
@@ -429,21 +429,21 @@ def read_only_dir(tmp_path):
 def test_an_output_that_cannot_be_written_is_refused_before_any_work(
     read_only_dir, monkeypatch, args, flag
 ):
+    import rr_arm.animation
     import rr_arm.bench
-    import rr_arm.compare
-    import rr_arm.drawings
-    import rr_arm.reproduce
+    from rr_arm.commands import compare, diagram, reproduce, simulate, sweep
 
     def no_work(*args, **kwargs):
         raise AssertionError("the output should have been refused before this")
 
     for module, name in [
-        (rr_arm.simulation, "simulate"),
-        (sweep_module, "sweep"),
-        (rr_arm.compare, "compare"),
+        (simulate, "simulate"),
+        (sweep, "sweep"),
+        (compare, "compare"),
         (rr_arm.bench, "run_benchmarks"),
-        (rr_arm.reproduce, "reproduce"),
-        (rr_arm.drawings, "write_diagram_drawings"),
+        (reproduce, "reproduce"),
+        (diagram, "write_diagram_drawings"),
+        (rr_arm.animation, "write_animation"),
     ]:
         monkeypatch.setattr(module, name, no_work)
     line = refused_fast(*[arg.format(dir=read_only_dir) for arg in args])
@@ -496,15 +496,15 @@ def test_out_of_range_options_are_one_line(args, match):
 
 def test_a_case_that_makes_drake_abort_is_recorded_and_the_cli_sweep_goes_on(tmp_path, monkeypatch):
     inline_sweeps(monkeypatch)
-    real = rr_arm.simulation.simulate
+    real = sweep_module.simulate_design
 
-    def aborts_at_r_one_half(scenario):
-        if scenario.controller.R[0][0] == 0.5:
+    def aborts_at_r_one_half(design):
+        if design.scenario.controller.R[0][0] == 0.5:
             # What a failed assertion inside Drake raises.
             raise SystemExit("Failure at drake/foo.cc:1 in Bar(): condition 'x' failed.")
-        return real(scenario)
+        return real(design)
 
-    monkeypatch.setattr(rr_arm.simulation, "simulate", aborts_at_r_one_half)
+    monkeypatch.setattr(sweep_module, "simulate_design", aborts_at_r_one_half)
     results = tmp_path / "sweep.csv"
     status, out, err = cli(
         "sweep", "--scenario-text", SHORT, "--grid", "controller.R=1,0.5,2", "--output", results
@@ -565,34 +565,18 @@ def test_millimetre_links_print_no_drake_warnings_through_the_api():
 # 3. Outputs never clobber a device, a pipe or the scenario file.
 
 # Every option of every command that names a file or folder the command
-# writes: (command, option, a file name it may write there, extra arguments).
+# writes, as the commands declare them: (command, option, a file name it may
+# write there, the extra arguments the command needs to get that far). For a
+# folder, its first and last file.
+NEEDS = {"sweep": ["--grid", "controller.R=1"], "bench": ["--quick"]}
 WRITERS = [
-    ("simulate", "--output", "run.csv", []),
-    ("compare", "--output", "table.csv", []),
-    ("sweep", "--output", "sweep.csv", ["--grid", "controller.R=1"]),
-    ("sweep", "--plot", "sweep.png", ["--grid", "controller.R=1"]),
-    ("animate", "--output", "arm.gif", []),
-    ("animate", "--output", "arm.html", []),
-    ("bench", "--json", "bench.json", ["--quick"]),
-    ("diagram", "--output-dir", "closed_loop.dot", []),
-    ("diagram", "--output-dir", "dynamic_closed_loop.svg", []),
-    ("compare", "--markdown", "results.md", []),
-    ("bench", "--markdown", "performance.md", ["--quick"]),
-    ("reproduce", "--output-dir", "metrics.csv", []),
-    ("reproduce", "--output-dir", "figure_dynamic.svg", []),
-    ("reproduce", "--output-dir", "run_report_low_r.csv", []),
+    (command.name, output.option, name, NEEDS.get(command.name, []))
+    for command in COMMANDS
+    for output in command.outputs
+    for name in (
+        output.names[:: len(output.names) - 1] if output.kind == "folder" else output.names
+    )
 ]
-
-
-def test_the_command_line_knows_every_figure_reproduce_writes():
-    import inspect
-
-    import rr_arm.cli
-    import rr_arm.reproduce
-
-    source = inspect.getsource(rr_arm.reproduce.reproduce)
-    written = re.findall(r'save_figure\(fig, output_dir / "(\w+)"\)', source)
-    assert tuple(written) == rr_arm.cli._REPRODUCE_FIGURES
 
 
 def writer_args(command, option, target, extra, *, folder):
@@ -600,17 +584,15 @@ def writer_args(command, option, target, extra, *, folder):
     return [command, *extra, option, value]
 
 
-def test_the_writers_table_covers_every_output_option():
-    parser = make_parser()
-    (commands,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    options = {
-        (name, option)
-        for name, subparser in commands.choices.items()
-        for action in subparser._actions
-        for option in action.option_strings
-        if action.dest in ("output", "output_dir", "plot", "json", "markdown")
-    }
-    assert options == {(command, option) for command, option, _, _ in WRITERS}
+def test_every_option_that_names_an_output_is_declared():
+    # An option whose value is a file or folder the command writes, by its
+    # name, is one of the command's declared Outputs.
+    for command in COMMANDS:
+        parser = argparse.ArgumentParser()
+        command.add_options(parser)
+        destinations = set(vars(parser.parse_args([])))
+        named = destinations & {"output", "output_dir", "plot", "json", "markdown"}
+        assert named == {output.dest for output in command.outputs}, command.name
 
 
 def make_node(path, kind):
@@ -1485,7 +1467,7 @@ def test_each_bound_admits_values_just_inside_and_names_the_field_just_outside(t
 
 def loads(text):
     try:
-        load_scenario(text=text)
+        designed(text=text)
     except RrArmError as e:
         return str(e)
     return None
@@ -1579,7 +1561,7 @@ def test_a_message_shows_a_value_of_any_size_cut_short(text, field):
     def holds(size):
         scenario = text.format(big="x" * size, numbers=", ".join(["0.5"] * size))
         with pytest.raises(RrArmError) as raised:
-            load_scenario(text=scenario)
+            designed(text=scenario)
         message = str(raised.value)
         assert field in message
         # The field, the rule, and the value cut to MAX_SHOWN_CHARACTERS.
@@ -1590,7 +1572,7 @@ def test_a_message_shows_a_value_of_any_size_cut_short(text, field):
 
 def test_a_scenario_name_of_any_size_is_shown_cut_short():
     with pytest.raises(RrArmError) as raised:
-        load_scenario(name="x" * 5000)
+        designed(name="x" * 5000)
     assert len(str(raised.value)) < 2 * limits.MAX_SHOWN_CHARACTERS + 180
 
 
@@ -1787,7 +1769,7 @@ def test_a_home_at_a_singularity_names_arm_home(name):
 
 def test_a_plot_in_an_unknown_format_is_refused_before_the_sweep(tmp_path):
     line = refused_fast("sweep", "--grid", "controller.R=1,2", "--plot", str(tmp_path / "plot.txt"))
-    assert line.startswith("rr-arm: error: --plot: must end in .png, .svg, .pdf")
+    assert line.startswith("rr-arm: error: --plot: must end in .png, .svg or .pdf")
 
 
 @pytest.mark.parametrize(

@@ -10,9 +10,10 @@ import copy
 
 import numpy as np
 import pytest
+from helpers import designed
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from rr_arm import LAWS, MakeClosedLoop, load_scenario, scenario_names, simulate
+from rr_arm import LAWS, MakeClosedLoop, load_scenario, make_design, scenario_names, simulate
 from rr_arm.gains import DESIGN_MODELS
 from rr_arm.sweep import load_case
 
@@ -61,7 +62,7 @@ def test_compiled_logs_equal_the_leaf_systems_for_every_combination(
 def test_a_sample_at_a_knot_time_shows_the_new_knot_and_its_command(implementation):
     scenario = load_scenario(name="report_low_r")
     result = run(scenario, implementation)
-    schedule = MakeClosedLoop(scenario).controller.schedule
+    schedule = MakeClosedLoop(make_design(scenario)).controller.schedule
     for k in range(len(schedule.times) - 1):
         (i,) = np.flatnonzero(np.abs(result.time - schedule.times[k]) < 1e-9)
         x = result.ee_position[i]
@@ -79,7 +80,7 @@ def test_a_sample_at_a_knot_time_shows_the_new_knot_and_its_command(implementati
 
 def stop_at_every_sample(scenario):
     """The closed loop sampled as before dense output: advance to each sample, switch, read."""
-    closed_loop = MakeClosedLoop(scenario)
+    closed_loop = MakeClosedLoop(make_design(scenario))
     simulator = Simulator(closed_loop.diagram)
     ApplySimulatorConfig(scenario.simulation.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -117,9 +118,14 @@ def test_a_sweep_runs_the_compiled_law_unless_the_scenario_names_one():
     from pydrake.common.yaml import yaml_dump_typed
 
     base = load_scenario(name="report")
-    assert load_case(yaml_dump_typed(base), {}).controller.implementation == "compiled"
+    case = load_case(yaml_dump_typed(base), {})
+    # Loading leaves the field as it was; the design says what null means there.
+    assert case.controller.implementation is None
+    assert make_design(case, where="sweep").controller.implementation == "compiled"
+    assert make_design(case).controller.implementation == "leaf_system"
     named = load_scenario(name="report", text="controller: {implementation: leaf_system}")
-    assert load_case(yaml_dump_typed(named), {}).controller.implementation == "leaf_system"
+    case = load_case(yaml_dump_typed(named), {})
+    assert make_design(case, where="sweep").controller.implementation == "leaf_system"
     assert simulate(load_scenario(name="report", text="simulation: {duration: 0.2}"))
 
 
@@ -127,4 +133,4 @@ def test_an_unknown_implementation_is_refused():
     from rr_arm import RrArmError
 
     with pytest.raises(RrArmError, match=r"controller\.implementation: must be null or one of"):
-        load_scenario(text="controller: {implementation: fortran}")
+        designed(text="controller: {implementation: fortran}")

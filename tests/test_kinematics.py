@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rr_arm import ArmConfig, RrArmError, arm_urdf, make_arm_kinematics
-from rr_arm.kinematics import rr_inverse, rr_workspace
+from rr_arm.planar_2r import make_arm_model, rr_inverse
 from rr_arm.scipy_loop import fk, jacobian
 
 LENGTH_CASES = [(0.5, 0.5), (0.55, 0.45), (0.8, 0.3)]
@@ -72,7 +72,7 @@ def test_workspace_radii_are_the_reach_at_the_elbow_limits(config):
     l1, l2 = config.link_lengths
     inner = math.sqrt(l1**2 + l2**2 - 2 * l1 * l2 * math.cos(BEND))
     outer = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(BEND))
-    workspace = rr_workspace(config)
+    workspace = make_arm_model(config).workspace
     assert workspace.inner_radius == pytest.approx(inner, rel=1e-14)
     assert workspace.outer_radius == pytest.approx(outer, rel=1e-14)
 

@@ -11,21 +11,15 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from helpers import PROPERTY, designed
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from rr_arm import ArmConfig, RrArmError, load_scenario, make_arm_kinematics, simulate
 from rr_arm.cli import main
-from rr_arm.kinematics import rr_inverse, rr_workspace
+from rr_arm.planar_2r import make_arm_model, rr_inverse
 from rr_arm.scipy_loop import fk
 
-PROPERTY = settings(
-    derandomize=True,
-    database=None,
-    max_examples=60,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-)
 SIMULATING = settings(PROPERTY, max_examples=12)
 
 lengths = st.floats(0.2, 1.5)
@@ -39,7 +33,7 @@ angles = st.floats(-math.pi, math.pi)
 def test_fk_of_ik_is_the_point_over_the_whole_workspace(l1, l2, bend, fraction, angle):
     config = ArmConfig(link_lengths=[l1, l2], home_bend=bend)
     kinematics = make_arm_kinematics(config)
-    ring = rr_workspace(config)
+    ring = make_arm_model(config).workspace
     radius = ring.inner_radius + fraction * (ring.outer_radius - ring.inner_radius)
     p = radius * np.array([math.cos(angle), math.sin(angle)])
     theta = rr_inverse(p, link_lengths=(l1, l2), home_bend=bend)
@@ -58,7 +52,7 @@ def test_fk_of_ik_is_the_point_over_the_whole_workspace(l1, l2, bend, fraction, 
     angle=angles,
 )
 def test_a_goal_outside_the_ring_always_raises_our_error(l1, l2, bend, outside, inward, angle):
-    ring = rr_workspace(ArmConfig(link_lengths=[l1, l2], home_bend=bend))
+    ring = make_arm_model(ArmConfig(link_lengths=[l1, l2], home_bend=bend)).workspace
     if inward:
         assume(ring.inner_radius > 1e-3)
         radius = ring.inner_radius * (1.0 - min(outside, 0.999)) - 1e-8
@@ -70,7 +64,7 @@ def test_a_goal_outside_the_ring_always_raises_our_error(l1, l2, bend, outside, 
         f"trajectory: {{goal: [{float(p[0])!r}, {float(p[1])!r}]}}"
     )
     with pytest.raises(RrArmError, match=r"trajectory\.goal: .* outside the constrained workspace"):
-        load_scenario(text=text)
+        designed(text=text)
 
 
 def point_in_ring(fraction, angle, *, inner=0.05, outer=0.99875, margin=0.05):
@@ -116,6 +110,7 @@ def scenario_text(case):
 def test_random_valid_scenarios_converge_or_say_why(case):
     try:
         scenario = load_scenario(text=scenario_text(case))
+        designed(base=scenario)
     except RrArmError as e:
         # Only a segment through the hole may make a drawn scenario invalid.
         assert "crosses the inner hole" in str(e)

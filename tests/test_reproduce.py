@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from rr_arm import load_scenario, simulate
-from rr_arm.cli import main
+from rr_arm.cli import COMMANDS, main
 from rr_arm.plotting import plot_tracking
 from rr_arm.reproduce import METRICS_HEADER, reproduce
 
+COMMANDS_BY_NAME = {command.name: command for command in COMMANDS}
 EXPECTED_FILES = {
     "figure2_configurations.png",
     "figure2_configurations.svg",
@@ -38,6 +39,14 @@ def test_reproduce_writes_every_file_and_nothing_else(reproduced):
     output_dir, _, written = reproduced
     assert {path.name for path in written} == EXPECTED_FILES
     assert {path.name for path in output_dir.iterdir()} == EXPECTED_FILES
+
+
+def test_the_command_declares_every_file_reproduce_writes(reproduced):
+    # The command line checks these before any work, so they must be all of them.
+    _, _, written = reproduced
+    (output,) = COMMANDS_BY_NAME["reproduce"].outputs
+    assert output.option == "--output-dir" and output.kind == "folder"
+    assert sorted(output.names) == sorted(path.name for path in written)
 
 
 def test_figures_are_large_enough(reproduced):

@@ -11,17 +11,23 @@ import math
 
 import numpy as np
 import pytest
+from helpers import designed
 
-from rr_arm import RrArmError, load_scenario, simulate
+from rr_arm import RrArmError, load_scenario, make_design, simulate
 from rr_arm.cli import main
 from rr_arm.margins import (
     critical_product,
     is_stable,
     largest_stable_delay_samples,
     sampling_margins,
-    scenario_schedule,
 )
 from rr_arm.scipy_loop import fk, gain, ik, jacobian, straight_quintic
+
+
+def schedule_of(scenario):
+    """The knot schedule (gains along the path) of a scenario's law."""
+    return make_design(scenario).law.schedule
+
 
 LENGTHS = (0.5, 0.5)
 BEND = 0.1
@@ -178,7 +184,7 @@ def assert_grows(first, last):
 def test_the_predicted_delay_boundary_brackets_the_simulated_one():
     # Sampled every 10 ms, the report's loop is stable with a delay just
     # inside the prediction and unstable just outside it.
-    schedule = scenario_schedule(load_scenario(text="controller: {control_period: 0.01}"))
+    schedule = schedule_of(load_scenario(text="controller: {control_period: 0.01}"))
     margins = sampling_margins(schedule, control_period=0.01)
     goal_delay = largest_stable_delay_samples(0.01 * margins.goal_rate) * 0.01
     inside = math.floor(0.9 * margins.largest_stable_delay / 0.01) * 0.01
@@ -210,7 +216,7 @@ def test_the_predicted_period_boundary_brackets_the_simulated_one():
     goal_period = (
         2.0
         / sampling_margins(
-            scenario_schedule(load_scenario(text=scenario_text(25))), control_period=0.2
+            schedule_of(load_scenario(text=scenario_text(25))), control_period=0.2
         ).goal_rate
     )
     inside = math.ceil(5.0 / (0.92 * goal_period))
@@ -327,7 +333,7 @@ def test_urdf_torque_limits_are_the_models_effort_limits():
 )
 def test_bad_sampling_input_is_one_line_naming_the_field(text, message, tmp_path, capsys):
     with pytest.raises(RrArmError, match=message):
-        load_scenario(text=text)
+        designed(text=text)
     output = tmp_path / "run.csv"
     assert main(["simulate", "--scenario-text", text, "--output", str(output)]) == 2
     err = capsys.readouterr().err

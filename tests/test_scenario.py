@@ -2,11 +2,12 @@ import math
 
 import numpy as np
 import pytest
+from helpers import BAD_SCENARIOS, designed
 
 from rr_arm import RrArmError, Scenario, load_scenario, make_arm_kinematics, scenario_names
-from rr_arm.arm import RR_ARM_MODEL, rr_home_bend, rr_link_lengths
-from rr_arm.controller import weights
-from rr_arm.kinematics import rr_workspace
+from rr_arm.arm import RR_ARM_MODEL
+from rr_arm.laws import weights
+from rr_arm.planar_2r import make_arm_model, rr_home_bend, rr_link_lengths
 from rr_arm.trajectory import make_path
 
 
@@ -86,113 +87,38 @@ def test_scenario_files_with_one_or_several_scenarios(tmp_path):
     several.write_text("a: {trajectory: {goal: [0.5, 0.5]}}\nb: {trajectory: {goal: [0.0, 0.7]}}\n")
     assert load_scenario(filename=several, name="b").trajectory.goal == [0.0, 0.7]
     with pytest.raises(RrArmError, match="holds several scenarios; pick one of a, b"):
-        load_scenario(filename=several)
-
-
-# (scenario text, what the one-line message must say): one of each kind of
-# mistake a user makes in a scenario.
-BAD_SCENARIOS = [
-    (
-        "trajectory: {goal: [1.5, 0.0]}",
-        r"trajectory\.goal: \(1\.5, 0\) has radius 1\.5 m, outside.*\[0\.0499792, 0\.99875\] m",
-    ),
-    ("trajectory: {goal: [0.01, 0.02]}", r"trajectory\.goal: .*radius 0\.0223607 m, outside"),
-    (
-        "trajectory: {waypoints: [[0.5, 0.5], [0.0, 1.2]]}",
-        r"trajectory\.waypoints\[1\]: \(0, 1\.2\) has radius 1\.2 m",
-    ),
-    (
-        "trajectory: {goal: [-0.9, -0.1]}",
-        r"trajectory: the straight segment from \(0\.9875, 0\.1493\) to \(-0\.9, -0\.1\) "
-        r"crosses the inner hole at t = 2\.5\d* s",
-    ),
-    (
-        "trajectory: {waypoints: [[-0.3, -0.3]], goal: [0.5, 0.5]}",
-        r"crosses the inner hole at t = ",
-    ),
-    (
-        "arm: {link_lengths: [0.5, 0.0]}",
-        r"arm\.link_lengths\[1\]: must be positive \(> 0 m\), got 0\.0",
-    ),
-    ("arm: {link_lengths: [-0.5, 0.5]}", r"arm\.link_lengths\[0\]: must be positive"),
-    ("plant_link_lengths: [0.55, -0.45]", r"plant_link_lengths\[1\]: must be positive"),
-    ("arm: {link_lengths: [0.5]}", r"arm\.link_lengths: must hold two link lengths"),
-    ("controller: {Q: [[1, 0], [0, -1]]}", r"controller\.Q: must be positive semidefinite"),
-    ("controller: {Q: [[1, 2], [0, 1]]}", r"controller\.Q: must be symmetric"),
-    ("controller: {Q: [[1, 0, 0], [0, 1, 0]]}", r"controller\.Q: must be 2×2 \(one row and"),
-    (
-        "controller: {Q: [[1, 0], [0, 0]]}",
-        r"controller\.Q: must be positive definite for the report design model",
-    ),
-    ("controller: {R: [[1, 0], [0, 0]]}", r"controller\.R: must be positive definite"),
-    ("controller: {R: [[1, 0], [0, -2]]}", r"controller\.R: must be positive definite"),
-    ("controller: {R: [[1]]}", r"controller\.R: must be 2×2"),
-    ("controller: {R: [[1, 0.1], [0, 1]]}", r"controller\.R: must be symmetric"),
-    (
-        "controller: {R: [[1, 0], [0, .nan]]}",
-        r"controller\.R\[1\]\[1\]: must be a finite number, got nan",
-    ),
-    ("trajectory: {goal: [.inf, 0.5]}", r"trajectory\.goal\[0\]: must be a finite number, got inf"),
-    ("arm: {home_bend: .nan}", r"arm\.home_bend: must be a finite number"),
-    (
-        "simulation: {simulator: {accuracy: .nan}}",
-        r"simulation\.simulator\.accuracy: must be a finite number",
-    ),
-    (
-        "controller: {design_model: lqr}",
-        r"controller\.design_model: must be one of report, kinematic, discrete, got 'lqr'",
-    ),
-    (
-        "arm: {lenghts: [0.5, 0.5]}",
-        r"arm\.lenghts: unknown key; allowed keys here are model, base_frame",
-    ),
-    ("speed: 3", r"speed: unknown key; allowed keys here are arm, plant_model"),
-    (
-        "simulation: {simulator: {integrator: rk3}}",
-        r"simulation\.simulator\.integrator: unknown key",
-    ),
-    ("trajectory: {goal: [0.5, 0.5", r"scenario text: malformed YAML at line 1"),
-    ("controller: {Q: [[1, 0], [0, 1]]\n  R: 3", r"scenario text: malformed YAML at line \d"),
-    ("- just\n- a list", r"scenario text: must be a YAML mapping"),
-    ("arm: {home_bend: big}", r"arm\.home_bend: must be a number, got 'big'"),
-    ("trajectory: {goal: 0.5}", r"trajectory\.goal: must be a list of numbers, got 0\.5"),
-    ("trajectory: {duration: 0}", r"trajectory\.duration: must be positive \(> 0\), got 0"),
-    ("trajectory: {duration: -5}", r"trajectory\.duration: must be positive"),
-    ("trajectory: {knot_period: 0.0}", r"trajectory\.knot_period: must be positive"),
-    (
-        "trajectory: {knot_period: 0.3}",
-        r"trajectory\.knot_period: 0\.3 s does not divide trajectory\.duration 5\.0 s",
-    ),
-    ("simulation: {duration: 0}", r"simulation\.duration: must be positive"),
-    ("simulation: {log_period: -0.01}", r"simulation\.log_period: must be positive"),
-    (
-        "simulation: {simulator: {max_step_size: 0}}",
-        r"simulation\.simulator\.max_step_size: must be positive",
-    ),
-    (
-        "simulation: {simulator: {integration_scheme: rk45}}",
-        r"simulation\.simulator\.integration_scheme: must be one of .*runge_kutta3",
-    ),
-    ("arm: {home_bend: 1.6}", r"arm\.home_bend: must lie in \(0, π/2\)"),
-    ("arm: {home_bend: 0}", r"arm\.home_bend: must lie in \(0, π/2\)"),
-]
+        designed(filename=several)
 
 
 @pytest.mark.parametrize("text, match", BAD_SCENARIOS)
 def test_bad_scenarios_name_the_field(text, match):
     with pytest.raises(RrArmError, match=match) as info:
-        load_scenario(text=text)
+        designed(text=text)
     assert "\n" not in str(info.value)
+
+
+def test_loading_reads_no_model_and_designing_checks_it(tmp_path):
+    # Loading checks types, shapes and ranges only: cheap, and no file is read.
+    text = f"arm: {{model: {tmp_path / 'missing.urdf'}}}"
+    scenario = load_scenario(text=text)
+    with pytest.raises(RrArmError, match=r"arm\.model: .*missing\.urdf cannot be read"):
+        designed(text=text)
+    # What needs the model's joints is checked when it is designed.
+    short_r = load_scenario(text="controller: {R: [[1]]}")
+    assert short_r.controller.R == [[1]]
+    with pytest.raises(RrArmError, match=r"controller\.R: must be 2×2"):
+        designed(base=short_r)
+    assert scenario.arm.model.endswith("missing.urdf")
 
 
 def test_unknown_scenario_name_lists_the_names():
     with pytest.raises(RrArmError, match=r"scenario name 'nope': not in .*; pick one of report"):
-        load_scenario(name="nope")
+        designed(name="nope")
 
 
 def test_missing_scenario_file():
     with pytest.raises(RrArmError, match=r"scenario file /no/such\.yaml: cannot be read"):
-        load_scenario(filename="/no/such.yaml")
+        designed(filename="/no/such.yaml")
 
 
 PLANAR = "arm: {model: package://rr_arm/models/planar_3r.urdf, home: [0.2, 0.3, 0.3]}\n"
@@ -215,7 +141,7 @@ BAD_ARMS = [
     ("arm: {task_coordinates: [x, w]}", r"arm\.task_coordinates: must be a non-empty subset"),
     ("arm: {task_coordinates: []}", r"arm\.task_coordinates: must be a non-empty subset"),
     (
-        "arm: {task_coordinates: [x, y, z]}",
+        "arm: {task_coordinates: [x, y, z]}\ntrajectory: {goal: [-0.5, 0.6, 0.0]}",
         r"arm\.task_coordinates: 3 coordinates \['x', 'y', 'z'\] are more than the 2 joints",
     ),
     ("arm: {home: [0.1, 0.1, 0.1]}", r"arm\.home: must hold one position per joint \(2 for"),
@@ -272,7 +198,7 @@ BAD_ARMS = [
 @pytest.mark.parametrize("text, match", BAD_ARMS)
 def test_bad_arm_keys_name_the_field(text, match):
     with pytest.raises(RrArmError, match=match) as info:
-        load_scenario(text=text)
+        designed(text=text)
     assert "\n" not in str(info.value)
 
 
@@ -280,7 +206,7 @@ def test_a_model_file_that_does_not_parse(tmp_path):
     model = tmp_path / "broken.urdf"
     model.write_text("<robot name='broken'><link name='base'></robot>")
     with pytest.raises(RrArmError, match=r"arm\.model: .*broken\.urdf does not parse: "):
-        load_scenario(text=f"arm: {{model: {model}}}")
+        designed(text=f"arm: {{model: {model}}}")
 
 
 def test_home_tip_on_the_outer_boundary_is_accepted():
@@ -290,4 +216,4 @@ def test_home_tip_on_the_outer_boundary_is_accepted():
     nominal = make_arm_kinematics(scenario.arm)
     start = make_path(scenario.trajectory, start=nominal.forward([0.1, 0.1])).value(0.0).ravel()
     assert math.hypot(*start) == pytest.approx(math.sqrt(0.5 + 0.5 * math.cos(0.1)), rel=1e-14)
-    assert rr_workspace(scenario.arm).contains(start)
+    assert make_arm_model(scenario.arm).workspace.contains(start)

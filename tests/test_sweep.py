@@ -2,12 +2,14 @@
 
 import concurrent.futures
 import csv
+import importlib
 
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump_typed
 
 from rr_arm import RrArmError, UniformRelative, Variations, load_scenario, simulate, sweep
+from rr_arm.planar_2r import make_arm_model
 from rr_arm.sweep import InlineExecutor, Uniform, expand_cases
 
 BASE = load_scenario(name="report", text="simulation: {duration: 2.0}")
@@ -17,12 +19,15 @@ VARIATIONS = Variations(
     samples=2,
 )
 
+# What the base's null arm keys mean (the 2R's link lengths), for random draws.
+NULL_VALUES = make_arm_model(BASE.arm).null_values()
+
 
 def test_grid_expansion_and_seeded_sampling_are_deterministic():
     text = yaml_dump_typed(BASE)
-    cases = expand_cases(text, VARIATIONS, seed=3)
-    assert cases == expand_cases(text, VARIATIONS, seed=3)
-    assert cases != expand_cases(text, VARIATIONS, seed=4)
+    cases = expand_cases(text, VARIATIONS, seed=3, null_values=NULL_VALUES)
+    assert cases == expand_cases(text, VARIATIONS, seed=3, null_values=NULL_VALUES)
+    assert cases != expand_cases(text, VARIATIONS, seed=4, null_values=NULL_VALUES)
     assert len(cases) == 2 * 2
     # A number for R means that number times I; the grid is the outer loop.
     assert [case["controller.R"] for case in cases] == [[[0.1, 0.0], [0.0, 0.1]]] * 2 + [
@@ -36,7 +41,10 @@ def test_grid_expansion_and_seeded_sampling_are_deterministic():
     )
     assert len(grid_only) == 4
     bounded = expand_cases(
-        text, Variations(random={"arm.home_bend": Uniform(0.05, 0.2)}, samples=50), seed=0
+        text,
+        Variations(random={"arm.home_bend": Uniform(0.05, 0.2)}, samples=50),
+        seed=0,
+        null_values=NULL_VALUES,
     )
     assert all(0.05 <= case["arm.home_bend"] <= 0.2 for case in bounded)
 
@@ -49,7 +57,7 @@ def sequential_metrics(case):
 
 def test_results_equal_sequential_simulate_calls():
     rows = sweep(BASE, VARIATIONS, seed=0)
-    cases = expand_cases(yaml_dump_typed(BASE), VARIATIONS, seed=0)
+    cases = expand_cases(yaml_dump_typed(BASE), VARIATIONS, seed=0, null_values=NULL_VALUES)
     assert [row["case"] for row in rows] == list(range(len(cases)))
     for row, case in zip(rows, cases, strict=True):
         assert row["status"] == "ok"
@@ -105,17 +113,16 @@ def test_a_grid_value_the_scenario_refuses_is_refused_before_any_case_runs(tmp_p
 
 
 def test_a_case_that_fails_while_running_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    import rr_arm.simulation
+    sweep_module = importlib.import_module("rr_arm.sweep")
+    simulate_design = sweep_module.simulate_design
 
-    simulate = rr_arm.simulation.simulate
-
-    def aborts_at_r_one_tenth(scenario):
-        if scenario.controller.R[0][0] == 0.1:
+    def aborts_at_r_one_tenth(design):
+        if design.scenario.controller.R[0][0] == 0.1:
             # What a failed assertion inside Drake raises.
             raise SystemExit("Failure at drake/foo.cc:1 in Bar(): condition 'x' failed.")
-        return simulate(scenario)
+        return simulate_design(design)
 
-    monkeypatch.setattr(rr_arm.simulation, "simulate", aborts_at_r_one_tenth)
+    monkeypatch.setattr(sweep_module, "simulate_design", aborts_at_r_one_tenth)
     results = tmp_path / "sweep.csv"
     variations = Variations(grid={"controller.R": [1.0, 0.1, 0.5]})
     rows = sweep(BASE, variations, executor=InlineExecutor(), results=results)

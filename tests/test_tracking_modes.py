@@ -3,18 +3,18 @@ finite-horizon synthesis, joint-speed limits and an off-path start."""
 
 import numpy as np
 import pytest
+from helpers import designed
 
 from rr_arm import (
     ControllerConfig,
-    MakeClosedLoop,
     RrArmError,
-    TvlqrController,
     load_scenario,
-    make_joint_path,
+    make_design,
     simulate,
+    synthesize,
 )
 from rr_arm.controller import check_controller_config
-from rr_arm.gains import NominalJointVelocity, knot_gain
+from rr_arm.gains import NominalJointVelocity, finite_horizon_lqr, knot_gain
 from rr_arm.scipy_loop import fk, run
 
 
@@ -43,9 +43,8 @@ def test_continuous_reference_matches_the_scipy_loop(feedforward):
 
 @pytest.mark.parametrize("name", ["feedforward", "planar_3r", "spatial_3r"])
 def test_feedforward_is_the_nominal_joint_velocity(name):
-    closed_loop = MakeClosedLoop(load_scenario(name=name))
-    nominal, path = closed_loop.nominal_kinematics, closed_loop.path
-    joint_path = closed_loop.joint_path
+    design = make_design(load_scenario(name=name))
+    nominal, path, joint_path = design.kinematics, design.path, design.joint_path
     velocity = path.derivative(1)
     feedforward = NominalJointVelocity(path=path, kinematics=nominal, joint_path=joint_path)
     for t in (0.7, 2.5, 4.1):
@@ -84,9 +83,19 @@ def test_feedforward_corrects_a_start_one_centimetre_off_the_path(synthesis):
 
 def test_finite_horizon_law_is_drakes_result():
     scenario = load_scenario(name="finite_horizon", text="simulation: {duration: 2.0}")
-    controller = MakeClosedLoop(scenario).controller
+    design = make_design(scenario)
     result = simulate(scenario)
-    fh = controller.law.result
+    fh = finite_horizon_lqr(
+        path=design.path,
+        kinematics=design.kinematics,
+        joint_path=design.joint_path,
+        Q=np.eye(2),
+        R=np.eye(2),
+        Qf=None,
+        design_model="kinematic",
+        knot_period=0.1,
+        feedforward=True,
+    )
     for i in range(0, len(result.time), 23):
         t, x = result.time[i], result.ee_position[i]
         expected = (
@@ -104,20 +113,20 @@ def test_finite_horizon_gain_at_the_start_approaches_the_knot_lqr_gain():
     scenario = load_scenario(
         text="arm: {home_bend: 0.8}\ntrajectory: {duration: 40.0}\nsimulation: {duration: 1.0}"
     )
-    closed_loop = MakeClosedLoop(scenario)
-    controller = TvlqrController(
-        config=ControllerConfig(
+    design = make_design(scenario)
+    law = synthesize(
+        ControllerConfig(
             design_model="report",
             reference="continuous",
             synthesis="finite_horizon",
             Qf=(1e-6 * np.eye(2)).tolist(),
         ),
-        kinematics=closed_loop.nominal_kinematics,
-        path=closed_loop.path,
-        joint_path=make_joint_path(scenario.arm, scenario.trajectory),
+        kinematics=design.kinematics,
+        path=design.path,
+        joint_path=design.joint_path,
         knot_period=0.1,
     )
-    schedule = controller.schedule
+    schedule = law.schedule
     K_lqr = knot_gain(
         jacobian=schedule.jacobians[0],
         Q=np.eye(2),
@@ -182,7 +191,7 @@ def test_initial_joint_offset_starts_the_arm_there():
 )
 def test_bad_options_are_refused(text, match):
     with pytest.raises(RrArmError, match=match):
-        load_scenario(text=text)
+        designed(text=text)
 
 
 def test_the_config_check_refuses_feedforward_on_knots():

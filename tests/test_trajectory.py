@@ -2,9 +2,8 @@ import numpy as np
 import pytest
 
 from rr_arm import RrArmError, knot_times, make_cartesian_path, quintic_time_scaling
-from rr_arm.kinematics import Workspace
+from rr_arm.planar_2r import Workspace, check_path_in_workspace
 from rr_arm.scipy_loop import straight_quintic
-from rr_arm.trajectory import check_path_in_workspace
 
 START = np.array([0.98753537, 0.14925137])
 GOAL = np.array([-0.5, 0.6])

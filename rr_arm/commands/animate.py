@@ -1,0 +1,72 @@
+"""``rr-arm animate``: a GIF (and an MP4 with ffmpeg), or a Meshcat page, of a run."""
+
+import contextlib
+from pathlib import Path
+
+from rr_arm.commands.common import Command, FlagError, Output, load
+
+
+def add_options(parser):
+    parser.add_argument(
+        "--output",
+        metavar="arm.gif",
+        default="arm.gif",
+        help="a .gif (and an .mp4 beside it), or an .html Meshcat recording (default: arm.gif)",
+    )
+    parser.add_argument(
+        "--fps",
+        type=int,
+        default=25,
+        help="frames per second, recorded and played (default 25: 40 ms frames, real time)",
+    )
+
+
+def run(args, outputs):
+    from rr_arm.animation import ffmpeg_available, write_animation
+
+    if not 1 <= args.fps <= 120:
+        raise FlagError("--fps", f"must lie in [1, 120] frames per second, got {args.fps}")
+    output = Path(args.output)
+    paths = [output]
+    if output.suffix.lower() == ".gif" and ffmpeg_available():
+        paths.append(outputs.add(output.with_suffix(".mp4"), "--output (its .mp4)"))
+    scenario = load(args, outputs)
+    for path in write_animation(scenario, paths, fps=args.fps, progress=_encoding_bar):
+        print(f"wrote {path}")
+    if len(paths) == 1 and output.suffix.lower() == ".gif":
+        print("(no MP4: ffmpeg is not installed)")
+
+
+def _encoding_bar(path):
+    """A tqdm bar for encoding ``path``: a context manager yielding a (frame, total) callback."""
+    from tqdm import tqdm
+
+    @contextlib.contextmanager
+    def bar():
+        with tqdm(
+            desc=f"encoding {path.name}", unit="frame", leave=False, disable=None
+        ) as progress:
+
+            def update(frame, total):
+                progress.total = total
+                progress.update(frame + 1 - progress.n)
+
+            yield update
+
+    return bar()
+
+
+COMMAND = Command(
+    name="animate",
+    help="write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path",
+    description="Simulate one scenario and animate it with Drake's "
+    "PlanarSceneGraphVisualizer in the task plane (an oblique view for a spatial task): "
+    "the path, the tip's trail, the reference and the time. Writes an MP4 beside the GIF "
+    "where ffmpeg is installed. An --output ending in .html is a Meshcat recording that "
+    "plays offline in a browser.",
+    add_options=add_options,
+    run=run,
+    outputs=(
+        Output("--output", "file", names=("arm.gif", "arm.html"), suffixes=(".gif", ".html")),
+    ),
+)

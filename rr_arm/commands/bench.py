@@ -1,0 +1,60 @@
+"""``rr-arm bench``: timings against a numpy + scipy loop and a C loop."""
+
+from rr_arm.commands.common import Command, FlagError, Output, check_markdown
+from rr_arm.tables import PERFORMANCE_TABLE, performance_markdown, write_block
+
+
+def add_options(parser):
+    parser.add_argument("--json", metavar="out.json", help="also write the results as JSON")
+    parser.add_argument(
+        "--markdown",
+        metavar="performance.md",
+        help="rewrite the generated table between its markers in this Markdown file "
+        "(docs/performance.md)",
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=9, help="timed runs per measurement (default 9)"
+    )
+    parser.add_argument("--cold-starts", type=int, default=7, help="fresh processes (default 7)")
+    parser.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats, 1 cold start")
+
+
+def run(args, outputs):
+    from rr_arm.bench import format_benchmarks, run_benchmarks, write_json
+
+    check_markdown(args.markdown, PERFORMANCE_TABLE)
+    if args.quick and args.markdown is not None:
+        raise FlagError(
+            "--markdown", "takes a full run's numbers, not a --quick smoke run's; drop --quick"
+        )
+    for flag, value in (("--repeats", args.repeats), ("--cold-starts", args.cold_starts)):
+        if not 1 <= value <= 1000:
+            raise FlagError(flag, f"must lie in [1, 1000], got {value}")
+    repeats, cold_starts = (2, 1) if args.quick else (args.repeats, args.cold_starts)
+    report = run_benchmarks(repeats=repeats, cold_starts=cold_starts, quick=args.quick)
+    print(format_benchmarks(report))
+    if args.json is not None:
+        write_json(report, args.json)
+        print(f"wrote {args.json}")
+    if args.markdown is not None:
+        write_block(args.markdown, PERFORMANCE_TABLE, performance_markdown(report))
+        print(f"wrote the table in {args.markdown}")
+
+
+COMMAND = Command(
+    name="bench",
+    help="time simulate, gain synthesis and the cold start against scipy and C loops",
+    description="Time simulate(report) with both implementations, interleaved with the "
+    "same closed loop in scipy (solve_ivp RK45, rtol 1e-6) and a bare C loop of the "
+    "same ODE; the gain synthesis; a 200-case Monte Carlo; the cost's growth with knots "
+    "and arms; and a fresh process from `import rr_arm` to the first simulate. Each is "
+    "the median of the runs after a warm-up, with min and max. Needs scipy "
+    "(pip install 'rr_arm[bench]').",
+    add_options=add_options,
+    run=run,
+    outputs=(
+        Output("--json", "file", names=("bench.json",)),
+        Output("--markdown", "file", names=("performance.md",)),
+    ),
+    takes_scenario=False,
+)

@@ -1,0 +1,41 @@
+"""``rr-arm simulate``: one scenario, its metrics, and every sample as CSV."""
+
+from rr_arm.commands.common import Command, Output, load
+from rr_arm.run import simulate
+
+
+def add_options(parser):
+    parser.add_argument(
+        "--output", metavar="run.csv", help="CSV file to write (written atomically)"
+    )
+
+
+def run(args, outputs):
+    result = simulate(load(args, outputs))
+    metrics = result.metrics()
+    name = args.scenario_name or ("report" if args.scenario_file is None else args.scenario_file)
+    print(f"scenario {name}: {len(result.time)} samples over {result.time[-1]:g} s")
+    print(f"  RMS error to reference  {metrics['rms_error_to_reference'] * 1e3:9.3f} mm")
+    print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
+    print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
+    print(f"  peak joint speed        {metrics['peak_joint_speed']:9.3f} rad/s")
+    notes = [result.convergence_note(), result.margins and result.margins.note()]
+    if notes[0] and notes[1] and notes[1] in notes[0]:
+        notes.pop()
+    for note in filter(None, notes):
+        print(f"note: {note}")
+    if args.output is not None:
+        result.to_csv(args.output)
+        print(f"wrote {args.output}")
+
+
+COMMAND = Command(
+    name="simulate",
+    help="simulate one scenario; print its metrics and write its samples as CSV",
+    description="Simulate one scenario, print its metrics, and write every sampled "
+    "signal as CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; "
+    "for other arms the task coordinates and joints it has).",
+    add_options=add_options,
+    run=run,
+    outputs=(Output("--output", "file", names=("run.csv",)),),
+)

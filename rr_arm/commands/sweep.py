@@ -1,0 +1,201 @@
+"""``rr-arm sweep``: a grid and/or a Monte Carlo of scenario keys, on every core or on Dask."""
+
+import math
+import re
+import time
+
+from pydrake.common.yaml import yaml_load
+
+from rr_arm.commands.common import Command, FlagError, Output, load, progress
+from rr_arm.limits import MAX_CASES, SCHEDULER_TIMEOUT, max_workers, shown
+from rr_arm.sweep import (
+    Uniform,
+    UniformRelative,
+    Variations,
+    check_sweep,
+    check_variations,
+    default_executor,
+    stop_executor,
+    summarize,
+    sweep,
+)
+
+
+def add_options(parser):
+    parser.add_argument(
+        "--grid", action="append", metavar="KEY=V1,V2", help="grid values (repeatable)"
+    )
+    parser.add_argument(
+        "--random",
+        action="append",
+        metavar="KEY=±P%",
+        help="random variation: ±P%% or U(low,high) (repeatable)",
+    )
+    parser.add_argument("--samples", type=int, default=0, help="random draws per grid point")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
+    parser.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://host:8786"
+    )
+    parser.add_argument(
+        "--output", metavar="sweep.csv", help="results CSV, appended to and resumed"
+    )
+    parser.add_argument(
+        "--plot", metavar="FILE.png", help="draw the trade-off or the final-error histogram"
+    )
+
+
+def _parse_grid(items):
+    grid = {}
+    for item in items or []:
+        key, _, values = item.partition("=")
+        if not key or not values:
+            raise FlagError("--grid", f"expected KEY=V1,V2,…, got {shown(item)}")
+        try:
+            parsed = yaml_load(data=f"[{values}]")
+        except Exception:
+            raise FlagError(f"--grid {key}", f"cannot read the values {shown(values)}") from None
+        grid[key] = parsed
+    return grid
+
+
+def _parse_random(items):
+    number = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+    random = {}
+    for item in items or []:
+        key, _, spec = item.partition("=")
+        relative = re.fullmatch(rf"(?:±|\+-|\+/-)({number})%", spec.strip())
+        uniform = re.fullmatch(rf"U\(({number}),({number})\)", spec.replace(" ", ""))
+        if key and relative:
+            random[key] = UniformRelative(float(relative.group(1)) / 100.0)
+        elif key and uniform:
+            low, high = float(uniform.group(1)), float(uniform.group(2))
+            if not (math.isfinite(low) and math.isfinite(high) and low < high):
+                raise FlagError(f"--random {key}", f"U(low, high) needs low < high, got {spec}")
+            random[key] = Uniform(low, high)
+        else:
+            raise FlagError("--random", f"expected KEY=±P% or KEY=U(low,high), got {shown(item)}")
+    return random
+
+
+def run(args, outputs):
+    if args.seed < 0:
+        raise FlagError("--seed", f"must be a whole number ≥ 0, got {args.seed}")
+    if not 0 <= args.samples <= MAX_CASES:
+        raise FlagError("--samples", f"must lie in [0, {MAX_CASES}], got {args.samples}")
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise FlagError(
+            "--workers", f"must lie in [1, {max_workers()}] on this machine, got {args.workers}"
+        )
+    variations = Variations(
+        grid=_parse_grid(args.grid), random=_parse_random(args.random), samples=args.samples
+    )
+    check_variations(variations)
+    base = load(args, outputs)
+    # Every check before the progress bar starts, so that no message mixes with it.
+    check_sweep(base, variations, seed=args.seed)
+    client = None
+    if args.scheduler:
+        client = _dask_client(args.scheduler)
+        executor = client.get_executor()
+    else:
+        executor = default_executor(args.workers)
+    start = time.perf_counter()
+    try:
+        with progress("sweep", "case") as update:
+            rows = sweep(
+                base,
+                variations,
+                executor=executor,
+                seed=args.seed,
+                results=args.output,
+                progress=update,
+            )
+    except BaseException:
+        # Ctrl-C or SIGTERM: end the workers now, not after their cases.
+        stop_executor(executor)
+        raise
+    finally:
+        _shut_down(executor, client)
+    print("\n".join(summarize(rows, variations, seconds=time.perf_counter() - start)))
+    if args.output is not None:
+        print(f"wrote {args.output}")
+    ok = [row for row in rows if row["status"] == "ok"]
+    if args.plot is not None and ok:
+        _plot_sweep(ok, variations, args.plot)
+        print(f"wrote {args.plot}")
+
+
+# A scheduler's address: a protocol that reaches another machine, a host name
+# (dot-separated labels), an IPv4 or a bracketed IPv6 address, and the port,
+# which Dask needs.
+_SCHEDULER_ADDRESS = (
+    r"(tcp|tls|ws|wss)://([A-Za-z0-9_-]+(\.[A-Za-z0-9_-]+)*|\[[0-9A-Fa-f:.]+\]):(?P<port>\d+)"
+)
+
+
+def _dask_client(address):
+    match = re.fullmatch(_SCHEDULER_ADDRESS, address)
+    if not match or not 1 <= int(match["port"]) <= 65535:
+        raise FlagError(
+            "--scheduler",
+            f"must be an address like tcp://host:8786 (tcp, tls, ws or wss; port in "
+            f"[1, 65535]), got {shown(address)}",
+        )
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise FlagError("--scheduler", "needs Dask: pip install 'rr_arm[distributed]'") from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError) as e:
+        raise FlagError(
+            "--scheduler",
+            f"cannot reach {address} within {SCHEDULER_TIMEOUT:g} s ({type(e).__name__})",
+        ) from None
+    except (ValueError, TypeError) as e:
+        # Dask's own parsing of the address (UnicodeError for a bad host name is a ValueError).
+        raise FlagError("--scheduler", f"{shown(address)} is not an address: {e}") from None
+
+
+def _shut_down(executor, client):
+    executor.shutdown(wait=False, cancel_futures=True)
+    if client is not None:
+        client.close()
+
+
+def _plot_sweep(rows, variations, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rr_arm.files import atomic_output
+    from rr_arm.plotting import plot_sweep
+
+    fig = plot_sweep(rows, variations)
+    with atomic_output(path) as temporary:
+        fig.savefig(temporary, dpi=150)
+    plt.close(fig)
+
+
+COMMAND = Command(
+    name="sweep",
+    help="run a parameter grid and/or Monte Carlo samples on every core or a Dask cluster",
+    description="Run the base scenario over a grid of values (--grid, every "
+    "combination) and/or random draws (--random, --samples per grid point, seeded), "
+    "one process per core or on a running Dask scheduler (--scheduler). Each case's "
+    "metrics go to --output as it finishes; a rerun skips the cases already there. "
+    "Keys are dotted scenario paths; a number for controller.Q, R or Qf means that "
+    "number times I. Cases run the compiled law unless the scenario names "
+    "controller.implementation.",
+    add_options=add_options,
+    run=run,
+    outputs=(
+        Output("--output", "appended", names=("sweep.csv",)),
+        Output("--plot", "file", names=("sweep.png",), suffixes=(".png", ".svg", ".pdf")),
+    ),
+    epilog="\nexamples:\n  rr-arm sweep --grid controller.R=0.01,0.1,1,10 --output sweep.csv\n"
+    "  rr-arm sweep --random plant_link_lengths=±10% --samples 200 \\\n"
+    "      --output mc.csv --plot mc.png\n",
+)

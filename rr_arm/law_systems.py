@@ -1,0 +1,254 @@
+"""The systems that evaluate a tracking law: a Python LeafSystem, or Drake's C++ systems.
+
+Both evaluate the same rr_arm.laws.TrackingLaw,
+u = u0(t) − K(t) (x − x0(t)) − k0(t):
+
+- ``TvlqrLaw`` (``implementation: leaf_system``): a custom LeafSystem whose
+  output callback runs at every derivative evaluation, its held parts
+  switched as discrete events at the knots;
+- ``AddCompiledLaw`` (``implementation: compiled``): the same trajectories in
+  Drake's C++ systems (TrajectoryAffineSystem gains, TrajectorySources, an
+  Adder), evaluated by time: the held parts switch SWITCH_DELAY/2 after each
+  knot, and periodic events end integrator steps at t_k and t_k +
+  SWITCH_DELAY, so the integration sees what the LeafSystem's discrete state
+  gives (the step [t_k, t_k + δ] between is too short to matter: δ |Δu| ~
+  1e-9 rad).
+
+rr_arm.controller.TvlqrController wraps either into the block.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import Adder, TrajectoryAffineSystem, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from rr_arm.errors import SimulationError
+from rr_arm.laws import constant, held_values, is_held, is_zero, scaled
+
+# The laws evaluated by time switch their held parts this far (s) from each
+# knot time: half of it after the knot for a law applied continuously, whose
+# integrator steps end at t_k and t_k + SWITCH_DELAY; half of it before the
+# knot for a sampled law.
+SWITCH_DELAY = 1e-9
+
+
+def _finite(x):
+    """Whether every entry of a vector is finite (fast for the few entries of a point)."""
+    # A sum of finite entries of a point in space cannot overflow.
+    return math.isfinite(sum(x.tolist()))
+
+
+class TvlqrLaw(LeafSystem):
+    """The TVLQR block: a TrackingLaw evaluated in Python, u = u0(t) − K(t) (x − x0(t)) − k0(t).
+
+    .. pydrake_system::
+
+        name: TvlqrLaw
+        input_ports:
+        - ee_position
+        output_ports:
+        - joint_velocity_command
+        - reference
+
+    The gains are the law's: Drake's ``LinearQuadraticRegulator`` at every
+    knot, or Drake's finite-horizon LQR (rr_arm.laws). With a switch period
+    the index of the knot interval is discrete state: a periodic discrete
+    update at the knot times (and an initialization event from the start
+    time) switches it, so a switch lands on an integrator step boundary
+    rather than inside a step, and the law's held parts take that interval's
+    value. As with any Drake discrete update, a logger that publishes at t_k
+    itself sees the value held just before the switch. Every other part is
+    evaluated at the context's time.
+
+    - ``ee_position``: the measured tracked point x (m, the task coordinates).
+    - ``joint_velocity_command``: u (rad/s or m/s, one per joint); direct
+      feedthrough of ``ee_position``.
+    - ``reference``: x0(t) (m), what the law drives x towards; not direct
+      feedthrough.
+
+    Args:
+        law: the TrackingLaw.
+    """
+
+    def __init__(self, *, law):
+        super().__init__()
+        self.law = law
+        m, n = law.num_task_coordinates, law.num_joints
+        self._ee_position_input_port = self.DeclareVectorInputPort("ee_position", m)
+        self._switch_period = law.switch_period
+        if self._switch_period is not None:
+            self._interval = self.DeclareDiscreteState([0.0])
+            self._count = len(law.schedule.times) - 1
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._switch_period, offset_sec=0.0, update=self._Switch
+            )
+            self.DeclareInitializationDiscreteUpdateEvent(update=self._Switch)
+        # Each part as a function of (knot interval, time), or None for zero.
+        self._x0, self._u0, self._K, self._k0 = (self._evaluator(part) for _, part in law.parts())
+        self._joint_velocity_command_output_port = self.DeclareVectorOutputPort(
+            "joint_velocity_command",
+            n,
+            self._CalcJointVelocityCommand,
+            prerequisites_of_calc={
+                self.input_port_ticket(self._ee_position_input_port.get_index()),
+                self.xd_ticket(),
+                self.time_ticket(),
+            },
+        )
+        self._reference_output_port = self.DeclareVectorOutputPort(
+            "reference",
+            m,
+            self._CalcReference,
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
+        )
+
+    def _evaluator(self, part):
+        if is_zero(part):
+            return None
+        if self._switch_period is not None and is_held(part):
+            # Ready for the command's arithmetic, one value per knot interval.
+            values = [
+                np.ascontiguousarray(v[:, 0] if v.shape[1] == 1 else v) for v in held_values(part)
+            ]
+            return lambda interval, time: values[interval]
+        if part.cols() == 1:
+            return lambda interval, time: part.value(time)[:, 0]
+        return lambda interval, time: part.value(time)
+
+    def get_ee_position_input_port(self):
+        return self._ee_position_input_port
+
+    def get_joint_velocity_command_output_port(self):
+        return self._joint_velocity_command_output_port
+
+    def get_reference_output_port(self):
+        return self._reference_output_port
+
+    def knot_interval(self, context):
+        """The index k of the knot interval [t_k, t_{k+1}) held in ``context``, or None."""
+        if self._switch_period is None:
+            return None
+        return int(context.get_discrete_state(self._interval).GetAtIndex(0))
+
+    def _Switch(self, context, discrete_state):
+        # The tolerance keeps an event at k·h, which may round to just below
+        # k·h / h = k, on interval k.
+        k = math.floor(context.get_time() / self._switch_period + 1e-6)
+        discrete_state.set_value(self._interval, [float(min(max(k, 0), self._count - 1))])
+
+    def _CalcJointVelocityCommand(self, context, output):
+        # Called at every derivative evaluation: kept to the arithmetic.
+        x = self._ee_position_input_port.Eval(context)
+        if not _finite(x):
+            # Drake's error control would shrink its step forever on NaN.
+            raise SimulationError(
+                f"simulation failed at t = {context.get_time():.6g} s: the ee_position "
+                f"input is not finite ({x})"
+            )
+        k, t = self.knot_interval(context), context.get_time()
+        u = self._K(k, t).dot(self._x0(k, t) - x)
+        if self._u0 is not None:
+            u = u + self._u0(k, t)
+        if self._k0 is not None:
+            u = u - self._k0(k, t)
+        output.SetFromVector(u)
+
+    def _CalcReference(self, context, output):
+        output.SetFromVector(self._x0(self.knot_interval(context), context.get_time()))
+
+
+def _gain(D, y0=None):
+    """Drake's TrajectoryAffineSystem with no state: y = D(t) u + y0(t), in C++."""
+    rows, cols = D.rows(), D.cols()
+    return TrajectoryAffineSystem(
+        constant(np.zeros((0, 0))),
+        constant(np.zeros((0, cols))),
+        constant(np.zeros((0, 1))),
+        constant(np.zeros((rows, 0))),
+        D,
+        constant(np.zeros((rows, 1))) if y0 is None else y0,
+    )
+
+
+def _held_product(K, x0):
+    """K(t) x0(t) for two held trajectories on the same breaks, held; None if they differ."""
+    if list(K.get_segment_times()) != list(x0.get_segment_times()):
+        return None
+    values = [Kv @ xv for Kv, xv in zip(held_values(K), held_values(x0), strict=True)]
+    return PiecewisePolynomial.ZeroOrderHold(K.get_segment_times(), [*values, values[-1]])
+
+
+def AddCompiledLaw(*, builder, law):
+    """Adds a TrackingLaw as Drake's C++ systems to ``builder``, evaluated by time.
+
+    u = −K(t) x + K(t) x0(t) + u0(t) − k0(t): −K(t) is a time-varying gain (a
+    TrajectoryAffineSystem with no state) on the measured x whose offset is
+    the first of the other terms; K(t) x0(t) is one held trajectory where
+    both are held on the same knots, else a gain on a TrajectorySource of
+    x0; the rest are TrajectorySources, all summed by an Adder. They go
+    straight into ``builder``, not into a diagram of their own: Drake spends
+    time on every system and every level of nesting at every derivative
+    evaluation. With a switch period, periodic events end integrator steps at
+    t_k and t_k + SWITCH_DELAY (the law's held parts should switch between).
+
+    Returns:
+        (ee_position input port, command output port, reference output port).
+    """
+    n = law.num_joints
+    offsets, signals = [], []
+    product = _held_product(law.K, law.x0) if is_held(law.K) and is_held(law.x0) else None
+    if product is not None:
+        offsets.append(product)
+    else:
+        signals.append((law.K, law.x0))
+    if not is_zero(law.u0):
+        offsets.append(law.u0)
+    if not is_zero(law.k0):
+        offsets.append(scaled(law.k0, -1.0))
+    feedback_gain = builder.AddNamedSystem(
+        "law_feedback_gain", _gain(scaled(law.K, -1.0), offsets.pop(0) if offsets else None)
+    )
+    summands = [feedback_gain.get_output_port()]
+    for i, (D, signal) in enumerate(signals):
+        source = builder.AddNamedSystem(f"law_signal_{i}", TrajectorySource(signal))
+        gain = builder.AddNamedSystem(f"law_signal_{i}_gain", _gain(D))
+        builder.Connect(source.get_output_port(), gain.get_input_port())
+        summands.append(gain.get_output_port())
+    for j, offset in enumerate(offsets):
+        source = builder.AddNamedSystem(f"law_offset_{j}", TrajectorySource(offset))
+        summands.append(source.get_output_port())
+    command = summands[0]
+    if len(summands) > 1:
+        adder = builder.AddNamedSystem("law_sum", Adder(len(summands), n))
+        for i, port in enumerate(summands):
+            builder.Connect(port, adder.get_input_port(i))
+        command = adder.get_output_port()
+    reference = builder.AddNamedSystem("law_reference", TrajectorySource(law.x0))
+    if law.switch_period is not None:
+        builder.AddNamedSystem("law_switch_steps", _SwitchSteps(period=law.switch_period))
+    return feedback_gain.get_input_port(), command, reference.get_output_port()
+
+
+class _SwitchSteps(LeafSystem):
+    """Nothing but periodic events at t_k and t_k + SWITCH_DELAY, so that steps end there.
+
+    The events do nothing (a Python call at each, twice per knot); the
+    system has no ports and is never evaluated otherwise.
+    """
+
+    def __init__(self, *, period):
+        super().__init__()
+        for offset in (0.0, SWITCH_DELAY):
+            self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=offset, publish=_no_op)
+
+
+def _no_op(context):
+    pass
+
+
+def sampled_law(law):
+    """The law a sampled controller evaluates by time: held parts switching just before knots."""
+    return dataclasses.replace(law.with_held_parts_moved(-0.5 * SWITCH_DELAY), switch_period=None)

@@ -1,0 +1,373 @@
+"""The tracking laws as data, and the syntheses that make them.
+
+Every law rr_arm runs is one affine law of the measured task coordinates x,
+
+    u = u0(t) − K(t) (x − x0(t)) − k0(t),
+
+the form of Drake's finite-horizon LQR result. A ``TrackingLaw`` holds its
+trajectories; a synthesis makes them from the nominal arm along the path and
+the controller's weights:
+
+- ``held_knot_law``, the report's: over [t_k, t_{k+1}) it holds the next knot,
+  x0 = x̄_{k+1} = p(t_{k+1}) and K = K_{k+1}, Drake's LinearQuadraticRegulator
+  at that knot; u0 = k0 = 0;
+- ``path_law``: the same held gains on x0 = p(t), with u0 the nominal joint
+  velocity J⁺ṗ (feedforward) or 0;
+- ``finite_horizon_law``: Drake's FiniteHorizonLinearQuadraticRegulator
+  along x0 = p(t), its result as it is.
+
+``LAWS`` says which synthesis each valid (reference, feedforward, synthesis)
+combination of the controller's config is, and is the one place that says
+so. The systems that evaluate a TrackingLaw are in rr_arm.controller.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from rr_arm.errors import RrArmError
+from rr_arm.gains import (
+    KnotSchedule,
+    NominalJointVelocity,
+    finite_horizon_lqr,
+    held_trajectories,
+    knot_lqr,
+    make_finite_horizon_schedule,
+    make_knot_schedule,
+)
+from rr_arm.limits import MAX_CLOSED_LOOP_RATE, MAX_FINITE_HORIZON_RATE, MIN_CLOSED_LOOP_RATE
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingLaw:
+    """u = u0(t) − K(t) (x − x0(t)) − k0(t), as trajectories from t = 0 (held beyond their end).
+
+    A trajectory that is piecewise constant (a zero-order hold, degree 0) is
+    a *held* part of the law. With a ``switch_period`` h its segments are the
+    knot intervals [k·h, (k+1)·h) and the law switches them as events at the
+    knot times, so that no integrator step straddles a switch; without one
+    (Drake's discrete-time finite-horizon gains) they are evaluated by time
+    like every other part.
+
+    Attributes:
+        x0: the reference, m×1 (m).
+        u0: the nominal command, n×1 (rad/s or m/s).
+        K: the gain, n×m (rad/s per m).
+        k0: the affine term, n×1 (rad/s).
+        switch_period: h (s), or None.
+        schedule: the KnotSchedule of the law's gains at the knots, for the
+            closed-loop rates and the sampling margins.
+    """
+
+    x0: PiecewisePolynomial
+    u0: PiecewisePolynomial
+    K: PiecewisePolynomial
+    k0: PiecewisePolynomial
+    switch_period: float | None
+    schedule: KnotSchedule
+
+    @property
+    def num_task_coordinates(self):
+        return self.x0.rows()
+
+    @property
+    def num_joints(self):
+        return self.u0.rows()
+
+    def parts(self):
+        """(name, trajectory) of x0, u0, K and k0, in that order."""
+        return [(name, getattr(self, name)) for name in ("x0", "u0", "K", "k0")]
+
+    def switch_times(self):
+        """The knot times at which the held parts switch as events (s); none without them."""
+        return self.schedule.times if self.switch_period is not None else np.array([])
+
+    def with_held_parts_moved(self, offset):
+        """This law with every held part switching ``offset`` seconds after its break times.
+
+        For the implementations that evaluate the law by time (see
+        rr_arm.controller): a positive offset switches just after the knot,
+        a negative one just before it.
+        """
+        return dataclasses.replace(
+            self, **{name: _moved(part, offset) for name, part in self.parts() if is_held(part)}
+        )
+
+    def reference(self, times):
+        """x0 at each of ``times`` (N×m, m)."""
+        return self.x0.vector_values(times).T
+
+    def command(self, times, x):
+        """u at each of ``times`` for the measured ``x`` (N×m): N×n, vectorized.
+
+        At a break time t a held part takes its new value (right-continuous),
+        as the law's events leave it at t.
+        """
+        K = matrices_at(self.K, times)
+        error = (x - self.reference(times))[:, :, None]
+        return (
+            self.u0.vector_values(times).T - (K @ error)[:, :, 0] - self.k0.vector_values(times).T
+        )
+
+
+def is_held(trajectory):
+    """Whether a trajectory is piecewise constant with more than one segment."""
+    return (
+        isinstance(trajectory, PiecewisePolynomial)
+        and trajectory.get_number_of_segments() > 1
+        and all(
+            trajectory.getSegmentPolynomialDegree(i) == 0
+            for i in range(trajectory.get_number_of_segments())
+        )
+    )
+
+
+def is_zero(trajectory):
+    """Whether a trajectory is one constant segment of zeros."""
+    return (
+        isinstance(trajectory, PiecewisePolynomial)
+        and trajectory.get_number_of_segments() == 1
+        and trajectory.getSegmentPolynomialDegree(0) == 0
+        and not trajectory.value(trajectory.start_time()).any()
+    )
+
+
+def held_values(trajectory):
+    """The value of each segment of a held trajectory, (segments)×rows×cols."""
+    times = trajectory.get_segment_times()[:-1]
+    return np.array([trajectory.value(t) for t in times])
+
+
+def _moved(trajectory, offset):
+    breaks = np.array(trajectory.get_segment_times()) + offset
+    breaks[0] = trajectory.start_time()
+    values = held_values(trajectory)
+    return PiecewisePolynomial.ZeroOrderHold(breaks, [*values, values[-1]])
+
+
+def matrices_at(trajectory, times):
+    """A matrix trajectory's values at each of ``times``, N×rows×cols."""
+    rows, cols = trajectory.rows(), trajectory.cols()
+    entries = trajectory.Clone()
+    entries.Reshape(rows * cols, 1)
+    return entries.vector_values(times).T.reshape(len(times), cols, rows).transpose(0, 2, 1)
+
+
+def constant(value):
+    """A constant trajectory."""
+    return PiecewisePolynomial(np.asarray(value, dtype=float))
+
+
+def scaled(trajectory, factor):
+    """factor · trajectory, segment by segment (exactly)."""
+    return PiecewisePolynomial(
+        [
+            factor * trajectory.getPolynomialMatrix(i)
+            for i in range(trajectory.get_number_of_segments())
+        ],
+        trajectory.get_segment_times(),
+    )
+
+
+def _next_knot_held(schedule, values):
+    """``values`` (one per knot) held over each knot interval at the next knot's.
+
+    Over [t_k, t_{k+1}) it is values[k + 1]; after the last knot, the last.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 2:
+        # One vector per knot: columns.
+        values = values[:, :, None]
+    count = len(schedule.times)
+    return PiecewisePolynomial.ZeroOrderHold(
+        schedule.times, [values[min(k + 1, count - 1)] for k in range(count)]
+    )
+
+
+def weights(config, *, num_task_coordinates, num_joints):
+    """Q (m×m) and R (n×n) of a checked ControllerConfig, as arrays (I where null).
+
+    Each is made symmetric to the last bit (the check allows rounding), as
+    Drake's solvers check symmetry with an absolute tolerance.
+    """
+    Q = np.eye(num_task_coordinates) if config.Q is None else np.array(config.Q, dtype=float)
+    R = np.eye(num_joints) if config.R is None else np.array(config.R, dtype=float)
+    return 0.5 * (Q + Q.T), 0.5 * (R + R.T)
+
+
+def held_knot_law(config, *, path, kinematics, joint_path, knot_period):
+    """The report's law: u = −K_{k+1} (x − x̄_{k+1}) over [t_k, t_{k+1})."""
+    schedule = _knot_schedule(config, path, kinematics, joint_path, knot_period)
+    n = kinematics.num_joints
+    return TrackingLaw(
+        x0=_next_knot_held(schedule, schedule.points),
+        u0=constant(np.zeros((n, 1))),
+        K=_next_knot_held(schedule, schedule.gains),
+        k0=constant(np.zeros((n, 1))),
+        switch_period=schedule.knot_period,
+        schedule=schedule,
+    )
+
+
+def path_law(config, *, path, kinematics, joint_path, knot_period):
+    """The path itself with the held knot's gain: u = u_ff(t) − K_{k+1} (x − p(t)).
+
+    u_ff is the nominal joint velocity J(θ̄(t))⁺ ṗ(t) with feedforward (a
+    cubic spline through its values every millisecond, see
+    NominalJointVelocity.spline), else 0.
+    """
+    schedule = _knot_schedule(config, path, kinematics, joint_path, knot_period)
+    n = kinematics.num_joints
+    u0 = constant(np.zeros((n, 1)))
+    if config.feedforward:
+        u0 = NominalJointVelocity(path=path, kinematics=kinematics, joint_path=joint_path).spline(
+            knot_period
+        )
+    return TrackingLaw(
+        x0=path,
+        u0=u0,
+        K=_next_knot_held(schedule, schedule.gains),
+        k0=constant(np.zeros((n, 1))),
+        switch_period=schedule.knot_period,
+        schedule=schedule,
+    )
+
+
+def finite_horizon_law(config, *, path, kinematics, joint_path, knot_period):
+    """Drake's finite-horizon LQR along x0 = p(t); see rr_arm.gains.finite_horizon_lqr.
+
+    A discrete-time result's K[n] and k0[n] are held between their sample
+    times, by time.
+    """
+    Q, R = weights(
+        config,
+        num_task_coordinates=kinematics.num_task_coordinates,
+        num_joints=kinematics.num_joints,
+    )
+    result = finite_horizon_lqr(
+        path=path,
+        kinematics=kinematics,
+        joint_path=joint_path,
+        Q=Q,
+        R=R,
+        Qf=None if config.Qf is None else np.array(config.Qf, dtype=float),
+        design_model=config.design_model,
+        knot_period=knot_period,
+        feedforward=config.feedforward,
+    )
+    K, k0 = held_trajectories(result)
+    return TrackingLaw(
+        x0=result.x0,
+        u0=result.u0,
+        K=K,
+        k0=k0,
+        switch_period=None,
+        schedule=make_finite_horizon_schedule(
+            result=result,
+            path=path,
+            kinematics=kinematics,
+            joint_path=joint_path,
+            knot_period=knot_period,
+        ),
+    )
+
+
+def _knot_schedule(config, path, kinematics, joint_path, knot_period):
+    Q, R = weights(
+        config,
+        num_task_coordinates=kinematics.num_task_coordinates,
+        num_joints=kinematics.num_joints,
+    )
+    return make_knot_schedule(
+        path=path,
+        kinematics=kinematics,
+        joint_path=joint_path,
+        Q=Q,
+        R=R,
+        design_model=config.design_model,
+        knot_period=knot_period,
+    )
+
+
+# (reference, feedforward, synthesis) → the synthesis of its law: the valid
+# combinations of the controller's config, defined once.
+LAWS = {
+    ("knots", False, "knot_lqr"): held_knot_law,
+    ("continuous", False, "knot_lqr"): path_law,
+    ("continuous", True, "knot_lqr"): path_law,
+    ("continuous", False, "finite_horizon"): finite_horizon_law,
+    ("continuous", True, "finite_horizon"): finite_horizon_law,
+}
+# What the law drives the tip towards: the held knot (the report), or p(t).
+REFERENCES = tuple(dict.fromkeys(reference for reference, _, _ in LAWS))
+# How the gains are made: Drake's LQR per knot, or Drake's finite-horizon LQR.
+SYNTHESES = tuple(dict.fromkeys(synthesis for _, _, synthesis in LAWS))
+
+
+def synthesize(config, *, path, kinematics, joint_path, knot_period):
+    """The TrackingLaw that a checked ControllerConfig names, its gains checked first.
+
+    Args:
+        config: the ControllerConfig (rr_arm.controller), checked.
+        path: p(t), m×1 (m), from t = 0.
+        kinematics: the *nominal* ArmKinematics, whose Jacobian designs the
+            gains.
+        joint_path: the nominal joint path θ̄(t) along the path.
+        knot_period: the time between knots (s).
+
+    Raises:
+        RrArmError: the weights give a degenerate or too stiff a loop
+            (check_gains), or Drake's LQR fails.
+    """
+    check_gains(
+        config,
+        kinematics=kinematics,
+        joint_path=joint_path,
+        duration=path.end_time(),
+        knot_period=knot_period,
+    )
+    synthesis = LAWS[(config.reference, config.feedforward, config.synthesis)]
+    return synthesis(
+        config, path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
+    )
+
+
+def check_gains(config, *, kinematics, joint_path, duration, knot_period):
+    """Raises unless the LQR at the first and last knots gives a usable closed loop.
+
+    Weights far apart (a tiny R, a huge Q) make Drake's Riccati solvers
+    return gains of zero, or so high that the integrator cannot follow; the
+    closed loop's rates at the first held knot and at the goal must lie in
+    [MIN_CLOSED_LOOP_RATE, MAX_CLOSED_LOOP_RATE].
+    """
+    Q, R = weights(
+        config,
+        num_task_coordinates=kinematics.num_task_coordinates,
+        num_joints=kinematics.num_joints,
+    )
+    for label, time in (("the first knot", min(knot_period, duration)), ("the goal", duration)):
+        J = kinematics.jacobian(joint_path.value(time))
+        K, _ = knot_lqr(
+            jacobian=J, Q=Q, R=R, design_model=config.design_model, knot_period=knot_period
+        )
+        rates = np.linalg.eigvals(J @ K).real
+        if not np.isfinite(rates).all() or rates.min() < MIN_CLOSED_LOOP_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} come out degenerate (the "
+                f"slowest closed-loop rate is {rates.min():.3g} /s, below "
+                f"{MIN_CLOSED_LOOP_RATE:g}); bring Q and R closer in scale"
+            )
+        if rates.max() > MAX_CLOSED_LOOP_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} close the loop at "
+                f"{rates.max():.3g} /s, faster than {MAX_CLOSED_LOOP_RATE:g} /s, which the "
+                f"integrator's smallest step cannot follow; raise R or lower Q"
+            )
+        if config.synthesis == "finite_horizon" and rates.max() > MAX_FINITE_HORIZON_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} close the loop at "
+                f"{rates.max():.3g} /s; the finite-horizon synthesis allows at most "
+                f"{MAX_FINITE_HORIZON_RATE:g} /s (its Riccati equation is as stiff as the "
+                f"loop); raise R or lower Q"
+            )

@@ -1,0 +1,182 @@
+"""The logged result of a run: its samples, its metrics and its CSV."""
+
+import dataclasses
+import io
+
+import numpy as np
+
+from rr_arm.files import write_text_atomically
+from rr_arm.task import TaskSpace
+
+# The keys of SimulationResult.metrics(), in the order tables show them.
+METRIC_NAMES = (
+    "rms_error_to_reference",
+    "rms_error_to_path",
+    "max_error_to_path",
+    "final_error",
+    "peak_command_norm",
+    "peak_joint_speed",
+    "control_effort",
+)
+
+
+def csv_columns(task_coordinates=("x", "y"), num_joints=2):
+    """The CSV header: time, the task coordinates, each with _ref and _path, θ_i, u_i."""
+    task = (
+        task_coordinates if isinstance(task_coordinates, TaskSpace) else TaskSpace(task_coordinates)
+    )
+    return (
+        "time",
+        *task.columns(),
+        *task.columns("_ref"),
+        *task.columns("_path"),
+        *(f"theta{i + 1}" for i in range(num_joints)),
+        *(f"u{i + 1}" for i in range(num_joints)),
+    )
+
+
+# The header of the shipped 2R's CSV.
+CSV_COLUMNS = csv_columns()
+
+
+@dataclasses.dataclass
+class SimulationResult:
+    """The logged signals of one run, one row per sample.
+
+    Attributes:
+        time: sample times (s), every ``log_period`` from 0 to the duration.
+        ee_position: the simulated arm's tracked point x (m), N×m.
+        reference: what the controller drives x towards (m), N×m: the held
+            knot's point x̄_{k+1}, or p(t). At a knot time t_k it is the newly
+            held x̄_{k+1}: held over [t_k, t_{k+1}).
+        path: p(t), held at the goal after the trajectory ends (m), N×m.
+        joint_positions: θ (rad or m), N×n.
+        joint_velocity_commands: u = θ_dot (rad/s or m/s), N×n.
+        goal: the path's last point (m).
+        path_duration: the time the path takes to reach the goal (s).
+        num_steps: integrator steps taken.
+        num_derivative_evaluations: derivative evaluations of the integrator.
+        synthesis_wall_time: seconds spent making the controller's gains.
+        simulation_wall_time: seconds spent in the Simulator.
+        goal_convergence_rate: the slowest rate (1/s) at which the nominal
+            closed loop closes on the goal with the last gain, or None.
+        task: the TaskSpace of x: its coordinates, errors, names and units.
+        measurement_times: a sampled controller's sample times t_n (s), or None.
+        measurements: the measurements y_n it read then (m), one row per
+            t_n, or None.
+        joint_torques: the dynamic arm's joint torques at the sample times
+            (N·m), after any torque limit, N×n; None on the kinematic plant.
+        margins: rr_arm.margins.SamplingMargins of a sampled controller: the
+            stability its control period and delay are predicted to have.
+    """
+
+    time: np.ndarray
+    ee_position: np.ndarray
+    reference: np.ndarray
+    path: np.ndarray
+    joint_positions: np.ndarray
+    joint_velocity_commands: np.ndarray
+    goal: np.ndarray
+    path_duration: float
+    num_steps: int
+    num_derivative_evaluations: int
+    synthesis_wall_time: float
+    simulation_wall_time: float
+    goal_convergence_rate: float | None = None
+    task: TaskSpace = TaskSpace(("x", "y"))
+    measurement_times: np.ndarray | None = None
+    measurements: np.ndarray | None = None
+    joint_torques: np.ndarray | None = None
+    margins: object = None
+
+    @property
+    def task_coordinates(self):
+        """The names of x's coordinates, e.g. ("x", "y")."""
+        return self.task.coordinates
+
+    def metrics(self):
+        """Tracking and effort metrics of the run, a dict of floats.
+
+        - ``rms_error_to_reference``: RMS of |x − x̄| over the samples (m).
+        - ``rms_error_to_path``: RMS of |x − p(t)| (m).
+        - ``max_error_to_path``: the largest |x − p(t)| (m).
+        - ``final_error``: |x − goal| at the last sample (m).
+        - ``peak_command_norm``: the largest |u| (rad/s).
+        - ``peak_joint_speed``: the largest |u_i|, over all joints (rad/s).
+        - ``control_effort``: ∫ |u|² dt, trapezoidal over the samples (rad²/s).
+        """
+        to_reference = self.task.distance(self.ee_position, self.reference)
+        to_path = self.task.distance(self.ee_position, self.path)
+        u_squared = np.sum(self.joint_velocity_commands**2, axis=1)
+        return {
+            "rms_error_to_reference": float(np.sqrt(np.mean(to_reference**2))),
+            "rms_error_to_path": float(np.sqrt(np.mean(to_path**2))),
+            "max_error_to_path": float(to_path.max()),
+            "final_error": float(self.task.distance(self.ee_position[-1], self.goal)),
+            "peak_command_norm": float(np.sqrt(u_squared.max())),
+            "peak_joint_speed": float(np.abs(self.joint_velocity_commands).max()),
+            "control_effort": float(np.trapezoid(u_squared, self.time)),
+        }
+
+    def convergence_note(self, *, tolerance=0.01):
+        """None when the run ends within ``tolerance`` (m) of the goal, else one line on why not.
+
+        After the path ends the controller holds the goal with its last gain,
+        so the error left then shrinks by about exp(−λ T) over the T seconds
+        that remain, λ being ``goal_convergence_rate``.
+        """
+        final = float(self.task.distance(self.ee_position[-1], self.goal))
+        if final <= tolerance:
+            return None
+        ended = self.time >= self.path_duration
+        hold = float(self.time[-1] - self.path_duration) if ended.any() else 0.0
+        left = (
+            float(self.task.distance(self.ee_position[ended][0], self.goal))
+            if ended.any()
+            else final
+        )
+        why = f"final error {final * 1e3:.1f} mm > {tolerance * 1e3:g} mm"
+        if self.margins is not None and self.margins.goal_stable is False:
+            return f"{why}: {self.margins.note()}"
+        if self.goal_convergence_rate is None or hold <= 0.0:
+            return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
+        rate = self.goal_convergence_rate
+        if final > left:
+            return (
+                f"{why}: the error grew from {left * 1e3:.1f} mm to {final * 1e3:.1f} mm while "
+                f"the goal was held: the tip is too far from the goal for the last gain, designed "
+                f"at the goal's linearization, to bring it back; lower controller.R, use the "
+                f"report design model, or use feedforward so the tip keeps up with the path"
+            )
+        expected = left * np.exp(-rate * hold)
+        if final > 2.0 * expected + 1e-3:
+            return (
+                f"{why}: {left * 1e3:.1f} mm were left when the path ended, and at the goal's "
+                f"designed rate {rate:.3g} /s the {hold:g} s hold would leave "
+                f"{expected * 1e3:.2g} mm: the loop is slower than its design (a measurement "
+                f"delay or noise, torque limits, the dynamic arm's joint loop or a mismatched "
+                f"arm; see rr-arm margins for a sampled controller)"
+            )
+        return (
+            f"{why}: {left * 1e3:.1f} mm were left when the path ended and the loop closes on "
+            f"the goal at {rate:.3g} /s, so the {hold:g} s hold removes only a factor "
+            f"exp(−{rate:.3g} · {hold:g}) = {np.exp(-rate * hold):.2g}; lengthen "
+            f"simulation.duration, lower controller.R, or use feedforward"
+        )
+
+    def to_csv(self, path):
+        """Writes the samples as CSV (header ``csv_columns``), atomically."""
+        table = np.column_stack(
+            [
+                self.time,
+                self.ee_position,
+                self.reference,
+                self.path,
+                self.joint_positions,
+                self.joint_velocity_commands,
+            ]
+        )
+        buffer = io.StringIO()
+        header = csv_columns(self.task, self.joint_positions.shape[1])
+        np.savetxt(buffer, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
+        write_text_atomically(path, buffer.getvalue())
