@@ -1,6 +1,7 @@
 """TVLQR tracking control of a URDF/SDF arm (the report's 2R by default) on Drake's systems."""
 
 from rr_arm.arm import RR_ARM_MODEL, AddArm, ArmConfig, ArmModel
+from rr_arm.arm_models import make_arm_model
 from rr_arm.closed_loop import LOGGED_SIGNALS, ClosedLoop
 from rr_arm.controller import AddTvlqrController, ControllerConfig, TvlqrController
 from rr_arm.deprecated import MakeClosedLoop, MakeTvlqrLaw
@@ -14,7 +15,7 @@ from rr_arm.kinematics import ArmKinematics, EndEffectorPosition
 from rr_arm.law_systems import TvlqrLaw
 from rr_arm.laws import LAWS, REFERENCES, SYNTHESES, TrackingLaw, synthesize
 from rr_arm.margins import SamplingMargins, sampling_margins
-from rr_arm.planar_2r import Planar2R, Workspace, arm_urdf, make_arm_model
+from rr_arm.planar_2r import Planar2R, Workspace, arm_urdf
 from rr_arm.results import CSV_COLUMNS, SimulationResult, csv_columns
 from rr_arm.run import simulate
 from rr_arm.scenario import Scenario, load_scenario, scenario_names

@@ -17,6 +17,7 @@ import hashlib
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FrameIndex
@@ -69,15 +70,6 @@ def check_arm_config(config):
         raise RrArmError(
             f"arm.min_singular_value: must lie in (0, 1000], got {config.min_singular_value}"
         )
-
-
-def simulated_arm_config(config, *, plant_model=None, plant_link_lengths=None):
-    """The ArmConfig of the simulated arm: ``config`` with another model or other 2R lengths."""
-    if plant_model is not None:
-        return dataclasses.replace(config, model=plant_model, link_lengths=None)
-    if plant_link_lengths is not None:
-        return dataclasses.replace(config, link_lengths=list(plant_link_lengths))
-    return config
 
 
 def models_directory():
@@ -292,6 +284,83 @@ class ArmModel:
             self._plant = plant
         return self._plant
 
+    def dynamic_plant(self, *, gravity, initial_joint_positions=None):
+        """A finalized continuous-time MultibodyPlant of the arm, with dynamics and actuators.
+
+        A model without actuators gets one per joint; a model with some must
+        actuate every joint, in the order of the joints.
+
+        Args:
+            gravity: the gravity vector (m/s², world frame).
+            initial_joint_positions: the plant's default θ, if given.
+
+        Raises:
+            RrArmError: the model has a joint without an actuator, or a link
+                without mass that leaves its mass matrix singular.
+        """
+        source = self.source
+        plant = MultibodyPlant(time_step=0.0)
+        model = AddArm(plant=plant, source=source, base_frame=self.config.base_frame)
+        if plant.num_actuators() == 0:
+            # Before Finalize a joint's place in the positions is unknown; the
+            # joints' own order is the file's, which the actuators then follow.
+            for index in plant.GetJointIndices(model):
+                joint = plant.get_joint(index)
+                if joint.num_positions():
+                    plant.AddJointActuator(f"{joint.name()}_actuator", joint)
+        plant.mutable_gravity_field().set_gravity_vector(gravity)
+        plant.Finalize()
+        check_arm_plant(plant, source=source)
+        n = plant.num_velocities()
+        if plant.num_actuated_dofs() != n or not np.array_equal(
+            plant.MakeActuationMatrix(), np.eye(n)
+        ):
+            raise RrArmError(
+                f"plant: dynamic needs one actuator per joint of {source.name}, in the joints' "
+                f"order; it has {plant.num_actuated_dofs()} for {n} joints"
+            )
+        context = plant.CreateDefaultContext()
+        if initial_joint_positions is not None:
+            plant.SetDefaultPositions(np.asarray(initial_joint_positions, dtype=float))
+            plant.SetPositions(context, np.asarray(initial_joint_positions, dtype=float))
+        if np.linalg.eigvalsh(plant.CalcMassMatrix(context)).min() <= 1e-12:
+            raise RrArmError(
+                f"plant: dynamic needs inertias: the mass matrix of {source.name} is singular "
+                f"(a moving link without mass or inertia)"
+            )
+        return plant
+
+    def torque_limits(self, limits, plant):
+        """The torque limits (one per joint of ``plant``) that ``dynamics.torque_limits`` gives.
+
+        Args:
+            limits: the checked field: None (no limits), one limit per joint
+                (N·m or N), or "urdf" for the model's effort limits.
+            plant: the arm's dynamic plant (dynamic_plant).
+
+        Raises:
+            RrArmError: limits of the wrong count, or "urdf" for a model
+                whose joints give no effort limit.
+        """
+        if limits is None:
+            return None
+        n = plant.num_velocities()
+        if limits != "urdf":
+            if len(limits) != n:
+                raise RrArmError(
+                    f"dynamics.torque_limits: must hold one limit per joint ({n}), "
+                    f"got {len(limits)}"
+                )
+            return np.array(limits, dtype=float)
+        efforts = plant.GetEffortUpperLimits()
+        if not np.isfinite(efforts).all():
+            missing = [i for i, value in enumerate(efforts) if not np.isfinite(value)]
+            raise RrArmError(
+                f"dynamics.torque_limits: urdf needs an effort limit on every joint of the "
+                f"model; joints {missing} have none"
+            )
+        return np.asarray(efforts, dtype=float)
+
     def default_home(self):
         """The home pose when ``home`` is null: None, the plant's default positions."""
         return None
@@ -332,6 +401,8 @@ class ArmModel:
                 f"arm.home: must hold one position per joint ({n} for "
                 f"{shown_text(config.model)}), got {len(home)}"
             )
+        if home is not None and not np.isfinite(np.asarray(home, dtype=float)).all():
+            raise RrArmError(f"arm.home: must be finite, got {shown(list(home))}")
         kinematics = ArmKinematics(
             plant=plant,
             end_effector_frame=plant.GetFrameByName(config.end_effector_frame),
@@ -363,6 +434,25 @@ class ArmModel:
             knot_period=knot_period,
             min_singular_value=self.config.min_singular_value,
         )
+
+    def simulated(self, *, plant_model=None, plant_link_lengths=None):
+        """The simulated arm: this one, or ``plant_model``'s with the same joints.
+
+        Raises:
+            RrArmError: the keys are given for an arm that takes neither, or
+                the simulated arm's joints are not this one's.
+        """
+        self.check_config(self.config, plant_link_lengths=plant_link_lengths)
+        if plant_model is None:
+            return self
+        simulated = ArmModel(dataclasses.replace(self.config, model=plant_model, link_lengths=None))
+        names, expected = simulated.kinematics().joint_names, self.kinematics().joint_names
+        if names != expected:
+            raise RrArmError(
+                f"plant_model: must have the joints of arm.model {list(expected)}, "
+                f"got {list(names)}"
+            )
+        return simulated
 
     def mismatched(self, scenario):
         """Scenario keys that run this arm's model mismatched (``rr-arm compare``), or None.

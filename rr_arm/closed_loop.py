@@ -3,15 +3,13 @@
 import dataclasses
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Demultiplexer, Integrator, Multiplexer, Saturation
+from pydrake.systems.primitives import Integrator, Multiplexer
 
 from rr_arm.controller import TvlqrController
-from rr_arm.dynamic_arm import make_arm_plant, make_inverse_dynamics_controller
+from rr_arm.dynamic_arm import AddDynamicArm, DynamicArm, check_dynamics_config
 from rr_arm.kinematics import EndEffectorPosition
-from rr_arm.sensor import Sensor, has_effect
+from rr_arm.sensor import Sensor, check_sensor_config, has_effect
 
 # The signals a run logs, as ClosedLoop.signals names them.
 LOGGED_SIGNALS = ("ee_position", "reference", "joint_positions", "joint_velocity_command")
@@ -39,11 +37,14 @@ class ClosedLoop:
             system in a diagram costs time at every derivative evaluation.
         joint_position_indices: where the arm's joint positions sit in the
             diagram's continuous state vector.
-        plant: the dynamic arm's MultibodyPlant, or None on the kinematic plant.
-        inverse_dynamics: the InverseDynamicsController, or None.
+        integrator_state_indices: where the integrator's state sits in it.
+        dynamic: the dynamic arm's handles (rr_arm.dynamic_arm.DynamicArm:
+            its plant, the InverseDynamicsController, the torque limit), or
+            None on the kinematic plant.
+        plant_state_indices: where the dynamic arm's state [θ, θ̇] sits in
+            the diagram's continuous state vector, or None.
         sensor: the Sensor between the tip and a sampled controller, or None
             when the measurement is the tip itself.
-        torque_limit: the Saturation of the dynamic arm's joint torques, or None.
     """
 
     diagram: Diagram
@@ -53,10 +54,10 @@ class ClosedLoop:
     ee_kinematics: EndEffectorPosition
     signals: dict[str, OutputPort]
     joint_position_indices: np.ndarray
-    plant: MultibodyPlant | None = None
-    inverse_dynamics: InverseDynamicsController | None = None
+    integrator_state_indices: np.ndarray
+    dynamic: DynamicArm | None = None
+    plant_state_indices: np.ndarray | None = None
     sensor: Sensor | None = None
-    torque_limit: Saturation | None = None
 
 
 def MakeClosedLoop(design):
@@ -92,45 +93,28 @@ def MakeClosedLoop(design):
     command = controller.get_joint_velocity_command_output_port()
     builder.Connect(command, integrator.get_input_port())
 
-    plant = inverse_dynamics = torque_limit = None
+    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
+    dynamic = None
     if scenario.plant == "kinematic":
         joint_positions = integrator.get_output_port()
     else:
-        plant = builder.AddNamedSystem(
-            "arm_plant",
-            make_arm_plant(
-                arm=design.simulated_arm,
-                gravity_in_plane=scenario.dynamics.gravity_in_plane,
-                initial_joint_positions=design.initial_joint_positions,
-            ),
-        )
-        inverse_dynamics = builder.AddNamedSystem(
-            "inverse_dynamics_controller",
-            make_inverse_dynamics_controller(model=design.dynamic_model, config=scenario.dynamics),
-        )
-        torques = inverse_dynamics.get_output_port_control()
-        limits = design.torque_limits
-        if limits is not None:
-            torque_limit = builder.AddNamedSystem("torque_limit", Saturation(-limits, limits))
-            builder.Connect(torques, torque_limit.get_input_port())
-            torques = torque_limit.get_output_port()
         desired_state = builder.AddNamedSystem("desired_joint_state", Multiplexer([n, n]))
-        plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([n, n]))
         builder.Connect(integrator.get_output_port(), desired_state.get_input_port(0))
         builder.Connect(command, desired_state.get_input_port(1))
-        builder.Connect(
-            desired_state.get_output_port(), inverse_dynamics.get_input_port_desired_state()
+        dynamic = AddDynamicArm(
+            builder=builder,
+            arm=design.arm,
+            simulated_arm=design.simulated_arm,
+            config=scenario.dynamics,
+            initial_joint_positions=design.initial_joint_positions,
+            desired=desired_state.get_output_port(),
         )
-        builder.Connect(
-            plant.get_state_output_port(), inverse_dynamics.get_input_port_estimated_state()
-        )
-        builder.Connect(torques, plant.get_actuation_input_port())
-        builder.Connect(plant.get_state_output_port(), plant_state.get_input_port())
-        joint_positions = plant_state.get_output_port(0)
+        joint_positions = dynamic.joint_positions
     builder.Connect(joint_positions, ee_kinematics.get_joint_positions_input_port())
     measured = ee_kinematics.get_ee_position_output_port()
     sensor = None
     period = design.controller.control_period
+    check_sensor_config(scenario.sensor, control_period=period)
     if period is not None and has_effect(scenario.sensor):
         sensor = builder.AddNamedSystem(
             "sensor",
@@ -146,13 +130,14 @@ def MakeClosedLoop(design):
         "joint_positions": joint_positions,
         "joint_velocity_command": command,
     }
-    if plant is not None:
-        signals["joint_torques"] = torques
+    if dynamic is not None:
+        signals["joint_torques"] = dynamic.torques
 
     diagram = builder.Build()
     diagram.set_name(f"rr_arm_{scenario.plant}_closed_loop")
     # The joint positions are the integrator's state, or the plant's first n.
-    owner = integrator if plant is None else plant
+    integrator_indices = state_indices(diagram, integrator)
+    plant_indices = None if dynamic is None else state_indices(diagram, dynamic.plant)
     return ClosedLoop(
         diagram=diagram,
         design=design,
@@ -160,11 +145,11 @@ def MakeClosedLoop(design):
         integrator=integrator,
         ee_kinematics=ee_kinematics,
         signals=signals,
-        joint_position_indices=state_indices(diagram, owner)[:n],
-        plant=plant,
-        inverse_dynamics=inverse_dynamics,
+        joint_position_indices=(integrator_indices if dynamic is None else plant_indices)[:n],
+        integrator_state_indices=integrator_indices,
+        dynamic=dynamic,
+        plant_state_indices=plant_indices,
         sensor=sensor,
-        torque_limit=torque_limit,
     )
 
 

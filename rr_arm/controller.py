@@ -21,17 +21,15 @@ loader reads ControllerConfig's field types at run time.
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Saturation, ZeroOrderHold
 
 from rr_arm.errors import RrArmError
-from rr_arm.gains import check_design
 from rr_arm.law_systems import SWITCH_DELAY, AddCompiledLaw, TvlqrLaw, sampled_law
-from rr_arm.laws import LAWS, REFERENCES, SYNTHESES, synthesize
-from rr_arm.limits import MAX_WEIGHT, MIN_CONTROL_PERIOD, MIN_WEIGHT, shown
+from rr_arm.laws import check_law_config, synthesize
+from rr_arm.limits import MIN_CONTROL_PERIOD, shown
 
 # How a law is computed: a Python LeafSystem, or Drake's C++ systems of the
 # same trajectories.
@@ -80,63 +78,14 @@ class ControllerConfig:
     control_period: float | None = None
 
 
-def _check_matrix(name, matrix, size, what, *, definite):
-    try:
-        M = np.array(matrix, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        shape = "a square" if size is None else f"a {size}×{size}"
-        raise RrArmError(f"{name}: must be {shape} matrix of numbers") from None
-    if size is None and (M.ndim != 2 or M.shape[0] != M.shape[1] or not M.size):
-        raise RrArmError(f"{name}: must be a square matrix ({what}), got shape {M.shape}")
-    if size is not None and M.shape != (size, size):
-        raise RrArmError(f"{name}: must be {size}×{size} ({what}), got shape {M.shape}")
-    if not np.isfinite(M).all():
-        raise RrArmError(f"{name}: must be finite")
-    if np.abs(M).max() > MAX_WEIGHT:
-        raise RrArmError(
-            f"{name}: every entry must lie within ±{MAX_WEIGHT:g}, got {float(np.abs(M).max())!r}"
-        )
-    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(M).max())):
-        raise RrArmError(f"{name}: must be symmetric, got {M.tolist()}")
-    smallest = np.linalg.eigvalsh(M).min()
-    if definite and smallest <= 0.0:
-        raise RrArmError(
-            f"{name}: must be positive definite (smallest eigenvalue > 0), "
-            f"smallest eigenvalue is {smallest:.6g}"
-        )
-    if definite and smallest < MIN_WEIGHT:
-        raise RrArmError(
-            f"{name}: its smallest eigenvalue must be at least {MIN_WEIGHT:g} (Drake's Riccati "
-            f"solvers give no usable gain below it), got {float(smallest)!r}"
-        )
-    if not definite and smallest < -1e-12 * max(1.0, np.abs(M).max()):
-        raise RrArmError(
-            f"{name}: must be positive semidefinite (eigenvalues ≥ 0), "
-            f"smallest eigenvalue is {smallest:.6g}"
-        )
-    return M
+def check_controller_config(config, *, knot_period):
+    """Raises RrArmError naming the first of the block's fields that is out of range.
 
-
-def check_controller_config(config, *, num_task_coordinates, num_joints=None, knot_period):
-    """Raises RrArmError naming the first controller field that is out of range.
-
-    Q and Qf must be m×m and R n×n for an arm with m task coordinates and n
-    joints (R square when ``num_joints`` is None: the arm's model is not
-    read); the combination of reference, feedforward and synthesis must be
-    one of LAWS; a control period must divide ``knot_period``.
+    The block's own fields: the implementation, the joint speed limit, a
+    control period that divides ``knot_period``. The law's (the weights, the
+    design model, the combination of reference, feedforward and synthesis)
+    are rr_arm.laws.check_law_config's, which the synthesis calls.
     """
-    m, n = num_task_coordinates, num_joints
-    tracked = f"one row and column per task coordinate, {m} here"
-    Q = np.eye(m)
-    if config.Q is not None:
-        Q = _check_matrix("controller.Q", config.Q, m, tracked, definite=False)
-    if config.R is not None:
-        joints = "one row and column per joint" + ("" if n is None else f", {n} here")
-        _check_matrix("controller.R", config.R, n, joints, definite=True)
-    if config.Qf is not None:
-        _check_matrix("controller.Qf", config.Qf, m, tracked, definite=False)
-    check_design(Q=Q, design_model=config.design_model)
-    check_combination(config)
     if config.implementation is not None and config.implementation not in IMPLEMENTATIONS:
         raise RrArmError(
             f"controller.implementation: must be null or one of {', '.join(IMPLEMENTATIONS)}, "
@@ -176,35 +125,6 @@ def check_control_period(period, *, knot_period):
             f"controller.control_period: must divide trajectory.knot_period ({knot_period:g} s) "
             f"a whole number of times, got {float(period)!r} s ({count:.12g} per knot period)"
         )
-
-
-def check_combination(config):
-    """Raises unless reference, feedforward and synthesis name one of LAWS."""
-    if config.reference not in REFERENCES:
-        raise RrArmError(
-            f"controller.reference: must be one of {', '.join(REFERENCES)}, "
-            f"got {shown(config.reference)}"
-        )
-    if config.synthesis not in SYNTHESES:
-        raise RrArmError(
-            f"controller.synthesis: must be one of {', '.join(SYNTHESES)}, "
-            f"got {shown(config.synthesis)}"
-        )
-    if not isinstance(config.feedforward, bool):
-        raise RrArmError(
-            f"controller.feedforward: must be true or false, got {shown(config.feedforward)}"
-        )
-    if (config.reference, config.feedforward, config.synthesis) in LAWS:
-        return
-    if config.feedforward:
-        raise RrArmError(
-            "controller.feedforward: true needs controller.reference: continuous "
-            "(a held knot has no nominal velocity to feed forward), got reference: knots"
-        )
-    raise RrArmError(
-        "controller.synthesis: finite_horizon tracks x0(t) = p(t) and needs "
-        "controller.reference: continuous, got reference: knots"
-    )
 
 
 def resolved_implementation(config, *, where="single run"):
@@ -256,25 +176,8 @@ class TvlqrController(Diagram):
         control_period: T (s), or None for a law applied continuously.
     """
 
-    def __init__(
-        self, *, config, law=None, kinematics=None, path=None, joint_path=None, knot_period=None
-    ):
+    def __init__(self, *, law, config):
         super().__init__()
-        if law is None:
-            warnings.warn(
-                "TvlqrController(config=, kinematics=, path=, joint_path=, knot_period=) is "
-                "deprecated: pass law=rr_arm.laws.synthesize(config, kinematics=..., path=..., "
-                "joint_path=..., knot_period=...)",
-                DeprecationWarning,
-                stacklevel=2,
-            )
-            law = synthesize(
-                config,
-                path=path,
-                kinematics=kinematics,
-                joint_path=joint_path,
-                knot_period=knot_period,
-            )
         self.law = law
         self.implementation = resolved_implementation(config)
         self.control_period = period = config.control_period
@@ -406,11 +309,12 @@ def AddTvlqrController(
         task_coordinates=TaskSpace(task_coordinates),
         home=home,
     )
-    check_controller_config(
+    check_controller_config(config, knot_period=knot_period)
+    # Before the joint path, which for a spatial arm takes seconds.
+    check_law_config(
         config,
         num_task_coordinates=kinematics.num_task_coordinates,
         num_joints=kinematics.num_joints,
-        knot_period=knot_period,
     )
     joint_path = solve_joint_path(
         kinematics=kinematics,

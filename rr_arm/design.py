@@ -10,11 +10,12 @@ the law, checking its gains. The closed loop, ``margins``, ``compare``,
 
 Two things are kept per process, keyed by the content they are made from
 (the model file's hash and the config values, never an object's id): the
-nominal geometry (the arm's model, path and joint path: Drake's
-InverseKinematics at every millisecond takes seconds on a 3-joint arm) and
-the law (51 LQRs, or a Riccati ODE, for each set of weights); sweeps and
-comparisons that vary only the simulated arm, the sensor or the simulation
-reuse both.
+nominal geometry (rr_arm.planar_2r.nominal_geometry: the arm's model, path
+and joint path; Drake's InverseKinematics at every millisecond takes seconds
+on a 3-joint arm) and the law (51 LQRs, or a Riccati ODE, for each set of
+weights); sweeps and comparisons that vary only the simulated arm, the
+sensor or the simulation reuse both. The dynamic arm's plants are parts of
+the diagram and are made with it (rr_arm.closed_loop).
 """
 
 import dataclasses
@@ -22,17 +23,15 @@ import time
 
 import numpy as np
 
-from rr_arm.arm import ArmModel, check_arm_config, simulated_arm_config
+from rr_arm.arm import ArmModel
+from rr_arm.arm_models import make_arm_model, nominal_geometry
 from rr_arm.caches import Cache
 from rr_arm.controller import check_controller_config, resolved_implementation
-from rr_arm.dynamic_arm import check_dynamics_config, make_arm_plant, torque_limits
 from rr_arm.errors import RrArmError
 from rr_arm.kinematics import ArmKinematics
 from rr_arm.laws import TrackingLaw, synthesize
-from rr_arm.planar_2r import make_arm_model
-from rr_arm.scenario import check_scenario
+from rr_arm.scenario import Scenario, check_scenario_fields
 from rr_arm.task import TaskSpace
-from rr_arm.trajectory import make_path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,10 +53,6 @@ class Design:
         law: the TrackingLaw.
         initial_joint_positions: where the simulated arm starts: the home
             pose plus ``initial_joint_offset`` (rad or m).
-        dynamic_model: for ``plant: dynamic``, the nominal arm's dynamic
-            MultibodyPlant that Drake's InverseDynamicsController computes
-            with (in no diagram); None on the kinematic plant.
-        torque_limits: the dynamic arm's torque limits (one per joint), or None.
         synthesis_wall_time: the seconds the law's synthesis took (when it
             was first made in this process).
     """
@@ -73,8 +68,6 @@ class Design:
     joint_path: object
     law: TrackingLaw
     initial_joint_positions: np.ndarray
-    dynamic_model: object = None
-    torque_limits: np.ndarray | None = None
     synthesis_wall_time: float = 0.0
 
     @property
@@ -83,13 +76,16 @@ class Design:
         return self.simulated_kinematics.forward(self.initial_joint_positions)
 
 
-# The nominal geometry (ArmModel, path, joint path) and the laws, by content.
-_geometries = Cache("nominal_geometry", size=32)
+# The laws, by content (the nominal geometry's key and the law's config).
 _laws = Cache("laws", size=64)
 
 
 def make_design(scenario, *, where="single run"):
-    """Checks a scenario and makes its Design: the one place its arms, path and law are made.
+    """Makes a scenario's Design: the one place its arms, path, joint path and law are made.
+
+    Each config is checked as it is used (its module's ``check_…``), along
+    with what needs the model: the shapes that follow the arm's joints and
+    the path's geometry.
 
     Args:
         scenario: a Scenario (rr_arm.load_scenario).
@@ -102,52 +98,45 @@ def make_design(scenario, *, where="single run"):
             fields, a goal or path the arm cannot follow, or gains that
             cannot be used.
     """
-    check_scenario(scenario)
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"make_design: scenario must be a Scenario (from load_scenario), "
+            f"got {type(scenario).__name__}"
+        )
     trajectory = scenario.trajectory
-    arm, path, joint_path, key = _nominal_geometry(scenario.arm, trajectory)
-    kinematics = arm.kinematics()
-    n = kinematics.num_joints
-    check_controller_config(
+    # What needs no model first, each config by its own module; the rest as
+    # each part is made from it.
+    check_scenario_fields(scenario)
+    controller = dataclasses.replace(
         scenario.controller,
-        num_task_coordinates=kinematics.num_task_coordinates,
-        num_joints=n,
-        knot_period=trajectory.knot_period,
+        implementation=resolved_implementation(scenario.controller, where=where),
     )
-    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant, num_joints=n)
+    check_controller_config(controller, knot_period=trajectory.knot_period)
+    arm, path, joint_path, key = nominal_geometry(scenario.arm, trajectory)
+    kinematics = arm.kinematics()
+    simulated_arm = arm.simulated(
+        plant_model=scenario.plant_model, plant_link_lengths=scenario.plant_link_lengths
+    )
+    simulated_kinematics = simulated_arm.kinematics()
+    n = kinematics.num_joints
     offset = scenario.initial_joint_offset
     if offset is not None and len(offset) != n:
         raise RrArmError(
             f"initial_joint_offset: must hold one offset per joint ({n}), got {len(offset)}"
         )
-    simulated_arm = _simulated_arm(scenario, arm)
-    simulated_kinematics = simulated_arm.kinematics()
     law, synthesis_wall_time = _laws.get(
-        (key, _law_key(scenario.controller)),
+        (key, _law_key(controller)),
         lambda: _timed_synthesis(
-            scenario.controller,
+            controller,
             path=path,
             kinematics=kinematics,
             joint_path=joint_path,
             knot_period=trajectory.knot_period,
         ),
     )
-    initial = simulated_kinematics.home_joint_positions + (
-        0.0 if offset is None else np.asarray(offset, dtype=float)
-    )
-    dynamic_model = limits = None
-    if scenario.plant == "dynamic":
-        gravity_in_plane = scenario.dynamics.gravity_in_plane
-        dynamic_model = make_arm_plant(arm=arm, gravity_in_plane=gravity_in_plane)
-        simulated_plant = dynamic_model
-        if simulated_arm is not arm:
-            simulated_plant = make_arm_plant(arm=simulated_arm, gravity_in_plane=gravity_in_plane)
-        limits = torque_limits(scenario.dynamics, simulated_plant)
     return Design(
         scenario=scenario,
-        controller=dataclasses.replace(
-            scenario.controller,
-            implementation=resolved_implementation(scenario.controller, where=where),
-        ),
+        controller=controller,
         arm=arm,
         kinematics=kinematics,
         simulated_arm=simulated_arm,
@@ -156,9 +145,8 @@ def make_design(scenario, *, where="single run"):
         path=path,
         joint_path=joint_path,
         law=law,
-        initial_joint_positions=initial,
-        dynamic_model=dynamic_model,
-        torque_limits=limits,
+        initial_joint_positions=simulated_kinematics.home_joint_positions
+        + (0.0 if offset is None else np.asarray(offset, dtype=float)),
         synthesis_wall_time=synthesis_wall_time,
     )
 
@@ -167,22 +155,6 @@ def _timed_synthesis(config, **nominal):
     start = time.perf_counter()
     law = synthesize(config, **nominal)
     return law, time.perf_counter() - start
-
-
-def _nominal_geometry(arm_config, trajectory):
-    """The nominal arm's ArmModel, its path and joint path, and the key they are kept by."""
-    arm = make_arm_model(arm_config)
-    key = (arm.source.digest, repr(arm_config), repr(trajectory))
-
-    def make():
-        kinematics = arm.kinematics()
-        path = make_path(trajectory, start=kinematics.forward(kinematics.home_joint_positions))
-        joint_path = arm.solve_joint_path(
-            path=path, trajectory=trajectory, knot_period=trajectory.knot_period
-        )
-        return arm, path, joint_path
-
-    return (*_geometries.get(key, make), key)
 
 
 def _law_key(controller):
@@ -194,33 +166,12 @@ def _law_key(controller):
     )
 
 
-def _simulated_arm(scenario, arm):
-    """The simulated arm's ArmModel: ``arm`` itself, or another with the same joints."""
-    config = simulated_arm_config(
-        scenario.arm,
-        plant_model=scenario.plant_model,
-        plant_link_lengths=scenario.plant_link_lengths,
-    )
-    if config is scenario.arm:
-        return arm
-    simulated = make_arm_model(config)
-    names = simulated.kinematics().joint_names
-    if names != arm.kinematics().joint_names:
-        field_name = "plant_model" if scenario.plant_model is not None else "plant_link_lengths"
-        expected = list(arm.kinematics().joint_names)
-        raise RrArmError(
-            f"{field_name}: must have the joints of arm.model {expected}, got {list(names)}"
-        )
-    return simulated
-
-
 def make_arm_kinematics(config):
     """The ArmKinematics of an ArmConfig alone, with its home pose checked.
 
     Raises:
         RrArmError: naming the arm field at fault (see ArmModel.kinematics).
     """
-    check_arm_config(config)
     return make_arm_model(config).kinematics()
 
 
@@ -231,5 +182,4 @@ def make_joint_path(arm_config, trajectory_config):
         RrArmError: the path is out of reach, or leaves the joint limits or
             the singularity margin.
     """
-    check_arm_config(arm_config)
-    return _nominal_geometry(arm_config, trajectory_config)[2]
+    return nominal_geometry(arm_config, trajectory_config)[2]

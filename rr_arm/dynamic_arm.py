@@ -21,8 +21,8 @@ import math
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.primitives import Demultiplexer, Saturation
 
-from rr_arm.arm import AddArm, check_arm_plant
 from rr_arm.errors import RrArmError
 from rr_arm.limits import shown
 
@@ -94,73 +94,9 @@ def check_dynamics_config(config, *, plant_name, num_joints=None):
             )
 
 
-def torque_limits(config, plant):
-    """The torque limits (one per joint) of a checked DynamicsConfig for ``plant``, or None.
-
-    Raises:
-        RrArmError: "urdf" for a model whose joints give no effort limit.
-    """
-    if config.torque_limits is None:
-        return None
-    if config.torque_limits != "urdf":
-        return np.array(config.torque_limits, dtype=float)
-    limits = plant.GetEffortUpperLimits()
-    if not np.isfinite(limits).all():
-        missing = [i for i, value in enumerate(limits) if not math.isfinite(value)]
-        raise RrArmError(
-            f"dynamics.torque_limits: urdf needs an effort limit on every joint of the model; "
-            f"joints {missing} have none"
-        )
-    return np.asarray(limits, dtype=float)
-
-
-def make_arm_plant(*, arm, gravity_in_plane, initial_joint_positions=None):
-    """A finalized continuous-time MultibodyPlant of the arm, with dynamics and actuators.
-
-    A model without actuators gets one per joint; a model with some must
-    actuate every joint, in the order of the joints.
-
-    Args:
-        arm: the arm's ArmModel (rr_arm.arm).
-        gravity_in_plane: whether gravity acts along −y rather than −z.
-        initial_joint_positions: the plant's default θ, if given.
-
-    Raises:
-        RrArmError: the model has a joint without an actuator, or a link
-            without mass that leaves its mass matrix singular.
-    """
-    source = arm.source
-    plant = MultibodyPlant(time_step=0.0)
-    model = AddArm(plant=plant, source=source, base_frame=arm.config.base_frame)
-    if plant.num_actuators() == 0:
-        # Before Finalize a joint's place in the positions is unknown; the
-        # joints' own order is the file's, which the actuators then follow.
-        for index in plant.GetJointIndices(model):
-            joint = plant.get_joint(index)
-            if joint.num_positions():
-                plant.AddJointActuator(f"{joint.name()}_actuator", joint)
-    plant.mutable_gravity_field().set_gravity_vector(
-        GRAVITY_IN_PLANE if gravity_in_plane else GRAVITY_ORTHOGONAL
-    )
-    plant.Finalize()
-    check_arm_plant(plant, source=source)
-    if plant.num_actuated_dofs() != plant.num_velocities() or not np.array_equal(
-        plant.MakeActuationMatrix(), np.eye(plant.num_velocities())
-    ):
-        raise RrArmError(
-            f"plant: dynamic needs one actuator per joint of {source.name}, in the joints' "
-            f"order; it has {plant.num_actuated_dofs()} for {plant.num_velocities()} joints"
-        )
-    context = plant.CreateDefaultContext()
-    if initial_joint_positions is not None:
-        plant.SetDefaultPositions(np.asarray(initial_joint_positions, dtype=float))
-        plant.SetPositions(context, np.asarray(initial_joint_positions, dtype=float))
-    if np.linalg.eigvalsh(plant.CalcMassMatrix(context)).min() <= 1e-12:
-        raise RrArmError(
-            f"plant: dynamic needs inertias: the mass matrix of {source.name} is singular "
-            f"(a moving link without mass or inertia)"
-        )
-    return plant
+def gravity(config):
+    """The gravity vector (m/s²) a DynamicsConfig puts the dynamic arm under."""
+    return GRAVITY_IN_PLANE if config.gravity_in_plane else GRAVITY_ORTHOGONAL
 
 
 def inverse_dynamics_gains(*, natural_frequency, damping_ratio, num_joints):
@@ -174,7 +110,7 @@ def inverse_dynamics_gains(*, natural_frequency, damping_ratio, num_joints):
     return kp, np.zeros(num_joints), kd
 
 
-def make_inverse_dynamics_controller(*, model, config):
+def make_inverse_dynamics_controller(*, arm, config):
     """Drake's InverseDynamicsController on a model of the arm (the controller's belief).
 
     Its inputs are ``estimated_state`` and ``desired_state`` ([θ, θ̇], 2n
@@ -182,13 +118,113 @@ def make_inverse_dynamics_controller(*, model, config):
     input.
 
     Args:
-        model: the nominal arm's dynamic MultibodyPlant (make_arm_plant); the
-            controller computes with it, and it is in no diagram.
+        arm: the nominal arm's ArmModel: the controller computes with a
+            dynamic plant of it (ArmModel.dynamic_plant), which is in no
+            diagram.
         config: the DynamicsConfig.
     """
     kp, ki, kd = inverse_dynamics_gains(
         natural_frequency=config.natural_frequency,
         damping_ratio=config.damping_ratio,
-        num_joints=model.num_velocities(),
+        num_joints=arm.kinematics().num_joints,
     )
+    model = arm.dynamic_plant(gravity=gravity(config))
     return InverseDynamicsController(model, kp, ki, kd, has_reference_acceleration=False)
+
+
+@dataclasses.dataclass
+class DynamicArm:
+    """The handles AddDynamicArm returns.
+
+    Attributes:
+        plant: the simulated arm's MultibodyPlant.
+        inverse_dynamics: the InverseDynamicsController.
+        torque_limit: the Saturation of the torques, or None.
+        torque_limits: its limits (one per joint), or None.
+        joint_positions: the output port of the arm's θ.
+        torques: the output port of the torques the plant receives.
+    """
+
+    plant: MultibodyPlant
+    inverse_dynamics: InverseDynamicsController
+    torque_limit: Saturation | None
+    torque_limits: np.ndarray | None
+    joint_positions: object
+    torques: object
+
+
+def AddDynamicArm(*, builder, arm, simulated_arm, config, initial_joint_positions, desired):
+    """Adds the arm with mass, torque-controlled to follow a desired joint state, to ``builder``.
+
+    Drake's InverseDynamicsController on the nominal ``arm``'s model drives
+    a MultibodyPlant of ``simulated_arm`` with torques, through a Saturation
+    at ``config.torque_limits`` when set.
+
+    Args:
+        builder: a DiagramBuilder.
+        arm: the nominal arm's ArmModel.
+        simulated_arm: the simulated arm's ArmModel.
+        config: the DynamicsConfig.
+        initial_joint_positions: where the plant starts (rad or m).
+        desired: the output port of the desired state [θ_d, θ̇_d] (2n).
+
+    Returns:
+        A DynamicArm.
+
+    Raises:
+        RrArmError: a model without the actuators or the inertias the plant
+            needs, or torque limits that do not fit it.
+    """
+    inverse_dynamics = builder.AddNamedSystem(
+        "inverse_dynamics_controller", make_inverse_dynamics_controller(arm=arm, config=config)
+    )
+    plant = builder.AddNamedSystem(
+        "arm_plant",
+        simulated_arm.dynamic_plant(
+            gravity=gravity(config), initial_joint_positions=initial_joint_positions
+        ),
+    )
+    limits = simulated_arm.torque_limits(config.torque_limits, plant)
+    n = plant.num_velocities()
+    torques = inverse_dynamics.get_output_port_control()
+    torque_limit = None
+    if limits is not None:
+        torque_limit = builder.AddNamedSystem("torque_limit", Saturation(-limits, limits))
+        builder.Connect(torques, torque_limit.get_input_port())
+        torques = torque_limit.get_output_port()
+    plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([n, n]))
+    builder.Connect(desired, inverse_dynamics.get_input_port_desired_state())
+    builder.Connect(
+        plant.get_state_output_port(), inverse_dynamics.get_input_port_estimated_state()
+    )
+    builder.Connect(torques, plant.get_actuation_input_port())
+    builder.Connect(plant.get_state_output_port(), plant_state.get_input_port())
+    return DynamicArm(
+        plant=plant,
+        inverse_dynamics=inverse_dynamics,
+        torque_limit=torque_limit,
+        torque_limits=limits,
+        joint_positions=plant_state.get_output_port(0),
+        torques=torques,
+    )
+
+
+def inverse_dynamics_torques(inverse_dynamics, *, estimated, desired, limits=None):
+    """The torques Drake's InverseDynamicsController gives for each row of its inputs.
+
+    Evaluated on its own, with its inputs fixed: ``estimated`` the plant's
+    states [θ, θ̇] (N×2n) and ``desired`` the desired states [θ_d, θ̇_d]
+    (N×2n); clipped to ``limits`` when given. For a run's samples.
+    """
+    context = inverse_dynamics.CreateDefaultContext()
+    estimated_input = inverse_dynamics.get_input_port_estimated_state().FixValue(
+        context, estimated[0]
+    )
+    desired_input = inverse_dynamics.get_input_port_desired_state().FixValue(context, desired[0])
+    output = inverse_dynamics.get_output_port_control()
+    torques = np.empty((len(estimated), output.size()))
+    for i in range(len(estimated)):
+        estimated_input.GetMutableData().get_mutable_value().SetFromVector(estimated[i])
+        desired_input.GetMutableData().get_mutable_value().SetFromVector(desired[i])
+        torques[i] = output.Eval(context)
+    return torques if limits is None else np.clip(torques, -limits, limits)

@@ -27,7 +27,12 @@ from rr_arm.joint_path import (
     minimum_norm_joint_velocities,
     minimum_norm_joint_velocity,
 )
-from rr_arm.limits import shown
+from rr_arm.limits import (
+    MAX_CLOSED_LOOP_RATE,
+    MAX_FINITE_HORIZON_RATE,
+    MIN_CLOSED_LOOP_RATE,
+    shown,
+)
 from rr_arm.trajectory import knot_times as make_knot_times
 
 # How each knot's linear model x_dot = A x + B u is read; see knot_lqr().
@@ -100,6 +105,40 @@ def knot_lqr(*, jacobian, Q, R, design_model, knot_period):
             f"({design_model} model): {message}"
         ) from None
     return K, S
+
+
+def check_gains(*, Q, R, design_model, synthesis, kinematics, joint_path, duration, knot_period):
+    """Raises unless the LQR at the first and last knots gives a usable closed loop.
+
+    Weights far apart (a tiny R, a huge Q) make Drake's Riccati solvers
+    return gains of zero, or so high that the integrator cannot follow; the
+    closed loop's rates at the first held knot and at the goal must lie in
+    [MIN_CLOSED_LOOP_RATE, MAX_CLOSED_LOOP_RATE]; the finite-horizon
+    ``synthesis`` allows at most MAX_FINITE_HORIZON_RATE.
+    """
+    for label, time in (("the first knot", min(knot_period, duration)), ("the goal", duration)):
+        J = kinematics.jacobian(joint_path.value(time))
+        K, _ = knot_lqr(jacobian=J, Q=Q, R=R, design_model=design_model, knot_period=knot_period)
+        rates = np.linalg.eigvals(J @ K).real
+        if not np.isfinite(rates).all() or rates.min() < MIN_CLOSED_LOOP_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} come out degenerate (the "
+                f"slowest closed-loop rate is {rates.min():.3g} /s, below "
+                f"{MIN_CLOSED_LOOP_RATE:g}); bring Q and R closer in scale"
+            )
+        if rates.max() > MAX_CLOSED_LOOP_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} close the loop at "
+                f"{rates.max():.3g} /s, faster than {MAX_CLOSED_LOOP_RATE:g} /s, which the "
+                f"integrator's smallest step cannot follow; raise R or lower Q"
+            )
+        if synthesis == "finite_horizon" and rates.max() > MAX_FINITE_HORIZON_RATE:
+            raise RrArmError(
+                f"controller.Q/controller.R: the gains at {label} close the loop at "
+                f"{rates.max():.3g} /s; the finite-horizon synthesis allows at most "
+                f"{MAX_FINITE_HORIZON_RATE:g} /s (its Riccati equation is as stiff as the "
+                f"loop); raise R or lower Q"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

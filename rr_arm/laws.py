@@ -28,15 +28,17 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
 from rr_arm.gains import (
+    DESIGN_MODELS,
     KnotSchedule,
     NominalJointVelocity,
+    check_design,
+    check_gains,
     finite_horizon_lqr,
     held_trajectories,
-    knot_lqr,
     make_finite_horizon_schedule,
     make_knot_schedule,
 )
-from rr_arm.limits import MAX_CLOSED_LOOP_RATE, MAX_FINITE_HORIZON_RATE, MIN_CLOSED_LOOP_RATE
+from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, shown
 
 
 @dataclasses.dataclass(frozen=True)
@@ -305,6 +307,97 @@ REFERENCES = tuple(dict.fromkeys(reference for reference, _, _ in LAWS))
 SYNTHESES = tuple(dict.fromkeys(synthesis for _, _, synthesis in LAWS))
 
 
+def check_law_config(config, *, num_task_coordinates, num_joints=None):
+    """Raises RrArmError naming the first field of the law's config that is out of range.
+
+    Q and Qf must be m×m and R n×n for an arm with m task coordinates and n
+    joints (R square when ``num_joints`` is None); the combination of
+    reference, feedforward and synthesis must be one of LAWS. Whether Q
+    suits the design model is the synthesis's to check (check_design).
+    """
+    m, n = num_task_coordinates, num_joints
+    check_combination(config)
+    if config.design_model not in DESIGN_MODELS:
+        raise RrArmError(
+            f"controller.design_model: must be one of {', '.join(DESIGN_MODELS)}, "
+            f"got {shown(config.design_model)}"
+        )
+    tracked = f"one row and column per task coordinate, {m} here"
+    if config.Q is not None:
+        _check_matrix("controller.Q", config.Q, m, tracked, definite=False)
+    if config.R is not None:
+        joints = "one row and column per joint" + ("" if n is None else f", {n} here")
+        _check_matrix("controller.R", config.R, n, joints, definite=True)
+    if config.Qf is not None:
+        _check_matrix("controller.Qf", config.Qf, m, tracked, definite=False)
+
+
+def _check_matrix(name, matrix, size, what, *, definite):
+    try:
+        M = np.array(matrix, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        shape = "a square" if size is None else f"a {size}×{size}"
+        raise RrArmError(f"{name}: must be {shape} matrix of numbers") from None
+    if size is None and (M.ndim != 2 or M.shape[0] != M.shape[1] or not M.size):
+        raise RrArmError(f"{name}: must be a square matrix ({what}), got shape {M.shape}")
+    if size is not None and M.shape != (size, size):
+        raise RrArmError(f"{name}: must be {size}×{size} ({what}), got shape {M.shape}")
+    if not np.isfinite(M).all():
+        raise RrArmError(f"{name}: must be finite")
+    if np.abs(M).max() > MAX_WEIGHT:
+        raise RrArmError(
+            f"{name}: every entry must lie within ±{MAX_WEIGHT:g}, got {float(np.abs(M).max())!r}"
+        )
+    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(M).max())):
+        raise RrArmError(f"{name}: must be symmetric, got {M.tolist()}")
+    smallest = np.linalg.eigvalsh(M).min()
+    if definite and smallest <= 0.0:
+        raise RrArmError(
+            f"{name}: must be positive definite (smallest eigenvalue > 0), "
+            f"smallest eigenvalue is {smallest:.6g}"
+        )
+    if definite and smallest < MIN_WEIGHT:
+        raise RrArmError(
+            f"{name}: its smallest eigenvalue must be at least {MIN_WEIGHT:g} (Drake's Riccati "
+            f"solvers give no usable gain below it), got {float(smallest)!r}"
+        )
+    if not definite and smallest < -1e-12 * max(1.0, np.abs(M).max()):
+        raise RrArmError(
+            f"{name}: must be positive semidefinite (eigenvalues ≥ 0), "
+            f"smallest eigenvalue is {smallest:.6g}"
+        )
+    return M
+
+
+def check_combination(config):
+    """Raises unless reference, feedforward and synthesis name one of LAWS."""
+    if config.reference not in REFERENCES:
+        raise RrArmError(
+            f"controller.reference: must be one of {', '.join(REFERENCES)}, "
+            f"got {shown(config.reference)}"
+        )
+    if config.synthesis not in SYNTHESES:
+        raise RrArmError(
+            f"controller.synthesis: must be one of {', '.join(SYNTHESES)}, "
+            f"got {shown(config.synthesis)}"
+        )
+    if not isinstance(config.feedforward, bool):
+        raise RrArmError(
+            f"controller.feedforward: must be true or false, got {shown(config.feedforward)}"
+        )
+    if (config.reference, config.feedforward, config.synthesis) in LAWS:
+        return
+    if config.feedforward:
+        raise RrArmError(
+            "controller.feedforward: true needs controller.reference: continuous "
+            "(a held knot has no nominal velocity to feed forward), got reference: knots"
+        )
+    raise RrArmError(
+        "controller.synthesis: finite_horizon tracks x0(t) = p(t) and needs "
+        "controller.reference: continuous, got reference: knots"
+    )
+
+
 def synthesize(config, *, path, kinematics, joint_path, knot_period):
     """The TrackingLaw that a checked ControllerConfig names, its gains checked first.
 
@@ -317,11 +410,27 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
         knot_period: the time between knots (s).
 
     Raises:
-        RrArmError: the weights give a degenerate or too stiff a loop
-            (check_gains), or Drake's LQR fails.
+        RrArmError: a field of the config out of range (check_law_config),
+            a Q that leaves a mode undetectable (check_design), weights that
+            give a degenerate or too stiff a loop (check_gains), or Drake's
+            LQR failing.
     """
-    check_gains(
+    check_law_config(
         config,
+        num_task_coordinates=kinematics.num_task_coordinates,
+        num_joints=kinematics.num_joints,
+    )
+    Q, R = weights(
+        config,
+        num_task_coordinates=kinematics.num_task_coordinates,
+        num_joints=kinematics.num_joints,
+    )
+    check_design(Q=Q, design_model=config.design_model)
+    check_gains(
+        Q=Q,
+        R=R,
+        design_model=config.design_model,
+        synthesis=config.synthesis,
         kinematics=kinematics,
         joint_path=joint_path,
         duration=path.end_time(),
@@ -331,43 +440,3 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
     return synthesis(
         config, path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
     )
-
-
-def check_gains(config, *, kinematics, joint_path, duration, knot_period):
-    """Raises unless the LQR at the first and last knots gives a usable closed loop.
-
-    Weights far apart (a tiny R, a huge Q) make Drake's Riccati solvers
-    return gains of zero, or so high that the integrator cannot follow; the
-    closed loop's rates at the first held knot and at the goal must lie in
-    [MIN_CLOSED_LOOP_RATE, MAX_CLOSED_LOOP_RATE].
-    """
-    Q, R = weights(
-        config,
-        num_task_coordinates=kinematics.num_task_coordinates,
-        num_joints=kinematics.num_joints,
-    )
-    for label, time in (("the first knot", min(knot_period, duration)), ("the goal", duration)):
-        J = kinematics.jacobian(joint_path.value(time))
-        K, _ = knot_lqr(
-            jacobian=J, Q=Q, R=R, design_model=config.design_model, knot_period=knot_period
-        )
-        rates = np.linalg.eigvals(J @ K).real
-        if not np.isfinite(rates).all() or rates.min() < MIN_CLOSED_LOOP_RATE:
-            raise RrArmError(
-                f"controller.Q/controller.R: the gains at {label} come out degenerate (the "
-                f"slowest closed-loop rate is {rates.min():.3g} /s, below "
-                f"{MIN_CLOSED_LOOP_RATE:g}); bring Q and R closer in scale"
-            )
-        if rates.max() > MAX_CLOSED_LOOP_RATE:
-            raise RrArmError(
-                f"controller.Q/controller.R: the gains at {label} close the loop at "
-                f"{rates.max():.3g} /s, faster than {MAX_CLOSED_LOOP_RATE:g} /s, which the "
-                f"integrator's smallest step cannot follow; raise R or lower Q"
-            )
-        if config.synthesis == "finite_horizon" and rates.max() > MAX_FINITE_HORIZON_RATE:
-            raise RrArmError(
-                f"controller.Q/controller.R: the gains at {label} close the loop at "
-                f"{rates.max():.3g} /s; the finite-horizon synthesis allows at most "
-                f"{MAX_FINITE_HORIZON_RATE:g} /s (its Riccati equation is as stiff as the "
-                f"loop); raise R or lower Q"
-            )

@@ -5,8 +5,8 @@ at θ1 = θ2 = δθ = 0.1 rad. ``Planar2R`` is that arm as an ArmModel: its URDF
 is the shipped one rewritten for ``arm.link_lengths``, its home pose is
 [δθ, δθ], its workspace is the ring where the elbow angle stays in
 [δθ, π − δθ], and its nominal joint path is the law of cosines on the home
-pose's elbow branch. ``make_arm_model`` is the one place that tells it from
-any other model file.
+pose's elbow branch. rr_arm.arm_models.make_arm_model is the one place that
+tells it from any other model file.
 """
 
 import dataclasses
@@ -16,7 +16,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from rr_arm.arm import RR_ARM_MODEL, ArmModel, models_directory, text_source
+from rr_arm.arm import ArmModel, models_directory, text_source
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.limits import MAX_LINK_LENGTH, MIN_LINK_LENGTH, shown
@@ -31,20 +31,6 @@ RR_MISMATCHED_LINK_LENGTHS = (0.55, 0.45)
 LINK_MASS = 1.0
 # Points on a workspace boundary (the home pose's tip is one) pass this slack (m).
 _BOUNDARY_TOLERANCE = 1e-9
-
-
-def make_arm_model(config):
-    """The ArmModel of an ArmConfig: the shipped 2R's Planar2R, or any model file's ArmModel.
-
-    Raises:
-        RrArmError: the model file cannot be found or read.
-    """
-    return (Planar2R if config.model == RR_ARM_MODEL else ArmModel)(config)
-
-
-def arm_model_class(config):
-    """The class make_arm_model makes for ``config``, without reading its model."""
-    return Planar2R if config.model == RR_ARM_MODEL else ArmModel
 
 
 def rr_link_lengths(config):
@@ -102,6 +88,9 @@ class Planar2R(ArmModel):
                 leaves it (naming the time and the point), or one that
                 leaves the joint limits or the singularity margin.
         """
+        analytic = AnalyticJointPath(
+            path=path, link_lengths=self.link_lengths, home_bend=self.home_bend
+        )
         named_points = [("trajectory.goal", trajectory.goal)] + [
             (f"trajectory.waypoints[{i}]", p) for i, p in enumerate(trajectory.waypoints)
         ]
@@ -118,10 +107,15 @@ class Planar2R(ArmModel):
             path=path,
             knot_period=knot_period,
             min_singular_value=self.config.min_singular_value,
-            analytic=AnalyticJointPath(
-                path=path, link_lengths=self.link_lengths, home_bend=self.home_bend
-            ),
+            analytic=analytic,
         )
+
+    def simulated(self, *, plant_model=None, plant_link_lengths=None):
+        """The simulated arm: this 2R with ``plant_link_lengths``, or ``plant_model``'s arm."""
+        if plant_link_lengths is None:
+            return super().simulated(plant_model=plant_model)
+        self.check_config(self.config, plant_link_lengths=plant_link_lengths)
+        return Planar2R(dataclasses.replace(self.config, link_lengths=list(plant_link_lengths)))
 
     def mismatched(self, scenario):
         """The report's model uncertainty: 0.55/0.45 m links."""

@@ -8,7 +8,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.arm import AddArm
-from rr_arm.planar_2r import make_arm_model
+from rr_arm.arm_models import make_arm_model
 
 
 def AddJointReplay(*, builder, result, arm_config):

@@ -20,23 +20,16 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from rr_arm.arm import ArmConfig, check_arm_config
+from rr_arm.arm_models import arm_model_class
 from rr_arm.controller import ControllerConfig, check_controller_config
 from rr_arm.dynamic_arm import DynamicsConfig, check_dynamics_config
 from rr_arm.errors import RrArmError
-from rr_arm.limits import (
-    MAX_KNOTS,
-    MAX_PATH_DURATION,
-    MAX_SCENARIO_BYTES,
-    MAX_SCENARIO_VALUES,
-    MIN_KNOT_PERIOD,
-    shown,
-    shown_text,
-)
-from rr_arm.planar_2r import arm_model_class
+from rr_arm.laws import check_law_config
+from rr_arm.limits import MAX_SCENARIO_BYTES, MAX_SCENARIO_VALUES, shown, shown_text
 from rr_arm.sensor import SensorConfig, check_sensor_config
 from rr_arm.simulation import SimulationConfig, check_simulation_config
 from rr_arm.task import TaskSpace
-from rr_arm.trajectory import TrajectoryConfig, knot_times
+from rr_arm.trajectory import TrajectoryConfig, check_trajectory_config
 
 DEFAULT_SCENARIO_NAME = "report"
 PLANTS = ("kinematic", "dynamic")
@@ -151,66 +144,52 @@ def check_scenario(scenario):
     """Raises RrArmError naming the first field whose type, shape or range is wrong.
 
     Only what needs no model: the arm's model file is not read, the path not
-    built (rr_arm.design.make_design checks the rest: the model, the shapes
-    that depend on its joints, and the path's geometry).
+    built. Each component checks its own config (its module's ``check_…``),
+    here at once and again when it is built from it (rr_arm.design.make_design
+    and what it calls), which also checks what needs the model: the shapes
+    that follow its joints, and the path's geometry.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(
             f"scenario must be a Scenario (from load_scenario), got {type(scenario).__name__}"
         )
     _check_finite(scenario, "")
-    arm = scenario.arm
-    check_arm_config(arm)
-    arm_model_class(arm).check_config(arm, plant_link_lengths=scenario.plant_link_lengths)
-    if scenario.plant_model is not None and scenario.plant_link_lengths is not None:
-        raise RrArmError("plant_model: give plant_model or plant_link_lengths, not both")
-    for i, value in enumerate(scenario.initial_joint_offset or ()):
-        if not -math.pi / 2 <= value <= math.pi / 2:
-            raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2], got {value}")
-    task = TaskSpace(arm.task_coordinates)
-
-    trajectory = scenario.trajectory
-    _check_positive("trajectory.duration", trajectory.duration)
-    _check_positive("trajectory.knot_period", trajectory.knot_period)
-    if trajectory.duration > MAX_PATH_DURATION:
-        raise RrArmError(
-            f"trajectory.duration: must be at most {MAX_PATH_DURATION:g} s (the path is checked "
-            f"every millisecond), got {float(trajectory.duration)!r}"
-        )
-    if trajectory.knot_period < MIN_KNOT_PERIOD:
-        raise RrArmError(
-            f"trajectory.knot_period: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
-            f"spacing), got {float(trajectory.knot_period)!r}"
-        )
-    knots = trajectory.duration / trajectory.knot_period
-    if knots > MAX_KNOTS:
-        raise RrArmError(
-            f"trajectory.knot_period: {trajectory.knot_period} s gives {knots:.3g} knots over "
-            f"trajectory.duration {trajectory.duration} s; at most {MAX_KNOTS:g} are allowed, "
-            f"so knot_period ≥ {trajectory.duration / MAX_KNOTS:.3g} s"
-        )
-    knot_times(duration=trajectory.duration, knot_period=trajectory.knot_period)
-    task.check_point("trajectory.goal", trajectory.goal)
-    for i, waypoint in enumerate(trajectory.waypoints):
-        task.check_point(f"trajectory.waypoints[{i}]", waypoint)
-
-    check_controller_config(
-        scenario.controller, num_task_coordinates=task.size, knot_period=trajectory.knot_period
-    )
-    if not isinstance(scenario.plant, str) or scenario.plant not in PLANTS:
-        raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {shown(scenario.plant)}")
-    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
-    check_sensor_config(scenario.sensor, control_period=scenario.controller.control_period)
+    check_scenario_fields(scenario)
+    # Then each component's config, by its own module.
+    arm, trajectory, controller = scenario.arm, scenario.trajectory, scenario.controller
+    # The control period first: the simulation's step bound depends on it.
+    check_controller_config(controller, knot_period=trajectory.knot_period)
     check_simulation_config(
         scenario.simulation,
         knot_period=trajectory.knot_period,
-        control_period=scenario.controller.control_period,
+        control_period=controller.control_period,
     )
+    arm_model_class(arm).check_config(arm, plant_link_lengths=scenario.plant_link_lengths)
+    check_law_config(controller, num_task_coordinates=len(arm.task_coordinates))
+    check_arm_config(arm)
+    check_trajectory_config(trajectory, task=TaskSpace(arm.task_coordinates))
+    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
+    check_sensor_config(scenario.sensor, control_period=controller.control_period)
 
 
-def _check_positive(field_name, value):
-    if not value > 0.0:
-        raise RrArmError(f"{field_name}: must be positive (> 0), got {value}")
+def check_scenario_fields(scenario, *, num_joints=None):
+    """Raises RrArmError for the Scenario's own fields: the simulated arm, its start, the plant.
+
+    ``num_joints``: the arm's, to check the initial joint offset's length.
+    """
+    if scenario.plant_model is not None and scenario.plant_link_lengths is not None:
+        raise RrArmError("plant_model: give plant_model or plant_link_lengths, not both")
+    offset = scenario.initial_joint_offset or ()
+    if num_joints is not None and offset and len(offset) != num_joints:
+        raise RrArmError(
+            f"initial_joint_offset: must hold one offset per joint ({num_joints}), "
+            f"got {len(offset)}"
+        )
+    for i, value in enumerate(offset):
+        if not -math.pi / 2 <= value <= math.pi / 2:
+            raise RrArmError(f"initial_joint_offset[{i}]: must lie in [−π/2, π/2], got {value}")
+    if not isinstance(scenario.plant, str) or scenario.plant not in PLANTS:
+        raise RrArmError(f"plant: must be one of {', '.join(PLANTS)}, got {shown(scenario.plant)}")
 
 
 def _check_finite(value, path):

@@ -37,7 +37,8 @@ from pydrake.systems.analysis import (
 )
 from pydrake.systems.framework import EventStatus
 
-from rr_arm.closed_loop import MakeClosedLoop, state_indices
+from rr_arm.closed_loop import MakeClosedLoop
+from rr_arm.dynamic_arm import inverse_dynamics_torques
 from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.law_systems import sampled_law
 from rr_arm.limits import (
@@ -200,6 +201,9 @@ def simulate_closed_loop(closed_loop):
     design = closed_loop.design
     config = design.scenario.simulation
     law, period = design.law, design.controller.control_period
+    check_simulation_config(
+        config, knot_period=design.scenario.trajectory.knot_period, control_period=period
+    )
     times = sample_times(duration=config.duration, log_period=config.log_period)
     # A sample within a hair of a knot (or of a control sample) is taken at
     # it: the knot time k·h and the sample time i·log_period may differ in
@@ -264,8 +268,14 @@ def simulate_closed_loop(closed_loop):
         limit = design.controller.max_joint_speed
         commands = np.clip(commands, -limit, limit)
     joint_torques = None
-    if closed_loop.inverse_dynamics is not None:
-        joint_torques = _joint_torques(closed_loop, continuous, commands)
+    if closed_loop.dynamic is not None:
+        # The plant's state [θ, θ̇] and the desired state [θ_d, u] it was given.
+        joint_torques = inverse_dynamics_torques(
+            closed_loop.dynamic.inverse_dynamics,
+            estimated=continuous[closed_loop.plant_state_indices].T,
+            desired=np.hstack([continuous[closed_loop.integrator_state_indices].T, commands]),
+            limits=closed_loop.dynamic.torque_limits,
+        )
     simulation_wall_time = time.perf_counter() - start
     path = design.path
     return SimulationResult(
@@ -337,32 +347,6 @@ class _MeasurementMonitor:
             self._read(context)
         self.times = np.array(self._times)
         self.values = np.array(self._values)
-
-
-def _joint_torques(closed_loop, continuous, commands):
-    """The torques the dynamic arm received at each sample, after any torque limit.
-
-    Drake's InverseDynamicsController evaluated on its own, with its inputs
-    at each sample: the plant's state [θ, θ̇] and the desired state
-    [θ_d, u] (the integrator's state and the recorded command).
-    """
-    inverse_dynamics = closed_loop.inverse_dynamics
-    context = inverse_dynamics.CreateDefaultContext()
-    n = commands.shape[1]
-    estimated = inverse_dynamics.get_input_port_estimated_state().FixValue(context, np.zeros(2 * n))
-    desired = inverse_dynamics.get_input_port_desired_state().FixValue(context, np.zeros(2 * n))
-    output = inverse_dynamics.get_output_port_control()
-    plant_state = continuous[state_indices(closed_loop.diagram, closed_loop.plant)]
-    desired_positions = continuous[state_indices(closed_loop.diagram, closed_loop.integrator)]
-    torques = np.empty_like(commands)
-    for i in range(len(commands)):
-        estimated.GetMutableData().get_mutable_value().SetFromVector(plant_state[:, i])
-        desired.GetMutableData().get_mutable_value().SetFromVector(
-            np.concatenate([desired_positions[:, i], commands[i]])
-        )
-        torques[i] = output.Eval(context)
-    limits = closed_loop.design.torque_limits
-    return torques if limits is None else np.clip(torques, -limits, limits)
 
 
 def _nearest(values, times):

@@ -11,6 +11,7 @@ from pydrake.polynomial import Polynomial
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
+from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD
 
 # s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, ascending coefficients: rest to rest, zero velocity
 # and acceleration at both ends.
@@ -32,6 +33,39 @@ class TrajectoryConfig:
     duration: float = 5.0
     # The time between knots (s); must divide duration.
     knot_period: float = 0.1
+
+
+def check_trajectory_config(config, *, task):
+    """Raises RrArmError naming the trajectory field that is out of range.
+
+    ``task`` is the arm's TaskSpace, whose coordinates the goal and the
+    waypoints give.
+    """
+    for field_name in ("duration", "knot_period"):
+        value = getattr(config, field_name)
+        if not value > 0.0:
+            raise RrArmError(f"trajectory.{field_name}: must be positive (> 0), got {value}")
+    if config.duration > MAX_PATH_DURATION:
+        raise RrArmError(
+            f"trajectory.duration: must be at most {MAX_PATH_DURATION:g} s (the path is checked "
+            f"every millisecond), got {float(config.duration)!r}"
+        )
+    if config.knot_period < MIN_KNOT_PERIOD:
+        raise RrArmError(
+            f"trajectory.knot_period: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
+            f"spacing), got {float(config.knot_period)!r}"
+        )
+    knots = config.duration / config.knot_period
+    if knots > MAX_KNOTS:
+        raise RrArmError(
+            f"trajectory.knot_period: {config.knot_period} s gives {knots:.3g} knots over "
+            f"trajectory.duration {config.duration} s; at most {MAX_KNOTS:g} are allowed, "
+            f"so knot_period ≥ {config.duration / MAX_KNOTS:.3g} s"
+        )
+    knot_times(duration=config.duration, knot_period=config.knot_period)
+    task.check_point("trajectory.goal", config.goal)
+    for i, waypoint in enumerate(config.waypoints):
+        task.check_point(f"trajectory.waypoints[{i}]", waypoint)
 
 
 def quintic_time_scaling(tau):

@@ -296,17 +296,12 @@ def test_static_html_draws_the_arm_where_fk_puts_it(tmp_path):
     from pydrake.geometry import StartMeshcat
 
     import rr_arm
-    from rr_arm.arm import simulated_arm_config
     from rr_arm.replay import record_meshcat, top_down_camera
 
-    scenario = rr_arm.load_scenario(name="report")
-    result = rr_arm.simulate(scenario)
-    arm_config = simulated_arm_config(
-        scenario.arm,
-        plant_model=scenario.plant_model,
-        plant_link_lengths=scenario.plant_link_lengths,
-    )
-    kinematics = rr_arm.make_arm_kinematics(arm_config)
+    design = rr_arm.make_design(rr_arm.load_scenario(name="report"))
+    result = rr_arm.simulate_design(design)
+    arm_config = design.simulated_arm.config
+    kinematics = design.simulated_kinematics
     meshcat = StartMeshcat()
     record_meshcat(result, meshcat=meshcat, arm_config=arm_config)
     view = top_down_camera(result, arm_config=arm_config)

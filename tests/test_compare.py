@@ -5,8 +5,8 @@ from helpers import designed
 
 from rr_arm.cli import main
 from rr_arm.compare import COLUMNS, COMBINATIONS, compare, simulate_differential_ik
-from rr_arm.controller import LAWS
 from rr_arm.gains import DESIGN_MODELS
+from rr_arm.laws import LAWS
 
 
 def test_compare_writes_a_table_with_every_row(tmp_path, capsys):

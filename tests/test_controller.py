@@ -19,7 +19,7 @@ from rr_arm import (
 )
 from rr_arm.controller import check_controller_config
 from rr_arm.gains import check_design
-from rr_arm.laws import finite_horizon_law, held_knot_law, path_law
+from rr_arm.laws import check_law_config, finite_horizon_law, held_knot_law, path_law
 from rr_arm.scipy_loop import gain, jacobian
 
 ARM = ArmConfig()
@@ -35,7 +35,8 @@ def make_config(R=None, design_model="report", **options):
     config = ControllerConfig(
         R=None if R is None else np.asarray(R).tolist(), design_model=design_model, **options
     )
-    check_controller_config(config, num_task_coordinates=2, num_joints=2, knot_period=0.1)
+    check_controller_config(config, knot_period=0.1)
+    check_law_config(config, num_task_coordinates=2, num_joints=2)
     return config
 
 
@@ -142,15 +143,6 @@ def test_the_path_law_tracks_the_path_with_the_nominal_velocity():
         )
 
 
-def test_the_old_constructor_designs_the_law_and_warns():
-    config = make_config()
-    with pytest.warns(DeprecationWarning, match="TvlqrController.*deprecated"):
-        controller = TvlqrController(
-            config=config, kinematics=KINEMATICS, path=PATH, joint_path=JOINT_PATH, knot_period=0.1
-        )
-    np.testing.assert_array_equal(controller.law.schedule.gains, make_law(config).schedule.gains)
-
-
 def test_the_joint_speed_limit_is_drakes_saturation_after_the_law():
     controller = make_controller(max_joint_speed=0.3)
     names = {system.get_name() for system in controller.GetSystems()}
@@ -221,9 +213,7 @@ def test_initialization_picks_the_knot_of_the_start_time():
 )
 def test_bad_weights_name_the_matrix(Q, R, match):
     with pytest.raises(RrArmError, match=match):
-        check_controller_config(
-            ControllerConfig(Q=Q, R=R), num_task_coordinates=2, num_joints=2, knot_period=0.1
-        )
+        check_law_config(ControllerConfig(Q=Q, R=R), num_task_coordinates=2, num_joints=2)
 
 
 @pytest.mark.parametrize("design_model", ["report", "kinematic", "discrete"])

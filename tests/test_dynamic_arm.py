@@ -5,8 +5,8 @@ import pytest
 from helpers import designed
 
 from rr_arm import ArmConfig, MakeClosedLoop, load_scenario, make_design, simulate
-from rr_arm.dynamic_arm import inverse_dynamics_gains, make_arm_plant
-from rr_arm.planar_2r import make_arm_model
+from rr_arm.arm_models import make_arm_model
+from rr_arm.dynamic_arm import GRAVITY_IN_PLANE, GRAVITY_ORTHOGONAL, inverse_dynamics_gains
 
 DYNAMIC = "plant: dynamic"
 
@@ -24,10 +24,10 @@ def test_dynamic_diagram_builds_with_named_ports():
         "arm_state_split",
         "arm_kinematics",
     } <= names
-    plant = closed_loop.plant
+    plant = closed_loop.dynamic.plant
     assert plant.time_step() == 0.0, "a continuous plant"
     assert plant.num_positions() == 2 and plant.num_actuators() == 2
-    inverse_dynamics = closed_loop.inverse_dynamics
+    inverse_dynamics = closed_loop.dynamic.inverse_dynamics
     assert inverse_dynamics.get_input_port_desired_state().get_name() == "desired_state"
     assert inverse_dynamics.get_input_port_estimated_state().get_name() == "estimated_state"
     # θ and θ̇ of the plant, θ_d of the integrator, the (zero-gain) integral
@@ -37,7 +37,7 @@ def test_dynamic_diagram_builds_with_named_ports():
 
 
 def test_plant_has_the_urdf_rod_inertias():
-    plant = make_arm_plant(arm=make_arm_model(ArmConfig()), gravity_in_plane=False)
+    plant = make_arm_model(ArmConfig()).dynamic_plant(gravity=GRAVITY_ORTHOGONAL)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, [0.0, 0.0])
     M = plant.CalcMassMatrix(context)
@@ -105,7 +105,7 @@ def test_gravity_in_the_plane_still_converges_to_the_goal(name):
     assert errors[-1] < 5e-3
     assert errors[-1] < 0.2 * errors[result.time == 5.0][0]
     # Gravity is really on: held still, the arm would fall.
-    plant = make_arm_plant(arm=make_arm_model(ArmConfig()), gravity_in_plane=True)
+    plant = make_arm_model(ArmConfig()).dynamic_plant(gravity=GRAVITY_IN_PLANE)
     context = plant.CreateDefaultContext()
     assert np.abs(plant.CalcGravityGeneralizedForces(context)).max() > 1.0
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from rr_arm import ArmConfig, RrArmError, arm_urdf, make_arm_kinematics
-from rr_arm.planar_2r import make_arm_model, rr_inverse
+from rr_arm.arm_models import make_arm_model
+from rr_arm.planar_2r import rr_inverse
 from rr_arm.scipy_loop import fk, jacobian
 
 LENGTH_CASES = [(0.5, 0.5), (0.55, 0.45), (0.8, 0.3)]

@@ -16,8 +16,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from rr_arm import ArmConfig, RrArmError, load_scenario, make_arm_kinematics, simulate
+from rr_arm.arm_models import make_arm_model
 from rr_arm.cli import main
-from rr_arm.planar_2r import make_arm_model, rr_inverse
+from rr_arm.planar_2r import rr_inverse
 from rr_arm.scipy_loop import fk
 
 SIMULATING = settings(PROPERTY, max_examples=12)

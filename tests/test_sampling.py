@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from helpers import designed
 
-from rr_arm import RrArmError, load_scenario, make_design, simulate
+from rr_arm import MakeClosedLoop, RrArmError, load_scenario, make_design, simulate
 from rr_arm.cli import main
 from rr_arm.margins import (
     critical_product,
@@ -332,8 +332,9 @@ def test_urdf_torque_limits_are_the_models_effort_limits():
     ],
 )
 def test_bad_sampling_input_is_one_line_naming_the_field(text, message, tmp_path, capsys):
+    # Refused by the time the diagram is built, before anything runs.
     with pytest.raises(RrArmError, match=message):
-        designed(text=text)
+        MakeClosedLoop(designed(text=text))
     output = tmp_path / "run.csv"
     assert main(["simulate", "--scenario-text", text, "--output", str(output)]) == 2
     err = capsys.readouterr().err

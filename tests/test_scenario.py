@@ -6,8 +6,9 @@ from helpers import BAD_SCENARIOS, designed
 
 from rr_arm import RrArmError, Scenario, load_scenario, make_arm_kinematics, scenario_names
 from rr_arm.arm import RR_ARM_MODEL
+from rr_arm.arm_models import make_arm_model
 from rr_arm.laws import weights
-from rr_arm.planar_2r import make_arm_model, rr_home_bend, rr_link_lengths
+from rr_arm.planar_2r import rr_home_bend, rr_link_lengths
 from rr_arm.trajectory import make_path
 
 

@@ -13,8 +13,8 @@ from rr_arm import (
     simulate,
     synthesize,
 )
-from rr_arm.controller import check_controller_config
 from rr_arm.gains import NominalJointVelocity, finite_horizon_lqr, knot_gain
+from rr_arm.laws import check_law_config
 from rr_arm.scipy_loop import fk, run
 
 
@@ -196,9 +196,4 @@ def test_bad_options_are_refused(text, match):
 
 def test_the_config_check_refuses_feedforward_on_knots():
     with pytest.raises(RrArmError, match="feedforward"):
-        check_controller_config(
-            ControllerConfig(feedforward=True),
-            num_task_coordinates=2,
-            num_joints=2,
-            knot_period=0.1,
-        )
+        check_law_config(ControllerConfig(feedforward=True), num_task_coordinates=2, num_joints=2)

@@ -11,7 +11,8 @@ def add_options(parser):
 
 
 def run(args, outputs):
-    result = simulate(load(args, outputs))
+    scenario = load(args, outputs)
+    result = simulate(scenario)
     metrics = result.metrics()
     name = args.scenario_name or ("report" if args.scenario_file is None else args.scenario_file)
     print(f"scenario {name}: {len(result.time)} samples over {result.time[-1]:g} s")

@@ -1,0 +1,57 @@
+"""Which ArmModel an ArmConfig names, and the nominal geometry of an arm along its path.
+
+``make_arm_model`` is the one place that tells the shipped 2R
+(rr_arm.planar_2r.Planar2R, which knows its inverse in closed form) from any
+other model file (rr_arm.arm.ArmModel). ``nominal_geometry`` makes an arm's
+model, its path and its nominal joint path, and keeps them per process by
+content (the model file's hash and the config values): Drake's
+InverseKinematics at every millisecond takes seconds on a 3-joint arm.
+"""
+
+from rr_arm.arm import RR_ARM_MODEL, ArmModel, check_arm_config
+from rr_arm.caches import Cache
+from rr_arm.planar_2r import Planar2R
+from rr_arm.trajectory import check_trajectory_config, make_path
+
+_geometries = Cache("nominal_geometry", size=32)
+
+
+def arm_model_class(config):
+    """The class of ArmModel that ``config`` names, without reading its model."""
+    return Planar2R if config.model == RR_ARM_MODEL else ArmModel
+
+
+def make_arm_model(config):
+    """The ArmModel of an ArmConfig: the shipped 2R's Planar2R, or any model file's ArmModel.
+
+    Raises:
+        RrArmError: a field of ``config`` out of range, or a model file that
+            cannot be found or read.
+    """
+    model_class = arm_model_class(config)
+    model_class.check_config(config)
+    check_arm_config(config)
+    return model_class(config)
+
+
+def nominal_geometry(arm_config, trajectory):
+    """An arm's ArmModel, its path and nominal joint path, and the key they are kept by.
+
+    Raises:
+        RrArmError: a field of the configs out of range, a model that does
+            not load, or a path the arm cannot follow (see
+            ArmModel.solve_joint_path).
+    """
+    arm = make_arm_model(arm_config)
+    kinematics = arm.kinematics()
+    check_trajectory_config(trajectory, task=kinematics.task)
+    key = (arm.source.digest, repr(arm_config), repr(trajectory))
+
+    def make():
+        path = make_path(trajectory, start=kinematics.forward(kinematics.home_joint_positions))
+        joint_path = arm.solve_joint_path(
+            path=path, trajectory=trajectory, knot_period=trajectory.knot_period
+        )
+        return arm, path, joint_path
+
+    return (*_geometries.get(key, make), key)
