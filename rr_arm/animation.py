@@ -8,7 +8,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.planar_scenegraph_visualizer import PlanarSceneGraphVisualizer
 
-from rr_arm.plotting import PATH_COLOR, PLOT_STYLE, REFERENCE_COLOR, TaskView, draw_workspace
+from rr_arm.plot_layout import PATH_COLOR, PLOT_STYLE, REFERENCE_COLOR, TaskView
+from rr_arm.plotting import draw_workspace
 from rr_arm.replay import AddJointReplay
 
 # 25 frames per second: a frame time of exactly 40 ms, which GIF stores in

@@ -8,6 +8,10 @@ content (the model file's hash and the config values): Drake's
 InverseKinematics at every millisecond takes seconds on a 3-joint arm.
 """
 
+import dataclasses
+
+from pydrake.trajectories import PiecewisePolynomial
+
 from rr_arm.arm import RR_ARM_MODEL, ArmModel, check_arm_config
 from rr_arm.caches import Cache
 from rr_arm.planar_2r import Planar2R
@@ -34,8 +38,26 @@ def make_arm_model(config):
     return model_class(config)
 
 
+@dataclasses.dataclass(frozen=True)
+class NominalGeometry:
+    """An arm along its path: what a law is designed from, made once per content.
+
+    Attributes:
+        arm: the arm's ArmModel.
+        path: p(t), the m×1 PiecewisePolynomial (m), from the home pose's
+            tracked point.
+        joint_path: the nominal joint path θ̄(t) along it.
+        key: what it is kept by: the model's hash and the configs' values.
+    """
+
+    arm: ArmModel
+    path: PiecewisePolynomial
+    joint_path: object
+    key: tuple
+
+
 def nominal_geometry(arm_config, trajectory):
-    """An arm's ArmModel, its path and nominal joint path, and the key they are kept by.
+    """An arm's NominalGeometry along a TrajectoryConfig's path, kept per process.
 
     Raises:
         RrArmError: a field of the configs out of range, a model that does
@@ -52,6 +74,6 @@ def nominal_geometry(arm_config, trajectory):
         joint_path = arm.solve_joint_path(
             path=path, trajectory=trajectory, knot_period=trajectory.knot_period
         )
-        return arm, path, joint_path
+        return NominalGeometry(arm, path, joint_path, key)
 
-    return (*_geometries.get(key, make), key)
+    return _geometries.get(key, make)

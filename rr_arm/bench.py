@@ -219,10 +219,10 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
         ) from None
     from rr_arm.controller import ControllerConfig
     from rr_arm.design import make_design
+    from rr_arm.executors import InlineExecutor, default_executor
     from rr_arm.laws import synthesize
     from rr_arm.run import simulate
     from rr_arm.scenario import load_scenario
-    from rr_arm.sweep import InlineExecutor, default_executor
 
     if repeats < 1 or cold_starts < 1:
         raise RrArmError("rr-arm bench: --repeats and --cold-starts must be at least 1")

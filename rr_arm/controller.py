@@ -294,15 +294,7 @@ def AddTvlqrController(
     from rr_arm.kinematics import ArmKinematics
     from rr_arm.task import TaskSpace
 
-    _check_arguments(
-        builder=builder,
-        plant=plant,
-        end_effector_frame=end_effector_frame,
-        path=path,
-        config=config,
-        knot_period=knot_period,
-        home=home,
-    )
+    _check_arguments(builder, plant, end_effector_frame, path, config, knot_period, home)
     kinematics = ArmKinematics(
         plant=plant,
         end_effector_frame=end_effector_frame,
@@ -328,7 +320,7 @@ def AddTvlqrController(
     return builder.AddNamedSystem(name, TvlqrController(law=law, config=config))
 
 
-def _check_arguments(*, builder, plant, end_effector_frame, path, config, knot_period, home):
+def _check_arguments(builder, plant, end_effector_frame, path, config, knot_period, home):
     """Raises TypeError naming the first of AddTvlqrController's arguments of the wrong kind."""
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import Frame

@@ -24,14 +24,12 @@ import time
 import numpy as np
 
 from rr_arm.arm import ArmModel
-from rr_arm.arm_models import make_arm_model, nominal_geometry
+from rr_arm.arm_models import NominalGeometry, make_arm_model, nominal_geometry
 from rr_arm.caches import Cache
 from rr_arm.controller import check_controller_config, resolved_implementation
 from rr_arm.errors import RrArmError
-from rr_arm.kinematics import ArmKinematics
 from rr_arm.laws import TrackingLaw, synthesize
 from rr_arm.scenario import Scenario, check_scenario_fields
-from rr_arm.task import TaskSpace
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,33 +40,58 @@ class Design:
         scenario: the Scenario it was made from, checked.
         controller: ``scenario.controller`` with its implementation resolved
             (rr_arm.controller.resolved_implementation).
-        arm: the nominal arm's ArmModel, whose kinematics design the law.
-        kinematics: its ArmKinematics.
+        geometry: the NominalGeometry (rr_arm.arm_models): the nominal arm,
+            its path and its nominal joint path, which design the law.
         simulated_arm: the simulated arm's ArmModel (``plant_model`` or
-            ``plant_link_lengths``; ``arm`` itself without them).
-        simulated_kinematics: its ArmKinematics.
-        task: the TaskSpace.
-        path: p(t), the m×1 PiecewisePolynomial (m).
-        joint_path: the nominal joint path θ̄(t) along it.
+            ``plant_link_lengths``; the nominal arm itself without them).
         law: the TrackingLaw.
-        initial_joint_positions: where the simulated arm starts: the home
-            pose plus ``initial_joint_offset`` (rad or m).
         synthesis_wall_time: the seconds the law's synthesis took (when it
             was first made in this process).
     """
 
     scenario: object
     controller: object
-    arm: ArmModel
-    kinematics: ArmKinematics
+    geometry: NominalGeometry
     simulated_arm: ArmModel
-    simulated_kinematics: ArmKinematics
-    task: TaskSpace
-    path: object
-    joint_path: object
     law: TrackingLaw
-    initial_joint_positions: np.ndarray
     synthesis_wall_time: float = 0.0
+
+    @property
+    def arm(self):
+        """The nominal arm's ArmModel."""
+        return self.geometry.arm
+
+    @property
+    def kinematics(self):
+        """The nominal arm's ArmKinematics."""
+        return self.geometry.arm.kinematics()
+
+    @property
+    def path(self):
+        """p(t), the m×1 PiecewisePolynomial (m)."""
+        return self.geometry.path
+
+    @property
+    def joint_path(self):
+        """The nominal joint path θ̄(t) along the path."""
+        return self.geometry.joint_path
+
+    @property
+    def task(self):
+        """The TaskSpace."""
+        return self.kinematics.task
+
+    @property
+    def simulated_kinematics(self):
+        """The simulated arm's ArmKinematics."""
+        return self.simulated_arm.kinematics()
+
+    @property
+    def initial_joint_positions(self):
+        """Where the simulated arm starts: its home pose plus ``initial_joint_offset``."""
+        offset = self.scenario.initial_joint_offset
+        home = self.simulated_kinematics.home_joint_positions
+        return home if offset is None else home + np.asarray(offset, dtype=float)
 
     @property
     def initial_ee_position(self):
@@ -112,43 +135,28 @@ def make_design(scenario, *, where="single run"):
         implementation=resolved_implementation(scenario.controller, where=where),
     )
     check_controller_config(controller, knot_period=trajectory.knot_period)
-    arm, path, joint_path, key = nominal_geometry(scenario.arm, trajectory)
-    kinematics = arm.kinematics()
+    geometry = nominal_geometry(scenario.arm, trajectory)
+    arm = geometry.arm
     simulated_arm = arm.simulated(
         plant_model=scenario.plant_model, plant_link_lengths=scenario.plant_link_lengths
     )
-    simulated_kinematics = simulated_arm.kinematics()
-    n = kinematics.num_joints
+    n = arm.kinematics().num_joints
     offset = scenario.initial_joint_offset
     if offset is not None and len(offset) != n:
         raise RrArmError(
             f"initial_joint_offset: must hold one offset per joint ({n}), got {len(offset)}"
         )
     law, synthesis_wall_time = _laws.get(
-        (key, _law_key(controller)),
+        (geometry.key, _law_key(controller)),
         lambda: _timed_synthesis(
             controller,
-            path=path,
-            kinematics=kinematics,
-            joint_path=joint_path,
+            path=geometry.path,
+            kinematics=arm.kinematics(),
+            joint_path=geometry.joint_path,
             knot_period=trajectory.knot_period,
         ),
     )
-    return Design(
-        scenario=scenario,
-        controller=controller,
-        arm=arm,
-        kinematics=kinematics,
-        simulated_arm=simulated_arm,
-        simulated_kinematics=simulated_kinematics,
-        task=kinematics.task,
-        path=path,
-        joint_path=joint_path,
-        law=law,
-        initial_joint_positions=simulated_kinematics.home_joint_positions
-        + (0.0 if offset is None else np.asarray(offset, dtype=float)),
-        synthesis_wall_time=synthesis_wall_time,
-    )
+    return Design(scenario, controller, geometry, simulated_arm, law, synthesis_wall_time)
 
 
 def _timed_synthesis(config, **nominal):
@@ -182,4 +190,4 @@ def make_joint_path(arm_config, trajectory_config):
         RrArmError: the path is out of reach, or leaves the joint limits or
             the singularity margin.
     """
-    return nominal_geometry(arm_config, trajectory_config)[2]
+    return nominal_geometry(arm_config, trajectory_config).joint_path

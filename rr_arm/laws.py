@@ -198,67 +198,81 @@ def weights(config, *, num_task_coordinates, num_joints):
     return 0.5 * (Q + Q.T), 0.5 * (R + R.T)
 
 
-def held_knot_law(config, *, path, kinematics, joint_path, knot_period):
+@dataclasses.dataclass(frozen=True)
+class Nominal:
+    """What a synthesis designs a law from: the nominal arm along its path, and the weights.
+
+    Attributes:
+        path: p(t), m×1 (m), from t = 0.
+        kinematics: the *nominal* ArmKinematics, whose Jacobian designs the
+            gains.
+        joint_path: the nominal joint path θ̄(t) along the path.
+        knot_period: the time between knots h (s).
+        Q: the m×m state weight, as an array (weights).
+        R: the n×n command weight, as an array.
+    """
+
+    path: PiecewisePolynomial
+    kinematics: object
+    joint_path: object
+    knot_period: float
+    Q: np.ndarray
+    R: np.ndarray
+
+
+def held_knot_law(config, nominal):
     """The report's law: u = −K_{k+1} (x − x̄_{k+1}) over [t_k, t_{k+1})."""
-    schedule = _knot_schedule(config, path, kinematics, joint_path, knot_period)
-    n = kinematics.num_joints
-    return TrackingLaw(
-        x0=_next_knot_held(schedule, schedule.points),
-        u0=constant(np.zeros((n, 1))),
-        K=_next_knot_held(schedule, schedule.gains),
-        k0=constant(np.zeros((n, 1))),
-        switch_period=schedule.knot_period,
-        schedule=schedule,
-    )
+    schedule = make_knot_schedule(**vars(nominal), design_model=config.design_model)
+    return _held_gain_law(schedule, x0=_next_knot_held(schedule, schedule.points))
 
 
-def path_law(config, *, path, kinematics, joint_path, knot_period):
+def path_law(config, nominal):
     """The path itself with the held knot's gain: u = u_ff(t) − K_{k+1} (x − p(t)).
 
     u_ff is the nominal joint velocity J(θ̄(t))⁺ ṗ(t) with feedforward (a
     cubic spline through its values every millisecond, see
     NominalJointVelocity.spline), else 0.
     """
-    schedule = _knot_schedule(config, path, kinematics, joint_path, knot_period)
-    n = kinematics.num_joints
-    u0 = constant(np.zeros((n, 1)))
+    schedule = make_knot_schedule(**vars(nominal), design_model=config.design_model)
+    u0 = None
     if config.feedforward:
-        u0 = NominalJointVelocity(path=path, kinematics=kinematics, joint_path=joint_path).spline(
-            knot_period
+        feedforward = NominalJointVelocity(
+            path=nominal.path, kinematics=nominal.kinematics, joint_path=nominal.joint_path
         )
+        u0 = feedforward.spline(nominal.knot_period)
+    return _held_gain_law(schedule, x0=nominal.path, u0=u0)
+
+
+def _held_gain_law(schedule, *, x0, u0=None):
+    """A law with the next knot's LQR gain held over each knot interval, and k0 = 0.
+
+    ``u0`` None is zero.
+    """
+    zero = constant(np.zeros((schedule.gains.shape[1], 1)))
     return TrackingLaw(
-        x0=path,
-        u0=u0,
+        x0=x0,
+        u0=zero if u0 is None else u0,
         K=_next_knot_held(schedule, schedule.gains),
-        k0=constant(np.zeros((n, 1))),
+        k0=zero,
         switch_period=schedule.knot_period,
         schedule=schedule,
     )
 
 
-def finite_horizon_law(config, *, path, kinematics, joint_path, knot_period):
+def finite_horizon_law(config, nominal):
     """Drake's finite-horizon LQR along x0 = p(t); see rr_arm.gains.finite_horizon_lqr.
 
     A discrete-time result's K[n] and k0[n] are held between their sample
     times, by time.
     """
-    Q, R = weights(
-        config,
-        num_task_coordinates=kinematics.num_task_coordinates,
-        num_joints=kinematics.num_joints,
-    )
     result = finite_horizon_lqr(
-        path=path,
-        kinematics=kinematics,
-        joint_path=joint_path,
-        Q=Q,
-        R=R,
+        **vars(nominal),
         Qf=None if config.Qf is None else np.array(config.Qf, dtype=float),
         design_model=config.design_model,
-        knot_period=knot_period,
         feedforward=config.feedforward,
     )
     K, k0 = held_trajectories(result)
+    knots = {name: getattr(nominal, name) for name in ("path", "kinematics", "joint_path")}
     return TrackingLaw(
         x0=result.x0,
         u0=result.u0,
@@ -266,34 +280,14 @@ def finite_horizon_law(config, *, path, kinematics, joint_path, knot_period):
         k0=k0,
         switch_period=None,
         schedule=make_finite_horizon_schedule(
-            result=result,
-            path=path,
-            kinematics=kinematics,
-            joint_path=joint_path,
-            knot_period=knot_period,
+            result=result, **knots, knot_period=nominal.knot_period
         ),
     )
 
 
-def _knot_schedule(config, path, kinematics, joint_path, knot_period):
-    Q, R = weights(
-        config,
-        num_task_coordinates=kinematics.num_task_coordinates,
-        num_joints=kinematics.num_joints,
-    )
-    return make_knot_schedule(
-        path=path,
-        kinematics=kinematics,
-        joint_path=joint_path,
-        Q=Q,
-        R=R,
-        design_model=config.design_model,
-        knot_period=knot_period,
-    )
-
-
-# (reference, feedforward, synthesis) → the synthesis of its law: the valid
-# combinations of the controller's config, defined once.
+# (reference, feedforward, synthesis) → the synthesis of its law, a function
+# of (config, Nominal) that returns a TrackingLaw: the valid combinations of
+# the controller's config, defined once.
 LAWS = {
     ("knots", False, "knot_lqr"): held_knot_law,
     ("continuous", False, "knot_lqr"): path_law,
@@ -415,16 +409,9 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
             give a degenerate or too stiff a loop (check_gains), or Drake's
             LQR failing.
     """
-    check_law_config(
-        config,
-        num_task_coordinates=kinematics.num_task_coordinates,
-        num_joints=kinematics.num_joints,
-    )
-    Q, R = weights(
-        config,
-        num_task_coordinates=kinematics.num_task_coordinates,
-        num_joints=kinematics.num_joints,
-    )
+    m, n = kinematics.num_task_coordinates, kinematics.num_joints
+    check_law_config(config, num_task_coordinates=m, num_joints=n)
+    Q, R = weights(config, num_task_coordinates=m, num_joints=n)
     check_design(Q=Q, design_model=config.design_model)
     check_gains(
         Q=Q,
@@ -438,5 +425,13 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
     )
     synthesis = LAWS[(config.reference, config.feedforward, config.synthesis)]
     return synthesis(
-        config, path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
+        config,
+        Nominal(
+            path=path,
+            kinematics=kinematics,
+            joint_path=joint_path,
+            knot_period=float(knot_period),
+            Q=Q,
+            R=R,
+        ),
     )

@@ -2,378 +2,27 @@
 
 Each public plot function takes ``ax=`` or ``fig=`` and returns the figure;
 none calls ``plt.show()``, so notebooks and the CLI share them. Each draws
-under PLOT_STYLE and puts its legends where they cover no data: the first
-free spot inside the axes, or beside them. matplotlib is imported here only,
-so simulating does not pay for it.
+under one style, its legends and labels placed where they cover nothing
+(rr_arm.plot_layout). matplotlib is imported inside functions only, so
+simulating does not pay for it.
 """
-
-import functools
-import itertools
 
 import numpy as np
 
-from rr_arm.task import TASK_AXES
-
-# Colors shared across figures.
-PATH_COLOR = "tab:green"
-REFERENCE_COLOR = "tab:red"
-X_COLOR, Y_COLOR, Z_COLOR = "tab:blue", "tab:orange", "tab:purple"
-AXIS_COLORS = {"x": X_COLOR, "y": Y_COLOR, "z": Z_COLOR}
-
-# The rcParams that every plot function draws under, set here once
-# (python-control's _timeplot_defaults pattern); see _styled.
-PLOT_STYLE = {
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-    "legend.fontsize": "small",
-    "legend.framealpha": 0.9,
-}
-
-# Where a legend may go inside the axes, in order of preference.
-LEGEND_LOCATIONS = (
-    "upper right",
-    "upper left",
-    "lower left",
-    "lower right",
-    "upper center",
-    "lower center",
-    "center right",
-    "center left",
+from rr_arm.plot_layout import (
+    AXIS_COLORS,
+    CORNERS,
+    LEGEND_LOCATIONS,
+    PATH_COLOR,
+    REFERENCE_COLOR,
+    TaskView,
+    label_points,
+    new_axes,
+    place_legend,
+    place_legends,
+    pyplot,
+    styled,
 )
-CORNERS = ("upper right", "upper left", "lower left", "lower right")
-
-# Clearances between a legend and the data (points): it keeps at least the
-# first, takes the first preferred spot that keeps the second, and otherwise
-# the spot that keeps the most.
-CLEARANCES = (3.0, 6.0, 9.0, 12.0)
-
-
-def _styled(function):
-    """Runs a plot function under ``matplotlib.rc_context(PLOT_STYLE)``."""
-
-    @functools.wraps(function)
-    def styled(*args, **kwargs):
-        import matplotlib
-
-        with matplotlib.rc_context(PLOT_STYLE):
-            return function(*args, **kwargs)
-
-    return styled
-
-
-def _pyplot():
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _root_figure(ax):
-    """The top-level Figure of ``ax`` (the figure itself, or a subfigure's parent)."""
-    try:
-        return ax.get_figure(root=True)
-    except TypeError:  # matplotlib < 3.10 has no root=, and .figure is the root
-        return ax.figure.figure
-
-
-def _new_axes(ax, figsize):
-    """``ax``'s figure and ``ax``, or a new figure's axes when ``ax`` is None.
-
-    Axes made by the caller, outside PLOT_STYLE, get its grid here.
-    """
-    if ax is None:
-        fig, ax = _pyplot().subplots(figsize=figsize, layout="constrained")
-        return fig, ax
-    import matplotlib
-
-    if matplotlib.rcParams["axes.grid"]:
-        ax.grid(True, alpha=matplotlib.rcParams["grid.alpha"])
-    return ax.get_figure(), ax
-
-
-def _no_style(value):
-    return value is None or str(value).lower() in ("", " ", "none")
-
-
-class _Obstacles:
-    """What is drawn on an axes, in display coordinates, to keep a box off.
-
-    Lines (their segments and markers, as thick as drawn), patches,
-    collections, texts and anchored artists of ``ax``, except those in
-    ``ignore``; and the polylines ``avoid`` (k×2 each, data coordinates),
-    each widened by ``avoid_width`` (data units) on either side.
-    """
-
-    def __init__(self, ax, *, ignore=(), avoid=(), avoid_width=0.0):
-        from matplotlib.path import Path
-
-        self.ax = ax
-        points_to_pixels = _root_figure(ax).dpi / 72.0
-        self._points_to_pixels = points_to_pixels
-        self._paths, self._points, self._boxes = [], [], []
-        skip = {id(artist) for artist in ignore}
-        for line in ax.get_lines():
-            if not line.get_visible() or id(line) in skip or not len(line.get_xydata()):
-                continue
-            path = line.get_transform().transform_path(line.get_path())
-            if not _no_style(line.get_linestyle()):
-                self._paths.append((path, 0.5 * line.get_linewidth() * points_to_pixels, False))
-            if not _no_style(line.get_marker()):
-                radius = 0.5 * line.get_markersize() + line.get_markeredgewidth()
-                self._points.append((path.vertices, radius * points_to_pixels))
-        for patch in ax.patches:
-            if patch.get_visible() and id(patch) not in skip:
-                path = patch.get_transform().transform_path(patch.get_path())
-                width = 0.5 * (patch.get_linewidth() or 0.0) * points_to_pixels
-                self._paths.append((path, width, bool(patch.get_fill())))
-        for collection in ax.collections:
-            if not collection.get_visible() or id(collection) in skip:
-                continue
-            offsets = np.asarray(collection.get_offsets())
-            if len(offsets) and np.any(offsets):
-                self._points.append((collection.get_offset_transform().transform(offsets), 5.0))
-            else:
-                for path in collection.get_paths():
-                    self._paths.append((collection.get_transform().transform_path(path), 1.0, True))
-        for text in ax.texts:
-            if text.get_visible() and id(text) not in skip and text.get_text():
-                self._boxes.append(text.get_window_extent())
-                arrow = getattr(text, "arrow_patch", None)
-                if arrow is not None:
-                    self._boxes.append(arrow.get_window_extent())
-        for artist in ax.artists:
-            if artist.get_visible() and id(artist) not in skip:
-                self._boxes.append(artist.get_window_extent())
-        if len(avoid):
-            origin = ax.transData.transform([0.0, 0.0])
-            widths = ax.transData.transform([avoid_width, avoid_width]) - origin
-            width = float(np.abs(widths).max())
-            for polyline in avoid:
-                polyline = np.atleast_2d(polyline)
-                path = Path(ax.transData.transform(polyline))
-                if len(polyline) > 1:
-                    self._paths.append((path, width, False))
-                self._points.append((path.vertices, width))
-
-    def hits(self, bbox, clearance=CLEARANCES[0]):
-        """How many of the obstacles come within ``clearance`` (points) of ``bbox`` (display)."""
-        box = bbox.padded(clearance * self._points_to_pixels)
-        count = 0
-        for path, width, filled in self._paths:
-            count += bool(path.intersects_bbox(box.padded(width), filled=filled))
-        for points, radius in self._points:
-            near = box.padded(radius)
-            count += int(
-                np.count_nonzero(
-                    (points[:, 0] >= near.x0)
-                    & (points[:, 0] <= near.x1)
-                    & (points[:, 1] >= near.y0)
-                    & (points[:, 1] <= near.y1)
-                )
-            )
-        count += sum(bool(other.overlaps(box)) for other in self._boxes)
-        return count
-
-    def free(self, bbox, clearance=CLEARANCES[0]):
-        """Whether ``bbox`` (display) lies inside the axes, ``clearance`` (points) from all."""
-        inside = self.ax.bbox.padded(-1.0)
-        return (
-            bbox.x0 >= inside.x0
-            and bbox.x1 <= inside.x1
-            and bbox.y0 >= inside.y0
-            and bbox.y1 <= inside.y1
-            and not self.hits(bbox, clearance)
-        )
-
-    def room(self, bbox):
-        """How many of CLEARANCES ``bbox`` (display) keeps from everything (0: not free)."""
-        return sum(1 for _ in itertools.takewhile(lambda c: self.free(bbox, c), CLEARANCES))
-
-
-def place_legend(
-    ax,
-    *,
-    locations=LEGEND_LOCATIONS,
-    ncols=(1,),
-    ignore=(),
-    avoid=(),
-    avoid_width=0.0,
-    grow=False,
-    **kwargs,
-):
-    """Puts ``ax``'s legend on a spot inside the axes that covers no data.
-
-    Tries each of ``ncols`` (column counts) at each of ``locations`` and
-    takes the first clear of the data by CLEARANCES[1], or else the one
-    clearest of it; where none is free, the legend goes beside the axes,
-    to the right.
-
-    Args:
-        ignore, avoid, avoid_width: as _Obstacles takes them.
-        grow: widen the figure by the legend's width when it goes beside
-            the axes (for a figure made for this axes alone).
-        kwargs: passed to ``ax.legend`` (e.g. ``handles=``).
-
-    Returns:
-        The Legend.
-    """
-    root = _root_figure(ax)
-    root.draw_without_rendering()  # lays the axes out where they will be drawn
-    obstacles = _Obstacles(ax, ignore=ignore, avoid=avoid, avoid_width=avoid_width)
-    best = (0, None)
-    for ncol in ncols:
-        for loc in locations:
-            room = obstacles.room(ax.legend(loc=loc, ncols=ncol, **kwargs).get_window_extent())
-            if room > best[0]:
-                best = (room, (loc, ncol))
-            if room >= 2:
-                break
-        if best[0] >= 2:
-            break
-    if best[1] is not None:
-        loc, ncol = best[1]
-        return ax.legend(loc=loc, ncols=ncol, **kwargs)
-    legend = ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), ncols=ncols[0], **kwargs)
-    # An axes of fixed aspect, narrower than its place, keeps to the left of it,
-    # so that the legend beside it stays inside the figure.
-    ax.set_anchor("W")
-    if grow:
-        width, height = root.get_size_inches()
-        root.set_size_inches(width + legend.get_window_extent().width / root.dpi, height)
-        # The figure's content spans its width: trim what the aspect leaves over.
-        for _ in range(3):
-            root.draw_without_rendering()
-            slack = (root.bbox.x1 - legend.get_window_extent().x1) / root.dpi - 0.1
-            if abs(slack) < 0.05:
-                break
-            width, height = root.get_size_inches()
-            root.set_size_inches(width - slack, height)
-    return legend
-
-
-def _legend_is_clear(ax):
-    """Whether ``ax``'s legend is beside the axes or covers no data inside them."""
-    legend = ax.get_legend()
-    box = legend.get_window_extent()
-    if not ax.bbox.overlaps(box):
-        return True
-    return _Obstacles(ax).free(box)
-
-
-def _place_legends(fig, requests, *, passes=3):
-    """place_legend for several axes of one figure, until the layout settles.
-
-    A legend that goes beside its axes moves the others; each pass places
-    every legend again in the layout the previous pass left.
-
-    Args:
-        requests: (ax, place_legend keyword arguments) pairs.
-    """
-    for _ in range(passes):
-        for ax, kwargs in requests:
-            place_legend(ax, **kwargs)
-        _root_figure(fig.get_axes()[0]).draw_without_rendering()
-        if all(_legend_is_clear(ax) for ax, _ in requests):
-            return
-
-
-class TaskView:
-    """How a figure looks at an arm: its task plane, or an oblique view of a spatial task.
-
-    For two task coordinates (e.g. x and y) the view is that plane, the
-    first coordinate to the right; for any other number, an oblique
-    projection seen from the front right and above, z up.
-
-    Args:
-        task_coordinates: the arm's task coordinates, e.g. ("x", "y").
-    """
-
-    # The oblique view's camera: azimuth from +x and elevation (rad).
-    AZIMUTH, ELEVATION = np.radians(-60.0), np.radians(22.0)
-
-    def __init__(self, task_coordinates):
-        self.task_coordinates = tuple(task_coordinates)
-        self._rows = [TASK_AXES.index(axis) for axis in self.task_coordinates]
-        self.planar = len(self._rows) == 2
-        if self.planar:
-            self.matrix = np.zeros((2, 3))
-            self.matrix[0, self._rows[0]] = self.matrix[1, self._rows[1]] = 1.0
-            self.labels = tuple(f"{axis} (m)" for axis in self.task_coordinates)
-        else:
-            az, el = self.AZIMUTH, self.ELEVATION
-            right = np.array([-np.sin(az), np.cos(az), 0.0])
-            toward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-            self.matrix = np.vstack([right, np.cross(toward, right)])
-            self.labels = ("oblique view (m)", "")
-
-    @property
-    def T_VW(self):
-        """The 3×4 projection for Drake's PlanarSceneGraphVisualizer."""
-        return np.vstack([np.hstack([self.matrix, np.zeros((2, 1))]), [0.0, 0.0, 0.0, 1.0]])
-
-    def world(self, points):
-        """World points (k×3, m) in the view (k×2)."""
-        return np.atleast_2d(points) @ self.matrix.T
-
-    def task(self, points):
-        """Task-coordinate points (k×m, m) in the view (k×2); untracked coordinates at 0."""
-        points = np.atleast_2d(points)
-        world = np.zeros((len(points), 3))
-        world[:, self._rows] = points
-        return self.world(world)
-
-    def draw_axes(self, ax, *, length=22.0, ignore=(), avoid=(), avoid_width=0.0):
-        """Draws the world's x, y and z directions in a free corner (oblique views only).
-
-        The arrows go in the corner of the axes with the most room to the
-        data (as _Obstacles finds it from ``ignore``, ``avoid`` and
-        ``avoid_width``), or, where none is free, the least covered one.
-
-        Args:
-            length: a unit vector's length in the view (points).
-
-        Returns:
-            The AnchoredOffsetbox holding the arrows, or None for a planar view.
-        """
-        if self.planar:
-            return None
-        from matplotlib.offsetbox import AnchoredOffsetbox, DrawingArea
-        from matplotlib.patches import FancyArrowPatch
-        from matplotlib.text import Text
-
-        tips = self.matrix.T * length  # one row per world axis, in points
-        norms = np.maximum(np.linalg.norm(tips, axis=1, keepdims=True), 1e-9)
-        labels = tips + 7.0 * tips / norms
-        low = np.minimum(labels.min(axis=0), 0.0) - 5.0
-        high = np.maximum(labels.max(axis=0), 0.0) + 5.0
-        area = DrawingArea(*(high - low))
-        for tip, label, axis in zip(tips - low, labels - low, TASK_AXES, strict=True):
-            area.add_artist(
-                FancyArrowPatch(
-                    -low, tip, arrowstyle="-|>", mutation_scale=7, color="0.35", lw=1, shrinkA=0
-                )
-            )
-            area.add_artist(Text(*label, axis, color="0.25", ha="center", va="center"))
-        _root_figure(ax).draw_without_rendering()
-        obstacles = _Obstacles(ax, ignore=ignore, avoid=avoid, avoid_width=avoid_width)
-        scores = []
-        for loc in CORNERS:
-            box = AnchoredOffsetbox(loc, child=area, pad=0.2, borderpad=0.4, frameon=False)
-            ax.add_artist(box)
-            extent = box.get_window_extent()
-            scores.append((-obstacles.room(extent), obstacles.hits(extent), len(scores), loc))
-            box.remove()
-        loc = min(scores)[-1]
-        box = AnchoredOffsetbox(loc, child=area, pad=0.2, borderpad=0.4, frameon=False)
-        ax.add_artist(box)
-        return box
-
-    def limits(self, ax, points, margin=0.08):
-        """Sets equal axis limits that hold every view point (k×2) with a margin."""
-        low, high = points.min(axis=0), points.max(axis=0)
-        half = 0.5 * (high - low).max() * (1.0 + 2 * margin) + 1e-3
-        centre = 0.5 * (low + high)
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
 
 
 def draw_workspace(ax, workspace):
@@ -397,7 +46,7 @@ def draw_arm(ax, kinematics, joint_positions, *, color, label, view=None):
     ax.plot(points[-1, 0], points[-1, 1], "o", color=color, mec="k", ms=6, zorder=3)
 
 
-@_styled
+@styled
 def plot_configurations(result, kinematics, *, workspace=None, waypoints=(), ax=None):
     """The report's Fig. 2: the arm at its initial, interim and final configurations.
 
@@ -414,7 +63,7 @@ def plot_configurations(result, kinematics, *, workspace=None, waypoints=(), ax=
             legend beside the axes when it fits nowhere inside).
     """
     grow = ax is None
-    fig, ax = _new_axes(ax, (6.4, 6.0))
+    fig, ax = new_axes(ax, (6.4, 6.0))
     view = TaskView(kinematics.task_coordinates)
     if workspace is not None:
         draw_workspace(ax, workspace)
@@ -486,7 +135,7 @@ def _position_legend_handles(task_coordinates):
     return styles + axes
 
 
-@_styled
+@styled
 def plot_tracking(rows, *, fig=None):
     """The report's Fig. 3: error, end-effector position and joint angles, one row per run.
 
@@ -495,7 +144,7 @@ def plot_tracking(rows, *, fig=None):
         fig: figure to draw on; a new one when None.
     """
     if fig is None:
-        fig = _pyplot().figure(figsize=(15, 4 * len(rows)), layout="constrained")
+        fig = pyplot().figure(figsize=(15, 4 * len(rows)), layout="constrained")
     axes = fig.subplots(len(rows), 3, sharex=True, sharey="col", squeeze=False)
     letters = iter("abcdefghijkl")
     legends = []
@@ -534,11 +183,11 @@ def plot_tracking(rows, *, fig=None):
         ]
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    _place_legends(fig, legends)
+    place_legends(fig, legends)
     return fig
 
 
-@_styled
+@styled
 def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched arm"), fig=None):
     """Nominal against mismatched links: error against time, and the paths in the plane.
 
@@ -549,7 +198,7 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
         fig: figure to draw on; a new one when None.
     """
     if fig is None:
-        fig = _pyplot().figure(figsize=(10, 8.5), layout="constrained")
+        fig = pyplot().figure(figsize=(10, 8.5), layout="constrained")
     ax_error, ax_plane = fig.subplots(2, 1, height_ratios=(1.3, 1))
     runs = zip((nominal, mismatched), labels, ("tab:blue", "tab:red"), strict=True)
     view = TaskView(nominal.task_coordinates)
@@ -577,7 +226,7 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
     ax_plane.set_xlabel(view.labels[0])
     ax_plane.set_ylabel(view.labels[1])
     ax_plane.set_title("(b) end-effector path in the plane")
-    _place_legends(
+    place_legends(
         fig,
         [
             (ax_error, {"locations": ("lower center", *LEGEND_LOCATIONS)}),
@@ -587,7 +236,7 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
     return fig
 
 
-@_styled
+@styled
 def plot_workspace(kinematics, workspace, *, home_bend, ax=None):
     """The shipped 2R's workspace: the ring |p| ∈ [r(π − δθ), r(δθ)], and the arm at home.
 
@@ -597,7 +246,7 @@ def plot_workspace(kinematics, workspace, *, home_bend, ax=None):
         home_bend: δθ (rad).
     """
     grow = ax is None
-    fig, ax = _new_axes(ax, (5.5, 5.5))
+    fig, ax = new_axes(ax, (5.5, 5.5))
     angles = np.linspace(0.0, 2.0 * np.pi, 361)
     ring = workspace
     ax.fill(
@@ -627,13 +276,13 @@ def plot_workspace(kinematics, workspace, *, home_bend, ax=None):
     return fig
 
 
-@_styled
+@styled
 def plot_time_scaling(*, fig=None):
     """The quintic time scaling s(τ), ṡ(τ) and s̈(τ)."""
     from rr_arm.trajectory import quintic_time_scaling
 
     if fig is None:
-        fig = _pyplot().figure(figsize=(12, 3.5), layout="constrained")
+        fig = pyplot().figure(figsize=(12, 3.5), layout="constrained")
     tau = np.linspace(0.0, 1.0, 201)
     axes = fig.subplots(1, 3, sharex=True)
     for ax, values, label in zip(
@@ -647,14 +296,14 @@ def plot_time_scaling(*, fig=None):
     return fig
 
 
-@_styled
+@styled
 def plot_gains(schedule, *, ax=None):
     """The entries of the per-knot gain K (n×m) against knot time (rad/s per m).
 
     Args:
         schedule: a KnotSchedule (e.g. ``closed_loop.controller.schedule``).
     """
-    fig, ax = _new_axes(ax, (8, 4))
+    fig, ax = new_axes(ax, (8, 4))
     _, n, m = schedule.gains.shape
     for i in range(n):
         for j in range(m):
@@ -666,133 +315,7 @@ def plot_gains(schedule, *, ax=None):
     return fig
 
 
-def _box_distance(box, points):
-    """The distance from each point (display, k×2) to the Bbox ``box`` (0 inside it)."""
-    dx = np.maximum(np.maximum(box.x0 - points[:, 0], points[:, 0] - box.x1), 0.0)
-    dy = np.maximum(np.maximum(box.y0 - points[:, 1], points[:, 1] - box.y1), 0.0)
-    return np.hypot(dx, dy)
-
-
-def _label_points(ax, points, texts, *, fontsize, marker_size):
-    """Writes each text beside its point (data, k×2), clear of every other label and the curve.
-
-    Each label takes the first free spot on rings around its point (the
-    points in the most crowded places first), preferring the same side of
-    the polyline through the points for all: inside the axes, off the
-    polyline, the markers, the other labels and their leader lines, and
-    nearer its own point than any other. A label away from its point gets a
-    leader line.
-
-    Returns:
-        True, or False (and nothing drawn) when some label found no free spot.
-    """
-    from matplotlib.path import Path
-    from matplotlib.transforms import Bbox
-
-    root = _root_figure(ax)
-    root.draw_without_rendering()
-    to_pixels = root.dpi / 72.0
-    pixels = ax.transData.transform(np.asarray(points, dtype=float))
-    sizes = []
-    for text in texts:
-        probe = ax.text(0.0, 0.0, text, fontsize=fontsize)
-        extent = probe.get_window_extent()
-        probe.remove()
-        sizes.append((extent.width, extent.height))
-    clearance = 1.5 * to_pixels
-    marker_radius = (0.5 * marker_size + 1.0) * to_pixels
-    leader_from = 6.0 * to_pixels  # labels farther out than this get a leader line
-    inside = ax.bbox.padded(-2.0 * to_pixels)
-    curve = Path(pixels)
-    count = len(pixels)
-    gaps = [
-        np.min(np.delete(np.linalg.norm(pixels - p, axis=1), i), initial=np.inf)
-        for i, p in enumerate(pixels)
-    ]
-    turns = np.radians([0, 25, -25, 50, -50, 180, 155, -155, 130, -130, 75, -75, 105, -105])
-    radii = np.array([4.0, 8.0, 12.0, 16.0, 22.0, 30.0, 40.0, 52.0]) * to_pixels
-    placed, leaders, chosen = [], [], {}
-    for i in np.argsort(gaps, kind="stable"):
-        width, height = sizes[i]
-        tangent = pixels[min(i + 1, count - 1)] - pixels[max(i - 1, 0)]
-        if not np.any(tangent):
-            tangent = np.array([1.0, 0.0])
-        normal = np.array([-tangent[1], tangent[0]])
-        if normal[1] < 0 or (normal[1] == 0 and normal[0] < 0):
-            normal = -normal  # the side above the curve, for every label
-        facing = np.arctan2(normal[1], normal[0])
-        others = np.delete(pixels, i, axis=0)
-        found = None
-        for radius in radii:
-            for turn in turns:
-                c, s = np.cos(facing + turn), np.sin(facing + turn)
-                anchor = pixels[i] + radius * np.array([c, s])
-                ha = "left" if c > 0.3 else "right" if c < -0.3 else "center"
-                va = "bottom" if s > 0.3 else "top" if s < -0.3 else "center"
-                x0 = anchor[0] - {"left": 0.0, "center": 0.5, "right": 1.0}[ha] * width
-                y0 = anchor[1] - {"bottom": 0.0, "center": 0.5, "top": 1.0}[va] * height
-                box = Bbox.from_bounds(x0, y0, width, height)
-                padded = box.padded(clearance)
-                if not (
-                    padded.x0 >= inside.x0
-                    and padded.x1 <= inside.x1
-                    and padded.y0 >= inside.y0
-                    and padded.y1 <= inside.y1
-                ):
-                    continue
-                own = _box_distance(box, pixels[i : i + 1])[0]
-                if len(others) and _box_distance(box, others).min() <= own + to_pixels:
-                    continue  # nearer another point than its own: ambiguous
-                if curve.intersects_bbox(padded, filled=False):
-                    continue
-                if np.any(_box_distance(padded, pixels) <= marker_radius):
-                    continue
-                if any(padded.overlaps(other) for other in placed):
-                    continue
-                if any(leader.intersects_bbox(padded, filled=False) for leader in leaders):
-                    continue
-                leader = None
-                if radius > leader_from:
-                    end = np.clip(pixels[i], [box.x0, box.y0], [box.x1, box.y1])
-                    direction = (end - pixels[i]) / max(np.linalg.norm(end - pixels[i]), 1e-9)
-                    leader = Path([pixels[i] + marker_radius * direction, end])
-                    if curve.intersects_path(leader, filled=False) or any(
-                        leader.intersects_bbox(other, filled=False) for other in placed
-                    ):
-                        continue
-                found = (box, leader, radius * np.array([c, s]) / to_pixels, ha, va)
-                break
-            if found:
-                break
-        if found is None:
-            return False
-        box, leader, offset, ha, va = found
-        placed.append(box.padded(clearance))
-        if leader is not None:
-            leaders.append(leader)
-        chosen[i] = (offset, ha, va, leader is not None)
-    leader_style = {
-        "arrowstyle": "-",
-        "color": "0.35",
-        "lw": 0.7,
-        "shrinkA": 1.0,
-        "shrinkB": 0.5 * marker_size + 1.0,
-    }
-    for i, (offset, ha, va, has_leader) in chosen.items():
-        ax.annotate(
-            texts[i],
-            tuple(points[i]),
-            xytext=tuple(offset),
-            textcoords="offset points",
-            ha=ha,
-            va=va,
-            fontsize=fontsize,
-            arrowprops=leader_style if has_leader else None,
-        )
-    return True
-
-
-@_styled
+@styled
 def plot_tradeoff(rows, *, x="control_effort", y="rms_error_to_path", label="R", ax=None):
     """Tracking error against effort, one point per run, labelled (a Pareto curve).
 
@@ -807,7 +330,7 @@ def plot_tradeoff(rows, *, x="control_effort", y="rms_error_to_path", label="R",
     import matplotlib
 
     grow = ax is None
-    fig, ax = _new_axes(ax, (7, 5))
+    fig, ax = new_axes(ax, (7, 5))
     xs = [row[x] for row in rows]
     ys = [row[y] * 1e3 for row in rows]
     marker_size = matplotlib.rcParams["lines.markersize"]
@@ -818,7 +341,7 @@ def plot_tradeoff(rows, *, x="control_effort", y="rms_error_to_path", label="R",
     ax.set_title("Tracking error against control effort")
     texts = [f"{label} = {row[label]:g}" for row in rows]
     fontsize = matplotlib.rcParams["legend.fontsize"]  # labels as large as legend text
-    if not _label_points(
+    if not label_points(
         ax, np.column_stack([xs, ys]), texts, fontsize=fontsize, marker_size=marker_size
     ):
         curve.set(color="0.6", marker="")
@@ -829,13 +352,13 @@ def plot_tradeoff(rows, *, x="control_effort", y="rms_error_to_path", label="R",
     return fig
 
 
-@_styled
+@styled
 def plot_closed_loop_rates(rates_by_label, knot_times, *, knot_period, ax=None):
     """The closed-loop rates at each knot (1/s), slow and fast mode, per run."""
-    fig, ax = _new_axes(ax, (10, 4))
+    fig, ax = new_axes(ax, (10, 4))
     for (label, rates), color in zip(
         rates_by_label.items(),
-        _pyplot().rcParams["axes.prop_cycle"].by_key()["color"],
+        pyplot().rcParams["axes.prop_cycle"].by_key()["color"],
         strict=False,
     ):
         ax.plot(knot_times, rates[:, 0], "-", color=color, label=f"{label}: slow mode")
@@ -850,10 +373,10 @@ def plot_closed_loop_rates(rates_by_label, knot_times, *, knot_period, ax=None):
     return fig
 
 
-@_styled
+@styled
 def plot_final_error_histogram(final_errors, *, bins=20, ax=None):
     """A histogram of final errors (m), drawn in mm."""
-    fig, ax = _new_axes(ax, (7, 4))
+    fig, ax = new_axes(ax, (7, 4))
     ax.hist(np.asarray(final_errors) * 1e3, bins=bins, color="tab:blue", edgecolor="k")
     ax.set_xlabel("final error at the end of the run (mm)")
     ax.set_ylabel("runs")
@@ -862,10 +385,10 @@ def plot_final_error_histogram(final_errors, *, bins=20, ax=None):
     return fig
 
 
-@_styled
+@styled
 def plot_commands(results_by_label, *, ax=None):
     """The joint-velocity command norm |u(t)| (rad/s) of several runs."""
-    fig, ax = _new_axes(ax, (9, 4))
+    fig, ax = new_axes(ax, (9, 4))
     for label, result in results_by_label.items():
         ax.plot(result.time, np.linalg.norm(result.joint_velocity_commands, axis=1), label=label)
     ax.set_xlabel("time (s)")
@@ -875,7 +398,7 @@ def plot_commands(results_by_label, *, ax=None):
     return fig
 
 
-@_styled
+@styled
 def plot_metrics_against(
     values, rows_by_label, *, xlabel, keys=("rms_error_to_path", "final_error"), fig=None
 ):
@@ -888,18 +411,18 @@ def plot_metrics_against(
         keys: metrics() keys to draw, each in metres.
     """
     if fig is None:
-        fig = _pyplot().figure(figsize=(6 * len(keys), 4), layout="constrained")
+        fig = pyplot().figure(figsize=(6 * len(keys), 4), layout="constrained")
     axes = fig.subplots(1, len(keys), squeeze=False)[0]
     for ax, key in zip(axes, keys, strict=True):
         for label, rows in rows_by_label.items():
             ax.plot(values, [row[key] * 1e3 for row in rows], "o-", label=label)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(f"{key.replace('_', ' ')} (mm)")
-    _place_legends(fig, [(ax, {}) for ax in axes])
+    place_legends(fig, [(ax, {}) for ax in axes])
     return fig
 
 
-@_styled
+@styled
 def plot_dynamic(rows, *, fig=None):
     """Kinematic against dynamic arm: error to the path, and how far the two tips part.
 
@@ -908,7 +431,7 @@ def plot_dynamic(rows, *, fig=None):
         fig: figure to draw on; a new one when None.
     """
     if fig is None:
-        fig = _pyplot().figure(figsize=(6.5 * len(rows), 7.5), layout="constrained")
+        fig = pyplot().figure(figsize=(6.5 * len(rows), 7.5), layout="constrained")
     axes = fig.subplots(2, len(rows), sharex=True, sharey="row", squeeze=False)
     letters = iter("abcdefgh")
     for column, (title, kinematic, dynamic) in enumerate(rows):
@@ -926,11 +449,11 @@ def plot_dynamic(rows, *, fig=None):
         ax_gap.set_ylabel("dynamic tip − kinematic tip (mm)")
         ax_gap.set_xlabel("time (s)")
         ax_gap.set_title(f"({next(letters)}) what the torque loop costs, {title}")
-    _place_legends(fig, [(ax, {}) for ax in axes[0]])
+    place_legends(fig, [(ax, {}) for ax in axes[0]])
     return fig
 
 
-@_styled
+@styled
 def plot_delay_boundary(rows, *, predicted, ax=None):
     """Swept (control period, delay) cases against the predicted largest stable delay.
 
@@ -940,7 +463,7 @@ def plot_delay_boundary(rows, *, predicted, ax=None):
         predicted: {label: (control periods, largest stable delays)} (s), each
             drawn as a line.
     """
-    fig, ax = _new_axes(ax, (8, 4.5))
+    fig, ax = new_axes(ax, (8, 4.5))
     periods = np.array([row["controller.control_period"] for row in rows]) * 1e3
     delays = np.array([row["sensor.delay"] for row in rows])
     errors = np.array([row["final_error"] for row in rows]) * 1e3
@@ -966,7 +489,7 @@ def plot_delay_boundary(rows, *, predicted, ax=None):
     return fig
 
 
-@_styled
+@styled
 def plot_noise_response(sigmas, measured, predicted, *, ax=None):
     """The tip's error deviation while the goal is held against the measurement noise σ.
 
@@ -975,7 +498,7 @@ def plot_noise_response(sigmas, measured, predicted, *, ax=None):
         measured: the tip's deviation from the goal per σ (m).
         predicted: {label: deviations per σ (m)}, drawn as lines.
     """
-    fig, ax = _new_axes(ax, (7, 4))
+    fig, ax = new_axes(ax, (7, 4))
     sigmas = np.asarray(sigmas) * 1e3
     ax.plot(sigmas, np.asarray(measured) * 1e3, "o", color="k", label="simulated", zorder=3)
     for (label, values), style in zip(predicted.items(), ("-", "--", ":"), strict=False):
@@ -987,7 +510,7 @@ def plot_noise_response(sigmas, measured, predicted, *, ax=None):
     return fig
 
 
-@_styled
+@styled
 def plot_sweep(rows, variations):
     """A sweep's rows: the final errors' histogram for random draws, else the grid's trade-off.
 

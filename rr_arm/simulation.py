@@ -47,6 +47,7 @@ from rr_arm.limits import (
     MAX_STEPS,
     MIN_ACCURACY,
     MIN_LOG_PERIOD,
+    check_count,
     shown,
 )
 from rr_arm.margins import sampling_margins
@@ -108,13 +109,7 @@ def check_simulation_config(config, *, knot_period=None, control_period=None):
             f"simulation.log_period: must be at most simulation.duration "
             f"({config.duration} s), got {config.log_period}"
         )
-    samples = config.duration / config.log_period
-    if samples > MAX_SAMPLES:
-        raise RrArmError(
-            f"simulation.log_period: {config.log_period} s gives {samples:.3g} samples over "
-            f"simulation.duration {config.duration} s; at most {MAX_SAMPLES:g} are allowed, "
-            f"so log_period ≥ {config.duration / MAX_SAMPLES:.3g} s"
-        )
+    check_count("simulation.log_period", "simulation.duration", config, "samples", MAX_SAMPLES)
     simulator = config.simulator
     schemes = GetIntegrationSchemes()
     if simulator.integration_scheme not in schemes:

@@ -12,19 +12,13 @@ import concurrent.futures
 import concurrent.futures.process
 import contextlib
 import csv
-import ctypes
 import dataclasses
 import fcntl
 import hashlib
 import itertools
 import json
-import logging
 import math
 import multiprocessing
-import os
-import signal
-import threading
-import time
 import zlib
 from pathlib import Path
 
@@ -33,8 +27,9 @@ from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load
 
 from rr_arm.design import make_design
 from rr_arm.errors import RrArmError
+from rr_arm.executors import default_executor, stop_executor
 from rr_arm.files import OutputError
-from rr_arm.limits import MAX_CASES, MAX_WORKERS_PER_CORE, max_workers, shown
+from rr_arm.limits import MAX_CASES, shown
 from rr_arm.results import METRIC_NAMES as METRIC_COLUMNS
 from rr_arm.scenario import Scenario, check_field, field_type, load_scenario
 from rr_arm.simulation import simulate_design
@@ -359,80 +354,6 @@ def run_case(base_text, case):
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
         row.update(status="failed", error=f"internal error: {type(e).__name__}: {first}")
     return row
-
-
-class InlineExecutor(concurrent.futures.Executor):
-    """An Executor that runs each case at once, in the calling process and thread.
-
-    One worker with no process or thread of its own: for debugging a
-    sweep, or timing what a case costs.
-    """
-
-    def submit(self, function, /, *args, **kwargs):
-        future = concurrent.futures.Future()
-        try:
-            future.set_result(function(*args, **kwargs))
-        except BaseException as e:
-            future.set_exception(e)
-        return future
-
-
-def _start_worker(parent, drake_log_level):
-    """In each worker process: leave Ctrl-C to the parent, and end when the parent does.
-
-    Drake's messages are logged as the parent logs them (the command line
-    keeps them quiet).
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.getLogger("drake").setLevel(drake_log_level)
-    try:
-        # Linux: the kernel sends SIGTERM to the worker when its parent dies.
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-    def watch():
-        # Elsewhere, and in case the parent died before prctl: poll.
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
-def default_executor(workers=None):
-    """A process pool with one worker per core (``spawn``, which pydrake is safe with).
-
-    The workers ignore Ctrl-C, which the sweep handles, and end when the
-    process that started them does.
-    """
-    if workers is not None and not 1 <= workers <= max_workers():
-        raise RrArmError(
-            f"sweep workers: must lie in [1, {max_workers()}] ({MAX_WORKERS_PER_CORE} per core), "
-            f"got {workers}"
-        )
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers or os.cpu_count() or 1,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=_start_worker,
-        initargs=(os.getpid(), logging.getLogger("drake").level),
-    )
-
-
-def stop_executor(executor):
-    """Cancels what has not started and ends a process pool's workers now, not after their cases.
-
-    For an interrupted sweep: the pool cannot be used again.
-    """
-    # Taken first: shutdown() forgets a process pool's processes.
-    processes = list((getattr(executor, "_processes", None) or {}).values())
-    executor.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(timeout=5)
 
 
 def _columns(keys):

@@ -45,8 +45,9 @@ from rr_arm import (
     sweep,
 )
 from rr_arm.cli import COMMANDS, main
+from rr_arm.executors import InlineExecutor, default_executor
 from rr_arm.scenario import Scenario
-from rr_arm.sweep import InlineExecutor, _checksum, check_variations, default_executor
+from rr_arm.sweep import _checksum, check_variations
 
 # The module: ``rr_arm.sweep`` is the function that rr_arm re-exports.
 sweep_module = importlib.import_module("rr_arm.sweep")

@@ -10,7 +10,8 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from rr_arm import RrArmError, UniformRelative, Variations, load_scenario, simulate, sweep
 from rr_arm.arm_models import make_arm_model
-from rr_arm.sweep import InlineExecutor, Uniform, expand_cases
+from rr_arm.executors import InlineExecutor
+from rr_arm.sweep import Uniform, expand_cases
 
 BASE = load_scenario(name="report", text="simulation: {duration: 2.0}")
 VARIATIONS = Variations(

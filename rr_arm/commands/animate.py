@@ -1,4 +1,11 @@
-"""``rr-arm animate``: a GIF (and an MP4 with ffmpeg), or a Meshcat page, of a run."""
+"""Write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path.
+
+Simulate one scenario and animate it with Drake's PlanarSceneGraphVisualizer
+in the task plane (an oblique view for a spatial task): the path, the tip's
+trail, the reference and the time. Writes an MP4 beside the GIF where ffmpeg
+is installed. An --output ending in .html is a Meshcat recording that plays
+offline in a browser.
+"""
 
 import contextlib
 from pathlib import Path
@@ -56,17 +63,7 @@ def _encoding_bar(path):
     return bar()
 
 
-COMMAND = Command(
-    name="animate",
-    help="write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path",
-    description="Simulate one scenario and animate it with Drake's "
-    "PlanarSceneGraphVisualizer in the task plane (an oblique view for a spatial task): "
-    "the path, the tip's trail, the reference and the time. Writes an MP4 beside the GIF "
-    "where ffmpeg is installed. An --output ending in .html is a Meshcat recording that "
-    "plays offline in a browser.",
-    add_options=add_options,
-    run=run,
-    outputs=(
-        Output("--output", "file", names=("arm.gif", "arm.html"), suffixes=(".gif", ".html")),
-    ),
-)
+# The files and folders it writes, each named by one of its options.
+OUTPUTS = (Output("--output", "file", names=("arm.gif", "arm.html"), suffixes=(".gif", ".html")),)
+
+COMMAND = Command("animate", __doc__, add_options, run, OUTPUTS)

@@ -1,17 +1,27 @@
-"""``rr-arm bench``: timings against a numpy + scipy loop and a C loop."""
+"""Time simulate, gain synthesis and the cold start against scipy and C loops.
 
-from rr_arm.commands.common import Command, FlagError, Output, check_markdown
-from rr_arm.tables import PERFORMANCE_TABLE, performance_markdown, write_block
+Time simulate(report) with both implementations, interleaved with the same
+closed loop in scipy (solve_ivp RK45, rtol 1e-6) and a bare C loop of the same
+ODE; the gain synthesis; a 200-case Monte Carlo; the cost's growth with knots
+and arms; and a fresh process from `import rr_arm` to the first simulate. Each
+is the median of the runs after a warm-up, with min and max. Needs scipy (pip
+install 'rr_arm[bench]').
+"""
+
+from rr_arm.commands.common import (
+    Command,
+    FlagError,
+    Output,
+    add_markdown_option,
+    check_markdown,
+    write_markdown,
+)
+from rr_arm.tables import PERFORMANCE_TABLE, performance_markdown
 
 
 def add_options(parser):
     parser.add_argument("--json", metavar="out.json", help="also write the results as JSON")
-    parser.add_argument(
-        "--markdown",
-        metavar="performance.md",
-        help="rewrite the generated table between its markers in this Markdown file "
-        "(docs/performance.md)",
-    )
+    add_markdown_option(parser, "docs/performance.md")
     parser.add_argument(
         "--repeats", type=int, default=9, help="timed runs per measurement (default 9)"
     )
@@ -36,25 +46,13 @@ def run(args, outputs):
     if args.json is not None:
         write_json(report, args.json)
         print(f"wrote {args.json}")
-    if args.markdown is not None:
-        write_block(args.markdown, PERFORMANCE_TABLE, performance_markdown(report))
-        print(f"wrote the table in {args.markdown}")
+    write_markdown(args.markdown, PERFORMANCE_TABLE, performance_markdown(report))
 
 
-COMMAND = Command(
-    name="bench",
-    help="time simulate, gain synthesis and the cold start against scipy and C loops",
-    description="Time simulate(report) with both implementations, interleaved with the "
-    "same closed loop in scipy (solve_ivp RK45, rtol 1e-6) and a bare C loop of the "
-    "same ODE; the gain synthesis; a 200-case Monte Carlo; the cost's growth with knots "
-    "and arms; and a fresh process from `import rr_arm` to the first simulate. Each is "
-    "the median of the runs after a warm-up, with min and max. Needs scipy "
-    "(pip install 'rr_arm[bench]').",
-    add_options=add_options,
-    run=run,
-    outputs=(
-        Output("--json", "file", names=("bench.json",)),
-        Output("--markdown", "file", names=("performance.md",)),
-    ),
-    takes_scenario=False,
+# The files and folders it writes, each named by one of its options.
+OUTPUTS = (
+    Output("--json", "file", names=("bench.json",)),
+    Output("--markdown", "file", names=("performance.md",)),
 )
+
+COMMAND = Command("bench", __doc__, add_options, run, OUTPUTS, takes_scenario=False)

@@ -46,8 +46,9 @@ class Command:
 
     Attributes:
         name: the command, e.g. "simulate".
-        help: one line for ``rr-arm --help``.
-        description: the paragraph of ``rr-arm NAME --help``.
+        doc: its module's docstring: the first line is its one line in
+            ``rr-arm --help``, the rest the description of ``rr-arm NAME
+            --help``.
         add_options: adds the command's own options to its parser.
         run: runs it: ``run(args, outputs)``, with the parsed arguments and
             the checked Outputs.
@@ -57,13 +58,22 @@ class Command:
     """
 
     name: str
-    help: str
-    description: str
+    doc: str
     add_options: Callable
     run: Callable
     outputs: tuple = ()
     takes_scenario: bool = True
     epilog: str = ""
+
+    @property
+    def help(self):
+        """The first line of the docstring."""
+        return self.doc.strip().splitlines()[0]
+
+    @property
+    def description(self):
+        """The docstring after its first line, as one paragraph."""
+        return " ".join(self.doc.strip().splitlines()[1:]).strip()
 
 
 class FlagError(Exception):
@@ -238,6 +248,24 @@ def progress(desc, unit):
     finally:
         if bar is not None:
             bar.close()
+
+
+def add_markdown_option(parser, page):
+    """The --markdown option of a command that writes a generated table of ``page``."""
+    parser.add_argument(
+        "--markdown",
+        metavar=Path(page).name,
+        help=f"rewrite the generated table between its markers in this Markdown file ({page})",
+    )
+
+
+def write_markdown(path, name, table):
+    """Rewrites the generated table ``name`` in ``path`` (--markdown) with ``table``, if given."""
+    from rr_arm.tables import write_block
+
+    if path is not None:
+        write_block(path, name, table)
+        print(f"wrote the table in {path}")
 
 
 def check_markdown(path, name):

@@ -1,18 +1,29 @@
-"""``rr-arm compare``: every valid controller combination, and Drake's differential IK."""
+"""Compare every valid controller combination and Drake's differential IK.
 
-from rr_arm.commands.common import Command, Output, check_markdown, design, progress
+For R = I and R = 0.1 I, on the nominal arm and on a mismatched arm (0.55/0.45
+m for the 2R, plant_model for others), run every valid combination of
+design_model, reference, feedforward and synthesis, plus Drake's
+DifferentialInverseKinematicsIntegrator along the same path; print the table
+and write it as CSV. The scenario options give the base scenario that each row
+overrides.
+"""
+
+from rr_arm.commands.common import (
+    Command,
+    Output,
+    add_markdown_option,
+    check_markdown,
+    design,
+    progress,
+    write_markdown,
+)
 from rr_arm.compare import compare, format_comparison, write_comparison
-from rr_arm.tables import RESULTS_TABLE, results_markdown, write_block
+from rr_arm.tables import RESULTS_TABLE, results_markdown
 
 
 def add_options(parser):
     parser.add_argument("--output", metavar="table.csv", help="CSV file to write")
-    parser.add_argument(
-        "--markdown",
-        metavar="results.md",
-        help="rewrite the generated table between its markers in this Markdown file "
-        "(docs/results.md)",
-    )
+    add_markdown_option(parser, "docs/results.md")
 
 
 def run(args, outputs):
@@ -25,24 +36,13 @@ def run(args, outputs):
     if args.output is not None:
         write_comparison(rows, args.output)
         print(f"wrote {args.output} ({len(rows)} rows)")
-    if args.markdown is not None:
-        write_block(args.markdown, RESULTS_TABLE, results_markdown(rows))
-        print(f"wrote the table in {args.markdown}")
+    write_markdown(args.markdown, RESULTS_TABLE, results_markdown(rows))
 
 
-COMMAND = Command(
-    name="compare",
-    help="compare every valid controller combination and Drake's differential IK",
-    description="For R = I and R = 0.1 I, on the nominal arm and on a mismatched arm "
-    "(0.55/0.45 m for the 2R, plant_model for others), run every valid combination of "
-    "design_model, reference, feedforward and synthesis, plus Drake's "
-    "DifferentialInverseKinematicsIntegrator along the same path; print the table and "
-    "write it as CSV. The scenario options give the base scenario that each row "
-    "overrides.",
-    add_options=add_options,
-    run=run,
-    outputs=(
-        Output("--output", "file", names=("table.csv",)),
-        Output("--markdown", "file", names=("results.md",)),
-    ),
+# The files and folders it writes, each named by one of its options.
+OUTPUTS = (
+    Output("--output", "file", names=("table.csv",)),
+    Output("--markdown", "file", names=("results.md",)),
 )
+
+COMMAND = Command("compare", __doc__, add_options, run, OUTPUTS)

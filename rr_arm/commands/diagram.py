@@ -1,4 +1,9 @@
-"""``rr-arm diagram``: the closed-loop diagrams as Graphviz DOT and SVG."""
+"""Write the closed-loop diagram as Graphviz DOT and SVG.
+
+Write a scenario's closed-loop diagrams (kinematic and dynamic arm) as
+Graphviz DOT (GetGraphvizString) and, where graphviz's dot is installed, their
+SVG. Without scenario options, the report's.
+"""
 
 import sys
 
@@ -19,21 +24,20 @@ def run(args, outputs):
         print("rr-arm: note: graphviz's dot is not installed; wrote the DOT only", file=sys.stderr)
 
 
-COMMAND = Command(
-    name="diagram",
-    help="write the closed-loop diagram as Graphviz DOT and SVG",
-    description="Write a scenario's closed-loop diagrams (kinematic and dynamic arm) "
-    "as Graphviz DOT (GetGraphvizString): "
-    + " and ".join(f"{stem}.dot" for stem in DRAWINGS)
-    + ", and, where graphviz's dot is installed, their SVG. Without scenario options, "
-    "the report's.",
-    add_options=add_options,
-    run=run,
-    outputs=(
-        Output(
-            "--output-dir",
-            "folder",
-            names=tuple(f"{stem}.{suffix}" for stem in DRAWINGS for suffix in ("dot", "svg")),
-        ),
+# The files and folders it writes, each named by one of its options.
+OUTPUTS = (
+    Output(
+        "--output-dir",
+        "folder",
+        names=tuple(f"{stem}.{suffix}" for stem in DRAWINGS for suffix in ("dot", "svg")),
     ),
+)
+
+COMMAND = Command(
+    "diagram",
+    __doc__,
+    add_options,
+    run,
+    OUTPUTS,
+    epilog=f"\nfiles: {', '.join(f'{stem}.dot' for stem in DRAWINGS)} and their SVG\n",
 )

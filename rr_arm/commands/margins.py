@@ -1,4 +1,11 @@
-"""``rr-arm margins``: how slowly and how late a sampled controller may act."""
+"""Print how slowly and how late the sampled controller may act.
+
+Print the stability margins of a scenario's controller when it samples at a
+fixed rate on a delayed measurement: the largest stable control period, the
+largest stable delay at the scenario's period, and a table over periods that
+divide the knot period. Predicted from the gains at every held knot
+(rr_arm.margins); without scenario options, the report's.
+"""
 
 from rr_arm.commands.common import Command, design
 from rr_arm.margins import control_periods, largest_stable_delay_samples, sampling_margins
@@ -22,14 +29,4 @@ def run(args, outputs):
         print(f"  {period:<17.4g} {path:>10} / {goal}")
 
 
-COMMAND = Command(
-    name="margins",
-    help="print how slowly and how late the sampled controller may act",
-    description="Print the stability margins of a scenario's controller when it samples "
-    "at a fixed rate on a delayed measurement: the largest stable control period, the "
-    "largest stable delay at the scenario's period, and a table over periods that divide "
-    "the knot period. Predicted from the gains at every held knot (rr_arm.margins); "
-    "without scenario options, the report's.",
-    add_options=lambda parser: None,
-    run=run,
-)
+COMMAND = Command("margins", __doc__, lambda parser: None, run)

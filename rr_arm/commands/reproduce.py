@@ -1,4 +1,10 @@
-"""``rr-arm reproduce``: the report's runs, its figures, ``metrics.csv`` and each run's CSV."""
+"""Run the report's cases and write its figures, metrics.csv and each run's CSV.
+
+Run report (R = I), report_low_r (R = 0.1 I) and model_uncertainty (0.55/0.45
+m arm, 0.5/0.5 m model), and report and report_low_r on the dynamic arm;
+print their metrics, and write the figures (PNG and SVG), metrics.csv and
+run_<run>.csv.
+"""
 
 from rr_arm.commands.common import Command, Output
 from rr_arm.reproduce import FIGURES, format_metrics_table, output_names, reproduce
@@ -16,15 +22,15 @@ def run(args, outputs):
         print(f"  {path.name}")
 
 
+# The files and folders it writes, each named by one of its options.
+OUTPUTS = (Output("--output-dir", "folder", names=output_names()),)
+
 COMMAND = Command(
-    name="reproduce",
-    help="run the report's cases and write its figures, metrics.csv and each run's CSV",
-    description="Run report (R = I), report_low_r (R = 0.1 I) and model_uncertainty "
-    "(0.55/0.45 m arm, 0.5/0.5 m model), and report and report_low_r on the dynamic "
-    f"arm; print their metrics, and write {', '.join(FIGURES)} (PNG and SVG), "
-    "metrics.csv and run_<run>.csv.",
-    add_options=add_options,
-    run=run,
-    outputs=(Output("--output-dir", "folder", names=output_names()),),
+    "reproduce",
+    __doc__,
+    add_options,
+    run,
+    OUTPUTS,
     takes_scenario=False,
+    epilog=f"\nfigures: {', '.join(FIGURES)}\n",
 )

@@ -1,4 +1,9 @@
-"""``rr-arm simulate``: one scenario, its metrics, and every sample as CSV."""
+"""Simulate one scenario; print its metrics and write its samples as CSV.
+
+Simulate one scenario, print its metrics, and write every sampled signal as
+CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; for
+other arms the task coordinates and joints it has).
+"""
 
 from rr_arm.commands.common import Command, Output, load
 from rr_arm.run import simulate
@@ -31,12 +36,5 @@ def run(args, outputs):
 
 
 COMMAND = Command(
-    name="simulate",
-    help="simulate one scenario; print its metrics and write its samples as CSV",
-    description="Simulate one scenario, print its metrics, and write every sampled "
-    "signal as CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; "
-    "for other arms the task coordinates and joints it has).",
-    add_options=add_options,
-    run=run,
-    outputs=(Output("--output", "file", names=("run.csv",)),),
+    "simulate", __doc__, add_options, run, outputs=(Output("--output", "file", names=("run.csv",)),)
 )

@@ -1,4 +1,13 @@
-"""``rr-arm sweep``: a grid and/or a Monte Carlo of scenario keys, on every core or on Dask."""
+"""Run a parameter grid and/or Monte Carlo samples on every core or a Dask cluster.
+
+Run the base scenario over a grid of values (--grid, every combination) and/or
+random draws (--random, --samples per grid point, seeded), one process per
+core or on a running Dask scheduler (--scheduler). Each case's metrics go to
+--output as it finishes; a rerun skips the cases already there. Keys are
+dotted scenario paths; a number for controller.Q, R or Qf means that number
+times I. Cases run the compiled law unless the scenario names
+controller.implementation.
+"""
 
 import math
 import re
@@ -7,6 +16,7 @@ import time
 from pydrake.common.yaml import yaml_load
 
 from rr_arm.commands.common import Command, FlagError, Output, load, progress
+from rr_arm.executors import default_executor, stop_executor
 from rr_arm.limits import MAX_CASES, SCHEDULER_TIMEOUT, max_workers, shown
 from rr_arm.sweep import (
     Uniform,
@@ -14,8 +24,6 @@ from rr_arm.sweep import (
     Variations,
     check_sweep,
     check_variations,
-    default_executor,
-    stop_executor,
     summarize,
     sweep,
 )
@@ -179,22 +187,18 @@ def _plot_sweep(rows, variations, path):
     plt.close(fig)
 
 
+# The files and folders it writes, each named by one of its options.
+OUTPUTS = (
+    Output("--output", "appended", names=("sweep.csv",)),
+    Output("--plot", "file", names=("sweep.png",), suffixes=(".png", ".svg", ".pdf")),
+)
+
 COMMAND = Command(
-    name="sweep",
-    help="run a parameter grid and/or Monte Carlo samples on every core or a Dask cluster",
-    description="Run the base scenario over a grid of values (--grid, every "
-    "combination) and/or random draws (--random, --samples per grid point, seeded), "
-    "one process per core or on a running Dask scheduler (--scheduler). Each case's "
-    "metrics go to --output as it finishes; a rerun skips the cases already there. "
-    "Keys are dotted scenario paths; a number for controller.Q, R or Qf means that "
-    "number times I. Cases run the compiled law unless the scenario names "
-    "controller.implementation.",
-    add_options=add_options,
-    run=run,
-    outputs=(
-        Output("--output", "appended", names=("sweep.csv",)),
-        Output("--plot", "file", names=("sweep.png",), suffixes=(".png", ".svg", ".pdf")),
-    ),
+    "sweep",
+    __doc__,
+    add_options,
+    run,
+    OUTPUTS,
     epilog="\nexamples:\n  rr-arm sweep --grid controller.R=0.01,0.1,1,10 --output sweep.csv\n"
     "  rr-arm sweep --random plant_link_lengths=±10% --samples 200 \\\n"
     "      --output mc.csv --plot mc.png\n",
