@@ -65,11 +65,12 @@ def nominal_geometry(arm_config, trajectory):
             ArmModel.solve_joint_path).
     """
     arm = make_arm_model(arm_config)
-    kinematics = arm.kinematics()
-    check_trajectory_config(trajectory, task=kinematics.task)
+    # A model's content and the configs' values identify what follows from them.
     key = (arm.source.digest, repr(arm_config), repr(trajectory))
 
     def make():
+        kinematics = arm.kinematics()
+        check_trajectory_config(trajectory, task=kinematics.task)
         path = make_path(trajectory, start=kinematics.forward(kinematics.home_joint_positions))
         joint_path = arm.solve_joint_path(
             path=path, trajectory=trajectory, knot_period=trajectory.knot_period

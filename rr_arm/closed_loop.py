@@ -4,11 +4,11 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Integrator, Multiplexer
+from pydrake.systems.primitives import Integrator, Multiplexer, SymbolicVectorSystem
 
-from rr_arm.controller import TvlqrController
+from rr_arm.controller import AddTrackingLaw, TrackingLawPorts
 from rr_arm.dynamic_arm import AddDynamicArm, DynamicArm, check_dynamics_config
-from rr_arm.kinematics import EndEffectorPosition
+from rr_arm.kinematics import AddEndEffectorPosition
 from rr_arm.sensor import Sensor, check_sensor_config, has_effect
 
 # The signals a run logs, as ClosedLoop.signals names them.
@@ -22,12 +22,12 @@ class ClosedLoop:
     Attributes:
         diagram: the closed-loop Diagram.
         design: the Design it was built from (rr_arm.design).
-        controller: the TvlqrController.
+        controller: the TrackingLawPorts of the block's systems (AddTrackingLaw).
         integrator: the Integrator of the commanded joint velocities: the
             arm's joint positions on the kinematic plant, the desired θ_d on
             the dynamic one. It starts at the design's initial joint
             positions.
-        ee_kinematics: the simulated arm's tip kinematics.
+        ee_kinematics: the simulated arm's tip kinematics (AddEndEffectorPosition).
         signals: the output port of each of LOGGED_SIGNALS: the command is
             the one the arm receives (after any speed limit), the joint
             positions are the arm's own; on the dynamic plant also
@@ -49,9 +49,9 @@ class ClosedLoop:
 
     diagram: Diagram
     design: object
-    controller: TvlqrController
+    controller: TrackingLawPorts
     integrator: Integrator
-    ee_kinematics: EndEffectorPosition
+    ee_kinematics: SymbolicVectorSystem
     signals: dict[str, OutputPort]
     joint_position_indices: np.ndarray
     integrator_state_indices: np.ndarray
@@ -81,16 +81,20 @@ def MakeClosedLoop(design):
     scenario = design.scenario
     n = design.kinematics.num_joints
 
+    # The block's and the tip kinematics' systems go straight into this
+    # diagram, not in diagrams of their own (TvlqrController and
+    # EndEffectorPosition are those): each level of nesting costs time at
+    # every derivative evaluation.
     builder = DiagramBuilder()
-    controller = builder.AddNamedSystem(
-        "tvlqr_controller", TvlqrController(law=design.law, config=design.controller)
+    controller = AddTrackingLaw(
+        builder=builder, law=design.law, config=design.controller, name="tvlqr_controller"
     )
     integrator = builder.AddNamedSystem("joint_integrator", Integrator(n))
     integrator.set_default_integral_value(design.initial_joint_positions)
-    ee_kinematics = builder.AddNamedSystem(
-        "arm_kinematics", EndEffectorPosition(kinematics=design.simulated_kinematics)
+    ee_kinematics = AddEndEffectorPosition(
+        builder=builder, kinematics=design.simulated_kinematics, name="arm_kinematics"
     )
-    command = controller.get_joint_velocity_command_output_port()
+    command = controller.joint_velocity_command
     builder.Connect(command, integrator.get_input_port())
 
     check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
@@ -110,8 +114,8 @@ def MakeClosedLoop(design):
             desired=desired_state.get_output_port(),
         )
         joint_positions = dynamic.joint_positions
-    builder.Connect(joint_positions, ee_kinematics.get_joint_positions_input_port())
-    measured = ee_kinematics.get_ee_position_output_port()
+    builder.Connect(joint_positions, ee_kinematics.get_input_port())
+    measured = ee_kinematics.get_output_port()
     sensor = None
     period = design.controller.control_period
     check_sensor_config(scenario.sensor, control_period=period)
@@ -122,11 +126,12 @@ def MakeClosedLoop(design):
         )
         builder.Connect(measured, sensor.get_ee_position_input_port())
         measured = sensor.get_measurement_output_port()
-    builder.Connect(measured, controller.get_ee_position_input_port())
+    for port in controller.ee_position:
+        builder.Connect(measured, port)
 
     signals = {
-        "ee_position": ee_kinematics.get_ee_position_output_port(),
-        "reference": controller.get_reference_output_port(),
+        "ee_position": ee_kinematics.get_output_port(),
+        "reference": controller.reference,
         "joint_positions": joint_positions,
         "joint_velocity_command": command,
     }

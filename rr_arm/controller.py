@@ -23,12 +23,12 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Saturation, ZeroOrderHold
 
 from rr_arm.errors import RrArmError
 from rr_arm.law_systems import SWITCH_DELAY, AddCompiledLaw, TvlqrLaw, sampled_law
-from rr_arm.laws import check_law_config, synthesize
+from rr_arm.laws import TrackingLaw, check_law_config, synthesize
 from rr_arm.limits import MIN_CONTROL_PERIOD, shown
 
 # How a law is computed: a Python LeafSystem, or Drake's C++ systems of the
@@ -136,15 +136,113 @@ def resolved_implementation(config, *, where="single run"):
     return config.implementation or DEFAULT_IMPLEMENTATION[where]
 
 
-class TvlqrController(Diagram):
-    """The TVLQR block: a tracking law, sampled if asked, then the joint speed limit if any.
+@dataclasses.dataclass
+class TrackingLawPorts:
+    """The ports of a tracking law's systems in a builder, as AddTrackingLaw returns them.
+
+    Attributes:
+        law: the TrackingLaw.
+        implementation: leaf_system or compiled.
+        control_period: T (s), or None for a law applied continuously.
+        ee_position: the input ports that read the measured x (the law's,
+            and a sampled law's measurement hold): connect each.
+        joint_velocity_command: the output port of u.
+        reference: the output port of what the law drives x towards.
+        measurement: a sampled law's output port of y_n, or None.
+    """
+
+    law: TrackingLaw
+    implementation: str
+    control_period: float | None
+    ee_position: list
+    joint_velocity_command: OutputPort
+    reference: OutputPort
+    measurement: OutputPort | None = None
+
+    @property
+    def schedule(self):
+        """The law's KnotSchedule (knot times, points, gains)."""
+        return self.law.schedule
+
+    def get_ee_position_input_port(self):
+        """The law's own input port of x (a sampled law's hold reads x too)."""
+        return self.ee_position[0]
+
+    def get_joint_velocity_command_output_port(self):
+        return self.joint_velocity_command
+
+    def get_reference_output_port(self):
+        return self.reference
+
+    def get_measurement_output_port(self):
+        return self.measurement
+
+
+def AddTrackingLaw(*, builder, law, config, name):
+    """Adds a tracking law's systems to ``builder``: the one builder of the block.
 
     The law is the TvlqrLaw LeafSystem, or with ``implementation: compiled``
     the C++ systems of AddCompiledLaw, of the same TrackingLaw. With a
     ``control_period`` T the law is sampled: at each t_n = n·T Drake's
     ZeroOrderHold samples the command u_n = law(t_n, y_n) for the
-    measurement y_n on ``ee_position``, the reference and y_n itself, and
-    holds them until t_{n+1}.
+    measurement y_n, the reference and y_n itself, and holds them until
+    t_{n+1}. Drake's Saturation after it applies ``max_joint_speed``. The
+    systems go straight into ``builder``: each level of diagram nesting
+    costs time at every derivative evaluation. TvlqrController is the same
+    systems as one Diagram.
+
+    Args:
+        builder: a DiagramBuilder.
+        law: the TrackingLaw (rr_arm.laws.synthesize makes one).
+        config: the ControllerConfig, checked (check_controller_config): its
+            implementation, control period and joint speed limit.
+        name: the name of the law's system, and the prefix of the others'.
+
+    Returns:
+        The TrackingLawPorts.
+    """
+    implementation = resolved_implementation(config)
+    period = config.control_period
+    m, n = law.num_task_coordinates, law.num_joints
+    evaluated = law
+    if period is not None:
+        evaluated = sampled_law(law)
+    elif implementation == "compiled" and law.switch_period is not None:
+        # Between the step landings at t_k and t_k + SWITCH_DELAY.
+        evaluated = law.with_held_parts_moved(0.5 * SWITCH_DELAY)
+    if implementation == "compiled":
+        ee_position, command, reference = AddCompiledLaw(builder=builder, law=evaluated, name=name)
+    else:
+        system = builder.AddNamedSystem(name, TvlqrLaw(law=evaluated))
+        ee_position = system.get_ee_position_input_port()
+        command = system.get_joint_velocity_command_output_port()
+        reference = system.get_reference_output_port()
+    ports = TrackingLawPorts(law, implementation, period, [ee_position], command, reference)
+    if period is not None:
+        holds = {}
+        for held, size in (("command", n), ("reference", m), ("measurement", m)):
+            holds[held] = builder.AddNamedSystem(f"{name}_{held}_hold", ZeroOrderHold(period, size))
+        builder.Connect(command, holds["command"].get_input_port())
+        builder.Connect(reference, holds["reference"].get_input_port())
+        ports.ee_position.append(holds["measurement"].get_input_port())
+        ports.joint_velocity_command = holds["command"].get_output_port()
+        ports.reference = holds["reference"].get_output_port()
+        ports.measurement = holds["measurement"].get_output_port()
+    if config.max_joint_speed is not None:
+        limit = np.full(n, config.max_joint_speed)
+        saturation = builder.AddNamedSystem(f"{name}_joint_speed_limit", Saturation(-limit, limit))
+        builder.Connect(ports.joint_velocity_command, saturation.get_input_port())
+        ports.joint_velocity_command = saturation.get_output_port()
+    return ports
+
+
+class TvlqrController(Diagram):
+    """The TVLQR block: a tracking law, sampled if asked, then the joint speed limit if any.
+
+    The systems of AddTrackingLaw, as one Diagram: the TvlqrLaw LeafSystem,
+    or with ``implementation: compiled`` Drake's C++ systems, of the same
+    TrackingLaw; sampled at ``control_period`` by Drake's ZeroOrderHold if
+    asked, and limited by Drake's Saturation.
 
     .. pydrake_system::
 
@@ -178,44 +276,19 @@ class TvlqrController(Diagram):
 
     def __init__(self, *, law, config):
         super().__init__()
-        self.law = law
-        self.implementation = resolved_implementation(config)
-        self.control_period = period = config.control_period
-        m, n = law.num_task_coordinates, law.num_joints
         builder = DiagramBuilder()
-        if period is not None:
-            law = sampled_law(law)
-        elif self.implementation == "compiled" and law.switch_period is not None:
-            # Between the step landings at t_k and t_k + SWITCH_DELAY.
-            law = law.with_held_parts_moved(0.5 * SWITCH_DELAY)
-        if self.implementation == "compiled":
-            ee_position, command, reference = AddCompiledLaw(builder=builder, law=law)
-        else:
-            system = builder.AddNamedSystem("law", TvlqrLaw(law=law))
-            ee_position = system.get_ee_position_input_port()
-            command = system.get_joint_velocity_command_output_port()
-            reference = system.get_reference_output_port()
-        builder.ExportInput(ee_position, "ee_position")
-        measurement = None
-        if period is not None:
-            holds = {}
-            for name, size in (("command", n), ("reference", m), ("measurement", m)):
-                holds[name] = builder.AddNamedSystem(f"{name}_hold", ZeroOrderHold(period, size))
-            builder.Connect(command, holds["command"].get_input_port())
-            builder.Connect(reference, holds["reference"].get_input_port())
-            builder.ConnectInput("ee_position", holds["measurement"].get_input_port())
-            command = holds["command"].get_output_port()
-            reference = holds["reference"].get_output_port()
-            measurement = holds["measurement"].get_output_port()
-        if config.max_joint_speed is not None:
-            limit = np.full(n, config.max_joint_speed)
-            saturation = builder.AddNamedSystem("joint_speed_limit", Saturation(-limit, limit))
-            builder.Connect(command, saturation.get_input_port())
-            command = saturation.get_output_port()
-        builder.ExportOutput(command, "joint_velocity_command")
-        builder.ExportOutput(reference, "reference")
-        if measurement is not None:
-            builder.ExportOutput(measurement, "measurement")
+        ports = AddTrackingLaw(builder=builder, law=law, config=config, name="law")
+        self.law = law
+        self.implementation = ports.implementation
+        self.control_period = ports.control_period
+        first, *others = ports.ee_position
+        builder.ExportInput(first, "ee_position")
+        for port in others:
+            builder.ConnectInput("ee_position", port)
+        builder.ExportOutput(ports.joint_velocity_command, "joint_velocity_command")
+        builder.ExportOutput(ports.reference, "reference")
+        if ports.measurement is not None:
+            builder.ExportOutput(ports.measurement, "measurement")
         builder.BuildInto(self)
 
     @property

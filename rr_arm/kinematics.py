@@ -239,6 +239,28 @@ class SymbolicKinematics:
         return np.stack([np.column_stack([f(Q) for f in row]) for row in self._jacobian], axis=1)
 
 
+def AddEndEffectorPosition(*, builder, kinematics, name):
+    """Adds the tip kinematics of an arm to ``builder`` and returns the system: θ → x, in C++.
+
+    A Drake SymbolicVectorSystem of the plant's own forward kinematics
+    (SymbolicKinematics): its input is θ (n, rad or m), its output the
+    tracked point's task coordinates x (m), direct feedthrough. It carries
+    one continuous state with zero dynamics: Drake 1.51 aborts on a
+    stateless SymbolicVectorSystem in a continuous-time diagram.
+    EndEffectorPosition is the same system with named ports.
+    """
+    symbolic = kinematics.symbolic
+    return builder.AddNamedSystem(
+        name,
+        SymbolicVectorSystem(
+            state=[Variable("zero_dynamics")],
+            input=symbolic.joint_positions,
+            dynamics=[Expression(0.0)],
+            output=symbolic.position,
+        ),
+    )
+
+
 class EndEffectorPosition(Diagram):
     """The tracked point of an arm at the joint positions on its input, computed in C++.
 
@@ -251,11 +273,8 @@ class EndEffectorPosition(Diagram):
         - ee_position
 
     ``joint_positions`` is θ (n, rad or m); ``ee_position`` is p, the tracked
-    point's task coordinates (m), direct feedthrough. Inside is a Drake
-    SymbolicVectorSystem of the plant's own forward kinematics
-    (SymbolicKinematics). It carries one continuous state with zero
-    dynamics: Drake 1.51 aborts on a stateless SymbolicVectorSystem in a
-    continuous-time diagram.
+    point's task coordinates (m), direct feedthrough. Inside is the
+    SymbolicVectorSystem of AddEndEffectorPosition.
 
     Args:
         kinematics: the ArmKinematics of the arm whose tip is measured.
@@ -263,17 +282,9 @@ class EndEffectorPosition(Diagram):
 
     def __init__(self, *, kinematics):
         super().__init__()
-        symbolic = kinematics.symbolic
-        placeholder = Variable("zero_dynamics")
         builder = DiagramBuilder()
-        forward = builder.AddNamedSystem(
-            "forward_kinematics",
-            SymbolicVectorSystem(
-                state=[placeholder],
-                input=symbolic.joint_positions,
-                dynamics=[Expression(0.0)],
-                output=symbolic.position,
-            ),
+        forward = AddEndEffectorPosition(
+            builder=builder, kinematics=kinematics, name="forward_kinematics"
         )
         builder.ExportInput(forward.get_input_port(), "joint_positions")
         builder.ExportOutput(forward.get_output_port(), "ee_position")

@@ -181,7 +181,7 @@ def _held_product(K, x0):
     return PiecewisePolynomial.ZeroOrderHold(K.get_segment_times(), [*values, values[-1]])
 
 
-def AddCompiledLaw(*, builder, law):
+def AddCompiledLaw(*, builder, law, name="law"):
     """Adds a TrackingLaw as Drake's C++ systems to ``builder``, evaluated by time.
 
     u = −K(t) x + K(t) x0(t) + u0(t) − k0(t): −K(t) is a time-varying gain (a
@@ -193,6 +193,11 @@ def AddCompiledLaw(*, builder, law):
     time on every system and every level of nesting at every derivative
     evaluation. With a switch period, periodic events end integrator steps at
     t_k and t_k + SWITCH_DELAY (the law's held parts should switch between).
+
+    Args:
+        builder: a DiagramBuilder.
+        law: the TrackingLaw, evaluated by time.
+        name: the prefix of the systems' names.
 
     Returns:
         (ee_position input port, command output port, reference output port).
@@ -209,26 +214,26 @@ def AddCompiledLaw(*, builder, law):
     if not is_zero(law.k0):
         offsets.append(scaled(law.k0, -1.0))
     feedback_gain = builder.AddNamedSystem(
-        "law_feedback_gain", _gain(scaled(law.K, -1.0), offsets.pop(0) if offsets else None)
+        f"{name}_feedback_gain", _gain(scaled(law.K, -1.0), offsets.pop(0) if offsets else None)
     )
     summands = [feedback_gain.get_output_port()]
     for i, (D, signal) in enumerate(signals):
-        source = builder.AddNamedSystem(f"law_signal_{i}", TrajectorySource(signal))
-        gain = builder.AddNamedSystem(f"law_signal_{i}_gain", _gain(D))
+        source = builder.AddNamedSystem(f"{name}_signal_{i}", TrajectorySource(signal))
+        gain = builder.AddNamedSystem(f"{name}_signal_{i}_gain", _gain(D))
         builder.Connect(source.get_output_port(), gain.get_input_port())
         summands.append(gain.get_output_port())
     for j, offset in enumerate(offsets):
-        source = builder.AddNamedSystem(f"law_offset_{j}", TrajectorySource(offset))
+        source = builder.AddNamedSystem(f"{name}_offset_{j}", TrajectorySource(offset))
         summands.append(source.get_output_port())
     command = summands[0]
     if len(summands) > 1:
-        adder = builder.AddNamedSystem("law_sum", Adder(len(summands), n))
+        adder = builder.AddNamedSystem(f"{name}_sum", Adder(len(summands), n))
         for i, port in enumerate(summands):
             builder.Connect(port, adder.get_input_port(i))
         command = adder.get_output_port()
-    reference = builder.AddNamedSystem("law_reference", TrajectorySource(law.x0))
+    reference = builder.AddNamedSystem(f"{name}_reference", TrajectorySource(law.x0))
     if law.switch_period is not None:
-        builder.AddNamedSystem("law_switch_steps", _SwitchSteps(period=law.switch_period))
+        builder.AddNamedSystem(f"{name}_switch_steps", _SwitchSteps(period=law.switch_period))
     return feedback_gain.get_input_port(), command, reference.get_output_port()
 
 

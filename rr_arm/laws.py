@@ -163,6 +163,11 @@ def constant(value):
 
 def scaled(trajectory, factor):
     """factor · trajectory, segment by segment (exactly)."""
+    if is_held(trajectory):
+        values = [factor * value for value in held_values(trajectory)]
+        return PiecewisePolynomial.ZeroOrderHold(
+            trajectory.get_segment_times(), [*values, values[-1]]
+        )
     return PiecewisePolynomial(
         [
             factor * trajectory.getPolynomialMatrix(i)

@@ -318,8 +318,7 @@ class _MeasurementMonitor:
     """
 
     def __init__(self, closed_loop, end_time):
-        self._controller = closed_loop.controller
-        self._port = self._controller.get_measurement_output_port()
+        self._port = closed_loop.controller.measurement
         period = closed_loop.design.controller.control_period
         self._pending = iter(_control_samples(period, end_time))
         self._next = next(self._pending)
@@ -331,9 +330,9 @@ class _MeasurementMonitor:
         return EventStatus.Succeeded()
 
     def _read(self, context):
-        controller_context = self._controller.GetMyContextFromRoot(context)
+        hold_context = self._port.get_system().GetMyContextFromRoot(context)
         self._times.append(self._next)
-        self._values.append(self._port.Eval(controller_context).copy())
+        self._values.append(self._port.Eval(hold_context).copy())
         self._next = next(self._pending, math.inf)
 
     def finish(self, context):

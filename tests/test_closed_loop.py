@@ -11,11 +11,15 @@ def test_subsystems_and_ports_are_named():
     names = {system.get_name() for system in diagram.GetSystems()}
     assert names == {"tvlqr_controller", "joint_integrator", "arm_kinematics"}
     assert set(closed_loop.signals) == set(LOGGED_SIGNALS)
+    # The block is one LeafSystem here, straight in the closed loop.
     controller = diagram.GetSubsystemByName("tvlqr_controller")
     assert controller.get_ee_position_input_port().get_name() == "ee_position"
+    assert closed_loop.controller.ee_position == [controller.get_ee_position_input_port()]
+    command = controller.get_joint_velocity_command_output_port()
+    assert closed_loop.signals["joint_velocity_command"] is command
+    assert command.get_name() == "joint_velocity_command"
     kinematics = diagram.GetSubsystemByName("arm_kinematics")
-    assert kinematics.get_joint_positions_input_port().get_name() == "joint_positions"
-    assert kinematics.get_ee_position_output_port().get_name() == "ee_position"
+    assert closed_loop.signals["ee_position"] is kinematics.get_output_port()
     # Closed: the diagram has no free input port.
     assert diagram.num_input_ports() == 0
 
@@ -29,7 +33,7 @@ def test_state_is_the_joint_angles_and_the_held_knot():
     np.testing.assert_allclose(state[closed_loop.joint_position_indices], [0.1, 0.1])
     # The index of the knot interval, which starts at [t_0, t_1): knot 1 is held.
     assert context.num_discrete_state_groups() == 1
-    (law,) = closed_loop.controller.GetSystems()
+    law = closed_loop.diagram.GetSubsystemByName("tvlqr_controller")
     assert law.knot_interval(law.GetMyContextFromRoot(context)) == 0
 
 

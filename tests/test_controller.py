@@ -146,7 +146,7 @@ def test_the_path_law_tracks_the_path_with_the_nominal_velocity():
 def test_the_joint_speed_limit_is_drakes_saturation_after_the_law():
     controller = make_controller(max_joint_speed=0.3)
     names = {system.get_name() for system in controller.GetSystems()}
-    assert names == {"law", "joint_speed_limit"}
+    assert names == {"law", "law_joint_speed_limit"}
     assert {system.get_name() for system in make_controller().GetSystems()} == {"law"}
 
 

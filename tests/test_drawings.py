@@ -15,7 +15,7 @@ def test_committed_dot_is_what_the_code_builds(stem):
     assert committed == drawing_dot(stem), "run `rr-arm diagram` and commit diagrams/"
 
 
-def test_dot_names_every_subsystem_and_port():
+def test_dot_names_every_subsystem_and_the_blocks_ports():
     dot = closed_loop_dot()
     for name in (
         "tvlqr_controller",
@@ -24,9 +24,11 @@ def test_dot_names_every_subsystem_and_port():
         "ee_position",
         "joint_velocity_command",
         "reference",
-        "joint_positions",
     ):
         assert name in dot
+    # One level: the block's and the tip kinematics' systems are in the
+    # closed loop itself, not in diagrams of their own.
+    assert "TvlqrController" not in dot and "EndEffectorPosition" not in dot
 
 
 @pytest.mark.parametrize("stem", DRAWINGS)

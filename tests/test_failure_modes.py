@@ -34,12 +34,6 @@ class _TipThatFailsAfterOneSecond(LeafSystem):
             "ee_position", kinematics.num_task_coordinates, self._Calc
         )
 
-    def get_joint_positions_input_port(self):
-        return self._input
-
-    def get_ee_position_output_port(self):
-        return self._output
-
     def _Calc(self, context, output):
         if context.get_time() > 1.0:
             output.SetFromVector([np.nan, np.nan])
@@ -47,8 +41,12 @@ class _TipThatFailsAfterOneSecond(LeafSystem):
             output.SetFromVector(self._kinematics.forward(self._input.Eval(context)))
 
 
+def _add_failing_tip(*, builder, kinematics, name):
+    return builder.AddNamedSystem(name, _TipThatFailsAfterOneSecond(kinematics=kinematics))
+
+
 def test_a_non_finite_signal_stops_the_run_naming_the_time(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(rr_arm.closed_loop, "EndEffectorPosition", _TipThatFailsAfterOneSecond)
+    monkeypatch.setattr(rr_arm.closed_loop, "AddEndEffectorPosition", _add_failing_tip)
     output = tmp_path / "run.csv"
     assert main(["simulate", "--output", str(output)]) == 2
     line = only_line(capsys.readouterr())

@@ -85,7 +85,7 @@ def stop_at_every_sample(scenario):
     ApplySimulatorConfig(scenario.simulation.simulator, simulator)
     context = simulator.get_mutable_context()
     times = 0.01 * np.arange(601)
-    knots = closed_loop.controller.knot_times
+    knots = closed_loop.controller.schedule.times
     samples = {name: [] for name in closed_loop.signals}
     simulator.Initialize()
     for t in times:
