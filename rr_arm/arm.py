@@ -408,6 +408,7 @@ class ArmModel:
             end_effector_frame=plant.GetFrameByName(config.end_effector_frame),
             task_coordinates=task,
             home=home,
+            symbolic=self._symbolic_kinematics(),
         )
         joint = kinematics.limits_violation(kinematics.home_joint_positions)
         if joint is not None:
@@ -417,6 +418,10 @@ class ArmModel:
                 f"[{kinematics.lower_limits[joint]:.6g}, {kinematics.upper_limits[joint]:.6g}]"
             )
         return kinematics
+
+    def _symbolic_kinematics(self):
+        """The arm's SymbolicKinematics if it is known without its plant; None to derive it."""
+        return None
 
     def solve_joint_path(self, *, path, trajectory, knot_period):
         """The nominal joint path along ``path`` (from the home pose's tracked point), checked.

@@ -9,10 +9,12 @@ logs). Nothing here knows a particular arm: the shipped 2R's closed forms
 live in rr_arm.planar_2r.
 """
 
+import copy
 import math
 import operator
 
 import numpy as np
+from pydrake.math import RigidTransform_
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -38,9 +40,11 @@ class ArmKinematics:
             a TaskSpace.
         home: the joint positions where the arm starts; None for the plant's
             default positions.
+        symbolic: its SymbolicKinematics, if already made (bound to this
+            arm); None to derive it from the plant when first used.
     """
 
-    def __init__(self, *, plant, end_effector_frame, task_coordinates, home=None):
+    def __init__(self, *, plant, end_effector_frame, task_coordinates, home=None, symbolic=None):
         self.plant = plant
         self.task = (
             task_coordinates
@@ -62,7 +66,7 @@ class ArmKinematics:
         self.home_joint_positions = (
             plant.GetDefaultPositions() if home is None else np.asarray(home, dtype=float)
         )
-        self._symbolic = None
+        self._symbolic = symbolic
 
     @property
     def end_effector_frame(self):
@@ -201,42 +205,93 @@ class SymbolicKinematics:
     are the plant's kinematics to rounding; the Jacobian is their exact
     derivative. ``forward`` and ``jacobian`` evaluate them vectorized.
 
+    Some of the plant's fixed frame offsets may be kept as symbols, the
+    ``parameters``: then the expressions hold for every arm that differs
+    from this one only in those offsets (the shipped 2R's link lengths), and
+    ``with_values`` binds them to another such arm's without deriving them
+    again.
+
     Args:
         kinematics: the ArmKinematics of the arm.
+        parameters: (frame name, axis) of each offset kept as a symbol: the
+            axis (0, 1, 2 for x, y, z) of the translation of that
+            FixedOffsetFrame in its parent.
+
+    Attributes:
+        joint_positions: the variables θ.
+        parameters: the variables of the offsets kept as symbols.
+        values: the offsets' values for this arm.
     """
 
-    def __init__(self, kinematics):
+    def __init__(self, kinematics, parameters=()):
         plant = kinematics.plant.ToSymbolic()
         context = plant.CreateDefaultContext()
         self.joint_positions = MakeVectorVariable(kinematics.num_joints, "q")
+        self.parameters = MakeVectorVariable(len(parameters), "p")
+        values = []
+        for variable, (name, axis) in zip(self.parameters, parameters, strict=True):
+            frame = plant.GetFrameByName(name)
+            pose = frame.GetPoseInParentFrame(context)
+            translation = pose.translation().copy()
+            values.append(translation[axis].Evaluate())
+            translation[axis] = Expression(variable)
+            frame.SetPoseInParentFrame(
+                context, RigidTransform_[Expression](pose.rotation(), translation)
+            )
+        self.values = np.array(values)
         plant.SetPositions(context, self.joint_positions)
         frame = plant.GetFrameByName(
             kinematics.end_effector_frame.name(),
             kinematics.end_effector_frame.model_instance(),
         )
         world = plant.CalcPointsPositions(context, frame, np.zeros(3), plant.world_frame())[:, 0]
-        self.position = kinematics.task.from_world(world)
-        # Made when first used: a simulated arm needs the forward kinematics
-        # only.
-        self._forward = None
-        self._jacobian = None
+        self._expressions = kinematics.task.from_world(world)
+        # Made when first used and shared by with_values: a simulated arm
+        # needs the forward kinematics only.
+        self._functions = {}
+        self._position = None
+
+    def with_values(self, values):
+        """The same expressions, bound to another arm's offsets ``values``."""
+        bound = copy.copy(self)
+        bound.values = np.asarray(values, dtype=float)
+        bound._position = None
+        return bound
+
+    @property
+    def position(self):
+        """The task coordinates as expressions of the joint positions alone (this arm's values)."""
+        if self._position is None:
+            values = dict(zip(self.parameters, self.values, strict=True))
+            self._position = np.array([e.Substitute(values) for e in self._expressions])
+        return self._position
 
     def forward(self, joint_positions):
         """The task coordinates (N×m, m) at each row of ``joint_positions`` (N×n)."""
-        if self._forward is None:
-            self._forward = [_numpy_function(e, self.joint_positions) for e in self.position]
-        Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
-        return np.column_stack([f(Q) for f in self._forward])
+        functions = self._evaluators("forward", lambda: self._expressions)
+        Q = self._arguments(joint_positions)
+        return np.column_stack([f(Q) for f in functions])
 
     def jacobian(self, joint_positions):
         """The task Jacobians (N×m×n) at each row of ``joint_positions`` (N×n)."""
-        if self._jacobian is None:
-            self._jacobian = [
-                [_numpy_function(e, self.joint_positions) for e in row]
-                for row in Jacobian(self.position, self.joint_positions)
-            ]
+        n = len(self.joint_positions)
+        functions = self._evaluators(
+            "jacobian", lambda: Jacobian(self._expressions, self.joint_positions).ravel()
+        )
+        Q = self._arguments(joint_positions)
+        values = np.column_stack([f(Q) for f in functions])
+        return values.reshape(len(Q), -1, n)
+
+    def _evaluators(self, name, expressions):
+        # Shared with every copy that with_values made.
+        if name not in self._functions:
+            variables = [*self.joint_positions, *self.parameters]
+            self._functions[name] = [_numpy_function(e, variables) for e in expressions()]
+        return self._functions[name]
+
+    def _arguments(self, joint_positions):
         Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
-        return np.stack([np.column_stack([f(Q) for f in row]) for row in self._jacobian], axis=1)
+        return np.column_stack([Q, np.broadcast_to(self.values, (len(Q), len(self.values)))])
 
 
 def AddEndEffectorPosition(*, builder, kinematics, name):

@@ -181,6 +181,35 @@ def _held_product(K, x0):
     return PiecewisePolynomial.ZeroOrderHold(K.get_segment_times(), [*values, values[-1]])
 
 
+@dataclasses.dataclass(frozen=True)
+class _CompiledTerms:
+    """A law's trajectories as its C++ systems take them: u = D(t) x + Σ D_i(t) s_i(t) + Σ c_j(t).
+
+    Attributes:
+        feedback: D(t) = −K(t), n×m.
+        signals: (D_i(t), s_i(t)) pairs: K(t) and x0(t), unless both are held.
+        offsets: c_j(t): K(t) x0(t) held, u0(t), −k0(t), those that are not zero.
+    """
+
+    feedback: PiecewisePolynomial
+    signals: list
+    offsets: list
+
+
+def _compiled_terms(law):
+    offsets, signals = [], []
+    product = _held_product(law.K, law.x0) if is_held(law.K) and is_held(law.x0) else None
+    if product is not None:
+        offsets.append(product)
+    else:
+        signals.append((law.K, law.x0))
+    if not is_zero(law.u0):
+        offsets.append(law.u0)
+    if not is_zero(law.k0):
+        offsets.append(scaled(law.k0, -1.0))
+    return _CompiledTerms(feedback=scaled(law.K, -1.0), signals=signals, offsets=offsets)
+
+
 def AddCompiledLaw(*, builder, law, name="law"):
     """Adds a TrackingLaw as Drake's C++ systems to ``builder``, evaluated by time.
 
@@ -193,6 +222,7 @@ def AddCompiledLaw(*, builder, law, name="law"):
     time on every system and every level of nesting at every derivative
     evaluation. With a switch period, periodic events end integrator steps at
     t_k and t_k + SWITCH_DELAY (the law's held parts should switch between).
+    The trajectories are made once per law (TrackingLaw.derived).
 
     Args:
         builder: a DiagramBuilder.
@@ -202,22 +232,13 @@ def AddCompiledLaw(*, builder, law, name="law"):
     Returns:
         (ee_position input port, command output port, reference output port).
     """
-    n = law.num_joints
-    offsets, signals = [], []
-    product = _held_product(law.K, law.x0) if is_held(law.K) and is_held(law.x0) else None
-    if product is not None:
-        offsets.append(product)
-    else:
-        signals.append((law.K, law.x0))
-    if not is_zero(law.u0):
-        offsets.append(law.u0)
-    if not is_zero(law.k0):
-        offsets.append(scaled(law.k0, -1.0))
+    terms = law.derived("compiled", _compiled_terms)
+    offsets = list(terms.offsets)
     feedback_gain = builder.AddNamedSystem(
-        f"{name}_feedback_gain", _gain(scaled(law.K, -1.0), offsets.pop(0) if offsets else None)
+        f"{name}_feedback_gain", _gain(terms.feedback, offsets.pop(0) if offsets else None)
     )
     summands = [feedback_gain.get_output_port()]
-    for i, (D, signal) in enumerate(signals):
+    for i, (D, signal) in enumerate(terms.signals):
         source = builder.AddNamedSystem(f"{name}_signal_{i}", TrajectorySource(signal))
         gain = builder.AddNamedSystem(f"{name}_signal_{i}_gain", _gain(D))
         builder.Connect(source.get_output_port(), gain.get_input_port())
@@ -227,7 +248,7 @@ def AddCompiledLaw(*, builder, law, name="law"):
         summands.append(source.get_output_port())
     command = summands[0]
     if len(summands) > 1:
-        adder = builder.AddNamedSystem(f"{name}_sum", Adder(len(summands), n))
+        adder = builder.AddNamedSystem(f"{name}_sum", Adder(len(summands), law.num_joints))
         for i, port in enumerate(summands):
             builder.Connect(port, adder.get_input_port(i))
         command = adder.get_output_port()
@@ -256,4 +277,9 @@ def _no_op(context):
 
 def sampled_law(law):
     """The law a sampled controller evaluates by time: held parts switching just before knots."""
-    return dataclasses.replace(law.with_held_parts_moved(-0.5 * SWITCH_DELAY), switch_period=None)
+    return law.derived(
+        "sampled",
+        lambda law: dataclasses.replace(
+            law.with_held_parts_moved(-0.5 * SWITCH_DELAY), switch_period=None
+        ),
+    )

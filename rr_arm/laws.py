@@ -89,12 +89,29 @@ class TrackingLaw:
         """This law with every held part switching ``offset`` seconds after its break times.
 
         For the implementations that evaluate the law by time (see
-        rr_arm.controller): a positive offset switches just after the knot,
-        a negative one just before it.
+        rr_arm.law_systems): a positive offset switches just after the knot,
+        a negative one just before it. Made once per law and offset.
         """
-        return dataclasses.replace(
-            self, **{name: _moved(part, offset) for name, part in self.parts() if is_held(part)}
+        return self.derived(
+            ("moved", offset),
+            lambda law: dataclasses.replace(
+                law, **{name: _moved(part, offset) for name, part in law.parts() if is_held(part)}
+            ),
         )
+
+    def derived(self, key, make):
+        """``make(self)``, made once for this law: a form of it that an evaluator builds from.
+
+        A law is data that does not change; the trajectories an
+        implementation makes from it (moved switches, a C++ system's terms)
+        are kept with it, so that every diagram built from one law shares
+        them (a sweep's cases, say).
+        """
+        # A frozen dataclass's __dict__ takes what is not one of its fields.
+        forms = self.__dict__.setdefault("_derived", {})
+        if key not in forms:
+            forms[key] = make(self)
+        return forms[key]
 
     def reference(self, times):
         """x0 at each of ``times`` (N×m, m)."""

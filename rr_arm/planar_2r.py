@@ -16,9 +16,10 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from rr_arm.arm import ArmModel, models_directory, text_source
+from rr_arm.arm import ArmConfig, ArmModel, models_directory, text_source
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
+from rr_arm.kinematics import SymbolicKinematics
 from rr_arm.limits import MAX_LINK_LENGTH, MIN_LINK_LENGTH, shown
 from rr_arm.trajectory import PATH_CHECK_SPACING
 
@@ -80,6 +81,17 @@ class Planar2R(ArmModel):
         """θ1 = θ2 = δθ."""
         return np.full(2, self.home_bend)
 
+    def _symbolic_kinematics(self):
+        """The shipped 2R's kinematics with symbolic link lengths, bound to this arm's.
+
+        Derived once per process and task: every 2R of a sweep shares them.
+        """
+        config = self.config
+        structure = _symbolic_structure(
+            config.base_frame, config.end_effector_frame, tuple(config.task_coordinates)
+        )
+        return structure.with_values(self.link_lengths)
+
     def solve_joint_path(self, *, path, trajectory, knot_period):
         """The analytic joint path, once the goal, the waypoints and the path are in the ring.
 
@@ -129,6 +141,25 @@ class Planar2R(ArmModel):
         }
 
 
+# The FixedOffsetFrames whose x offsets are the link lengths: where joint2
+# and the ee frame sit on link1 and link2.
+LENGTH_FRAMES = (("joint2_parent", 0), ("ee_joint_parent", 0))
+
+
+@functools.cache
+def _symbolic_structure(base_frame, end_effector_frame, task_coordinates):
+    """The SymbolicKinematics of the shipped 2R with its link lengths as parameters."""
+    config = ArmConfig(
+        base_frame=base_frame,
+        end_effector_frame=end_effector_frame,
+        task_coordinates=list(task_coordinates),
+    )
+    # The shipped file itself, read as any model file's arm (its 0.5 m links
+    # are the parameters' values there).
+    shipped = ArmModel(config).kinematics()
+    return SymbolicKinematics(shipped, parameters=LENGTH_FRAMES)
+
+
 def arm_urdf(*, link_lengths):
     """Returns the URDF text of the shipped 2R with the given link lengths (m).
 
@@ -144,31 +175,57 @@ def arm_urdf(*, link_lengths):
     return _rewritten_urdf(tuple(lengths))
 
 
-@functools.lru_cache(maxsize=64)
 def _rewritten_urdf(lengths):
-    robot = ET.fromstring((models_directory() / "rr_arm.urdf").read_text())
-    for name, length in zip(("link1", "link2"), lengths, strict=True):
-        link = robot.find(f"link[@name='{name}']")
-        link.find("inertial/origin").set("xyz", f"{length / 2!r} 0 0")
-        inertia = link.find("inertial/inertia")
+    template, shipped_ixx = _urdf_template()
+    values = {}
+    for i, length in enumerate(lengths):
         rod = LINK_MASS * length**2 / 12.0
-        inertia.set("iyy", repr(rod))
-        inertia.set("izz", repr(rod))
-        # The moment about the link's own axis may not exceed the other two's
-        # sum (the triangle inequality), which a short link's would.
-        inertia.set("ixx", repr(min(float(inertia.get("ixx")), rod)))
+        values.update(
+            {
+                f"length{i}": repr(length),
+                f"half{i}": repr(length / 2),
+                f"rod{i}": repr(rod),
+                # The moment about the link's own axis may not exceed the other
+                # two's sum (the triangle inequality), which a short link's would.
+                f"ixx{i}": repr(min(shipped_ixx[i], rod)),
+            }
+        )
+    return template.format(**values)
+
+
+@functools.cache
+def _urdf_template():
+    """The shipped URDF with a format field for each value that follows from the lengths.
+
+    Made once: formatting it for each pair of lengths costs microseconds
+    where parsing and writing the XML again costs a millisecond (a sweep's
+    cases each have their own).
+
+    Returns:
+        (template, the shipped links' ixx).
+    """
+    robot = ET.fromstring((models_directory() / "rr_arm.urdf").read_text())
+    shipped_ixx = []
+    for i, name in enumerate(("link1", "link2")):
+        link = robot.find(f"link[@name='{name}']")
+        link.find("inertial/origin").set("xyz", f"{{half{i}}} 0 0")
+        inertia = link.find("inertial/inertia")
+        shipped_ixx.append(float(inertia.get("ixx")))
+        for axis in ("iyy", "izz"):
+            inertia.set(axis, f"{{rod{i}}}")
+        inertia.set("ixx", f"{{ixx{i}}}")
         for visual in link.findall("visual"):
             cylinder = visual.find("geometry/cylinder")
             origin = visual.find("origin")
             if cylinder is not None:
-                cylinder.set("length", repr(length))
-                origin.set("xyz", f"{length / 2!r} 0 0")
+                cylinder.set("length", f"{{length{i}}}")
+                origin.set("xyz", f"{{half{i}}} 0 0")
             elif origin is not None:
                 # The sphere that marks the tip of the link.
-                origin.set("xyz", f"{length!r} 0 0")
-    robot.find("joint[@name='joint2']/origin").set("xyz", f"{lengths[0]!r} 0 0")
-    robot.find("joint[@name='ee_joint']/origin").set("xyz", f"{lengths[1]!r} 0 0")
-    return ET.tostring(robot, encoding="unicode")
+                origin.set("xyz", f"{{length{i}}} 0 0")
+    robot.find("joint[@name='joint2']/origin").set("xyz", "{length0} 0 0")
+    robot.find("joint[@name='ee_joint']/origin").set("xyz", "{length1} 0 0")
+    return ET.tostring(robot, encoding="unicode"), shipped_ixx
 
 
 def _check_lengths(field_name, lengths):

@@ -99,7 +99,8 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
     if base is not None:
         if name is not None or filename is not None:
             raise RrArmError("load_scenario: give base, or name/filename, not both")
-        scenario = copy.deepcopy(base)
+        # With text, yaml_load_typed makes the copy that it merges into.
+        scenario = base if text is not None else copy.deepcopy(base)
     else:
         scenario = _load_named(name=name, filename=filename, has_text=text is not None)
     if text is not None:
