@@ -164,19 +164,6 @@ class TrackingLawPorts:
         """The law's KnotSchedule (knot times, points, gains)."""
         return self.law.schedule
 
-    def get_ee_position_input_port(self):
-        """The law's own input port of x (a sampled law's hold reads x too)."""
-        return self.ee_position[0]
-
-    def get_joint_velocity_command_output_port(self):
-        return self.joint_velocity_command
-
-    def get_reference_output_port(self):
-        return self.reference
-
-    def get_measurement_output_port(self):
-        return self.measurement
-
 
 def AddTrackingLaw(*, builder, law, config, name):
     """Adds a tracking law's systems to ``builder``: the one builder of the block.

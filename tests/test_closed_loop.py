@@ -69,9 +69,9 @@ def test_any_arm_closes_the_same_loop_with_its_sizes(name, n, m):
     context = closed_loop.diagram.CreateDefaultContext()
     assert context.num_continuous_states() == n + 1
     controller = closed_loop.controller
-    assert controller.get_ee_position_input_port().size() == m
-    assert controller.get_joint_velocity_command_output_port().size() == n
-    assert controller.get_reference_output_port().size() == m
+    assert [port.size() for port in controller.ee_position] == [m]
+    assert controller.joint_velocity_command.size() == n
+    assert controller.reference.size() == m
     # The derivatives at the start are the law at the home pose.
     derivatives = closed_loop.diagram.EvalTimeDerivatives(context).CopyToVector()
     derivatives = derivatives[closed_loop.joint_position_indices]
