@@ -2,7 +2,7 @@
 
 from rr_arm.arm import RR_ARM_MODEL, AddArm, ArmConfig, ArmModel
 from rr_arm.arm_models import make_arm_model
-from rr_arm.closed_loop import LOGGED_SIGNALS, ClosedLoop
+from rr_arm.closed_loop import LOGGED_SIGNALS, AddClosedLoop, ClosedLoop
 from rr_arm.controller import AddTvlqrController, ControllerConfig, TvlqrController
 from rr_arm.deprecated import MakeClosedLoop, MakeTvlqrLaw
 from rr_arm.deprecated import removed_name as __getattr__  # noqa: F401 (removed names)
@@ -33,6 +33,7 @@ from rr_arm.trajectory import (
 
 __all__ = [
     "AddArm",
+    "AddClosedLoop",
     "AddTvlqrController",
     "ArmConfig",
     "ArmKinematics",

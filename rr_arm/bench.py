@@ -166,6 +166,56 @@ def _simulate_stats(scenario, repeats):
     }
 
 
+def _logged_run(scenario):
+    """simulate's run with Drake's LogVectorOutput at the log period instead of the recorder.
+
+    Returns the logged tip (one row per sample) and the integrator's steps.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from rr_arm.closed_loop import AddClosedLoop
+    from rr_arm.design import make_design
+    from rr_arm.simulation import make_simulator
+
+    config = scenario.simulation
+    builder = DiagramBuilder()
+    closed_loop = AddClosedLoop(builder, make_design(scenario))
+    loggers = {
+        name: LogVectorOutput(port, builder, publish_period=config.log_period)
+        for name, port in closed_loop.signals.items()
+    }
+    simulator = make_simulator(builder.Build(), config.simulator)
+    simulator.Initialize()
+    simulator.AdvanceTo(config.duration)
+    context = simulator.get_context()
+    logs = {name: logger.FindLog(context).data().T for name, logger in loggers.items()}
+    return logs["ee_position"], simulator.get_num_steps_taken()
+
+
+def _loggers(scenarios, repeats):
+    """simulate(report) with its recorder and with Drake's loggers, interleaved."""
+    from rr_arm.run import simulate
+
+    measured = {}
+    for name, scenario in scenarios.items():
+        recorded, logged = simulate(scenario), _logged_run(scenario)
+        recorder_runs, logger_runs = [], []
+        for _ in range(repeats):
+            caches.clear(*PER_RUN_CACHES)
+            recorder_runs.append(_timed(lambda scenario=scenario: simulate(scenario))[0])
+            caches.clear(*PER_RUN_CACHES)
+            logger_runs.append(_timed(lambda scenario=scenario: _logged_run(scenario))[0])
+        recorder, loggers = _stats(recorder_runs), _stats(logger_runs)
+        measured[name] = {
+            "recorder": {**recorder, "integrator_steps": recorded.num_steps},
+            "loggers": {**loggers, "integrator_steps": logged[1]},
+            "extra_cost": loggers["median_s"] / recorder["median_s"] - 1.0,
+            "max_tip_difference_m": float(np.abs(logged[0] - recorded.ee_position).max()),
+        }
+    return measured
+
+
 def _monte_carlo(base, *, cases, executor):
     """Seconds per case of a sweep of ``plant_link_lengths`` ±10% on ``executor``."""
     from rr_arm.sweep import UniformRelative, Variations, sweep
@@ -258,6 +308,7 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
             "ratio_to_c_loop": (stats["median_s"] / c_loop["median_s"]) if c_loop else None,
         }
 
+    loggers = _loggers(scenarios, repeats)
     design = make_design(report)
 
     def synthesis(**options):
@@ -342,6 +393,7 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
             "max_error_to_tight_solution_m": float(np.abs(baseline_ee - tight_ee).max()),
         },
         "c_loop": c_loop,
+        "loggers": loggers,
         "synthesis_knot_lqr": synthesis(),
         "synthesis_finite_horizon": finite_horizon,
         "monte_carlo": monte_carlo,
@@ -383,6 +435,15 @@ def format_benchmarks(report):
         lines.append(line("bare C loop (RK4, 1 ms steps)", report["c_loop"]))
     else:
         lines.append("  bare C loop: no C compiler found")
+    for name, stats in report["loggers"].items():
+        lines += [
+            line(f"simulate(report), {name}, with loggers", stats["loggers"]),
+            f"    {stats['extra_cost']:+.0%} over the recorder's run "
+            f"({stats['recorder']['median_s'] * 1e3:.1f} ms, interleaved), "
+            f"{stats['loggers']['integrator_steps']} steps against "
+            f"{stats['recorder']['integrator_steps']}; tips differ by "
+            f"{stats['max_tip_difference_m']:.1e} m",
+        ]
     lines.append(line("synthesis, knot_lqr (51 LQRs)", report["synthesis_knot_lqr"]))
     for design_model, stats in report["synthesis_finite_horizon"].items():
         lines.append(line(f"synthesis, finite_horizon ({design_model})", stats))

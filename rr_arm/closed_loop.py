@@ -19,6 +19,10 @@ LOGGED_SIGNALS = ("ee_position", "reference", "joint_positions", "joint_velocity
 class ClosedLoop:
     """The built diagram and handles to its subsystems.
 
+    AddClosedLoop fills in the systems and ports; MakeClosedLoop also the
+    diagram and the state indices, which AddClosedLoop leaves None as they
+    belong to whichever diagram the builder makes.
+
     Attributes:
         diagram: the closed-loop Diagram.
         design: the Design it was built from (rr_arm.design).
@@ -33,8 +37,10 @@ class ClosedLoop:
             positions are the arm's own; on the dynamic plant also
             ``joint_torques``, the torques the plant receives (after any
             torque limit). The diagram has no loggers: rr_arm.simulation
-            records the run from the integrator's dense output, as every
-            system in a diagram costs time at every derivative evaluation.
+            records the run from the integrator's dense output, which
+            costs less (docs/design.md gives the measurement); add Drake's
+            LogVectorOutput to these ports through AddClosedLoop to log
+            them in the diagram instead.
         joint_position_indices: where the arm's joint positions sit in the
             diagram's continuous state vector.
         integrator_state_indices: where the integrator's state sits in it.
@@ -47,14 +53,14 @@ class ClosedLoop:
             when the measurement is the tip itself.
     """
 
-    diagram: Diagram
+    diagram: Diagram | None
     design: object
     controller: TrackingLawPorts
     integrator: Integrator
     ee_kinematics: SymbolicVectorSystem
     signals: dict[str, OutputPort]
-    joint_position_indices: np.ndarray
-    integrator_state_indices: np.ndarray
+    joint_position_indices: np.ndarray | None = None
+    integrator_state_indices: np.ndarray | None = None
     dynamic: DynamicArm | None = None
     plant_state_indices: np.ndarray | None = None
     sensor: Sensor | None = None
@@ -62,6 +68,33 @@ class ClosedLoop:
 
 def MakeClosedLoop(design):
     """Builds a design's closed-loop diagram and returns it with its handles.
+
+    The diagram is AddClosedLoop's systems alone, named
+    ``rr_arm_<plant>_closed_loop``.
+
+    Args:
+        design: a Design (rr_arm.design.make_design).
+    """
+    builder = DiagramBuilder()
+    closed_loop = AddClosedLoop(builder, design)
+    diagram = builder.Build()
+    diagram.set_name(f"rr_arm_{design.scenario.plant}_closed_loop")
+    # The joint positions are the integrator's state, or the plant's first n.
+    n = design.kinematics.num_joints
+    integrator_indices = state_indices(diagram, closed_loop.integrator)
+    dynamic = closed_loop.dynamic
+    plant_indices = None if dynamic is None else state_indices(diagram, dynamic.plant)
+    return dataclasses.replace(
+        closed_loop,
+        diagram=diagram,
+        joint_position_indices=(integrator_indices if dynamic is None else plant_indices)[:n],
+        integrator_state_indices=integrator_indices,
+        plant_state_indices=plant_indices,
+    )
+
+
+def AddClosedLoop(builder, design):
+    """Adds a design's closed loop to ``builder`` and returns its handles.
 
     The controller is the design's law; the simulated arm and its measured
     tip are the design's simulated arm. The commanded joint velocities go to
@@ -76,16 +109,19 @@ def MakeClosedLoop(design):
     noisy.
 
     Args:
+        builder: the DiagramBuilder to add the systems to.
         design: a Design (rr_arm.design.make_design).
+
+    Returns:
+        A ClosedLoop without its diagram and state indices.
     """
     scenario = design.scenario
     n = design.kinematics.num_joints
 
-    # The block's and the tip kinematics' systems go straight into this
-    # diagram, not in diagrams of their own (TvlqrController and
+    # The block's and the tip kinematics' systems go straight into the
+    # builder, not in diagrams of their own (TvlqrController and
     # EndEffectorPosition are those): each level of nesting costs time at
     # every derivative evaluation.
-    builder = DiagramBuilder()
     controller = AddTrackingLaw(
         builder=builder, law=design.law, config=design.controller, name="tvlqr_controller"
     )
@@ -138,22 +174,14 @@ def MakeClosedLoop(design):
     if dynamic is not None:
         signals["joint_torques"] = dynamic.torques
 
-    diagram = builder.Build()
-    diagram.set_name(f"rr_arm_{scenario.plant}_closed_loop")
-    # The joint positions are the integrator's state, or the plant's first n.
-    integrator_indices = state_indices(diagram, integrator)
-    plant_indices = None if dynamic is None else state_indices(diagram, dynamic.plant)
     return ClosedLoop(
-        diagram=diagram,
+        diagram=None,
         design=design,
         controller=controller,
         integrator=integrator,
         ee_kinematics=ee_kinematics,
         signals=signals,
-        joint_position_indices=(integrator_indices if dynamic is None else plant_indices)[:n],
-        integrator_state_indices=integrator_indices,
         dynamic=dynamic,
-        plant_state_indices=plant_indices,
         sensor=sensor,
     )
 

@@ -10,7 +10,7 @@ the law, checking its gains. The closed loop, ``margins``, ``compare``,
 
 Two things are kept per process, keyed by the content they are made from
 (the model file's hash and the config values, never an object's id): the
-nominal geometry (rr_arm.planar_2r.nominal_geometry: the arm's model, path
+nominal geometry (rr_arm.arm_models.nominal_geometry: the arm's model, path
 and joint path; Drake's InverseKinematics at every millisecond takes seconds
 on a 3-joint arm) and the law (51 LQRs, or a Riccati ODE, for each set of
 weights); sweeps and comparisons that vary only the simulated arm, the

@@ -107,18 +107,22 @@ def knot_lqr(*, jacobian, Q, R, design_model, knot_period):
     return K, S
 
 
-def check_gains(*, Q, R, design_model, synthesis, kinematics, joint_path, duration, knot_period):
-    """Raises unless the LQR at the first and last knots gives a usable closed loop.
+def check_gains(ends, *, synthesis):
+    """Raises unless the gains at the first knot and at the goal give a usable closed loop.
 
     Weights far apart (a tiny R, a huge Q) make Drake's Riccati solvers
     return gains of zero, or so high that the integrator cannot follow; the
-    closed loop's rates at the first held knot and at the goal must lie in
-    [MIN_CLOSED_LOOP_RATE, MAX_CLOSED_LOOP_RATE]; the finite-horizon
-    ``synthesis`` allows at most MAX_FINITE_HORIZON_RATE.
+    closed loop's rates J K at the first knot after t = 0 and at the goal
+    must lie in [MIN_CLOSED_LOOP_RATE, MAX_CLOSED_LOOP_RATE]; the
+    finite-horizon ``synthesis`` allows at most MAX_FINITE_HORIZON_RATE.
+
+    Args:
+        ends: the Jacobian J and the knot's LQR gain K at the first knot and
+            at the goal: ((J, K), (J, K)), as a KnotSchedule's ``ends()``
+            or end_gains give them.
+        synthesis: the controller's synthesis.
     """
-    for label, time in (("the first knot", min(knot_period, duration)), ("the goal", duration)):
-        J = kinematics.jacobian(joint_path.value(time))
-        K, _ = knot_lqr(jacobian=J, Q=Q, R=R, design_model=design_model, knot_period=knot_period)
+    for label, (J, K) in zip(("the first knot", "the goal"), ends, strict=True):
         rates = np.linalg.eigvals(J @ K).real
         if not np.isfinite(rates).all() or rates.min() < MIN_CLOSED_LOOP_RATE:
             raise RrArmError(
@@ -139,6 +143,17 @@ def check_gains(*, Q, R, design_model, synthesis, kinematics, joint_path, durati
                 f"{MAX_FINITE_HORIZON_RATE:g} /s (its Riccati equation is as stiff as the "
                 f"loop); raise R or lower Q"
             )
+
+
+def end_gains(*, Q, R, design_model, kinematics, joint_path, duration, knot_period):
+    """((J, K), (J, K)) of the knot LQR at the first knot and at the goal, for check_gains."""
+    ends = []
+    for time in (min(knot_period, duration), duration):
+        J = kinematics.jacobian(joint_path.value(time))
+        ends.append(
+            (J, knot_gain(jacobian=J, Q=Q, R=R, design_model=design_model, knot_period=knot_period))
+        )
+    return tuple(ends)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,6 +195,10 @@ class KnotSchedule:
             np.linalg.eigvals(J @ K).real for J, K in zip(self.jacobians, self.gains, strict=True)
         ]
         return np.sort(np.array(rates), axis=1)
+
+    def ends(self):
+        """(J, K) at the first knot after t = 0 and at the goal, for check_gains."""
+        return ((self.jacobians[1], self.gains[1]), (self.jacobians[-1], self.gains[-1]))
 
     def goal_rate(self):
         """The slowest closed-loop rate at the last knot, the goal (1/s)."""

@@ -26,7 +26,7 @@ from pydrake.systems.primitives import Adder, TrajectoryAffineSystem, Trajectory
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import SimulationError
-from rr_arm.laws import constant, held_values, is_held, is_zero, scaled
+from rr_arm.laws import constant, held, held_values, is_held, is_zero, scaled
 
 # The laws evaluated by time switch their held parts this far (s) from each
 # knot time: half of it after the knot for a law applied continuously, whose
@@ -177,8 +177,8 @@ def _held_product(K, x0):
     """K(t) x0(t) for two held trajectories on the same breaks, held; None if they differ."""
     if list(K.get_segment_times()) != list(x0.get_segment_times()):
         return None
-    values = [Kv @ xv for Kv, xv in zip(held_values(K), held_values(x0), strict=True)]
-    return PiecewisePolynomial.ZeroOrderHold(K.get_segment_times(), [*values, values[-1]])
+    values = held_values(K) @ held_values(x0)
+    return held(K.get_segment_times(), [*values, values[-1]])
 
 
 @dataclasses.dataclass(frozen=True)

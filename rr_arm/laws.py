@@ -33,6 +33,7 @@ from rr_arm.gains import (
     NominalJointVelocity,
     check_design,
     check_gains,
+    end_gains,
     finite_horizon_lqr,
     held_trajectories,
     make_finite_horizon_schedule,
@@ -154,15 +155,30 @@ def is_zero(trajectory):
 
 def held_values(trajectory):
     """The value of each segment of a held trajectory, (segments)×rows×cols."""
-    times = trajectory.get_segment_times()[:-1]
-    return np.array([trajectory.value(t) for t in times])
+    return matrices_at(trajectory, np.array(trajectory.get_segment_times()[:-1]))
+
+
+def held(breaks, values):
+    """The zero-order hold of one value per break (N×rows or N×rows×cols) as one trajectory.
+
+    PiecewisePolynomial.ZeroOrderHold, given the values as one array: a
+    matrix-valued one is held by its column-major entries and reshaped.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 2:
+        return PiecewisePolynomial.ZeroOrderHold(breaks, values.T)
+    count, rows, cols = values.shape
+    entries = values.transpose(0, 2, 1).reshape(count, rows * cols)
+    trajectory = PiecewisePolynomial.ZeroOrderHold(breaks, entries.T)
+    trajectory.Reshape(rows, cols)
+    return trajectory
 
 
 def _moved(trajectory, offset):
     breaks = np.array(trajectory.get_segment_times()) + offset
     breaks[0] = trajectory.start_time()
     values = held_values(trajectory)
-    return PiecewisePolynomial.ZeroOrderHold(breaks, [*values, values[-1]])
+    return held(breaks, [*values, values[-1]])
 
 
 def matrices_at(trajectory, times):
@@ -181,10 +197,8 @@ def constant(value):
 def scaled(trajectory, factor):
     """factor · trajectory, segment by segment (exactly)."""
     if is_held(trajectory):
-        values = [factor * value for value in held_values(trajectory)]
-        return PiecewisePolynomial.ZeroOrderHold(
-            trajectory.get_segment_times(), [*values, values[-1]]
-        )
+        values = factor * held_values(trajectory)
+        return held(trajectory.get_segment_times(), [*values, values[-1]])
     return PiecewisePolynomial(
         [
             factor * trajectory.getPolynomialMatrix(i)
@@ -199,14 +213,8 @@ def _next_knot_held(schedule, values):
 
     Over [t_k, t_{k+1}) it is values[k + 1]; after the last knot, the last.
     """
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 2:
-        # One vector per knot: columns.
-        values = values[:, :, None]
     count = len(schedule.times)
-    return PiecewisePolynomial.ZeroOrderHold(
-        schedule.times, [values[min(k + 1, count - 1)] for k in range(count)]
-    )
+    return held(schedule.times, np.asarray(values)[np.minimum(np.arange(count) + 1, count - 1)])
 
 
 def weights(config, *, num_task_coordinates, num_joints):
@@ -415,7 +423,7 @@ def check_combination(config):
 
 
 def synthesize(config, *, path, kinematics, joint_path, knot_period):
-    """The TrackingLaw that a checked ControllerConfig names, its gains checked first.
+    """The TrackingLaw that a checked ControllerConfig names, with its gains checked.
 
     Args:
         config: the ControllerConfig (rr_arm.controller), checked.
@@ -435,18 +443,21 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
     check_law_config(config, num_task_coordinates=m, num_joints=n)
     Q, R = weights(config, num_task_coordinates=m, num_joints=n)
     check_design(Q=Q, design_model=config.design_model)
-    check_gains(
-        Q=Q,
-        R=R,
-        design_model=config.design_model,
-        synthesis=config.synthesis,
-        kinematics=kinematics,
-        joint_path=joint_path,
-        duration=path.end_time(),
-        knot_period=knot_period,
-    )
+    if config.synthesis == "finite_horizon":
+        # Before Drake's finite-horizon solver integrates a Riccati equation
+        # that is as stiff as the loop.
+        ends = end_gains(
+            Q=Q,
+            R=R,
+            design_model=config.design_model,
+            kinematics=kinematics,
+            joint_path=joint_path,
+            duration=path.end_time(),
+            knot_period=knot_period,
+        )
+        check_gains(ends, synthesis=config.synthesis)
     synthesis = LAWS[(config.reference, config.feedforward, config.synthesis)]
-    return synthesis(
+    law = synthesis(
         config,
         Nominal(
             path=path,
@@ -457,3 +468,7 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
             R=R,
         ),
     )
+    if config.synthesis != "finite_horizon":
+        # The knot syntheses' schedule holds the knot LQR gains themselves.
+        check_gains(law.schedule.ends(), synthesis=config.synthesis)
+    return law

@@ -181,6 +181,25 @@ def sample_times(*, duration, log_period):
     return times
 
 
+def make_simulator(diagram, config):
+    """A Simulator of ``diagram`` with a SimulatorConfig applied, as every run uses it.
+
+    Steps shorter than MINIMUM_STEP_SIZE stop the run with an error.
+    """
+    simulator = Simulator(diagram)
+    config = copy.copy(config)
+    # Drake's dense output refuses a step shorter than machine epsilon. A
+    # step cut to max_step_size from one knot would otherwise end an ulp
+    # short of the next (k·h + h ≠ (k + 1)·h in floating point), leaving such
+    # a step before the knot's event; one part in a million more avoids it.
+    config.max_step_size *= 1.0 + 1e-6
+    ApplySimulatorConfig(config, simulator)
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_requested_minimum_step_size(MINIMUM_STEP_SIZE)
+    integrator.set_throw_on_minimum_step_size_violation(True)
+    return simulator
+
+
 def simulate_design(design):
     """Builds a Design's closed loop (MakeClosedLoop), simulates it and returns its samples."""
     return simulate_closed_loop(MakeClosedLoop(design))
@@ -208,17 +227,8 @@ def simulate_closed_loop(closed_loop):
     times = np.where(np.abs(nearest - times) < SAMPLE_TOLERANCE * config.log_period, nearest, times)
 
     diagram = closed_loop.diagram
-    simulator = Simulator(diagram)
-    simulator_config = copy.copy(config.simulator)
-    # Drake's dense output refuses a step shorter than machine epsilon. A
-    # step cut to max_step_size from one knot would otherwise end an ulp
-    # short of the next (k·h + h ≠ (k + 1)·h in floating point), leaving such
-    # a step before the knot's event; one part in a million more avoids it.
-    simulator_config.max_step_size *= 1.0 + 1e-6
-    ApplySimulatorConfig(simulator_config, simulator)
+    simulator = make_simulator(diagram, config.simulator)
     integrator = simulator.get_mutable_integrator()
-    integrator.set_requested_minimum_step_size(MINIMUM_STEP_SIZE)
-    integrator.set_throw_on_minimum_step_size_violation(True)
     context = simulator.get_mutable_context()
     if closed_loop.sensor is not None:
         sensor = design.scenario.sensor

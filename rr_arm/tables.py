@@ -100,6 +100,16 @@ def performance_markdown(report):
     if report["c_loop"]:
         c_ms = report["c_loop"]["median_s"] * 1e3
         rows.append(["bare C loop (RK4, 1 ms steps)", f"{c_ms:.1f}", f"{c_ms / scipy_ms:.2f}×", ""])
+    for name, stats in report["loggers"].items():
+        rows.append(
+            [
+                f"`simulate(report)`, {name}, with LogVectorOutput loggers",
+                _ms(stats["loggers"]),
+                f"{stats['loggers']['median_s'] * 1e3 / scipy_ms:.2f}×",
+                f"{stats['extra_cost']:+.0%} over the recorder's "
+                f"{_ms(stats['recorder'])} ms; {stats['loggers']['integrator_steps']} steps",
+            ]
+        )
     monte_carlo = report["monte_carlo"]
     breakdown = monte_carlo["breakdown"]
     rows += [

@@ -81,3 +81,38 @@ def test_any_arm_closes_the_same_loop_with_its_sizes(name, n, m):
     np.testing.assert_allclose(
         derivatives, -schedule.gains[1] @ (x - schedule.points[1]), rtol=1e-12
     )
+
+
+@pytest.mark.parametrize("implementation", ["leaf_system", "compiled"])
+def test_the_closed_loop_added_to_a_builder_takes_drakes_loggers(implementation):
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from rr_arm import AddClosedLoop, simulate_design
+    from rr_arm.simulation import make_simulator
+
+    scenario = load_scenario(
+        name="report", text=f"controller: {{implementation: {implementation}}}"
+    )
+    design = make_design(scenario)
+    builder = DiagramBuilder()
+    closed_loop = AddClosedLoop(builder, design)
+    assert closed_loop.diagram is None
+    loggers = {
+        name: LogVectorOutput(port, builder, publish_period=scenario.simulation.log_period)
+        for name, port in closed_loop.signals.items()
+    }
+    simulator = make_simulator(builder.Build(), scenario.simulation.simulator)
+    simulator.AdvanceTo(scenario.simulation.duration)
+    context = simulator.get_context()
+    logs = {name: logger.FindLog(context) for name, logger in loggers.items()}
+    recorded = simulate_design(design)
+    np.testing.assert_allclose(logs["ee_position"].sample_times(), recorded.time, atol=1e-12)
+    # The same ODE to the integrator's accuracy (1e-6), with other steps: a
+    # logger's publish ends a step.
+    logged_tip = logs["ee_position"].data().T
+    np.testing.assert_allclose(logged_tip, recorded.ee_position, rtol=0, atol=1e-6)
+    # The logged tip is the closed-form forward kinematics of the logged θ.
+    np.testing.assert_allclose(
+        logged_tip, fk(logs["joint_positions"].data(), (0.5, 0.5)).T, rtol=0, atol=1e-12
+    )

@@ -68,6 +68,15 @@ def test_the_readme_sweep_example_runs_as_a_script(tmp_path):
     assert len((tmp_path / "sweep.csv").read_text().splitlines()) == 61
 
 
+@pytest.mark.parametrize("page", [README, DOCS / "design.md"], ids=lambda page: page.name)
+def test_the_first_python_example_runs(page, tmp_path, monkeypatch):
+    # The example of a run and of its design, as a reader would paste it.
+    example = re.findall(r"```python\n(.*?)```", page.read_text(encoding="utf-8"), re.DOTALL)[0]
+    assert "simulate(" in example and "make_design(" in example
+    monkeypatch.chdir(tmp_path)
+    exec(compile(example, str(page), "exec"), {})
+
+
 def test_the_results_table_is_what_compare_gives():
     committed = _cells(generated_block((DOCS / "results.md").read_text("utf-8"), RESULTS_TABLE))
     now = _cells(results_markdown(compare()))

@@ -19,7 +19,7 @@ from rr_arm.sweep import load_case
 
 # Every logged signal, and how far apart the implementations may be.
 SIGNALS = ("ee_position", "reference", "joint_positions", "joint_velocity_commands")
-EQUAL = 1e-7
+EQUAL = 3e-9
 
 
 def run(scenario, implementation):
