@@ -2,13 +2,13 @@
 
 A sweep's cases, or a notebook's repeated runs, share the arm's model, its
 nominal joint path and often its gains. Each cache is keyed by everything its
-value depends on (a model's content, not its file name; the objects a value
-was made from, kept alive with it so that their ids are never reused), so a
-changed input is never served a stale entry; each holds a bounded number of
-entries, the least recently used going first.
+value depends on (a model's content, not its file name, and the configs'
+values), so a changed input is never served a stale entry; each holds a
+bounded number of entries, the least recently used going first.
 """
 
 import collections
+import time
 
 _caches = {}
 
@@ -31,11 +31,16 @@ class Cache:
         if key in self._entries:
             self._entries.move_to_end(key)
             return self._entries[key][0]
+        start = time.perf_counter()
         value = make()
-        self._entries[key] = (value,)
+        self._entries[key] = (value, time.perf_counter() - start)
         if len(self._entries) > self._size:
             self._entries.popitem(last=False)
         return value
+
+    def made_in(self, key):
+        """The seconds that making ``key``'s value took (get first)."""
+        return self._entries[key][1]
 
     def clear(self):
         self._entries.clear()

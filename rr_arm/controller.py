@@ -27,7 +27,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Saturation, ZeroOrderHold
 
 from rr_arm.errors import RrArmError
-from rr_arm.law_systems import SWITCH_DELAY, AddCompiledLaw, TvlqrLaw, sampled_law
+from rr_arm.law_systems import AddCompiledLaw, TvlqrLaw
 from rr_arm.laws import TrackingLaw, check_law_config, synthesize
 from rr_arm.limits import MIN_CONTROL_PERIOD, shown
 
@@ -51,14 +51,15 @@ class ControllerConfig:
     # (see rr_arm.gains.knot_lqr).
     design_model: str = "report"
     # What the controller tracks: knots (hold the next knot, the report) or
-    # continuous (the path p(t) itself).
+    # continuous (the path p(t) itself). rr_arm.laws.LAWS holds the valid
+    # combinations of reference, feedforward and synthesis.
     reference: str = "knots"
     # Add the nominal joint velocity u_ff(t) = J(θ̄(t))⁺ ṗ(t); needs
     # reference: continuous.
     feedforward: bool = False
-    # How the gains are made: knot_lqr (Drake's LQR at every knot, held over
-    # each knot interval) or finite_horizon (Drake's finite-horizon LQR along
-    # p(t); needs reference: continuous).
+    # How the gains are made, one of rr_arm.laws.SYNTHESES: knot_lqr (Drake's
+    # LQR at every knot, held over each knot interval) or finite_horizon
+    # (Drake's finite-horizon LQR along p(t); needs reference: continuous).
     synthesis: str = "knot_lqr"
     # The finite-horizon final cost, m×m symmetric positive semidefinite
     # (1/m²); null means the goal's infinite-horizon cost-to-go.
@@ -191,16 +192,16 @@ def AddTrackingLaw(*, builder, law, config, name):
     implementation = resolved_implementation(config)
     period = config.control_period
     m, n = law.num_task_coordinates, law.num_joints
-    evaluated = law
-    if period is not None:
-        evaluated = sampled_law(law)
-    elif implementation == "compiled" and law.switch_period is not None:
-        # Between the step landings at t_k and t_k + SWITCH_DELAY.
-        evaluated = law.with_held_parts_moved(0.5 * SWITCH_DELAY)
     if implementation == "compiled":
-        ee_position, command, reference = AddCompiledLaw(builder=builder, law=evaluated, name=name)
+        ee_position, command, reference = AddCompiledLaw(
+            builder=builder, law=law, name=name, sampled=period is not None
+        )
     else:
-        system = builder.AddNamedSystem(name, TvlqrLaw(law=evaluated))
+        # Sampled, the law is evaluated by time (its held parts switching
+        # just before each knot); else its knot interval is discrete state.
+        system = builder.AddNamedSystem(
+            name, TvlqrLaw(law=law if period is None else law.sampled())
+        )
         ee_position = system.get_ee_position_input_port()
         command = system.get_joint_velocity_command_output_port()
         reference = system.get_reference_output_port()

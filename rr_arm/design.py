@@ -19,7 +19,6 @@ the diagram and are made with it (rr_arm.closed_loop).
 """
 
 import dataclasses
-import time
 
 import numpy as np
 
@@ -146,9 +145,10 @@ def make_design(scenario, *, where="single run"):
         raise RrArmError(
             f"initial_joint_offset: must hold one offset per joint ({n}), got {len(offset)}"
         )
-    law, synthesis_wall_time = _laws.get(
-        (geometry.key, _law_key(controller)),
-        lambda: _timed_synthesis(
+    key = (geometry.key, _law_key(controller))
+    law = _laws.get(
+        key,
+        lambda: synthesize(
             controller,
             path=geometry.path,
             kinematics=arm.kinematics(),
@@ -156,13 +156,7 @@ def make_design(scenario, *, where="single run"):
             knot_period=trajectory.knot_period,
         ),
     )
-    return Design(scenario, controller, geometry, simulated_arm, law, synthesis_wall_time)
-
-
-def _timed_synthesis(config, **nominal):
-    start = time.perf_counter()
-    law = synthesize(config, **nominal)
-    return law, time.perf_counter() - start
+    return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key))
 
 
 def _law_key(controller):

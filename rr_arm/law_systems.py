@@ -23,16 +23,9 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Adder, TrajectoryAffineSystem, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import SimulationError
-from rr_arm.laws import constant, held, held_values, is_held, is_zero, scaled
-
-# The laws evaluated by time switch their held parts this far (s) from each
-# knot time: half of it after the knot for a law applied continuously, whose
-# integrator steps end at t_k and t_k + SWITCH_DELAY; half of it before the
-# knot for a sampled law.
-SWITCH_DELAY = 1e-9
+from rr_arm.laws import SWITCH_DELAY, constant, held, held_values, is_held, is_zero, scaled
 
 
 def _finite(x):
@@ -161,9 +154,9 @@ class TvlqrLaw(LeafSystem):
 
 
 def _gain(D, y0=None):
-    """Drake's TrajectoryAffineSystem with no state: y = D(t) u + y0(t), in C++."""
+    """The arguments of Drake's TrajectoryAffineSystem with no state: y = D(t) u + y0(t), in C++."""
     rows, cols = D.rows(), D.cols()
-    return TrajectoryAffineSystem(
+    return (
         constant(np.zeros((0, 0))),
         constant(np.zeros((0, cols))),
         constant(np.zeros((0, 1))),
@@ -186,12 +179,15 @@ class _CompiledTerms:
     """A law's trajectories as its C++ systems take them: u = D(t) x + Σ D_i(t) s_i(t) + Σ c_j(t).
 
     Attributes:
-        feedback: D(t) = −K(t), n×m.
-        signals: (D_i(t), s_i(t)) pairs: K(t) and x0(t), unless both are held.
-        offsets: c_j(t): K(t) x0(t) held, u0(t), −k0(t), those that are not zero.
+        feedback: the TrajectoryAffineSystem arguments of D(t) = −K(t), n×m,
+            whose offset is the first of the c_j.
+        signals: (s_i(t), the TrajectoryAffineSystem arguments of D_i(t))
+            pairs: x0(t) and K(t), unless both are held.
+        offsets: the other c_j(t) (K(t) x0(t) held, u0(t), −k0(t), those that
+            are not zero), each a TrajectorySource.
     """
 
-    feedback: PiecewisePolynomial
+    feedback: tuple
     signals: list
     offsets: list
 
@@ -202,15 +198,16 @@ def _compiled_terms(law):
     if product is not None:
         offsets.append(product)
     else:
-        signals.append((law.K, law.x0))
+        signals.append((law.x0, _gain(law.K)))
     if not is_zero(law.u0):
         offsets.append(law.u0)
     if not is_zero(law.k0):
         offsets.append(scaled(law.k0, -1.0))
-    return _CompiledTerms(feedback=scaled(law.K, -1.0), signals=signals, offsets=offsets)
+    feedback = _gain(scaled(law.K, -1.0), offsets.pop(0) if offsets else None)
+    return _CompiledTerms(feedback=feedback, signals=signals, offsets=offsets)
 
 
-def AddCompiledLaw(*, builder, law, name="law"):
+def AddCompiledLaw(*, builder, law, name="law", sampled=False):
     """Adds a TrackingLaw as Drake's C++ systems to ``builder``, evaluated by time.
 
     u = −K(t) x + K(t) x0(t) + u0(t) − k0(t): −K(t) is a time-varying gain (a
@@ -220,30 +217,42 @@ def AddCompiledLaw(*, builder, law, name="law"):
     x0; the rest are TrajectorySources, all summed by an Adder. They go
     straight into ``builder``, not into a diagram of their own: Drake spends
     time on every system and every level of nesting at every derivative
-    evaluation. With a switch period, periodic events end integrator steps at
-    t_k and t_k + SWITCH_DELAY (the law's held parts should switch between).
-    The trajectories are made once per law (TrackingLaw.derived).
+    evaluation. The law's held parts switch SWITCH_DELAY/2 after each knot,
+    and periodic events end integrator steps at t_k and t_k + SWITCH_DELAY;
+    or, when ``sampled``, SWITCH_DELAY/2 before each knot
+    (TrackingLaw.sampled), for a ZeroOrderHold after it to sample. The
+    trajectories are made once per law (TrackingLaw.derived).
 
     Args:
         builder: a DiagramBuilder.
-        law: the TrackingLaw, evaluated by time.
+        law: the TrackingLaw.
         name: the prefix of the systems' names.
+        sampled: whether the law's output is sampled (a ZeroOrderHold
+            follows it).
 
     Returns:
         (ee_position input port, command output port, reference output port).
     """
+    if law.switch_period is not None and not sampled:
+        builder.AddNamedSystem(f"{name}_switch_steps", _SwitchSteps(period=law.switch_period))
+    if sampled:
+        law = law.sampled()
+    elif law.switch_period is not None:
+        # Between the step landings at t_k and t_k + SWITCH_DELAY.
+        law = law.with_held_parts_moved(0.5 * SWITCH_DELAY)
     terms = law.derived("compiled", _compiled_terms)
-    offsets = list(terms.offsets)
     feedback_gain = builder.AddNamedSystem(
-        f"{name}_feedback_gain", _gain(terms.feedback, offsets.pop(0) if offsets else None)
+        f"{name}_feedback_gain", TrajectoryAffineSystem(*terms.feedback)
     )
     summands = [feedback_gain.get_output_port()]
-    for i, (D, signal) in enumerate(terms.signals):
+    for i, (signal, gain_arguments) in enumerate(terms.signals):
         source = builder.AddNamedSystem(f"{name}_signal_{i}", TrajectorySource(signal))
-        gain = builder.AddNamedSystem(f"{name}_signal_{i}_gain", _gain(D))
+        gain = builder.AddNamedSystem(
+            f"{name}_signal_{i}_gain", TrajectoryAffineSystem(*gain_arguments)
+        )
         builder.Connect(source.get_output_port(), gain.get_input_port())
         summands.append(gain.get_output_port())
-    for j, offset in enumerate(offsets):
+    for j, offset in enumerate(terms.offsets):
         source = builder.AddNamedSystem(f"{name}_offset_{j}", TrajectorySource(offset))
         summands.append(source.get_output_port())
     command = summands[0]
@@ -253,8 +262,6 @@ def AddCompiledLaw(*, builder, law, name="law"):
             builder.Connect(port, adder.get_input_port(i))
         command = adder.get_output_port()
     reference = builder.AddNamedSystem(f"{name}_reference", TrajectorySource(law.x0))
-    if law.switch_period is not None:
-        builder.AddNamedSystem(f"{name}_switch_steps", _SwitchSteps(period=law.switch_period))
     return feedback_gain.get_input_port(), command, reference.get_output_port()
 
 
@@ -273,13 +280,3 @@ class _SwitchSteps(LeafSystem):
 
 def _no_op(context):
     pass
-
-
-def sampled_law(law):
-    """The law a sampled controller evaluates by time: held parts switching just before knots."""
-    return law.derived(
-        "sampled",
-        lambda law: dataclasses.replace(
-            law.with_held_parts_moved(-0.5 * SWITCH_DELAY), switch_period=None
-        ),
-    )

@@ -41,6 +41,12 @@ from rr_arm.gains import (
 )
 from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, shown
 
+# The systems that evaluate a law by time (rr_arm.law_systems) switch its
+# held parts this far (s) from each knot time: half of it after the knot for a
+# law applied continuously, whose integrator steps end at t_k and
+# t_k + SWITCH_DELAY; half of it before the knot for a sampled law.
+SWITCH_DELAY = 1e-9
+
 
 @dataclasses.dataclass(frozen=True)
 class TrackingLaw:
@@ -97,6 +103,19 @@ class TrackingLaw:
             ("moved", offset),
             lambda law: dataclasses.replace(
                 law, **{name: _moved(part, offset) for name, part in law.parts() if is_held(part)}
+            ),
+        )
+
+    def sampled(self):
+        """The law a sampled controller evaluates by time: held parts switching just before knots.
+
+        A sample at t_k sees the new knot even if its time is an ulp early.
+        Made once per law.
+        """
+        return self.derived(
+            "sampled",
+            lambda law: dataclasses.replace(
+                law.with_held_parts_moved(-0.5 * SWITCH_DELAY), switch_period=None
             ),
         )
 
@@ -411,14 +430,22 @@ def check_combination(config):
         )
     if (config.reference, config.feedforward, config.synthesis) in LAWS:
         return
-    if config.feedforward:
+    if config.feedforward and not any(
+        feedforward for reference, feedforward, _ in LAWS if reference == config.reference
+    ):
         raise RrArmError(
-            "controller.feedforward: true needs controller.reference: continuous "
-            "(a held knot has no nominal velocity to feed forward), got reference: knots"
+            f"controller.feedforward: true needs controller.reference: continuous "
+            f"(a held knot has no nominal velocity to feed forward), got reference: "
+            f"{config.reference}"
         )
+    references = [
+        reference
+        for reference, feedforward, synthesis in LAWS
+        if (feedforward, synthesis) == (config.feedforward, config.synthesis)
+    ]
     raise RrArmError(
-        "controller.synthesis: finite_horizon tracks x0(t) = p(t) and needs "
-        "controller.reference: continuous, got reference: knots"
+        f"controller.synthesis: {config.synthesis} needs controller.reference: "
+        f"{' or '.join(references)}, got reference: {config.reference}"
     )
 
 

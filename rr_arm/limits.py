@@ -68,29 +68,6 @@ MAX_WORKERS_PER_CORE = 4
 SCHEDULER_TIMEOUT = 5.0
 
 
-def check_count(spacing_field, duration_field, config, what, most):
-    """Raises unless a config's duration holds at most ``most`` ``what`` one spacing apart.
-
-    ``spacing_field`` and ``duration_field`` are the dotted fields (e.g.
-    "simulation.log_period", "simulation.duration"), whose last parts are
-    the attributes of ``config``; the message names both, and the smallest
-    spacing allowed.
-    """
-    from rr_arm.errors import RrArmError
-
-    spacing_name, duration_name = (
-        field.rsplit(".", 1)[-1] for field in (spacing_field, duration_field)
-    )
-    spacing, duration = getattr(config, spacing_name), getattr(config, duration_name)
-    count = duration / spacing
-    if count > most:
-        raise RrArmError(
-            f"{spacing_field}: {spacing} s gives {count:.3g} {what} over {duration_field} "
-            f"{duration} s; at most {most:g} are allowed, so {spacing_name} ≥ "
-            f"{duration / most:.3g} s"
-        )
-
-
 def max_workers():
     """The most worker processes a sweep may start on this machine."""
     return MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)

@@ -22,4 +22,5 @@ def simulate(scenario):
             f"simulate: scenario must be a Scenario (from load_scenario), "
             f"got {type(scenario).__name__}"
         )
-    return simulate_design(make_design(scenario))
+    design = make_design(scenario)
+    return simulate_design(design)

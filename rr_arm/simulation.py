@@ -40,14 +40,12 @@ from pydrake.systems.framework import EventStatus
 from rr_arm.closed_loop import MakeClosedLoop
 from rr_arm.dynamic_arm import inverse_dynamics_torques
 from rr_arm.errors import RrArmError, SimulationError
-from rr_arm.law_systems import sampled_law
 from rr_arm.limits import (
     MAX_PACED_SECONDS,
     MAX_SAMPLES,
     MAX_STEPS,
     MIN_ACCURACY,
     MIN_LOG_PERIOD,
-    check_count,
     shown,
 )
 from rr_arm.margins import sampling_margins
@@ -109,7 +107,14 @@ def check_simulation_config(config, *, knot_period=None, control_period=None):
             f"simulation.log_period: must be at most simulation.duration "
             f"({config.duration} s), got {config.log_period}"
         )
-    check_count("simulation.log_period", "simulation.duration", config, "samples", MAX_SAMPLES)
+    shortest = config.duration / MAX_SAMPLES
+    if config.log_period < shortest:
+        raise RrArmError(
+            f"simulation.log_period: {config.log_period} s gives "
+            f"{config.duration / config.log_period:.3g} samples over simulation.duration "
+            f"{config.duration} s; at most {MAX_SAMPLES:g} are allowed, so log_period ≥ "
+            f"{shortest:.3g} s"
+        )
     simulator = config.simulator
     schemes = GetIntegrationSchemes()
     if simulator.integration_scheme not in schemes:
@@ -265,7 +270,7 @@ def simulate_closed_loop(closed_loop):
         reference = law.reference(times)
         commands = law.command(times, ee_position)
     else:
-        held = sampled_law(law)
+        held = law.sampled()
         sample_index = np.searchsorted(measurements.times, times, side="right") - 1
         reference = held.reference(measurements.times)[sample_index]
         commands = held.command(measurements.times, measurements.values)[sample_index]

@@ -11,7 +11,7 @@ from pydrake.polynomial import Polynomial
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD, check_count
+from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD
 
 # s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, ascending coefficients: rest to rest, zero velocity
 # and acceleration at both ends.
@@ -55,7 +55,13 @@ def check_trajectory_config(config, *, task):
             f"trajectory.knot_period: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
             f"spacing), got {float(config.knot_period)!r}"
         )
-    check_count("trajectory.knot_period", "trajectory.duration", config, "knots", MAX_KNOTS)
+    knots = config.duration / config.knot_period
+    if knots > MAX_KNOTS:
+        raise RrArmError(
+            f"trajectory.knot_period: {config.knot_period} s gives {knots:.3g} knots over "
+            f"trajectory.duration {config.duration} s; at most {MAX_KNOTS:g} are allowed, so "
+            f"knot_period ≥ {config.duration / MAX_KNOTS:.3g} s"
+        )
     knot_times(duration=config.duration, knot_period=config.knot_period)
     task.check_point("trajectory.goal", config.goal)
     for i, waypoint in enumerate(config.waypoints):

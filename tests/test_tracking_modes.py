@@ -169,7 +169,7 @@ def test_initial_joint_offset_starts_the_arm_there():
         ),
         (
             scenario_text(synthesis="finite_horizon"),
-            r"controller\.synthesis: finite_horizon .* needs controller\.reference: continuous",
+            r"controller\.synthesis: finite_horizon needs controller\.reference: continuous",
         ),
         (
             scenario_text(reference="path"),
