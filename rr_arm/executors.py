@@ -70,12 +70,26 @@ def default_executor(workers=None):
             f"sweep workers: must lie in [1, {max_workers()}] ({MAX_WORKERS_PER_CORE} per core), "
             f"got {workers}"
         )
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers or os.cpu_count() or 1,
+    count = workers or os.cpu_count() or 1
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=count,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_start_worker,
         initargs=(os.getpid(), logging.getLogger("drake").level),
     )
+    if threading.current_thread() is threading.main_thread():
+        # The workers start now, with Ctrl-C ignored: a process inherits that
+        # from its first instruction (Python installs its KeyboardInterrupt
+        # handler only where SIGINT is at its default), so a Ctrl-C while a
+        # worker is still importing rr_arm cannot print its traceback. Each
+        # submit starts one worker while none is idle.
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            for _ in range(count):
+                pool.submit(os.getpid)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+    return pool
 
 
 def stop_executor(executor):

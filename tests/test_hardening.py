@@ -796,6 +796,34 @@ def test_a_signal_stops_a_running_sweep_at_once_keeping_every_finished_row(
     assert [path.name for path in tmp_path.iterdir()] == ["sweep.csv"]
 
 
+_IGNORED_AT_START = """
+import signal
+from rr_arm.executors import default_executor
+
+if __name__ == "__main__":
+    pool = default_executor(2)
+    # Read at once, while the workers are still importing: SIGINT is
+    # ignored from their first instruction, not only once their initializer runs.
+    for process in pool._processes.values():
+        with open(f"/proc/{process.pid}/status") as status:
+            (line,) = [line for line in status if line.startswith("SigIgn")]
+        print(bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1))))
+    print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    pool.shutdown()
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads Linux's /proc")
+def test_a_worker_ignores_ctrl_c_from_its_start(tmp_path):
+    script = tmp_path / "pool.py"
+    script.write_text(_IGNORED_AT_START)
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    # Both workers, and the parent's own Ctrl-C handler back in place.
+    assert run.stdout.split() == ["True", "True", "True"]
+    assert run.stderr == ""
+
+
 def test_the_workers_die_soon_after_the_sweep_is_killed(tmp_path):
     results = tmp_path / "sweep.csv"
     with sweep_process(results) as process:
