@@ -423,11 +423,12 @@ class ArmModel:
         """The arm's SymbolicKinematics if it is known without its plant; None to derive it."""
         return None
 
-    def solve_joint_path(self, *, path, trajectory, knot_period):
+    def solve_joint_path(self, *, path, trajectory):
         """The nominal joint path along ``path`` (from the home pose's tracked point), checked.
 
-        Drake's InverseKinematics at every millisecond (rr_arm.joint_path).
-        ``trajectory`` is the TrajectoryConfig the path was made from.
+        Drake's InverseKinematics at every millisecond and every knot
+        (rr_arm.joint_path). ``trajectory`` is the TrajectoryConfig the path
+        was made from.
 
         Raises:
             RrArmError: IK fails, or the path leaves the joint limits or the
@@ -436,7 +437,7 @@ class ArmModel:
         return solve_joint_path(
             kinematics=self.kinematics(),
             path=path,
-            knot_period=knot_period,
+            knot_period=trajectory.knot_period,
             min_singular_value=self.config.min_singular_value,
         )
 

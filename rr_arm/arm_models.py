@@ -72,9 +72,7 @@ def nominal_geometry(arm_config, trajectory):
         kinematics = arm.kinematics()
         check_trajectory_config(trajectory, task=kinematics.task)
         path = make_path(trajectory, start=kinematics.forward(kinematics.home_joint_positions))
-        joint_path = arm.solve_joint_path(
-            path=path, trajectory=trajectory, knot_period=trajectory.knot_period
-        )
+        joint_path = arm.solve_joint_path(path=path, trajectory=trajectory)
         return NominalGeometry(arm, path, joint_path, key)
 
     return _geometries.get(key, make)

@@ -1,10 +1,11 @@
 """The TVLQR controller: its config, the systems that evaluate a tracking law, and the block.
 
 A law is data (rr_arm.laws.TrackingLaw: u = u0(t) − K(t) (x − x0(t)) − k0(t));
-one builder, ``TvlqrController``, turns it into a Drake Diagram in either
+one builder, ``AddTrackingLaw``, turns it into Drake systems in either
 implementation of rr_arm.law_systems (``controller.implementation``):
 ``leaf_system``, the TvlqrLaw LeafSystem, or ``compiled``, the same
-trajectories in Drake's C++ systems. A fixed control rate is the same
+trajectories in Drake's C++ systems. ``TvlqrController`` is those systems as
+one Diagram. A fixed control rate is the same
 wrapping for both: the law evaluated by time with its held parts switching
 SWITCH_DELAY/2 *before* each knot (a sample at t_k sees the new knot even if
 its time is an ulp early), followed by Drake's ZeroOrderHold on the command,

@@ -8,7 +8,6 @@ velocity for feedforward, and Drake's finite-horizon LQR result. The laws
 """
 
 import dataclasses
-import math
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
@@ -176,13 +175,6 @@ class KnotSchedule:
     joint_positions: np.ndarray
     jacobians: np.ndarray
     gains: np.ndarray
-
-    def held_index(self, time):
-        """The index of the knot held at ``time`` (s): k + 1 over [t_k, t_{k+1})."""
-        # The tolerance keeps an event at k·h, which may round to just below
-        # k·h / h = k, on knot k.
-        k = math.floor(time / self.knot_period + 1e-6)
-        return min(max(k + 1, 1), len(self.times) - 1)
 
     def closed_loop_rates(self):
         """The rates (1/s) at which the nominal arm closes on each knot, (N + 1)×m, ascending.

@@ -18,7 +18,8 @@ the controller's weights:
 
 ``LAWS`` says which synthesis each valid (reference, feedforward, synthesis)
 combination of the controller's config is, and is the one place that says
-so. The systems that evaluate a TrackingLaw are in rr_arm.controller.
+so. The systems that evaluate a TrackingLaw are in rr_arm.law_systems, and
+rr_arm.controller.AddTrackingLaw builds them.
 """
 
 import dataclasses
@@ -87,10 +88,6 @@ class TrackingLaw:
     def parts(self):
         """(name, trajectory) of x0, u0, K and k0, in that order."""
         return [(name, getattr(self, name)) for name in ("x0", "u0", "K", "k0")]
-
-    def switch_times(self):
-        """The knot times at which the held parts switch as events (s); none without them."""
-        return self.schedule.times if self.switch_period is not None else np.array([])
 
     def with_held_parts_moved(self, offset):
         """This law with every held part switching ``offset`` seconds after its break times.

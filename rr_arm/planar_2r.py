@@ -92,7 +92,7 @@ class Planar2R(ArmModel):
         )
         return structure.with_values(self.link_lengths)
 
-    def solve_joint_path(self, *, path, trajectory, knot_period):
+    def solve_joint_path(self, *, path, trajectory):
         """The analytic joint path, once the goal, the waypoints and the path are in the ring.
 
         Raises:
@@ -117,7 +117,7 @@ class Planar2R(ArmModel):
         return solve_joint_path(
             kinematics=self.kinematics(),
             path=path,
-            knot_period=knot_period,
+            knot_period=trajectory.knot_period,
             min_singular_value=self.config.min_singular_value,
             analytic=analytic,
         )
