@@ -18,18 +18,30 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import FrameIndex
+from pydrake.multibody.tree import FixedOffsetFrame, FrameIndex
 
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
-from rr_arm.kinematics import ArmKinematics
+from rr_arm.kinematics import ArmKinematics, moving_joints
 from rr_arm.limits import shown, shown_text
 from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
 SUPPORTED_JOINT_TYPES = ("revolute", "prismatic")
+# The name of the tool frame that arm.end_effector_offset adds to the model.
+TOOL_FRAME = "rr_arm_tool"
+
+
+@dataclasses.dataclass
+class EndEffectorOffset:
+    # Where the tool frame's origin is in arm.end_effector_frame (m).
+    xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # How the tool frame is turned in it: [roll, pitch, yaw] (rad, Drake's RollPitchYaw).
+    rpy: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 @dataclasses.dataclass
@@ -41,11 +53,21 @@ class ArmConfig:
     # The model's frame that is welded to the world (unless the model welds it
     # already).
     base_frame: str = "base"
-    # The model's frame whose origin is the tracked point.
+    # The model's frame that carries the tool; its origin is the tracked
+    # point unless end_effector_offset moves it.
     end_effector_frame: str = "ee"
-    # Which world coordinates of that point are tracked: any of x, y, z, in
-    # that order. There must be no more than the arm has joints.
+    # The tool frame in end_effector_frame, for a model that has no frame at
+    # the tool's point (a gripper's TCP); null means end_effector_frame itself.
+    end_effector_offset: EndEffectorOffset | None = None
+    # What is tracked (rr_arm.task): any of the tool's world position x, y, z
+    # (m) and rotation rx, ry, rz (rad, the world components of its rotation
+    # vector against the reference orientation), in that order, at least one
+    # position. There must be no more than the arm has joints.
     task_coordinates: list[str] = dataclasses.field(default_factory=lambda: ["x", "y"])
+    # Joints held at a position, out of the task ({joint name: position},
+    # rad or m, within the joint's limits): a gripper's fingers, say.
+    # They are welded at that position; home and R leave them out.
+    locked_joints: dict[str, float] = dataclasses.field(default_factory=dict)
     # The joint positions where the arm starts (rad or m, one per joint, in
     # the plant's order), inside the joint limits; null means [home_bend,
     # home_bend] for the shipped 2R and the model's default positions
@@ -66,6 +88,17 @@ class ArmConfig:
 def check_arm_config(config):
     """Raises RrArmError naming the ArmConfig field that is out of range (no model is read)."""
     TaskSpace(config.task_coordinates)
+    offset = config.end_effector_offset
+    if offset is not None:
+        for name, values, bound, unit in (
+            ("xyz", offset.xyz, 10.0, "m"),
+            ("rpy", offset.rpy, 2 * np.pi, "rad"),
+        ):
+            if len(values) != 3 or not all(abs(v) <= bound for v in values):
+                raise RrArmError(
+                    f"arm.end_effector_offset.{name}: must be 3 numbers within ±{bound:.4g} "
+                    f"{unit}, got {shown(values)}"
+                )
     if not 0.0 < config.min_singular_value <= 1e3:
         raise RrArmError(
             f"arm.min_singular_value: must lie in (0, 1000], got {config.min_singular_value}"
@@ -198,6 +231,42 @@ def AddArm(*, plant, source, base_frame, model_name=None):
     return model
 
 
+def _lock_joint(plant, model, name, position, *, source):
+    """Welds joint ``name`` of ``model`` at ``position`` (rad or m), in place of the joint."""
+    if not plant.HasJointNamed(name, model):
+        names = [
+            plant.get_joint(index).name()
+            for index in plant.GetJointIndices(model)
+            if plant.get_joint(index).num_positions()
+        ]
+        raise RrArmError(
+            f"arm.locked_joints: {shown_text(source.name)} has no joint {shown(name)}; its "
+            f"moving joints are {', '.join(names)}"
+        )
+    joint = plant.GetJointByName(name, model)
+    if joint.type_name() not in SUPPORTED_JOINT_TYPES:
+        raise RrArmError(
+            f"arm.locked_joints.{name}: is a {joint.type_name()} joint; only "
+            f"{' and '.join(SUPPORTED_JOINT_TYPES)} joints can be locked"
+        )
+    lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
+    if not lower <= position <= upper:
+        raise RrArmError(
+            f"arm.locked_joints.{name}: must lie within the joint's limits "
+            f"[{lower:.6g}, {upper:.6g}], got {position!r}"
+        )
+    if joint.type_name() == "revolute":
+        X_FM = RigidTransform(AngleAxis(position, joint.revolute_axis()), np.zeros(3))
+    else:
+        X_FM = RigidTransform(position * joint.translation_axis())
+    parent, child = joint.frame_on_parent(), joint.frame_on_child()
+    for index in plant.GetJointActuatorIndices(model):
+        if plant.get_joint_actuator(index).joint().index() == joint.index():
+            plant.RemoveJointActuator(plant.get_joint_actuator(index))
+    plant.RemoveJoint(joint)
+    plant.WeldFrames(parent, child, X_FM)
+
+
 def _frame_names(plant, model, limit=12):
     names = [plant.get_frame(index).name() for index in plant.GetFrameIndices(model)]
     shown = ", ".join(names[:limit])
@@ -274,11 +343,49 @@ class ArmModel:
                     f"{RR_ARM_MODEL}) only; with arm.model {config.model} leave it null{hint}"
                 )
 
+    def add_to(self, plant):
+        """Adds the arm to ``plant`` (not finalized): its model, welded base, locks and tool frame.
+
+        Returns:
+            The model instance.
+
+        Raises:
+            RrArmError: the model does not load (AddArm), or a locked joint is
+                unknown, of an unsupported type, or locked outside its limits.
+        """
+        config = self.config
+        model = AddArm(plant=plant, source=self.source, base_frame=config.base_frame)
+        for name, position in config.locked_joints.items():
+            _lock_joint(plant, model, name, position, source=self.source)
+        offset = config.end_effector_offset
+        if offset is not None:
+            if not plant.HasFrameNamed(config.end_effector_frame, model):
+                raise RrArmError(
+                    f"arm.end_effector_frame: {shown_text(self.name)} has no frame "
+                    f"{shown(config.end_effector_frame)}; its frames are "
+                    f"{_frame_names(plant, model)}"
+                )
+            plant.AddFrame(
+                FixedOffsetFrame(
+                    TOOL_FRAME,
+                    plant.GetFrameByName(config.end_effector_frame, model),
+                    RigidTransform(RollPitchYaw(offset.rpy), offset.xyz),
+                )
+            )
+        return model
+
+    @property
+    def tool_frame_name(self):
+        """The name of the tracked frame: end_effector_frame, or the offset's tool frame."""
+        if self.config.end_effector_offset is None:
+            return self.config.end_effector_frame
+        return TOOL_FRAME
+
     def plant(self):
         """The arm's finalized MultibodyPlant for kinematics, parsed once; read-only."""
         if self._plant is None:
             plant = MultibodyPlant(time_step=0.0)
-            AddArm(plant=plant, source=self.source, base_frame=self.config.base_frame)
+            self.add_to(plant)
             plant.Finalize()
             check_arm_plant(plant, source=self.source)
             self._plant = plant
@@ -300,7 +407,7 @@ class ArmModel:
         """
         source = self.source
         plant = MultibodyPlant(time_step=0.0)
-        model = AddArm(plant=plant, source=source, base_frame=self.config.base_frame)
+        model = self.add_to(plant)
         if plant.num_actuators() == 0:
             # Before Finalize a joint's place in the positions is unknown; the
             # joints' own order is the file's, which the actuators then follow.
@@ -381,7 +488,7 @@ class ArmModel:
         config = self.config
         task = TaskSpace(config.task_coordinates)
         plant = self.plant()
-        if not plant.HasFrameNamed(config.end_effector_frame):
+        if not plant.HasFrameNamed(self.tool_frame_name):
             names = sorted(
                 {plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())}
             )
@@ -397,15 +504,16 @@ class ArmModel:
             )
         home = self.default_home() if config.home is None else config.home
         if home is not None and len(home) != n:
+            names = ", ".join(joint.name() for joint in moving_joints(plant))
             raise RrArmError(
-                f"arm.home: must hold one position per joint ({n} for "
-                f"{shown_text(config.model)}), got {len(home)}"
+                f"arm.home: must hold one position per joint, {n} for "
+                f"{shown_text(config.model)} in this order: {names}; got {len(home)}"
             )
         if home is not None and not np.isfinite(np.asarray(home, dtype=float)).all():
             raise RrArmError(f"arm.home: must be finite, got {shown(list(home))}")
         kinematics = ArmKinematics(
             plant=plant,
-            end_effector_frame=plant.GetFrameByName(config.end_effector_frame),
+            end_effector_frame=plant.GetFrameByName(self.tool_frame_name),
             task_coordinates=task,
             home=home,
             symbolic=self._symbolic_kinematics(),
@@ -423,12 +531,12 @@ class ArmModel:
         """The arm's SymbolicKinematics if it is known without its plant; None to derive it."""
         return None
 
-    def solve_joint_path(self, *, path, trajectory):
+    def solve_joint_path(self, *, path, trajectory, design_path=None):
         """The nominal joint path along ``path`` (from the home pose's tracked point), checked.
 
-        Drake's InverseKinematics at every millisecond and every knot
+        The minimum-motion solution at every millisecond and every knot
         (rr_arm.joint_path). ``trajectory`` is the TrajectoryConfig the path
-        was made from.
+        was made from; ``design_path`` the path's ξ(t) (None: the path).
 
         Raises:
             RrArmError: IK fails, or the path leaves the joint limits or the
@@ -439,6 +547,7 @@ class ArmModel:
             path=path,
             knot_period=trajectory.knot_period,
             min_singular_value=self.config.min_singular_value,
+            design_path=design_path,
         )
 
     def simulated(self, *, plant_model=None, plant_link_lengths=None):

@@ -15,7 +15,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from rr_arm.arm import RR_ARM_MODEL, ArmModel, check_arm_config
 from rr_arm.caches import Cache
 from rr_arm.planar_2r import Planar2R
-from rr_arm.trajectory import check_trajectory_config, make_path
+from rr_arm.trajectory import check_trajectory_config, make_task_path
 
 _geometries = Cache("nominal_geometry", size=32)
 
@@ -44,14 +44,18 @@ class NominalGeometry:
 
     Attributes:
         arm: the arm's ArmModel.
-        path: p(t), the m×1 PiecewisePolynomial (m), from the home pose's
-            tracked point.
+        path: the tool's reference signal (rr_arm.task.TaskSpace), a
+            PiecewisePolynomial from the home pose's: p(t) (m) for a
+            position task, with the quaternion for a pose task.
+        design_path: ξ(t), m×1, whose rate is the task velocity (the path
+            itself for a position task; rr_arm.trajectory.make_task_path).
         joint_path: the nominal joint path θ̄(t) along it.
         key: what it is kept by: the model's hash and the configs' values.
     """
 
     arm: ArmModel
     path: PiecewisePolynomial
+    design_path: PiecewisePolynomial
     joint_path: object
     key: tuple
 
@@ -71,8 +75,12 @@ def nominal_geometry(arm_config, trajectory):
     def make():
         kinematics = arm.kinematics()
         check_trajectory_config(trajectory, task=kinematics.task)
-        path = make_path(trajectory, start=kinematics.forward(kinematics.home_joint_positions))
-        joint_path = arm.solve_joint_path(path=path, trajectory=trajectory)
-        return NominalGeometry(arm, path, joint_path, key)
+        path, design_path = make_task_path(
+            trajectory,
+            task=kinematics.task,
+            start=kinematics.forward(kinematics.home_joint_positions),
+        )
+        joint_path = arm.solve_joint_path(path=path, trajectory=trajectory, design_path=design_path)
+        return NominalGeometry(arm, path, design_path, joint_path, key)
 
     return _geometries.get(key, make)

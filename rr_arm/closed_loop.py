@@ -3,8 +3,8 @@
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Integrator, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, System
+from pydrake.systems.primitives import Integrator, Multiplexer
 
 from rr_arm.controller import AddTrackingLaw, TrackingLawPorts
 from rr_arm.dynamic_arm import AddDynamicArm, DynamicArm, check_dynamics_config
@@ -57,7 +57,7 @@ class ClosedLoop:
     design: object
     controller: TrackingLawPorts
     integrator: Integrator
-    ee_kinematics: SymbolicVectorSystem
+    ee_kinematics: System
     signals: dict[str, OutputPort]
     joint_position_indices: np.ndarray | None = None
     integrator_state_indices: np.ndarray | None = None
@@ -158,7 +158,7 @@ def AddClosedLoop(builder, design):
     if period is not None and has_effect(scenario.sensor):
         sensor = builder.AddNamedSystem(
             "sensor",
-            Sensor(config=scenario.sensor, control_period=period, size=design.task.size),
+            Sensor(config=scenario.sensor, control_period=period, size=design.task.signal_size),
         )
         builder.Connect(measured, sensor.get_ee_position_input_port())
         measured = sensor.get_measurement_output_port()

@@ -5,9 +5,10 @@ import math
 import time
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import Value
 from pydrake.common.yaml import yaml_dump
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsIntegrator,
     DifferentialInverseKinematicsParameters,
@@ -48,6 +49,8 @@ COLUMNS = (
     "synthesis_wall_time",
     "simulation_wall_time",
 )
+# The columns a pose task's comparison adds (degrees).
+ORIENTATION_COLUMNS = ("max_orientation_error_to_path", "final_orientation_error")
 
 
 def arms(base):
@@ -68,30 +71,35 @@ def arms(base):
     )
 
 
-class _PositionToPose(LeafSystem):
-    """p (m, the task coordinates) → the RigidTransform X_WE with that translation.
+class _SignalToPose(LeafSystem):
+    """A task's reference signal → the RigidTransform X_WE that differential IK tracks.
 
-    The translation's other coordinates are zero; differential IK does not
-    track them.
+    The translation's untracked coordinates are zero and a position task's
+    rotation the identity; differential IK does not track them.
     """
 
-    def __init__(self, rows):
+    def __init__(self, task):
         super().__init__()
-        self._rows = list(rows)
-        self._p_input = self.DeclareVectorInputPort("p", len(self._rows))
+        self._task = task
+        self._signal_input = self.DeclareVectorInputPort("signal", task.signal_size)
         self.DeclareAbstractOutputPort("X_WE", lambda: Value(RigidTransform()), self._CalcPose)
 
     def _CalcPose(self, context, output):
-        translation = np.zeros(3)
-        translation[self._rows] = self._p_input.Eval(context)
-        output.set_value(RigidTransform(translation))
+        signal = self._signal_input.Eval(context)
+        translation = self._task.to_world(signal)
+        if not self._task.has_orientation:
+            output.set_value(RigidTransform(translation))
+            return
+        q = self._task.quaternion(signal)
+        rotation = RotationMatrix(Quaternion(q / np.linalg.norm(q)))
+        output.set_value(RigidTransform(rotation, translation))
 
 
 def simulate_differential_ik(design):
     """Follows a Design's path with Drake's DifferentialInverseKinematicsIntegrator.
 
     The integrator works on the *nominal* plant, tracking only the task
-    coordinates of the tip, with a time step of ``simulation.log_period``;
+    coordinates of the tool (its velocity flags), with a time step of ``simulation.log_period``;
     its joint positions drive the simulated arm (``plant_model`` or
     ``plant_link_lengths``). It is open loop: it never sees the real tip, so
     a model mismatch stays as an error.
@@ -104,14 +112,16 @@ def simulate_differential_ik(design):
     nominal, plant, path = design.kinematics, design.simulated_kinematics, design.path
     step = scenario.simulation.log_period
     n = nominal.num_joints
-    rows = design.task.rows
+    task = design.task
     parameters = DifferentialInverseKinematicsParameters(num_positions=n, num_velocities=n)
-    parameters.set_end_effector_velocity_flag([False] * 3 + [i in rows for i in range(3)])
+    parameters.set_end_effector_velocity_flag(
+        [i in task.rotation_rows for i in range(3)] + [i in task.rows for i in range(3)]
+    )
     parameters.set_nominal_joint_position(nominal.home_joint_positions)
 
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("path_source", TrajectorySource(path))
-    to_pose = builder.AddNamedSystem("path_to_pose", _PositionToPose(rows))
+    to_pose = builder.AddNamedSystem("path_to_pose", _SignalToPose(task))
     start = time.perf_counter()
     diff_ik = builder.AddNamedSystem(
         "differential_ik",
@@ -169,9 +179,10 @@ def simulate_differential_ik(design):
 
 def _row(result, **labels):
     metrics = result.metrics()
-    errors = np.linalg.norm(result.ee_position - result.path, axis=1)
+    errors = result.task.distance(result.ee_position, result.path)
     settled = errors[result.time >= SETTLING_TIME]
-    return {
+    orientation = {name: metrics[name] for name in ORIENTATION_COLUMNS if name in metrics}
+    return orientation | {
         **labels,
         "rms_error_to_path": metrics["rms_error_to_path"],
         "max_error_to_path_after_0.5s": float(settled.max()) if settled.size else math.nan,
@@ -255,8 +266,9 @@ def _with(base, values):
 
 
 def write_comparison(rows, path):
-    """Writes the comparison's rows as CSV (header COLUMNS), atomically."""
-    write_csv(path, COLUMNS, rows)
+    """Writes the comparison's rows as CSV (header COLUMNS, and a pose task's), atomically."""
+    extra = tuple(name for name in ORIENTATION_COLUMNS if rows and name in rows[0])
+    write_csv(path, COLUMNS + extra, rows)
 
 
 def format_comparison(rows):
@@ -271,6 +283,10 @@ def format_comparison(rows):
         f"{'':<76}{'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'rad²/s':>7} {'rad/s':>6} "
         f"{'(ms)':>7} {'(ms)':>7}"
     )
+    pose = bool(rows) and ORIENTATION_COLUMNS[0] in rows[0]
+    if pose:
+        header += f" {'max ang':>8} {'final ang':>9}"
+        units += f" {'(°)':>8} {'(°)':>9}"
     lines = [header, units]
     for row in rows:
         ff = {True: "on", False: "off"}.get(row["feedforward"], row["feedforward"])
@@ -283,5 +299,11 @@ def format_comparison(rows):
             f"{row['final_error'] * 1e3:8.3f} {row['control_effort']:7.3f} "
             f"{row['peak_joint_speed']:6.3f} {row['synthesis_wall_time'] * 1e3:7.1f} "
             f"{row['simulation_wall_time'] * 1e3:7.1f}"
+            + (
+                f" {row['max_orientation_error_to_path']:8.3f} "
+                f"{row['final_orientation_error']:9.3f}"
+                if pose
+                else ""
+            )
         )
     return "\n".join(lines)

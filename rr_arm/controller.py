@@ -41,9 +41,11 @@ DEFAULT_IMPLEMENTATION = {"single run": "leaf_system", "sweep": "compiled"}
 
 @dataclasses.dataclass
 class ControllerConfig:
-    # The m×m state weight (1/m²), m the number of task coordinates; symmetric
-    # positive definite. null means I. The report does not give Q; I is our
-    # choice.
+    # The m×m state weight, m the number of task coordinates (arm.
+    # task_coordinates, in their order): 1/m² on positions, 1/rad² on
+    # rotations; symmetric positive definite. null means I, which weighs an
+    # error of 1 m like one of 1 rad (1 mm like 0.057°). The report does not
+    # give Q; I is our choice.
     Q: list[list[float]] | None = None
     # The n×n command weight (s²/rad²), n the number of joints; symmetric
     # positive definite. null means I.
@@ -192,7 +194,7 @@ def AddTrackingLaw(*, builder, law, config, name):
     """
     implementation = resolved_implementation(config)
     period = config.control_period
-    m, n = law.num_task_coordinates, law.num_joints
+    m, n = law.task.signal_size, law.num_joints
     if implementation == "compiled":
         ee_position, command, reference = AddCompiledLaw(
             builder=builder, law=law, name=name, sampled=period is not None
@@ -357,6 +359,13 @@ def AddTvlqrController(
     from rr_arm.task import TaskSpace
 
     _check_arguments(builder, plant, end_effector_frame, path, config, knot_period, home)
+    if TaskSpace(task_coordinates).has_orientation:
+        raise RrArmError(
+            f"task_coordinates: AddTvlqrController tracks positions, got "
+            f"{shown(list(task_coordinates))}; for a pose task make a Design "
+            f"(rr_arm.make_design) and add TvlqrController(law=design.law, "
+            f"config=design.controller)"
+        )
     kinematics = ArmKinematics(
         plant=plant,
         end_effector_frame=end_effector_frame,

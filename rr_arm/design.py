@@ -67,8 +67,13 @@ class Design:
 
     @property
     def path(self):
-        """p(t), the m×1 PiecewisePolynomial (m)."""
+        """The tool's reference signal: p(t) (m), with a pose task's quaternion."""
         return self.geometry.path
+
+    @property
+    def design_path(self):
+        """ξ(t), whose rate is the task velocity (the path itself for a position task)."""
+        return self.geometry.design_path
 
     @property
     def joint_path(self):
@@ -154,6 +159,7 @@ def make_design(scenario, *, where="single run"):
             kinematics=arm.kinematics(),
             joint_path=geometry.joint_path,
             knot_period=trajectory.knot_period,
+            design_path=geometry.design_path,
         ),
     )
     return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key))

@@ -22,6 +22,7 @@ from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import (
+    SampledJointPath,
     check_times,
     minimum_norm_joint_velocities,
     minimum_norm_joint_velocity,
@@ -243,13 +244,18 @@ class NominalJointVelocity:
         return minimum_norm_joint_velocity(J, self._velocity.value(time)[:, 0])
 
     def spline(self, knot_period):
-        """u_ff(t) as a not-a-knot-like cubic spline through its values every millisecond.
+        """u_ff(t) as a cubic spline through its values every millisecond, or θ̄'s own rate.
 
-        The samples are the path check's grid (every millisecond and every
-        knot, rr_arm.joint_path.check_times); a cubic through them is within
-        ~1e-10 rad/s of u_ff. The end slopes are one-sided second-order
-        differences.
+        A joint path solved along the path (rr_arm.joint_path.SampledJointPath)
+        is the Hermite spline through positions with the rates J⁺ ξ̇: its
+        derivative is u_ff there and integrates to θ̄ exactly, so it is u_ff.
+        Otherwise (the shipped 2R's closed form) the samples are the path
+        check's grid (every millisecond and every knot,
+        rr_arm.joint_path.check_times); a cubic through them is within ~1e-10
+        rad/s of u_ff. The end slopes are one-sided second-order differences.
         """
+        if isinstance(self._joint_path, SampledJointPath):
+            return self._joint_path.trajectory.derivative(1)
         duration = self._path.end_time()
         times = check_times(
             duration=duration, knots=make_knot_times(duration=duration, knot_period=knot_period)

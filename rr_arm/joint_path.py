@@ -5,32 +5,38 @@ path for the finite-horizon synthesis and the feedforward. How θ̄ is found:
 
 - an arm with a closed-form inverse (the shipped 2R, rr_arm.planar_2r)
   gives it, and it is checked here like any other;
-- any other arm uses Drake's ``InverseKinematics`` (SNOPT, or IPOPT where
-  SNOPT is missing) at every point of the check grid (every millisecond, and
-  every knot time), each solve warm-started from the point before and
-  minimizing ‖θ − θ_previous‖² subject to FK(θ) = p(t) in the task
-  coordinates and the model's joint limits. A redundant arm (n > m) is so
-  resolved by the smallest joint motion: to first order each step is
-  θ̇ = J⁺ ṗ, the minimum-norm joint velocity, which is also what the
-  feedforward uses. Between grid points θ̄(t) is the cubic Hermite spline
-  through the solutions with those velocities.
+- any other arm follows the minimum-norm joint velocity, θ̇ = J(θ)⁺ ξ̇(t)
+  (ξ̇ the task velocity along the path; for a redundant arm, n > m, the
+  smallest joint motion that moves the tool along it, which is also what
+  the feedforward commands): a classical Runge–Kutta step every
+  SOLVE_SPACING (and at every knot), each end projected back onto the path
+  by Gauss–Newton steps θ ← θ − J⁺ e(FK(θ), p(t)) until the task error is
+  within IK_TOLERANCE. Only where those steps fail or leave the joint limits
+  does Drake's ``InverseKinematics`` (SNOPT, or IPOPT where SNOPT is
+  missing) solve the point, nearest the step's prediction, and the steps
+  polish its answer. Between the points θ̄(t) is the cubic Hermite spline
+  through them with the rates J⁺ ξ̇ there: positions and rates of one flow,
+  so the feedforward integrates to θ̄.
 
 Along the whole path θ̄ must stay inside the joint limits and keep the task
 Jacobian's smallest singular value at or above ``arm.min_singular_value``.
 """
 
-import math
-
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
-from rr_arm.trajectory import PATH_CHECK_SPACING, format_point, knot_times
+from rr_arm.trajectory import check_times, format_point, knot_times
 
 # An IK solution must put the tracked point this close to the path (m).
 IK_TOLERANCE = 1e-10
+# The spacing of the points solved for (s; the knots join them). The checks
+# run on the spline through them every millisecond.
+SOLVE_SPACING = 0.005
 
 
 def minimum_norm_joint_velocity(J, velocity):
@@ -70,95 +76,132 @@ class SampledJointPath:
         return self.trajectory.vector_values(np.asarray(times, dtype=float)).T
 
 
-def check_times(*, duration, knots):
-    """Every ``PATH_CHECK_SPACING`` from 0 to ``duration``, with the knot times merged in (s)."""
-    count = max(2, math.ceil(duration / PATH_CHECK_SPACING) + 1)
-    grid = np.linspace(0.0, duration, count)
-    # A grid time within a nanosecond of a knot gives way to the knot itself.
-    after = np.clip(np.searchsorted(knots, grid), 0, len(knots) - 1)
-    before = np.clip(after - 1, 0, len(knots) - 1)
-    nearest = np.minimum(np.abs(grid - knots[after]), np.abs(grid - knots[before]))
-    return np.union1d(grid[nearest > 1e-9], knots)
+# The most Gauss–Newton steps at one point before Drake's InverseKinematics is asked.
+_MAX_STEPS = 8
+
+
+def _project(kinematics, p, theta):
+    """Gauss–Newton steps θ ← θ − J⁺ e from ``theta`` onto the point ``p``, or None.
+
+    Each step is the smallest joint motion that removes the task error to
+    first order. None unless the error comes within IK_TOLERANCE.
+    """
+    error_of = kinematics.task.error
+    for _ in range(_MAX_STEPS):
+        signal, J = kinematics.forward_and_jacobian(theta)
+        error = error_of(signal, p)
+        size = np.linalg.norm(error)
+        if size <= 1e-3 * IK_TOLERANCE:
+            return theta
+        theta = theta - minimum_norm_joint_velocity(J, error)
+        if not np.isfinite(theta).all():
+            return None
+    signal = kinematics.forward(theta)
+    return theta if np.linalg.norm(error_of(signal, p)) <= IK_TOLERANCE else None
 
 
 class _InverseKinematics:
-    """Drake's InverseKinematics for one point at a time, warm-started and continuous."""
+    """Joint positions at a point near a guess: Gauss–Newton steps, else Drake's IK."""
 
     def __init__(self, kinematics, *, with_joint_limits=True):
-        plant = kinematics.plant
         self._kinematics = kinematics
         self._with_joint_limits = with_joint_limits
-        self._ik = InverseKinematics(plant, with_joint_limits=with_joint_limits)
-        self._q = self._ik.q()
-        self._rows = kinematics.task.rows
-        self._position = self._ik.AddPositionConstraint(
-            kinematics.end_effector_frame,
-            np.zeros(3),
-            plant.world_frame(),
-            np.full(3, -np.inf),
-            np.full(3, np.inf),
-        )
-        n = kinematics.num_joints
-        self._prog = self._ik.get_mutable_prog()
-        self._cost = self._prog.AddQuadraticErrorCost(np.eye(n), np.zeros(n), self._q)
         snopt = SnoptSolver()
         self._solver = snopt if snopt.available() and snopt.enabled() else IpoptSolver()
         self._options = SolverOptions()
 
-    def solve(self, p, previous):
-        """θ with FK(θ) = p nearest to ``previous`` (within the limits), or None."""
+    def solve(self, p, guess):
+        """θ with FK(θ) = p near ``guess`` (within the limits), or None.
+
+        Drake's IK is asked only where the steps do not converge: a point
+        they reach outside the joint limits is where the path leaves them.
+        """
+        theta = _project(self._kinematics, p, guess)
+        if theta is None:
+            theta = self._drake_ik(p, guess)
+            theta = None if theta is None else _project(self._kinematics, p, theta)
+        return theta if theta is not None and self._inside(theta) else None
+
+    def _inside(self, theta):
+        return not self._with_joint_limits or self._kinematics.limits_violation(theta) is None
+
+    def _drake_ik(self, p, guess):
+        """Drake's InverseKinematics nearest ``guess`` for the positions (and full orientation)."""
+        kinematics = self._kinematics
+        task = kinematics.task
+        plant = kinematics.plant
+        ik = InverseKinematics(plant, with_joint_limits=self._with_joint_limits)
         lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
-        lower[self._rows] = p
-        upper[self._rows] = p
-        self._position.evaluator().UpdateLowerBound(lower)
-        self._position.evaluator().UpdateUpperBound(upper)
-        self._cost.evaluator().UpdateCoefficients(
-            2.0 * np.eye(len(previous)), -2.0 * previous, previous @ previous
+        lower[task.rows] = upper[task.rows] = task.position(p)
+        ik.AddPositionConstraint(
+            kinematics.end_effector_frame, np.zeros(3), plant.world_frame(), lower, upper
         )
-        result = self._solver.Solve(self._prog, previous, self._options)
-        if not result.is_success():
-            return None
-        theta = self._polish(result.GetSolution(self._q), p, previous)
-        residual = np.linalg.norm(self._kinematics.forward(theta) - p)
-        inside = not self._with_joint_limits or self._kinematics.limits_violation(theta) is None
-        return theta if residual <= IK_TOLERANCE and inside else None
-
-    def _polish(self, theta, p, previous):
-        # The solver stops at its tolerances (~1e-6). These Gauss–Newton steps
-        # θ ← θ_prev + J⁺ (p − FK(θ) + J (θ − θ_prev)) converge to the exact
-        # minimum-motion solution: FK(θ) = p with θ − θ_prev in the row space
-        # of J (no motion along J's null space that the cost does not pay for).
-        for _ in range(6):
-            J = self._kinematics.jacobian(theta)
-            step = p - self._kinematics.forward(theta) + J @ (theta - previous)
-            updated = previous + minimum_norm_joint_velocity(J, step)
-            if np.linalg.norm(updated - theta) <= 1e-15:
-                return updated
-            theta = updated
-        return theta
+        if len(task.rotations) == 3:
+            q = task.quaternion(p)
+            ik.AddOrientationConstraint(
+                plant.world_frame(),
+                RotationMatrix(Quaternion(q / np.linalg.norm(q))),
+                kinematics.end_effector_frame,
+                RotationMatrix(),
+                0.0,
+            )
+        # A subset of the rotations is left to the Gauss–Newton steps that follow.
+        prog = ik.get_mutable_prog()
+        prog.AddQuadraticErrorCost(np.eye(len(guess)), guess, ik.q())
+        result = self._solver.Solve(prog, guess, self._options)
+        return result.GetSolution(ik.q()) if result.is_success() else None
 
 
-def _solve_along(kinematics, path, times):
-    """IK at every time from the home pose on; returns the solutions and the first failure.
+def _solve_along(kinematics, path, velocity, times):
+    """θ̄ and its rates at every time from the home pose on, and where no solution was found.
+
+    A step that finds none is taken again in ten, so that a failure is
+    placed within a tenth of the spacing and the checks see what came
+    before it.
+
+    Args:
+        velocity: ξ̇(t), the task velocity.
 
     Returns:
-        (solutions for times[:i], i) where IK failed at times[i], or
-        (solutions for every time, None).
+        (times, positions, rates, failure): the times solved, the joint
+        positions and rates J⁺ ξ̇ there, and the time where no solution was
+        found, or None.
     """
     ik = _InverseKinematics(kinematics)
-    samples = [kinematics.home_joint_positions]
-    for i, t in enumerate(times[1:], start=1):
-        theta = ik.solve(path.value(t)[:, 0], samples[-1])
-        if theta is None:
-            return np.array(samples), i
-        samples.append(theta)
-    return np.array(samples), None
+
+    def rate(theta, t):
+        return minimum_norm_joint_velocity(kinematics.jacobian(theta), velocity.value(t)[:, 0])
+
+    def step(theta, theta_rate, t0, t1):
+        h, half = t1 - t0, t0 + 0.5 * (t1 - t0)
+        k2 = rate(theta + 0.5 * h * theta_rate, half)
+        k3 = rate(theta + 0.5 * h * k2, half)
+        k4 = rate(theta + h * k3, t1)
+        predicted = theta + h / 6.0 * (theta_rate + 2.0 * k2 + 2.0 * k3 + k4)
+        return ik.solve(path.value(t1)[:, 0], predicted)
+
+    solved = [times[0]]
+    positions = [kinematics.home_joint_positions]
+    rates = [rate(positions[0], times[0])]
+    for t1 in times[1:]:
+        theta = step(positions[-1], rates[-1], solved[-1], t1)
+        targets = [t1] if theta is not None else np.linspace(solved[-1], t1, 11)[1:]
+        for t in targets:
+            if theta is None:
+                theta = step(positions[-1], rates[-1], solved[-1], t)
+            if theta is None:
+                return np.array(solved), np.array(positions), np.array(rates), t
+            solved.append(t)
+            positions.append(theta)
+            rates.append(rate(theta, t))
+            theta = None
+    return np.array(solved), np.array(positions), np.array(rates), None
 
 
 def _ik_failure(kinematics, path, time, previous):
     """The one-line error for an IK failure: the joint that would leave its limits, or reach."""
     p = path.value(time)[:, 0]
-    where = f"p({time:.3f} s) = {format_point(p, 4)}"
+    where = f"p({time:.3f} s) = {format_point(kinematics.task.position(p), 4)}"
     unlimited = _InverseKinematics(kinematics, with_joint_limits=False).solve(p, previous)
     joint = None if unlimited is None else kinematics.limits_violation(unlimited)
     if joint is not None:
@@ -190,7 +233,7 @@ def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singu
             f"trajectory: the nominal joint path leaves {kinematics.joint_names[joint]}'s "
             f"limits [{kinematics.lower_limits[joint]:.6g}, "
             f"{kinematics.upper_limits[joint]:.6g}] at t = {times[i]:.3f} s, point "
-            f"{format_point(path.value(times[i])[:, 0], 4)}, where it is "
+            f"{format_point(kinematics.task.position(path.value(times[i])[:, 0]), 4)}, where it is "
             f"{positions[i, joint]:.6g}; move the goal or waypoints"
         )
     # σ_min(J)² is the smallest eigenvalue of the m×m J Jᵀ (m ≤ n).
@@ -200,13 +243,16 @@ def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singu
         i = int(np.argmax(smallest < min_singular_value))
         raise RrArmError(
             f"trajectory: the nominal joint path comes too near a singularity at "
-            f"t = {times[i]:.3f} s, point {format_point(path.value(times[i])[:, 0], 4)}: the "
+            f"t = {times[i]:.3f} s, point "
+            f"{format_point(kinematics.task.position(path.value(times[i])[:, 0]), 4)}: the "
             f"task Jacobian's smallest singular value is {smallest[i]:.3g} < "
             f"arm.min_singular_value {min_singular_value:g}; move the goal or waypoints"
         )
 
 
-def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analytic=None):
+def solve_joint_path(
+    *, kinematics, path, knot_period, min_singular_value, analytic=None, design_path=None
+):
     """The nominal joint path along ``path`` from the arm's home pose, checked on the grid.
 
     Args:
@@ -215,14 +261,20 @@ def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analy
         knot_period: the time between knots (s), whose times join the grid.
         min_singular_value: the singularity margin.
         analytic: a closed-form joint path to check and return (the 2R's), or
-            None to solve Drake's InverseKinematics along the grid.
+            None to solve it along the grid.
+        design_path: the path's ξ(t), whose rate is the task velocity
+            (rr_arm.trajectory.make_task_path); None for a position task's,
+            ``path`` itself.
 
     Raises:
         RrArmError: the path does not start at the home pose, IK fails, or
             the path leaves the joint limits or the singularity margin.
     """
     start = kinematics.forward(kinematics.home_joint_positions)
-    if path.rows() != len(start) or np.linalg.norm(path.value(0.0)[:, 0] - start) > 1e-9:
+    if (
+        path.rows() != len(start)
+        or np.linalg.norm(kinematics.task.error(path.value(0.0)[:, 0], start)) > 1e-9
+    ):
         raise RrArmError(
             f"path: must start at the home pose's tracked point {format_point(start)} "
             f"(m = {len(start)} rows), got {path.rows()} rows starting at "
@@ -241,25 +293,30 @@ def solve_joint_path(*, kinematics, path, knot_period, min_singular_value, analy
     times = check_times(duration=duration, knots=knots)
     failure = None
     if analytic is not None:
-        positions = analytic.values(times)
+        joint_path = analytic
     else:
-        positions, failure = _solve_along(kinematics, path, times)
-    jacobians = kinematics.jacobians(positions)
-    # Where IK fails, what came before says why first: a path that runs into
-    # a singularity is out of reach beyond it.
+        solve_times = check_times(duration=duration, knots=knots, spacing=SOLVE_SPACING)
+        velocity = (path if design_path is None else design_path).derivative(1)
+        solved, solutions, rates, failure = _solve_along(kinematics, path, velocity, solve_times)
+        times = np.union1d(times[times <= solved[-1]], solved)
+        if len(solved) < 2:
+            # Failed at the first step: the home pose, held.
+            solved, solutions = [0.0, 1.0], np.vstack([solutions] * 2)
+            rates = np.zeros_like(solutions)
+        joint_path = SampledJointPath(
+            trajectory=PiecewisePolynomial.CubicHermite(solved, solutions.T, rates.T)
+        )
+    positions = joint_path.values(times)
+    # Where no solution is found, what came before says why first: a path
+    # that runs into a singularity is out of reach beyond it.
     check_joint_path(
         kinematics=kinematics,
-        times=times[: len(positions)],
+        times=times,
         positions=positions,
-        jacobians=jacobians,
+        jacobians=kinematics.jacobians(positions),
         path=path,
         min_singular_value=min_singular_value,
     )
     if failure is not None:
-        raise _ik_failure(kinematics, path, times[failure], positions[-1])
-    if analytic is not None:
-        return analytic
-    rates = minimum_norm_joint_velocities(jacobians, path.derivative(1).vector_values(times).T)
-    return SampledJointPath(
-        trajectory=PiecewisePolynomial.CubicHermite(times, positions.T, rates.T)
-    )
+        raise _ik_failure(kinematics, path, failure, solutions[-1])
+    return joint_path

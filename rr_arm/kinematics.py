@@ -17,20 +17,34 @@ import numpy as np
 from pydrake.math import RigidTransform_
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import SymbolicVectorSystem
 
 from rr_arm.task import TaskSpace
+
+# The most joints whose tip kinematics are evaluated from symbolic
+# expressions: beyond, the expressions grow faster than they save (on a
+# 7-joint arm one derivative evaluation of the symbolic tip took 94 µs
+# against 21 µs for the plant's own kinematics).
+SYMBOLIC_MAX_JOINTS = 3
 
 
 class ArmKinematics:
     """Forward kinematics and the task Jacobian of an arm, from its MultibodyPlant.
 
-    The tracked point is the origin of ``end_effector_frame``; the task is the
-    TaskSpace of ``task_coordinates``. The plant's positions are the n joint
-    positions θ (rad or m). ``forward`` is ``CalcPointsPositions`` and
-    ``jacobian`` is ``CalcJacobianTranslationalVelocity`` (with respect to
-    q̇), each restricted to the task's rows.
+    The tool is ``end_effector_frame``, its origin the tracked point; the
+    task is the TaskSpace of ``task_coordinates``. The plant's positions are
+    the n joint positions θ (rad or m). ``forward`` is the tool's signal
+    (``CalcPointsPositions`` of the point, and the quaternion of
+    ``CalcRelativeTransform`` for a pose task) and ``jacobian`` the task's
+    rows of ``CalcJacobianTranslationalVelocity`` (with respect to q̇), or
+    of ``CalcJacobianSpatialVelocity`` [ω; v] for a pose task.
+
+    Evaluated for many joint positions at once (``forwards``,
+    ``jacobians``), a small arm's position task uses its
+    SymbolicKinematics, vectorized in numpy; any other (more than
+    SYMBOLIC_MAX_JOINTS joints, or a pose task) evaluates the plant point by
+    point, which costs less than expressions that grow with every joint.
 
     Args:
         plant: a finalized MultibodyPlant of the arm alone (only its joints
@@ -67,6 +81,15 @@ class ArmKinematics:
             plant.GetDefaultPositions() if home is None else np.asarray(home, dtype=float)
         )
         self._symbolic = symbolic
+        self.uses_symbolic = not self.task.has_orientation and self.num_joints <= (
+            SYMBOLIC_MAX_JOINTS
+        )
+
+    def with_own_context(self):
+        """This object with a plant context of its own, for a system that evaluates it."""
+        clone = copy.copy(self)
+        clone._context = self.plant.CreateDefaultContext()
+        return clone
 
     @property
     def end_effector_frame(self):
@@ -80,20 +103,39 @@ class ArmKinematics:
         return self._symbolic
 
     def forward(self, joint_positions):
-        """The tracked point's task coordinates x (m) at the joint positions."""
-        return self.world_position(joint_positions)[self._rows]
-
-    def world_position(self, joint_positions):
-        """The tracked point p_WE in the world (m, x–y–z) at the joint positions."""
+        """The tool's signal at the joint positions: its tracked positions (m), and quaternion."""
         self.plant.SetPositions(self._context, joint_positions)
+        return self._signal()
+
+    def jacobian(self, joint_positions):
+        """The m×n task Jacobian (m/rad or m/m; rad/rad) at the joint positions.
+
+        The rate of the task coordinates e: ė = J θ̇ for a fixed reference
+        (to first order in the rotation error).
+        """
+        self.plant.SetPositions(self._context, joint_positions)
+        return self._jacobian()
+
+    def forward_and_jacobian(self, joint_positions):
+        """``forward`` and ``jacobian`` at the same joint positions, from one plant evaluation."""
+        self.plant.SetPositions(self._context, joint_positions)
+        return self._signal(), self._jacobian()
+
+    def _signal(self):
+        # At the context's positions.
+        if not self.task.has_orientation:
+            return self._point()[self._rows]
+        X_WT = self.plant.CalcRelativeTransform(self._context, self._world_frame, self._ee_frame)
+        q = X_WT.rotation().ToQuaternion()
+        return self.task.from_pose(X_WT.translation(), [q.w(), q.x(), q.y(), q.z()])
+
+    def _point(self):
         return self.plant.CalcPointsPositions(
             self._context, self._ee_frame, self._origin, self._world_frame
         )[:, 0]
 
-    def jacobian(self, joint_positions):
-        """The m×n task Jacobian ∂x/∂θ (m/rad or m/m) at the joint positions."""
-        self.plant.SetPositions(self._context, joint_positions)
-        J = self.plant.CalcJacobianTranslationalVelocity(
+    def _jacobian(self):
+        arguments = (
             self._context,
             JacobianWrtVariable.kQDot,
             self._ee_frame,
@@ -101,18 +143,37 @@ class ArmKinematics:
             self._world_frame,
             self._world_frame,
         )
-        return self.task.jacobian(J)
+        if not self.task.has_orientation:
+            return self.task.jacobian(self.plant.CalcJacobianTranslationalVelocity(*arguments))
+        J = self.plant.CalcJacobianSpatialVelocity(*arguments)
+        return self.task.jacobian(J[3:], J[:3])
+
+    def forwards(self, joint_positions):
+        """``forward`` at each row of ``joint_positions`` (N×n): N×(signal size)."""
+        if self.uses_symbolic:
+            try:
+                return self.symbolic.forward(joint_positions)
+            except (RuntimeError, NotImplementedError):
+                pass
+        return np.array([self.forward(theta) for theta in np.atleast_2d(joint_positions)])
+
+    def world_position(self, joint_positions):
+        """The tracked point p_WE in the world (m, x–y–z) at the joint positions."""
+        self.plant.SetPositions(self._context, joint_positions)
+        return self._point()
 
     def jacobians(self, joint_positions):
-        """The task Jacobian at each row of ``joint_positions`` (N×n): N×m×n, vectorized.
+        """The task Jacobian at each row of ``joint_positions`` (N×n): N×m×n.
 
-        From the symbolic kinematics where the plant converts to symbolic
-        scalars; point by point otherwise (a user's plant that does not).
+        From the symbolic kinematics for a small arm's position task whose
+        plant converts to symbolic scalars; point by point otherwise.
         """
-        try:
-            return self.symbolic.jacobian(joint_positions)
-        except (RuntimeError, NotImplementedError):
-            return np.array([self.jacobian(theta) for theta in joint_positions])
+        if self.uses_symbolic:
+            try:
+                return self.symbolic.jacobian(joint_positions)
+            except (RuntimeError, NotImplementedError):
+                pass
+        return np.array([self.jacobian(theta) for theta in joint_positions])
 
     def link_points(self, joint_positions):
         """Where the arm's joints and the tracked point are, in the world (m), k×3.
@@ -295,15 +356,19 @@ class SymbolicKinematics:
 
 
 def AddEndEffectorPosition(*, builder, kinematics, name):
-    """Adds the tip kinematics of an arm to ``builder`` and returns the system: θ → x, in C++.
+    """Adds the tool kinematics of an arm to ``builder`` and returns the system: θ → signal.
 
-    A Drake SymbolicVectorSystem of the plant's own forward kinematics
-    (SymbolicKinematics): its input is θ (n, rad or m), its output the
-    tracked point's task coordinates x (m), direct feedthrough. It carries
-    one continuous state with zero dynamics: Drake 1.51 aborts on a
-    stateless SymbolicVectorSystem in a continuous-time diagram.
-    EndEffectorPosition is the same system with named ports.
+    Its input is θ (n, rad or m), its output the tool's signal (TaskSpace:
+    the tracked positions in m, then the quaternion of a pose task), direct
+    feedthrough. For an arm whose ArmKinematics ``uses_symbolic``, a Drake
+    SymbolicVectorSystem of the plant's own forward kinematics, evaluated in
+    C++; it carries one continuous state with zero dynamics, as Drake 1.51
+    aborts on a stateless SymbolicVectorSystem in a continuous-time
+    diagram. For any other, ToolSignal: the plant's kinematics from one
+    context. EndEffectorPosition is the same system with named ports.
     """
+    if not kinematics.uses_symbolic:
+        return builder.AddNamedSystem(name, ToolSignal(kinematics=kinematics))
     symbolic = kinematics.symbolic
     return builder.AddNamedSystem(
         name,
@@ -314,6 +379,36 @@ def AddEndEffectorPosition(*, builder, kinematics, name):
             output=symbolic.position,
         ),
     )
+
+
+class ToolSignal(LeafSystem):
+    """The tool's signal at the joint positions on its input, from the arm's MultibodyPlant.
+
+    .. pydrake_system::
+
+        name: ToolSignal
+        input_ports:
+        - joint_positions
+        output_ports:
+        - signal
+
+    ``signal`` is ArmKinematics.forward of ``joint_positions``: the tracked
+    positions (m), then for a pose task the unit quaternion (w, x, y, z) of
+    the tool's orientation in the world; direct feedthrough. The system
+    keeps a context of its own for the plant (the plant is not a subsystem).
+
+    Args:
+        kinematics: the ArmKinematics of the arm whose tool is measured.
+    """
+
+    def __init__(self, *, kinematics):
+        super().__init__()
+        self._forward = kinematics.with_own_context()
+        self.DeclareVectorInputPort("joint_positions", kinematics.num_joints)
+        self.DeclareVectorOutputPort("signal", kinematics.task.signal_size, self._CalcSignal)
+
+    def _CalcSignal(self, context, output):
+        output.SetFromVector(self._forward.forward(self.get_input_port().Eval(context)))
 
 
 class EndEffectorPosition(Diagram):
@@ -327,9 +422,9 @@ class EndEffectorPosition(Diagram):
         output_ports:
         - ee_position
 
-    ``joint_positions`` is θ (n, rad or m); ``ee_position`` is p, the tracked
-    point's task coordinates (m), direct feedthrough. Inside is the
-    SymbolicVectorSystem of AddEndEffectorPosition.
+    ``joint_positions`` is θ (n, rad or m); ``ee_position`` is the tool's
+    signal (the tracked positions in m, then a pose task's quaternion),
+    direct feedthrough. Inside is the system of AddEndEffectorPosition.
 
     Args:
         kinematics: the ArmKinematics of the arm whose tip is measured.

@@ -1,14 +1,15 @@
 """The systems that evaluate a tracking law: a Python LeafSystem, or Drake's C++ systems.
 
 Both evaluate the same rr_arm.laws.TrackingLaw,
-u = u0(t) − K(t) (x − x0(t)) − k0(t):
+u = u0(t) − K(t) e(x, x0(t)) − k0(t):
 
 - ``TvlqrLaw`` (``implementation: leaf_system``): a custom LeafSystem whose
   output callback runs at every derivative evaluation, its held parts
   switched as discrete events at the knots;
 - ``AddCompiledLaw`` (``implementation: compiled``): the same trajectories in
   Drake's C++ systems (TrajectoryAffineSystem gains, TrajectorySources, an
-  Adder), evaluated by time: the held parts switch SWITCH_DELAY/2 after each
+  Adder, and for a pose task the error e as a SymbolicVectorSystem),
+  evaluated by time: the held parts switch SWITCH_DELAY/2 after each
   knot, and periodic events end integrator steps at t_k and t_k +
   SWITCH_DELAY, so the integration sees what the LeafSystem's discrete state
   gives (the step [t_k, t_k + δ] between is too short to matter: δ |Δu| ~
@@ -21,8 +22,23 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.symbolic import (
+    Expression,
+    MakeVectorVariable,
+    Variable,
+    abs,
+    atan2,
+    if_then_else,
+    sqrt,
+)
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import Adder, TrajectoryAffineSystem, TrajectorySource
+from pydrake.systems.primitives import (
+    Adder,
+    Multiplexer,
+    SymbolicVectorSystem,
+    TrajectoryAffineSystem,
+    TrajectorySource,
+)
 
 from rr_arm.errors import SimulationError
 from rr_arm.laws import SWITCH_DELAY, constant, held, held_values, is_held, is_zero, scaled
@@ -35,7 +51,7 @@ def _finite(x):
 
 
 class TvlqrLaw(LeafSystem):
-    """The TVLQR block: a TrackingLaw evaluated in Python, u = u0(t) − K(t) (x − x0(t)) − k0(t).
+    """The TVLQR block: a TrackingLaw evaluated in Python, u = u0(t) − K(t) e(x, x0(t)) − k0(t).
 
     .. pydrake_system::
 
@@ -56,10 +72,11 @@ class TvlqrLaw(LeafSystem):
     itself sees the value held just before the switch. Every other part is
     evaluated at the context's time.
 
-    - ``ee_position``: the measured tracked point x (m, the task coordinates).
+    - ``ee_position``: the tool's measured signal x (rr_arm.task.TaskSpace:
+      the tracked positions in m, then a pose task's quaternion).
     - ``joint_velocity_command``: u (rad/s or m/s, one per joint); direct
       feedthrough of ``ee_position``.
-    - ``reference``: x0(t) (m), what the law drives x towards; not direct
+    - ``reference``: x0(t), the signal the law drives x towards; not direct
       feedthrough.
 
     Args:
@@ -69,7 +86,8 @@ class TvlqrLaw(LeafSystem):
     def __init__(self, *, law):
         super().__init__()
         self.law = law
-        m, n = law.num_task_coordinates, law.num_joints
+        m, n = law.task.signal_size, law.num_joints
+        self._error = law.task.error_function()
         self._ee_position_input_port = self.DeclareVectorInputPort("ee_position", m)
         self._switch_period = law.switch_period
         if self._switch_period is not None:
@@ -142,7 +160,7 @@ class TvlqrLaw(LeafSystem):
                 f"input is not finite ({x})"
             )
         k, t = self.knot_interval(context), context.get_time()
-        u = self._K(k, t).dot(self._x0(k, t) - x)
+        u = -self._K(k, t).dot(self._error(x, self._x0(k, t)))
         if self._u0 is not None:
             u = u + self._u0(k, t)
         if self._k0 is not None:
@@ -194,9 +212,11 @@ class _CompiledTerms:
 
 def _compiled_terms(law):
     offsets, signals = [], []
-    product = _held_product(law.K, law.x0) if is_held(law.K) and is_held(law.x0) else None
-    if product is not None:
-        offsets.append(product)
+    if law.task.has_orientation:
+        # The gain acts on the error system's e; x0 is that system's input.
+        pass
+    elif is_held(law.K) and is_held(law.x0) and _held_product(law.K, law.x0) is not None:
+        offsets.append(_held_product(law.K, law.x0))
     else:
         signals.append((law.x0, _gain(law.K)))
     if not is_zero(law.u0):
@@ -210,11 +230,14 @@ def _compiled_terms(law):
 def AddCompiledLaw(*, builder, law, name="law", sampled=False):
     """Adds a TrackingLaw as Drake's C++ systems to ``builder``, evaluated by time.
 
-    u = −K(t) x + K(t) x0(t) + u0(t) − k0(t): −K(t) is a time-varying gain (a
-    TrajectoryAffineSystem with no state) on the measured x whose offset is
-    the first of the other terms; K(t) x0(t) is one held trajectory where
-    both are held on the same knots, else a gain on a TrajectorySource of
-    x0; the rest are TrajectorySources, all summed by an Adder. They go
+    u = −K(t) x + K(t) x0(t) + u0(t) − k0(t) for a position task: −K(t) is a
+    time-varying gain (a TrajectoryAffineSystem with no state) on the
+    measured x whose offset is the first of the other terms; K(t) x0(t) is
+    one held trajectory where both are held on the same knots, else a gain
+    on a TrajectorySource of x0; the rest are TrajectorySources, all summed
+    by an Adder. For a pose task, whose error does not subtract, −K(t) acts
+    on e(x, x0(t)) from the TaskError system instead, fed by the measured x
+    and a TrajectorySource of x0. They go
     straight into ``builder``, not into a diagram of their own: Drake spends
     time on every system and every level of nesting at every derivative
     evaluation. The law's held parts switch SWITCH_DELAY/2 after each knot,
@@ -262,7 +285,51 @@ def AddCompiledLaw(*, builder, law, name="law", sampled=False):
             builder.Connect(port, adder.get_input_port(i))
         command = adder.get_output_port()
     reference = builder.AddNamedSystem(f"{name}_reference", TrajectorySource(law.x0))
-    return feedback_gain.get_input_port(), command, reference.get_output_port()
+    if not law.task.has_orientation:
+        return feedback_gain.get_input_port(), command, reference.get_output_port()
+    size = law.task.signal_size
+    inputs = builder.AddNamedSystem(f"{name}_error_inputs", Multiplexer([size, size]))
+    error = builder.AddNamedSystem(f"{name}_error", TaskError(task=law.task))
+    builder.Connect(reference.get_output_port(), inputs.get_input_port(1))
+    builder.Connect(inputs.get_output_port(), error.get_input_port())
+    builder.Connect(error.get_output_port(), feedback_gain.get_input_port())
+    return inputs.get_input_port(0), command, reference.get_output_port()
+
+
+def TaskError(*, task):
+    """A task's error e(x, x0) (rr_arm.task.TaskSpace.error) as a SymbolicVectorSystem, in C++.
+
+    Its input is [x; x0], two signals; its output e, m task coordinates:
+    the positions' differences, then the tracked components of the rotation
+    vector of q ⊗ q0* (the log map, 2 atan2(|v|, |w|) v / |v| with the sign
+    of w, and its limit 2 v / |w| for |v| ≤ 1e-9 |w|). It carries one
+    continuous state with zero dynamics: Drake 1.51 aborts on a stateless
+    SymbolicVectorSystem in a continuous-time diagram.
+    """
+    size, p = task.signal_size, len(task.positions)
+    x, x0 = MakeVectorVariable(size, "x"), MakeVectorVariable(size, "x0")
+    w1, (a1, b1, c1) = x[p], x[p + 1 :]
+    w2, (a2, b2, c2) = x0[p], x0[p + 1 :]
+    # q ⊗ q0*: w = w1 w2 + v1·v2, v = w2 v1 − w1 v2 − v1 × v2.
+    w = w1 * w2 + a1 * a2 + b1 * b2 + c1 * c2
+    v = [
+        w2 * a1 - w1 * a2 - (b1 * c2 - c1 * b2),
+        w2 * b1 - w1 * b2 - (c1 * a2 - a1 * c2),
+        w2 * c1 - w1 * c2 - (a1 * b2 - b1 * a2),
+    ]
+    norm = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    magnitude = abs(w)
+    factor = if_then_else(
+        norm <= 1e-9 * magnitude, 2.0 / magnitude, 2.0 * atan2(norm, magnitude) / norm
+    )
+    signed = if_then_else(w < 0.0, -factor, factor)
+    output = [x[i] - x0[i] for i in range(p)] + [signed * v[i] for i in task.rotation_rows]
+    return SymbolicVectorSystem(
+        state=[Variable("zero_dynamics")],
+        input=np.concatenate([x, x0]),
+        dynamics=[Expression(0.0)],
+        output=output,
+    )
 
 
 class _SwitchSteps(LeafSystem):

@@ -1,10 +1,13 @@
 """The tracking laws as data, and the syntheses that make them.
 
-Every law rr_arm runs is one affine law of the measured task coordinates x,
+Every law rr_arm runs is one affine law of the task error e(x, x0(t)),
 
-    u = u0(t) − K(t) (x − x0(t)) − k0(t),
+    u = u0(t) − K(t) e(x, x0(t)) − k0(t),
 
-the form of Drake's finite-horizon LQR result. A ``TrackingLaw`` holds its
+the form of Drake's finite-horizon LQR result, x being the tool's measured
+signal and x0 the reference signal (rr_arm.task.TaskSpace: for a position
+task e = x − x0, for a pose task also the rotation vector of the tool's
+orientation against the reference's). A ``TrackingLaw`` holds its
 trajectories; a synthesis makes them from the nominal arm along the path and
 the controller's weights:
 
@@ -41,6 +44,7 @@ from rr_arm.gains import (
     make_knot_schedule,
 )
 from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, shown
+from rr_arm.task import TaskSpace
 
 # The systems that evaluate a law by time (rr_arm.law_systems) switch its
 # held parts this far (s) from each knot time: half of it after the knot for a
@@ -51,7 +55,7 @@ SWITCH_DELAY = 1e-9
 
 @dataclasses.dataclass(frozen=True)
 class TrackingLaw:
-    """u = u0(t) − K(t) (x − x0(t)) − k0(t), as trajectories from t = 0 (held beyond their end).
+    """u = u0(t) − K(t) e(x, x0(t)) − k0(t), as trajectories from t = 0 (held beyond their end).
 
     A trajectory that is piecewise constant (a zero-order hold, degree 0) is
     a *held* part of the law. With a ``switch_period`` h its segments are the
@@ -61,13 +65,15 @@ class TrackingLaw:
     like every other part.
 
     Attributes:
-        x0: the reference, m×1 (m).
+        x0: the reference signal, (signal size)×1 (m, and a pose task's
+            quaternion).
         u0: the nominal command, n×1 (rad/s or m/s).
-        K: the gain, n×m (rad/s per m).
+        K: the gain, n×m (rad/s per m or per rad).
         k0: the affine term, n×1 (rad/s).
         switch_period: h (s), or None.
         schedule: the KnotSchedule of the law's gains at the knots, for the
             closed-loop rates and the sampling margins.
+        task: the TaskSpace whose error e the law feeds back.
     """
 
     x0: PiecewisePolynomial
@@ -76,10 +82,11 @@ class TrackingLaw:
     k0: PiecewisePolynomial
     switch_period: float | None
     schedule: KnotSchedule
+    task: TaskSpace
 
     @property
     def num_task_coordinates(self):
-        return self.x0.rows()
+        return self.K.cols()
 
     @property
     def num_joints(self):
@@ -131,17 +138,17 @@ class TrackingLaw:
         return forms[key]
 
     def reference(self, times):
-        """x0 at each of ``times`` (N×m, m)."""
+        """x0 at each of ``times`` (N×(signal size))."""
         return self.x0.vector_values(times).T
 
     def command(self, times, x):
-        """u at each of ``times`` for the measured ``x`` (N×m): N×n, vectorized.
+        """u at each of ``times`` for the measured signals ``x``: N×n, vectorized.
 
         At a break time t a held part takes its new value (right-continuous),
         as the law's events leave it at t.
         """
         K = matrices_at(self.K, times)
-        error = (x - self.reference(times))[:, :, None]
+        error = self.task.error(x, self.reference(times))[:, :, None]
         return (
             self.u0.vector_values(times).T - (K @ error)[:, :, 0] - self.k0.vector_values(times).T
         )
@@ -249,7 +256,9 @@ class Nominal:
     """What a synthesis designs a law from: the nominal arm along its path, and the weights.
 
     Attributes:
-        path: p(t), m×1 (m), from t = 0.
+        path: the reference signal x̄(t) (p(t) for a position task), from t = 0.
+        design_path: ξ(t), m×1, whose rate is the task velocity (the path
+            itself for a position task).
         kinematics: the *nominal* ArmKinematics, whose Jacobian designs the
             gains.
         joint_path: the nominal joint path θ̄(t) along the path.
@@ -259,37 +268,52 @@ class Nominal:
     """
 
     path: PiecewisePolynomial
+    design_path: PiecewisePolynomial
     kinematics: object
     joint_path: object
     knot_period: float
     Q: np.ndarray
     R: np.ndarray
 
+    def knot_schedule(self, design_model):
+        """Drake's LQR at every knot (rr_arm.gains.make_knot_schedule)."""
+        return make_knot_schedule(
+            path=self.path,
+            kinematics=self.kinematics,
+            joint_path=self.joint_path,
+            Q=self.Q,
+            R=self.R,
+            design_model=design_model,
+            knot_period=self.knot_period,
+        )
+
 
 def held_knot_law(config, nominal):
     """The report's law: u = −K_{k+1} (x − x̄_{k+1}) over [t_k, t_{k+1})."""
-    schedule = make_knot_schedule(**vars(nominal), design_model=config.design_model)
-    return _held_gain_law(schedule, x0=_next_knot_held(schedule, schedule.points))
+    schedule = nominal.knot_schedule(config.design_model)
+    return _held_gain_law(
+        schedule, x0=_next_knot_held(schedule, schedule.points), task=nominal.kinematics.task
+    )
 
 
 def path_law(config, nominal):
     """The path itself with the held knot's gain: u = u_ff(t) − K_{k+1} (x − p(t)).
 
-    u_ff is the nominal joint velocity J(θ̄(t))⁺ ṗ(t) with feedforward (a
+    u_ff is the nominal joint velocity J(θ̄(t))⁺ ξ̇(t) with feedforward (a
     cubic spline through its values every millisecond, see
     NominalJointVelocity.spline), else 0.
     """
-    schedule = make_knot_schedule(**vars(nominal), design_model=config.design_model)
+    schedule = nominal.knot_schedule(config.design_model)
     u0 = None
     if config.feedforward:
         feedforward = NominalJointVelocity(
-            path=nominal.path, kinematics=nominal.kinematics, joint_path=nominal.joint_path
+            path=nominal.design_path, kinematics=nominal.kinematics, joint_path=nominal.joint_path
         )
         u0 = feedforward.spline(nominal.knot_period)
-    return _held_gain_law(schedule, x0=nominal.path, u0=u0)
+    return _held_gain_law(schedule, x0=nominal.path, u0=u0, task=nominal.kinematics.task)
 
 
-def _held_gain_law(schedule, *, x0, u0=None):
+def _held_gain_law(schedule, *, x0, task, u0=None):
     """A law with the next knot's LQR gain held over each knot interval, and k0 = 0.
 
     ``u0`` None is zero.
@@ -302,17 +326,26 @@ def _held_gain_law(schedule, *, x0, u0=None):
         k0=zero,
         switch_period=schedule.knot_period,
         schedule=schedule,
+        task=task,
     )
 
 
 def finite_horizon_law(config, nominal):
-    """Drake's finite-horizon LQR along x0 = p(t); see rr_arm.gains.finite_horizon_lqr.
+    """Drake's finite-horizon LQR along ξ(t); see rr_arm.gains.finite_horizon_lqr.
 
-    A discrete-time result's K[n] and k0[n] are held between their sample
+    Its K(t) and k0(t) act on deviations from ξ(t), which are the task
+    error e(x, x̄(t)) to first order; the law applies them to e, with x0 the
+    reference signal x̄(t) (for a position task ξ is x̄ itself). A
+    discrete-time result's K[n] and k0[n] are held between their sample
     times, by time.
     """
     result = finite_horizon_lqr(
-        **vars(nominal),
+        path=nominal.design_path,
+        kinematics=nominal.kinematics,
+        joint_path=nominal.joint_path,
+        Q=nominal.Q,
+        R=nominal.R,
+        knot_period=nominal.knot_period,
         Qf=None if config.Qf is None else np.array(config.Qf, dtype=float),
         design_model=config.design_model,
         feedforward=config.feedforward,
@@ -320,7 +353,7 @@ def finite_horizon_law(config, nominal):
     K, k0 = held_trajectories(result)
     knots = {name: getattr(nominal, name) for name in ("path", "kinematics", "joint_path")}
     return TrackingLaw(
-        x0=result.x0,
+        x0=nominal.path,
         u0=result.u0,
         K=K,
         k0=k0,
@@ -328,6 +361,7 @@ def finite_horizon_law(config, nominal):
         schedule=make_finite_horizon_schedule(
             result=result, **knots, knot_period=nominal.knot_period
         ),
+        task=nominal.kinematics.task,
     )
 
 
@@ -446,16 +480,18 @@ def check_combination(config):
     )
 
 
-def synthesize(config, *, path, kinematics, joint_path, knot_period):
+def synthesize(config, *, path, kinematics, joint_path, knot_period, design_path=None):
     """The TrackingLaw that a checked ControllerConfig names, with its gains checked.
 
     Args:
         config: the ControllerConfig (rr_arm.controller), checked.
-        path: p(t), m×1 (m), from t = 0.
+        path: the reference signal (p(t) for a position task), from t = 0.
         kinematics: the *nominal* ArmKinematics, whose Jacobian designs the
             gains.
         joint_path: the nominal joint path θ̄(t) along the path.
         knot_period: the time between knots (s).
+        design_path: ξ(t) (rr_arm.trajectory.make_task_path); None for a
+            position task's, the path itself.
 
     Raises:
         RrArmError: a field of the config out of range (check_law_config),
@@ -485,6 +521,7 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period):
         config,
         Nominal(
             path=path,
+            design_path=path if design_path is None else design_path,
             kinematics=kinematics,
             joint_path=joint_path,
             knot_period=float(knot_period),

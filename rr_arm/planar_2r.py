@@ -92,7 +92,7 @@ class Planar2R(ArmModel):
         )
         return structure.with_values(self.link_lengths)
 
-    def solve_joint_path(self, *, path, trajectory):
+    def solve_joint_path(self, *, path, trajectory, design_path=None):
         """The analytic joint path, once the goal, the waypoints and the path are in the ring.
 
         Raises:

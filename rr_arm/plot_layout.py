@@ -14,7 +14,7 @@ import itertools
 
 import numpy as np
 
-from rr_arm.task import TASK_AXES
+from rr_arm.task import POSITION_AXES
 
 # Colors shared across figures.
 PATH_COLOR = "tab:green"
@@ -293,8 +293,9 @@ class TaskView:
     AZIMUTH, ELEVATION = np.radians(-60.0), np.radians(22.0)
 
     def __init__(self, task_coordinates):
-        self.task_coordinates = tuple(task_coordinates)
-        self._rows = [TASK_AXES.index(axis) for axis in self.task_coordinates]
+        # The positions of a pose task: what a figure of the arm shows.
+        self.task_coordinates = tuple(a for a in task_coordinates if a in POSITION_AXES)
+        self._rows = [POSITION_AXES.index(axis) for axis in self.task_coordinates]
         self.planar = len(self._rows) == 2
         if self.planar:
             self.matrix = np.zeros((2, 3))
@@ -317,8 +318,11 @@ class TaskView:
         return np.atleast_2d(points) @ self.matrix.T
 
     def task(self, points):
-        """Task-coordinate points (k×m, m) in the view (k×2); untracked coordinates at 0."""
-        points = np.atleast_2d(points)
+        """Signals' positions (k×m, m; a pose's quaternion ignored) in the view (k×2).
+
+        Untracked coordinates are at 0.
+        """
+        points = np.atleast_2d(points)[:, : len(self._rows)]
         world = np.zeros((len(points), 3))
         world[:, self._rows] = points
         return self.world(world)
@@ -348,7 +352,7 @@ class TaskView:
         low = np.minimum(labels.min(axis=0), 0.0) - 5.0
         high = np.maximum(labels.max(axis=0), 0.0) + 5.0
         area = DrawingArea(*(high - low))
-        for tip, label, axis in zip(tips - low, labels - low, TASK_AXES, strict=True):
+        for tip, label, axis in zip(tips - low, labels - low, POSITION_AXES, strict=True):
             area.add_artist(
                 FancyArrowPatch(
                     -low, tip, arrowstyle="-|>", mutation_scale=7, color="0.35", lw=1, shrinkA=0

@@ -117,8 +117,8 @@ def plot_configurations(result, kinematics, *, workspace=None, waypoints=(), ax=
 
 def _errors_mm(result):
     return (
-        1e3 * np.linalg.norm(result.ee_position - result.reference, axis=1),
-        1e3 * np.linalg.norm(result.ee_position - result.path, axis=1),
+        1e3 * result.task.distance(result.ee_position, result.reference),
+        1e3 * result.task.distance(result.ee_position, result.path),
     )
 
 
@@ -143,12 +143,15 @@ def plot_tracking(rows, *, fig=None):
         rows: a list of (title, SimulationResult), e.g. R = I and R = 0.1 I.
         fig: figure to draw on; a new one when None.
     """
+    pose = any(result.task.has_orientation for _, result in rows)
+    columns = 4 if pose else 3
     if fig is None:
-        fig = pyplot().figure(figsize=(15, 4 * len(rows)), layout="constrained")
-    axes = fig.subplots(len(rows), 3, sharex=True, sharey="col", squeeze=False)
-    letters = iter("abcdefghijkl")
+        fig = pyplot().figure(figsize=(5 * columns, 4 * len(rows)), layout="constrained")
+    axes = fig.subplots(len(rows), columns, sharex=True, sharey="col", squeeze=False)
+    letters = iter("abcdefghijklmnop")
     legends = []
-    for (title, result), (ax_error, ax_position, ax_joints) in zip(rows, axes, strict=True):
+    for (title, result), row_axes in zip(rows, axes, strict=True):
+        ax_error, ax_position, ax_joints = row_axes[:3]
         t = result.time
         to_reference, to_path = _errors_mm(result)
         ax_error.plot(t, to_reference, color=REFERENCE_COLOR, label="to the held knot |x − x̄|")
@@ -156,7 +159,7 @@ def plot_tracking(rows, *, fig=None):
         ax_error.set_ylabel("displacement error (mm)")
         ax_error.set_title(f"({next(letters)}) displacement error, {title}")
 
-        for axis, name in enumerate(result.task_coordinates):
+        for axis, name in enumerate(result.task.positions):
             color = AXIS_COLORS[name]
             ax_position.plot(t, result.ee_position[:, axis], color=color)
             ax_position.plot(t, result.path[:, axis], "--", color=color, lw=1, alpha=0.8)
@@ -175,12 +178,31 @@ def plot_tracking(rows, *, fig=None):
             ax_joints.plot(t, result.joint_positions[:, joint], label=f"θ{joint + 1}")
         ax_joints.set_ylabel("joint angle (rad)")
         ax_joints.set_title(f"({next(letters)}) joint angles, {title}")
-        handles = _position_legend_handles(result.task_coordinates)
+        handles = _position_legend_handles(result.task.positions)
         legends += [
             (ax_error, {}),
             (ax_position, {"handles": handles, "ncols": (2, 1, len(handles))}),
             (ax_joints, {"ncols": (1, result.joint_positions.shape[1])}),
         ]
+        if pose:
+            ax_angle = row_axes[3]
+            if result.task.has_orientation:
+                ax_angle.plot(
+                    t,
+                    np.degrees(result.task.angle(result.ee_position, result.reference)),
+                    color=REFERENCE_COLOR,
+                    label="to the reference",
+                )
+                ax_angle.plot(
+                    t,
+                    np.degrees(result.task.angle(result.ee_position, result.path)),
+                    color=PATH_COLOR,
+                    ls="--",
+                    label="to the path",
+                )
+                legends.append((ax_angle, {}))
+            ax_angle.set_ylabel("orientation error |r| (°)")
+            ax_angle.set_title(f"({next(letters)}) orientation error, {title}")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     place_legends(fig, legends)

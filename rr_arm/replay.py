@@ -7,7 +7,6 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
-from rr_arm.arm import AddArm
 from rr_arm.arm_models import make_arm_model
 
 
@@ -25,7 +24,7 @@ def AddJointReplay(*, builder, result, arm_config):
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     plant = MultibodyPlant(time_step=0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    AddArm(plant=plant, source=make_arm_model(arm_config).source, base_frame=arm_config.base_frame)
+    make_arm_model(arm_config).add_to(plant)
     plant.Finalize()
     joints = PiecewisePolynomial.FirstOrderHold(result.time, result.joint_positions.T)
     source = builder.AddNamedSystem("joint_positions_replay", TrajectorySource(joints))

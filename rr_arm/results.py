@@ -18,10 +18,23 @@ METRIC_NAMES = (
     "peak_joint_speed",
     "control_effort",
 )
+# The orientation metrics a pose task's run adds (degrees).
+ORIENTATION_METRIC_NAMES = (
+    "rms_orientation_error_to_path",
+    "max_orientation_error_to_path",
+    "final_orientation_error",
+)
 
 
 def csv_columns(task_coordinates=("x", "y"), num_joints=2):
-    """The CSV header: time, the task coordinates, each with _ref and _path, θ_i, u_i."""
+    """The CSV header: time, the tool's signal, with _ref and _path, θ_i, u_i.
+
+    The signal is the tracked positions (m, world frame) and, for a pose
+    task, ``qw, qx, qy, qz``: the unit quaternion (w first) of the tool
+    frame's orientation in the world (R_WT; the reference's for ``_ref`` and
+    ``_path``). A quaternion and its negative are the same orientation; the
+    tool's sign is the one Drake's RotationMatrix.ToQuaternion gives.
+    """
     task = (
         task_coordinates if isinstance(task_coordinates, TaskSpace) else TaskSpace(task_coordinates)
     )
@@ -45,11 +58,13 @@ class SimulationResult:
 
     Attributes:
         time: sample times (s), every ``log_period`` from 0 to the duration.
-        ee_position: the simulated arm's tracked point x (m), N×m.
-        reference: what the controller drives x towards (m), N×m: the held
-            knot's point x̄_{k+1}, or p(t). At a knot time t_k it is the newly
+        ee_position: the simulated arm's tool signal x (rr_arm.task.TaskSpace:
+            the tracked positions in m, then a pose task's quaternion), one
+            row per sample.
+        reference: what the controller drives x towards, as signals: the
+            held knot's x̄_{k+1}, or p(t). At a knot time t_k it is the newly
             held x̄_{k+1}: held over [t_k, t_{k+1}).
-        path: p(t), held at the goal after the trajectory ends (m), N×m.
+        path: p(t), held at the goal after the trajectory ends, as signals.
         joint_positions: θ (rad or m), N×n.
         joint_velocity_commands: u = θ_dot (rad/s or m/s), N×n.
         goal: the path's last point (m).
@@ -104,6 +119,12 @@ class SimulationResult:
         - ``peak_command_norm``: the largest |u| (rad/s).
         - ``peak_joint_speed``: the largest |u_i|, over all joints (rad/s).
         - ``control_effort``: ∫ |u|² dt, trapezoidal over the samples (rad²/s).
+
+        The distances are of the tracked positions. A pose task's run adds
+        ORIENTATION_METRIC_NAMES, the angle |r| of the tracked rotation
+        components (degrees): ``rms_orientation_error_to_path``,
+        ``max_orientation_error_to_path`` and ``final_orientation_error``
+        (to the goal's orientation, at the last sample).
         """
         to_reference = self.task.distance(self.ee_position, self.reference)
         to_path = self.task.distance(self.ee_position, self.path)
@@ -116,6 +137,17 @@ class SimulationResult:
             "peak_command_norm": float(np.sqrt(u_squared.max())),
             "peak_joint_speed": float(np.abs(self.joint_velocity_commands).max()),
             "control_effort": float(np.trapezoid(u_squared, self.time)),
+        } | self._orientation_metrics()
+
+    def _orientation_metrics(self):
+        if not self.task.has_orientation:
+            return {}
+        to_path = np.degrees(self.task.angle(self.ee_position, self.path))
+        final = np.degrees(self.task.angle(self.ee_position[-1], self.goal))
+        return {
+            "rms_orientation_error_to_path": float(np.sqrt(np.mean(to_path**2))),
+            "max_orientation_error_to_path": float(to_path.max()),
+            "final_orientation_error": float(final),
         }
 
     def convergence_note(self, *, tolerance=0.01):

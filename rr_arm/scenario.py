@@ -200,6 +200,9 @@ def _check_finite(value, path):
     elif isinstance(value, list):
         for i, item in enumerate(value):
             _check_finite(item, f"{path}[{i}]")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            _check_finite(item, f"{path}.{key}")
     elif isinstance(value, float) and not math.isfinite(value):
         raise RrArmError(f"{path}: must be a finite number, got {shown(value)}")
 
@@ -385,6 +388,13 @@ def _check_schema(value, schema, path):
                     return _check_schema(value, inner, path)
             raise RrArmError(f"{where}: must be {_type_name(schema)}, got {shown(value)}")
         _check_schema(value, alternatives[0], path)
+    elif origin is dict:
+        if not isinstance(value, dict):
+            raise RrArmError(f"{where}: must be a mapping of names to values, got {shown(value)}")
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise RrArmError(f"{where}: its keys must be names (strings), got {shown(key)}")
+            _check_schema(item, typing.get_args(schema)[1], f"{path}.{key}")
     elif origin is list:
         if not isinstance(value, list):
             raise RrArmError(f"{where}: must be {_type_name(schema)}, got {shown(value)}")

@@ -101,6 +101,41 @@ spatial_3r:
     R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
     design_model: report
 
+# An industrial-style 6R arm with a spherical wrist tracking the pose of its
+# flange `tool0`: a 0.39 m move while the tool, pointing down, turns 45° about
+# the vertical. The path law with feedforward tracks it (the report's held
+# knot lags its path by design). Q = I weighs 1 m like 1 rad: 1 mm like 0.057°.
+industrial_6r_pose:
+  <<: *report
+  arm:
+    model: package://rr_arm/models/industrial_6r.urdf
+    end_effector_frame: tool0
+    task_coordinates: [x, y, z, rx, ry, rz]
+    home: [0.0, -0.6, 1.4, 0.0, 0.77, 0.0]
+  trajectory:
+    goal: [0.42, 0.35, 0.27]
+    goal_orientation: [0.0, 1.57, 0.7853981633974483]
+    duration: 5.0
+    knot_period: 0.1
+  controller: {design_model: kinematic, reference: continuous, feedforward: true}
+
+# A redundant 7R arm in the shoulder-elbow-wrist layout tracking the pose of
+# its flange: a 0.39 m move while the tool tilts 45° about the world x axis.
+# Seven joints for six coordinates, resolved by the smallest joint motion.
+redundant_7r_pose:
+  <<: *report
+  arm:
+    model: package://rr_arm/models/redundant_7r.urdf
+    end_effector_frame: tool0
+    task_coordinates: [x, y, z, rx, ry, rz]
+    home: [0.0, 0.8, 0.0, 1.4, 0.0, 0.94, 0.0]
+  trajectory:
+    goal: [0.5, 0.3, 0.45]
+    goal_orientation: [2.356194490192345, 0.0015926535897931, 3.141592653589793]
+    duration: 5.0
+    knot_period: 0.1
+  controller: {design_model: kinematic, reference: continuous, feedforward: true}
+
 # The report's controller as it runs on an arm: sampled at 100 Hz on a
 # measurement 20 ms old with 1 mm of noise. `rr-arm margins` says how much
 # slower and later it may act.

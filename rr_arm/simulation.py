@@ -265,7 +265,7 @@ def simulate_closed_loop(closed_loop):
             f"simulation failed at t = {times[np.argmin(finite)]:.6g} s: the state is not finite"
         )
     joint_positions = continuous[closed_loop.joint_position_indices].T
-    ee_position = design.simulated_kinematics.symbolic.forward(joint_positions)
+    ee_position = design.simulated_kinematics.forwards(joint_positions)
     if measurements is None:
         reference = law.reference(times)
         commands = law.command(times, ee_position)

@@ -1,17 +1,31 @@
-"""The quintic-time-scaled Cartesian path as an exact PiecewisePolynomial, and its knots.
+"""The quintic-time-scaled path of the tool as PiecewisePolynomials, and its knots.
+
+A position task's path p(t) is exact: one degree-5 polynomial per segment. A
+pose task's tool also turns, along the geodesic between the orientations of
+consecutive points (a rotation about one world axis per segment) with the
+same time scaling as the position; its path (the signal of
+rr_arm.task.TaskSpace: positions, then the quaternion) is the cubic Hermite
+spline through its exact values and rates on the check grid, within 1e-12 of
+the geodesic. Its *design path* ξ(t) is exact again: the positions, and the
+rotation the tool has turned through since the start (rad, world frame),
+whose rate is the reference's angular velocity. The gains are designed along
+ξ; the law tracks the path.
 
 This module must not use ``from __future__ import annotations``: the scenario
 loader reads TrajectoryConfig's field types at run time.
 """
 
 import dataclasses
+import math
 
 import numpy as np
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.polynomial import Polynomial
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD
+from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD, shown
+from rr_arm.task import conjugate, exponential, quaternion_product, rotation_vector
 
 # s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, ascending coefficients: rest to rest, zero velocity
 # and acceleration at both ends.
@@ -29,6 +43,14 @@ class TrajectoryConfig:
     # Intermediate points [[x, y], ...] (m), visited in order. Each segment is a
     # rest-to-rest quintic; durations are in proportion to segment length.
     waypoints: list[list[float]] = dataclasses.field(default_factory=list)
+    # The tool's orientation at the goal, for a task that tracks any of rx,
+    # ry, rz: [roll, pitch, yaw] (rad) of the tool frame in the world (Drake's
+    # RollPitchYaw); null holds the home orientation.
+    goal_orientation: list[float] | None = None
+    # The tool's orientation at each waypoint ([roll, pitch, yaw], rad), one
+    # per waypoint; empty puts each on the geodesic from the home orientation
+    # to the goal's, in proportion to the path's length up to it.
+    waypoint_orientations: list[list[float]] = dataclasses.field(default_factory=list)
     # The time from the start to the goal (s).
     duration: float = 5.0
     # The time between knots (s); must divide duration.
@@ -66,6 +88,28 @@ def check_trajectory_config(config, *, task):
     task.check_point("trajectory.goal", config.goal)
     for i, waypoint in enumerate(config.waypoints):
         task.check_point(f"trajectory.waypoints[{i}]", waypoint)
+    orientations = [("trajectory.goal_orientation", config.goal_orientation)] + [
+        (f"trajectory.waypoint_orientations[{i}]", value)
+        for i, value in enumerate(config.waypoint_orientations)
+    ]
+    for field_name, value in orientations:
+        if value is None:
+            continue
+        if not task.has_orientation:
+            raise RrArmError(
+                f"{field_name}: needs a task that tracks the orientation (rx, ry or rz in "
+                f"arm.task_coordinates); leave it null or empty"
+            )
+        if len(value) != 3 or not all(abs(angle) <= 2.0 * math.pi for angle in value):
+            raise RrArmError(
+                f"{field_name}: must be [roll, pitch, yaw] in rad, each within ±2π, "
+                f"got {shown(value)}"
+            )
+    if config.waypoint_orientations and len(config.waypoint_orientations) != len(config.waypoints):
+        raise RrArmError(
+            f"trajectory.waypoint_orientations: must hold one orientation per waypoint "
+            f"({len(config.waypoints)}), or none, got {len(config.waypoint_orientations)}"
+        )
 
 
 def quintic_time_scaling(tau):
@@ -94,7 +138,7 @@ def segment_durations(*, points, duration):
     return duration * lengths / lengths.sum()
 
 
-def make_cartesian_path(*, points, duration):
+def make_cartesian_path(*, points, duration, timed_by=None):
     """The quintic-time-scaled straight-line path through ``points``, rest to rest.
 
     Each segment from points[i] to points[i + 1] is p(t) = a + (b − a) s(τ),
@@ -107,12 +151,14 @@ def make_cartesian_path(*, points, duration):
         points: the start, the waypoints and the goal, each m task
             coordinates in metres.
         duration: the total time (s).
+        timed_by: how many of the leading coordinates the segments' lengths,
+            and so their durations, are measured in; None for all.
 
     Returns:
         An m×1 PiecewisePolynomial p(t) (m).
     """
     points = np.asarray(points, dtype=float)
-    durations = segment_durations(points=points, duration=duration)
+    durations = segment_durations(points=points[:, :timed_by], duration=duration)
     breaks = np.concatenate([[0.0], np.cumsum(durations)])
     breaks[-1] = duration
     polynomials = []
@@ -130,9 +176,90 @@ def make_cartesian_path(*, points, duration):
 
 
 def make_path(config, *, start):
-    """The TrajectoryConfig's path from ``start`` (the home pose's tracked point) to the goal."""
+    """A position task's path from ``start`` (the home pose's tracked point) to the goal."""
     points = [np.asarray(start, dtype=float), *config.waypoints, config.goal]
     return make_cartesian_path(points=points, duration=config.duration)
+
+
+def quaternion_of(rpy):
+    """The unit quaternion (w, x, y, z) of a roll-pitch-yaw orientation (rad)."""
+    q = RotationMatrix(RollPitchYaw(np.asarray(rpy, dtype=float))).ToQuaternion()
+    return np.array([q.w(), q.x(), q.y(), q.z()])
+
+
+def make_task_path(config, *, task, start):
+    """The path and the design path of a TrajectoryConfig from the home pose's ``start`` signal.
+
+    Args:
+        config: the checked TrajectoryConfig.
+        task: the arm's TaskSpace.
+        start: the tool's signal at the home pose (TaskSpace.from_pose).
+
+    Returns:
+        (path, design_path): PiecewisePolynomials of the signal (rows
+        ``task.signal_size``) and of ξ (m rows). For a position task both are
+        p(t), the same object.
+    """
+    if not task.has_orientation:
+        path = make_path(config, start=start)
+        return path, path
+    start = np.asarray(start, dtype=float)
+    positions = np.array([task.position(start), *config.waypoints, config.goal], dtype=float)
+    quaternions = _orientations(config, positions, home=task.quaternion(start))
+    # The rotation of each segment (world frame) and the rotation turned through at each point.
+    turns = rotation_vector(quaternion_product(quaternions[1:], conjugate(quaternions[:-1])))
+    turned = np.vstack([np.zeros(3), np.cumsum(turns, axis=0)])
+    count = len(task.positions)
+    design_path = make_cartesian_path(
+        points=np.hstack([positions, turned[:, task.rotation_rows]]),
+        duration=config.duration,
+        timed_by=count,
+    )
+    position_path = make_cartesian_path(points=positions, duration=config.duration)
+    knots = knot_times(duration=config.duration, knot_period=config.knot_period)
+    times = check_times(duration=config.duration, knots=knots)
+    breaks = np.array(position_path.get_segment_times())
+    segment = np.clip(np.searchsorted(breaks, times, side="right") - 1, 0, len(turns) - 1)
+    tau = (times - breaks[segment]) / np.diff(breaks)[segment]
+    s, s_dot, _ = quintic_time_scaling(np.clip(tau, 0.0, 1.0))
+    q = quaternion_product(exponential(s[:, None] * turns[segment]), quaternions[segment])
+    omega = (s_dot / np.diff(breaks)[segment])[:, None] * turns[segment]
+    # q̇ = ½ ω ⊗ q for the world angular velocity ω.
+    q_dot = 0.5 * quaternion_product(np.hstack([np.zeros((len(times), 1)), omega]), q)
+    values = np.hstack([position_path.vector_values(times).T, q])
+    rates = np.hstack([position_path.derivative(1).vector_values(times).T, q_dot])
+    path = PiecewisePolynomial.CubicHermite(times, values.T, rates.T)
+    return path, design_path
+
+
+def _orientations(config, positions, *, home):
+    """The unit quaternion of the tool at each point: home, the waypoints', the goal's."""
+    goal = home if config.goal_orientation is None else quaternion_of(config.goal_orientation)
+    if np.dot(goal, home) < 0.0:
+        goal = -goal
+    if config.waypoint_orientations:
+        given = [quaternion_of(rpy) for rpy in config.waypoint_orientations]
+    else:
+        lengths = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+        fractions = np.cumsum(lengths)[:-1] / lengths.sum()
+        turn = rotation_vector(quaternion_product(goal, conjugate(home)))
+        given = [quaternion_product(exponential(f * turn), home) for f in fractions]
+    quaternions = [home]
+    # Each on the hemisphere of the one before, so that the path's quaternion is continuous.
+    for q in [*given, goal]:
+        quaternions.append(q if np.dot(q, quaternions[-1]) >= 0.0 else -q)
+    return np.array(quaternions)
+
+
+def check_times(*, duration, knots, spacing=PATH_CHECK_SPACING):
+    """Every ``spacing`` (s) from 0 to ``duration``, with the knot times merged in (s)."""
+    count = max(2, math.ceil(duration / spacing) + 1)
+    grid = np.linspace(0.0, duration, count)
+    # A grid time within a nanosecond of a knot gives way to the knot itself.
+    after = np.clip(np.searchsorted(knots, grid), 0, len(knots) - 1)
+    before = np.clip(after - 1, 0, len(knots) - 1)
+    nearest = np.minimum(np.abs(grid - knots[after]), np.abs(grid - knots[before]))
+    return np.union1d(grid[nearest > 1e-9], knots)
 
 
 def format_point(p, digits=6):

@@ -384,7 +384,8 @@ def test_numeric_ik_matches_the_analytic_two_link_path():
     analytic = make_joint_path(config, trajectory)
     assert type(numeric).__name__ == "SampledJointPath"
     assert type(analytic).__name__ == "AnalyticJointPath"
-    # The grid points and, between them, the Hermite spline (O(GRID⁴) error).
+    # The solved points every SOLVE_SPACING and, between them, the Hermite
+    # spline (O(SOLVE_SPACING⁴) error).
     for t in np.linspace(0.0, trajectory.duration, 5_003):
         np.testing.assert_allclose(numeric.value(t), analytic.value(t), rtol=0, atol=1e-9)
 

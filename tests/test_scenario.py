@@ -138,14 +138,26 @@ BAD_ARMS = [
     ("arm: {model: /no/such/arm.urdf}", r"arm\.model: /no/such/arm\.urdf cannot be read"),
     ("arm: {model: arm.obj}", r"arm\.model: must be a \.urdf or \.sdf file"),
     ("arm: {model: package://nobody/arm.urdf}", r"arm\.model: package://nobody/arm\.urdf cannot"),
-    ("arm: {task_coordinates: [y, x]}", r"arm\.task_coordinates: must be a non-empty subset"),
-    ("arm: {task_coordinates: [x, w]}", r"arm\.task_coordinates: must be a non-empty subset"),
-    ("arm: {task_coordinates: []}", r"arm\.task_coordinates: must be a non-empty subset"),
+    (
+        "arm: {task_coordinates: [y, x]}",
+        r"arm\.task_coordinates: must be a subset of x, y, z, rx, ry, rz in that order",
+    ),
+    (
+        "arm: {task_coordinates: [x, w]}",
+        r"arm\.task_coordinates: must be a subset of x, y, z, rx, ry, rz in that order",
+    ),
+    (
+        "arm: {task_coordinates: []}",
+        r"arm\.task_coordinates: must be a subset of x, y, z, rx, ry, rz in that order",
+    ),
     (
         "arm: {task_coordinates: [x, y, z]}\ntrajectory: {goal: [-0.5, 0.6, 0.0]}",
         r"arm\.task_coordinates: 3 coordinates \['x', 'y', 'z'\] are more than the 2 joints",
     ),
-    ("arm: {home: [0.1, 0.1, 0.1]}", r"arm\.home: must hold one position per joint \(2 for"),
+    (
+        "arm: {home: [0.1, 0.1, 0.1]}",
+        r"arm\.home: must hold one position per joint, 2 for .* in this order: joint1, joint2",
+    ),
     ("arm: {home: [7.0, 0.1]}", r"arm\.home\[0\]: 7 lies outside joint1's limits \[-6\.28"),
     (
         "arm: {model: package://rr_arm/models/planar_3r.urdf, link_lengths: [0.5, 0.5]}",

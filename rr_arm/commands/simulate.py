@@ -2,7 +2,8 @@
 
 Simulate one scenario, print its metrics, and write every sampled signal as
 CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; for
-other arms the task coordinates and joints it has).
+other arms the tracked positions and joints it has, and for a pose task the
+tool's quaternion qw,qx,qy,qz of its world orientation after the positions).
 """
 
 from rr_arm.commands.common import Command, Output, load
@@ -24,6 +25,10 @@ def run(args, outputs):
     print(f"  RMS error to reference  {metrics['rms_error_to_reference'] * 1e3:9.3f} mm")
     print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
     print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
+    if "max_orientation_error_to_path" in metrics:
+        print(f"  RMS orientation error   {metrics['rms_orientation_error_to_path']:9.3f} °")
+        print(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
+        print(f"  final orientation error {metrics['final_orientation_error']:9.3f} °")
     print(f"  peak joint speed        {metrics['peak_joint_speed']:9.3f} rad/s")
     notes = [result.convergence_note(), result.margins and result.margins.note()]
     if notes[0] and notes[1] and notes[1] in notes[0]:

@@ -1,0 +1,422 @@
+"""Pose tasks: the tool's orientation in the task, on the shipped 6R and 7R arms.
+
+Expectations are independent of the code under test: Drake's RotationMatrix
+and AngleAxis for the log map, Drake's PiecewiseQuaternionSlerp for the
+geodesic, finite differences for the Jacobians and the angular velocity,
+and Drake's CalcRelativeTransform of the logged joints for the logged pose.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from helpers import designed, run_cli
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.trajectories import PiecewiseQuaternionSlerp
+
+from rr_arm import RrArmError, load_scenario, make_design, simulate
+from rr_arm.arm import ArmConfig, EndEffectorOffset
+from rr_arm.arm_models import make_arm_model
+from rr_arm.law_systems import TaskError
+from rr_arm.task import TaskSpace, exponential, rotation_vector
+from rr_arm.trajectory import quintic_time_scaling
+
+POSE = ("x", "y", "z", "rx", "ry", "rz")
+ARMS = ("industrial_6r_pose", "redundant_7r_pose")
+
+
+def quaternion(R):
+    q = R.ToQuaternion()
+    return np.array([q.w(), q.x(), q.y(), q.z()])
+
+
+def rotation(q):
+    return RotationMatrix(Quaternion(np.asarray(q) / np.linalg.norm(q)))
+
+
+def drake_rotation_vector(R):
+    angle_axis = R.ToAngleAxis()
+    return angle_axis.angle() * angle_axis.axis()
+
+
+# 1. The orientation error: the log map, against Drake's angle-axis.
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-12, 1e-7, 0.4, 2.5, np.pi - 1e-6])
+def test_the_rotation_error_is_drakes_angle_axis_of_the_relative_rotation(angle):
+    rng = np.random.default_rng(int(1e3 * angle) + 1)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    R_ref = RotationMatrix(RollPitchYaw(rng.uniform(-3, 3, size=3)))
+    R_tool = RotationMatrix(AngleAxis(angle, axis)) @ R_ref
+    task = TaskSpace(POSE)
+    measured = np.concatenate([[0.1, 0.2, 0.3], quaternion(R_tool)])
+    reference = np.concatenate([[0.0, 0.2, 0.5], -quaternion(R_ref)])  # either sign
+    expected = angle * axis
+    if angle > 1e-3:
+        expected = drake_rotation_vector(R_tool @ R_ref.inverse())
+    error = task.error(measured, reference)
+    np.testing.assert_allclose(error[:3], [0.1, 0.0, -0.2], atol=1e-15)
+    np.testing.assert_allclose(error[3:], expected, rtol=0, atol=1e-9)
+    # Vectorized, the same to rounding.
+    batch = task.error(np.array([measured, measured]), np.array([reference, reference]))
+    np.testing.assert_allclose(batch, [error, error], rtol=0, atol=1e-14)
+    assert np.isclose(task.angle(measured, reference), angle, rtol=0, atol=1e-9)
+
+
+def test_a_subset_of_rotations_tracks_those_world_components():
+    R_ref = RotationMatrix(RollPitchYaw([0.2, -0.1, 0.3]))
+    R_tool = RotationMatrix(AngleAxis(0.3, [0.6, 0.0, 0.8])) @ R_ref
+    task = TaskSpace(("x", "z", "rz"))
+    error = task.error(
+        np.concatenate([[0.0, 0.0], quaternion(R_tool)]),
+        np.concatenate([[0.0, 0.0], quaternion(R_ref)]),
+    )
+    np.testing.assert_allclose(error, [0.0, 0.0, 0.3 * 0.8], atol=1e-12)
+
+
+def test_the_exponential_inverts_the_log_map_and_matches_drakes_angle_axis():
+    rng = np.random.default_rng(3)
+    for rotation_vector_in in [np.zeros(3), 1e-10 * np.ones(3), *rng.normal(size=(5, 3))]:
+        q = exponential(rotation_vector_in)
+        angle = np.linalg.norm(rotation_vector_in)
+        if angle > 0.0:
+            expected = RotationMatrix(AngleAxis(angle, rotation_vector_in / angle))
+            np.testing.assert_allclose(rotation(q).matrix(), expected.matrix(), atol=1e-14)
+        wrapped = rotation_vector_in
+        if angle > np.pi:
+            wrapped = rotation_vector_in * (1.0 - 2.0 * np.pi / angle)
+        np.testing.assert_allclose(rotation_vector(q), wrapped, atol=1e-12)
+
+
+@pytest.mark.parametrize("rotations", [("rx", "ry", "rz"), ("ry",), ("rx", "rz")])
+def test_the_compiled_task_error_is_the_numpy_one(rotations):
+    task = TaskSpace(("x", "y", "z", *rotations))
+    system = TaskError(task=task)
+    context = system.CreateDefaultContext()
+    rng = np.random.default_rng(len(rotations))
+    for angle in [0.0, 1e-11, 1e-5, 0.7, 3.1]:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        reference = np.concatenate([rng.normal(size=3), exponential(rng.normal(size=3))])
+        turned = exponential(angle * axis)
+        q = np.array(
+            [
+                *RotationMatrix(Quaternion(turned))
+                .multiply(rotation(reference[3:]))
+                .ToQuaternion()
+                .wxyz()
+            ]
+        )
+        measured = np.concatenate([rng.normal(size=3), -q if angle > 3 else q])
+        system.get_input_port().FixValue(context, np.concatenate([measured, reference]))
+        np.testing.assert_allclose(
+            system.get_output_port().Eval(context),
+            task.error(measured, reference),
+            rtol=0,
+            atol=1e-13,
+        )
+
+
+# 2. The reference: along the geodesic with the quintic time scaling.
+
+
+def test_the_reference_orientation_is_the_geodesic_under_the_quintic_time_scaling():
+    design = designed(name="redundant_7r_pose")
+    task, path, trajectory = design.task, design.path, design.scenario.trajectory
+    home = path.value(0.0)[:, 0]
+    goal_rotation = RotationMatrix(RollPitchYaw(trajectory.goal_orientation))
+    slerp = PiecewiseQuaternionSlerp(
+        [0.0, 1.0], [Quaternion(task.quaternion(home)), goal_rotation.ToQuaternion()]
+    )
+    duration = trajectory.duration
+    for t in [0.0, 0.37, 1.0, 2.5, 3.9, duration]:
+        s, _, _ = quintic_time_scaling(t / duration)
+        expected = slerp.orientation(float(s)).rotation()
+        actual = rotation(task.quaternion(path.value(t)[:, 0]))
+        np.testing.assert_allclose(actual.matrix(), expected, rtol=0, atol=1e-12)
+    # Halfway the tool has turned half of the way, about the same axis.
+    half = rotation(task.quaternion(path.value(duration / 2)[:, 0]))
+    whole = drake_rotation_vector(goal_rotation @ rotation(task.quaternion(home)).inverse())
+    np.testing.assert_allclose(
+        drake_rotation_vector(half @ rotation(task.quaternion(home)).inverse()),
+        0.5 * whole,
+        atol=1e-12,
+    )
+    assert np.isclose(np.linalg.norm(whole), np.pi / 4, atol=1e-9)
+
+
+def test_the_design_path_turns_at_the_references_angular_velocity():
+    design = designed(name="industrial_6r_pose")
+    task, path, rates = design.task, design.path, design.design_path.derivative(1)
+    h = 1e-6
+    for t in [0.3, 1.7, 2.5, 4.2]:
+        before = rotation(task.quaternion(path.value(t - h)[:, 0]))
+        after = rotation(task.quaternion(path.value(t + h)[:, 0]))
+        omega = drake_rotation_vector(after @ before.inverse()) / (2 * h)
+        np.testing.assert_allclose(rates.value(t)[3:, 0], omega, rtol=0, atol=1e-7)
+        signal_rate = path.derivative(1).value(t)[:, 0]
+        np.testing.assert_allclose(
+            task.rate(path.value(t)[:, 0], signal_rate)[3:], omega, rtol=0, atol=1e-7
+        )
+
+
+# 3. The new arms' kinematics: forward kinematics and the spatial Jacobian.
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_the_task_jacobian_is_the_derivative_of_the_pose(name):
+    kinematics = make_design(load_scenario(name=name)).kinematics
+    rng = np.random.default_rng(7)
+    theta = kinematics.home_joint_positions + rng.uniform(-0.3, 0.3, kinematics.num_joints)
+    J = kinematics.jacobian(theta)
+    signal = kinematics.forward(theta)
+    h = 1e-6
+    for j in range(kinematics.num_joints):
+        step = np.zeros(kinematics.num_joints)
+        step[j] = h
+        plus, minus = kinematics.forward(theta + step), kinematics.forward(theta - step)
+        np.testing.assert_allclose(J[:3, j], (plus[:3] - minus[:3]) / (2 * h), atol=1e-8)
+        turn = rotation(plus[3:]) @ rotation(minus[3:]).inverse()
+        np.testing.assert_allclose(J[3:, j], drake_rotation_vector(turn) / (2 * h), atol=1e-8)
+    # The signal's quaternion is the tool frame's orientation from the plant.
+    plant = kinematics.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, theta)
+    X_WT = plant.CalcRelativeTransform(context, plant.world_frame(), plant.GetFrameByName("tool0"))
+    np.testing.assert_allclose(signal[:3], X_WT.translation(), atol=1e-15)
+    np.testing.assert_allclose(rotation(signal[3:]).matrix(), X_WT.rotation().matrix(), atol=1e-15)
+
+
+def test_the_six_joint_arms_forward_kinematics_in_closed_form():
+    # joint1 about z, joint2 and joint3 pitching about y, joint4 rolling about
+    # x, joint5 pitching, joint6 rolling: the flange 0.1 m past joint5.
+    kinematics = make_design(load_scenario(name="industrial_6r_pose")).kinematics
+    theta = np.array([0.3, -0.5, 1.2, 0.4, 0.7, -0.2])
+
+    def Rz(a):
+        return RotationMatrix.MakeZRotation(a)
+
+    def Ry(a):
+        return RotationMatrix.MakeYRotation(a)
+
+    def Rx(a):
+        return RotationMatrix.MakeXRotation(a)
+
+    X = RigidTransform(Rz(theta[0]), [0, 0, 0])
+    for R, offset in [
+        (Ry(theta[1]), [0, 0, 0.3]),
+        (Ry(theta[2]), [0.4, 0, 0]),
+        (Rx(theta[3]), [0.15, 0, 0]),
+        (Ry(theta[4]), [0.2, 0, 0]),
+        (Rx(theta[5]), [0.08, 0, 0]),
+    ]:
+        X = X @ RigidTransform(R, offset)
+    X = X @ RigidTransform([0.02, 0, 0])
+    signal = kinematics.forward(theta)
+    np.testing.assert_allclose(signal[:3], X.translation(), atol=1e-14)
+    np.testing.assert_allclose(rotation(signal[3:]).matrix(), X.rotation().matrix(), atol=1e-14)
+
+
+# 4. Diagram level: the shipped arms track a pose.
+
+
+@pytest.fixture(scope="module", params=ARMS)
+def pose_runs(request):
+    scenario = load_scenario(name=request.param)
+    runs = {}
+    for implementation in ("leaf_system", "compiled"):
+        controller = dataclasses.replace(scenario.controller, implementation=implementation)
+        design = make_design(dataclasses.replace(scenario, controller=controller))
+        runs[implementation] = (design, simulate(design.scenario))
+    return runs
+
+
+def test_each_arm_holds_the_tools_pose_along_the_path_and_reaches_the_goal(pose_runs):
+    design, result = pose_runs["leaf_system"]
+    metrics = result.metrics()
+    # Path law and feedforward: within a micrometre and a thousandth of a
+    # degree of the moving pose, while the tool turns 45°.
+    assert metrics["max_error_to_path"] < 1e-6
+    assert metrics["max_orientation_error_to_path"] < 1e-3
+    assert metrics["final_error"] < 1e-6
+    assert metrics["final_orientation_error"] < 1e-3
+    start, goal = result.path[0], result.path[-1]
+    assert np.degrees(design.task.angle(goal, start)) == pytest.approx(45.0, abs=1e-6)
+    assert np.linalg.norm(goal[:3] - start[:3]) > 0.35
+
+
+def test_the_logged_pose_is_the_plants_pose_of_the_logged_joints(pose_runs):
+    design, result = pose_runs["leaf_system"]
+    plant = design.kinematics.plant
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName("tool0")
+    for i in range(0, len(result.time), 37):
+        plant.SetPositions(context, result.joint_positions[i])
+        X_WT = plant.CalcRelativeTransform(context, plant.world_frame(), frame)
+        np.testing.assert_allclose(result.ee_position[i, :3], X_WT.translation(), atol=1e-14)
+        np.testing.assert_allclose(
+            rotation(result.ee_position[i, 3:]).matrix(), X_WT.rotation().matrix(), atol=1e-14
+        )
+
+
+def test_both_implementations_track_the_same_pose(pose_runs):
+    _, leaf = pose_runs["leaf_system"]
+    _, compiled = pose_runs["compiled"]
+    task = leaf.task
+    assert task.distance(leaf.ee_position, compiled.ee_position).max() < 1e-9
+    assert task.angle(leaf.ee_position, compiled.ee_position).max() < 1e-9
+    np.testing.assert_allclose(
+        leaf.joint_velocity_commands, compiled.joint_velocity_commands, rtol=0, atol=1e-8
+    )
+
+
+def test_the_reports_law_on_a_pose_task_trails_the_path_and_then_reaches_the_goal():
+    scenario = load_scenario(
+        name="industrial_6r_pose",
+        text="controller: {design_model: report, reference: knots, feedforward: false}",
+    )
+    result = simulate(scenario)
+    metrics = result.metrics()
+    # It holds the next knot, 5% of the path ahead: it lags by design.
+    assert 0.02 < metrics["max_error_to_path"] < 0.1
+    assert metrics["final_error"] < 2e-3
+    assert metrics["final_orientation_error"] < 0.1
+
+
+def test_a_pose_runs_csv_holds_the_tools_quaternion(tmp_path):
+    result = simulate(load_scenario(name="industrial_6r_pose"))
+    result.to_csv(tmp_path / "run.csv")
+    header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
+    assert header[:8] == ["time", "x", "y", "z", "qw", "qx", "qy", "qz"]
+    assert header[8:15] == ["x_ref", "y_ref", "z_ref", "qw_ref", "qx_ref", "qy_ref", "qz_ref"]
+    data = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(np.linalg.norm(data[:, 4:8], axis=1), 1.0, atol=1e-10)
+
+
+# 5. The tool offset and locked joints.
+
+
+def test_the_tool_offset_is_the_end_effector_frame_moved_by_it():
+    base = dict(
+        model="package://rr_arm/models/redundant_7r.urdf",
+        end_effector_frame="tool0",
+        task_coordinates=list(POSE),
+        home=[0.1, 0.8, 0.2, 1.4, -0.3, 0.94, 0.5],
+    )
+    offset = EndEffectorOffset(xyz=[0.01, -0.02, 0.1], rpy=[0.1, 0.2, 0.5])
+    plain = make_arm_model(ArmConfig(**base)).kinematics()
+    tool = make_arm_model(ArmConfig(**base, end_effector_offset=offset)).kinematics()
+    theta = plain.home_joint_positions
+    flange = plain.forward(theta)
+    X_WE = RigidTransform(rotation(flange[3:]), flange[:3])
+    expected = X_WE @ RigidTransform(RollPitchYaw(offset.rpy), offset.xyz)
+    signal = tool.forward(theta)
+    np.testing.assert_allclose(signal[:3], expected.translation(), atol=1e-15)
+    np.testing.assert_allclose(
+        rotation(signal[3:]).matrix(), expected.rotation().matrix(), atol=1e-15
+    )
+
+
+def test_a_locked_joint_is_held_out_of_the_task_at_its_position():
+    base = dict(
+        model="package://rr_arm/models/redundant_7r.urdf",
+        end_effector_frame="tool0",
+        task_coordinates=list(POSE),
+    )
+    full = make_arm_model(ArmConfig(**base, home=[0, 0.8, 0, 1.4, 0, 0.94, 0])).kinematics()
+    locked = make_arm_model(
+        ArmConfig(**base, locked_joints={"joint3": 0.3}, home=[0, 0.8, 1.4, 0, 0.94, 0])
+    ).kinematics()
+    assert locked.joint_names == ("joint1", "joint2", "joint4", "joint5", "joint6", "joint7")
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        theta = rng.uniform(-1, 1, 6)
+        np.testing.assert_allclose(
+            locked.forward(theta), full.forward(np.insert(theta, 2, 0.3)), atol=1e-15
+        )
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "arm: {home: [0, 1]}",
+            "arm.home: must hold one position per joint, 7 for "
+            "package://rr_arm/models/redundant_7r.urdf in this order: joint1, joint2, joint3, "
+            "joint4, joint5, joint6, joint7; got 2",
+        ),
+        (
+            "arm: {locked_joints: {elbow: 0.1}}",
+            "arm.locked_joints: package://rr_arm/models/redundant_7r.urdf has no joint 'elbow'",
+        ),
+        (
+            "arm: {locked_joints: {joint2: 3.0}}",
+            "arm.locked_joints.joint2: must lie within the joint's limits [-2.09, 2.09], got 3.0",
+        ),
+        (
+            "arm: {end_effector_offset: {xyz: [0, 0]}}",
+            "arm.end_effector_offset.xyz: must be 3 numbers",
+        ),
+        (
+            "trajectory: {goal_orientation: [0, 1]}",
+            "trajectory.goal_orientation: must be [roll, pitch, yaw] in rad",
+        ),
+        (
+            "trajectory: {waypoints: [[0.5, 0.1, 0.4]], waypoint_orientations: [[0, 0, 0], "
+            "[0, 0, 1]]}",
+            "trajectory.waypoint_orientations: must hold one orientation per waypoint (1)",
+        ),
+        (
+            "arm: {task_coordinates: [rx, ry]}",
+            "arm.task_coordinates: must be a subset of x, y, z, rx, ry, rz in that order with "
+            "at least one of x, y, z",
+        ),
+    ],
+)
+def test_bad_pose_fields_are_one_line_each(text, message):
+    result = run_cli("simulate", "--scenario-name", "redundant_7r_pose", "--scenario-text", text)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert message in result.stderr
+
+
+def test_an_orientation_for_a_position_task_is_refused():
+    with pytest.raises(RrArmError, match="trajectory.goal_orientation: needs a task that tracks"):
+        load_scenario(name="spatial_3r", text="trajectory: {goal_orientation: [0, 0, 0]}")
+
+
+def test_a_waypoint_orientation_is_visited():
+    scenario = load_scenario(
+        name="redundant_7r_pose",
+        text=(
+            "trajectory: {waypoints: [[0.6, 0.15, 0.35]], waypoint_orientations: [[3.0, 0.2, 3.1]]}"
+        ),
+    )
+    design = make_design(scenario)
+    breaks = design.design_path.get_segment_times()
+    at_waypoint = design.path.value(breaks[1])[:, 0]
+    np.testing.assert_allclose(at_waypoint[:3], [0.6, 0.15, 0.35], atol=1e-12)
+    np.testing.assert_allclose(
+        rotation(at_waypoint[3:]).matrix(),
+        RotationMatrix(RollPitchYaw([3.0, 0.2, 3.1])).matrix(),
+        atol=1e-12,
+    )
+
+
+def test_a_pose_task_is_refused_by_the_position_only_api():
+    from rr_arm import AddTvlqrController, ControllerConfig
+
+    design = designed(name="industrial_6r_pose")
+    with pytest.raises(RrArmError, match="for a pose task make a Design"):
+        AddTvlqrController(
+            builder=DiagramBuilder(),
+            plant=design.kinematics.plant,
+            end_effector_frame=design.kinematics.end_effector_frame,
+            task_coordinates=list(POSE),
+            path=design.path,
+            config=ControllerConfig(),
+            knot_period=0.1,
+        )
