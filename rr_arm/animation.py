@@ -206,9 +206,12 @@ def write_animation(scenario, paths, *, fps=DEFAULT_FPS, progress=None):
     """
     from rr_arm.design import make_design
     from rr_arm.files import atomic_output, write_text_atomically
+    from rr_arm.model_files import drawing_source
     from rr_arm.simulation import simulate_design
 
     design = make_design(scenario)
+    # What the drawing needs (meshes it can draw) before the simulation.
+    drawing_source(design.simulated_arm.source)
     result = simulate_design(design)
     arm = design.simulated_arm.config
     if paths[0].suffix.lower() == ".html":

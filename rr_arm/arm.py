@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.parsing import PackageMap, Parser
+from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, FrameIndex
 
@@ -28,6 +28,14 @@ from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, moving_joints
 from rr_arm.limits import shown, shown_text
+from rr_arm.model_files import (
+    MODEL_SUFFIXES,
+    check_packages,
+    expand_xacro,
+    make_package_map,
+    model_error,
+    resolve_url,
+)
 from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
@@ -46,12 +54,16 @@ class EndEffectorOffset:
 
 @dataclasses.dataclass
 class ArmConfig:
-    # The arm's model: a URDF or SDF file path, or a package:// URL
+    # The arm's model: a URDF, SDF or xacro file path, or a package:// URL
     # (package://rr_arm/models/... for the shipped arms, package://drake/...
-    # for Drake's own models).
+    # for Drake's own models). xacro needs the extra rr_arm[models].
     model: str = RR_ARM_MODEL
+    # Packages that package:// URLs and $(find …) in the model name, beyond
+    # those found on their own ({name: folder}): the package.xml files in the
+    # model's folder and above it, and ROS_PACKAGE_PATH (rr_arm.model_files).
+    packages: dict[str, str] = dataclasses.field(default_factory=dict)
     # The model's frame that is welded to the world (unless the model welds it
-    # already).
+    # already); `world` for a model whose joints hang from a link named world.
     base_frame: str = "base"
     # The model's frame that carries the tool; its origin is the tracked
     # point unless end_effector_offset moves it.
@@ -88,6 +100,7 @@ class ArmConfig:
 def check_arm_config(config):
     """Raises RrArmError naming the ArmConfig field that is out of range (no model is read)."""
     TaskSpace(config.task_coordinates)
+    check_packages(config.packages)
     offset = config.end_effector_offset
     if offset is not None:
         for name, values, bound, unit in (
@@ -110,12 +123,6 @@ def models_directory():
     return resources.files("rr_arm") / "models"
 
 
-def _package_xml():
-    # The package rr_arm is the Python package's folder, so that
-    # package://rr_arm/models/... names the shipped models.
-    return str(resources.files("rr_arm") / "package.xml")
-
-
 @dataclasses.dataclass(frozen=True)
 class ModelSource:
     """Where a model comes from: a file, or a model's text.
@@ -123,15 +130,28 @@ class ModelSource:
     Attributes:
         name: the scenario's ``model`` string, for messages.
         filename: the model file, or None for ``text``.
-        text: the model's URDF text (the 2R's, rewritten), or None for ``filename``.
+        text: the model's URDF text (the 2R's, rewritten; a xacro file's
+            expansion), or None for ``filename``.
         digest: a hash of the model's content, so that anything kept for a
             model is never reused for a changed file.
+        packages: the scenario's arm.packages, as (name, folder) pairs.
+        origin: the file the model came from (a xacro file for its
+            expansion), whose folders are searched for package.xml files;
+            None for none.
+        text_format: ``text``'s format, urdf or sdf.
     """
 
     name: str
     filename: str | None
     text: str | None
     digest: str
+    packages: tuple = ()
+    origin: str | None = None
+    text_format: str = "urdf"
+
+    def package_map(self):
+        """The PackageMap of the model's package:// URLs (rr_arm.model_files)."""
+        return make_package_map(self.packages, self.origin)
 
 
 def text_source(name, text):
@@ -139,40 +159,34 @@ def text_source(name, text):
     return ModelSource(name, None, text, hashlib.sha1(text.encode()).hexdigest())
 
 
-def file_source(name):
-    """Finds and reads a model file or package URL once.
+def file_source(name, *, packages=()):
+    """Finds and reads a model file or package URL once; expands a xacro file.
+
+    Args:
+        name: the scenario's ``arm.model``.
+        packages: the scenario's arm.packages, as (name, folder) pairs.
 
     Raises:
-        RrArmError: the file is missing or unreadable, or a package is unknown.
+        RrArmError: the file is missing or unreadable, a package is unknown
+            (or only downloadable), or a xacro file does not expand.
     """
+    packages = tuple(packages)
+    filename = name
     if name.startswith("package://"):
-        try:
-            filename = _package_map().ResolveUrl(name)
-        except RuntimeError as e:
-            raise RrArmError(
-                f"arm.model: {shown_text(name)} cannot be found: {_first_line(e)}"
-            ) from None
-    else:
-        filename = name
+        filename = resolve_url(make_package_map(packages), name)
     path = Path(filename)
-    if path.suffix.lower() not in (".urdf", ".sdf"):
-        raise RrArmError(f"arm.model: must be a .urdf or .sdf file, got {shown_text(name)}")
+    if path.suffix.lower() not in MODEL_SUFFIXES:
+        raise RrArmError(f"arm.model: must be a .urdf, .sdf or .xacro file, got {shown_text(name)}")
     try:
         content = path.read_bytes()
     except OSError as e:
         raise RrArmError(f"arm.model: {shown_text(name)} cannot be read ({e.strerror})") from None
-    return ModelSource(name, str(path.resolve()), None, hashlib.sha1(content).hexdigest())
-
-
-def _package_map():
-    package_map = PackageMap()
-    package_map.AddPackageXml(_package_xml())
-    return package_map
-
-
-def _first_line(error):
-    text = str(error).strip()
-    return text.splitlines()[0] if text else type(error).__name__
+    origin = str(path.resolve())
+    if path.suffix.lower() == ".xacro":
+        text = expand_xacro(path, name=name, package_map=make_package_map(packages, origin))
+        digest = hashlib.sha1(text.encode()).hexdigest()
+        return ModelSource(name, None, text, digest, packages, origin)
+    return ModelSource(name, origin, None, hashlib.sha1(content).hexdigest(), packages, origin)
 
 
 def AddArm(*, plant, source, base_frame, model_name=None):
@@ -194,28 +208,32 @@ def AddArm(*, plant, source, base_frame, model_name=None):
             has no such base frame.
     """
     parser = Parser(plant, model_name) if model_name else Parser(plant)
-    parser.package_map().AddPackageXml(_package_xml())
+    parser.package_map().AddMap(source.package_map())
     try:
         if source.text is not None:
-            models = parser.AddModelsFromString(source.text, "urdf")
+            models = parser.AddModelsFromString(source.text, source.text_format)
         else:
             models = parser.AddModels(file_name=source.filename)
     except Exception as e:
-        raise RrArmError(
-            f"arm.model: {shown_text(source.name)} does not parse: {_first_line(e)}"
-        ) from None
+        raise model_error(e, name=source.name) from None
     if len(models) != 1:
         raise RrArmError(
             f"arm.model: {shown_text(source.name)} holds {len(models)} models; "
             f"it must hold exactly one arm"
         )
     (model,) = models
+    if base_frame == "world":
+        # The model's own joints to its link named world attach it.
+        return model
     if not plant.HasFrameNamed(base_frame, model):
         raise RrArmError(
             f"arm.base_frame: {shown_text(source.name)} has no frame {shown(base_frame)}; "
             f"its frames are {_frame_names(plant, model)}"
         )
     base = plant.GetFrameByName(base_frame, model)
+    if base.body().index() == plant.world_body().index():
+        # A frame on the world: the model is attached where it says.
+        return model
     parents = [
         plant.get_joint(index)
         for index in plant.GetJointIndices(model)
@@ -321,7 +339,7 @@ class ArmModel:
         self._kinematics = None
 
     def _make_source(self):
-        return file_source(self.config.model)
+        return file_source(self.config.model, packages=sorted(self.config.packages.items()))
 
     @property
     def name(self):
@@ -343,8 +361,11 @@ class ArmModel:
                     f"{RR_ARM_MODEL}) only; with arm.model {config.model} leave it null{hint}"
                 )
 
-    def add_to(self, plant):
+    def add_to(self, plant, *, source=None):
         """Adds the arm to ``plant`` (not finalized): its model, welded base, locks and tool frame.
+
+        ``source`` is the ModelSource to parse (rr_arm.model_files.drawing_source
+        for a drawing); None for the model's own.
 
         Returns:
             The model instance.
@@ -354,7 +375,7 @@ class ArmModel:
                 unknown, of an unsupported type, or locked outside its limits.
         """
         config = self.config
-        model = AddArm(plant=plant, source=self.source, base_frame=config.base_frame)
+        model = AddArm(plant=plant, source=source or self.source, base_frame=config.base_frame)
         for name, position in config.locked_joints.items():
             _lock_joint(plant, model, name, position, source=self.source)
         offset = config.end_effector_offset

@@ -39,6 +39,20 @@ PER_RUN_CACHES = ("laws",)
 # (51, 501 and 5,001 knots) and the shipped arms.
 KNOT_PERIODS = (0.1, 0.01, 0.001)
 ARMS = ("report", "planar_3r", "spatial_3r")
+# Load, design and simulate from nothing, by joints and task: (label,
+# scenario, text merged over it).
+_POSITION_ONLY = "arm: {task_coordinates: [x, y, z]}\ntrajectory: {goal_orientation: null}"
+JOINT_TASKS = (
+    ("2 joints, x y", "report", None),
+    ("3 joints, x y", "planar_3r", None),
+    ("3 joints, x y z", "spatial_3r", None),
+    ("6 joints, x y z", "industrial_6r_pose", _POSITION_ONLY),
+    ("6 joints, pose", "industrial_6r_pose", None),
+    ("7 joints, x y z", "redundant_7r_pose", _POSITION_ONLY),
+    ("7 joints, pose", "redundant_7r_pose", None),
+)
+# Everything a load and design make, cleared before each timed one.
+FROM_NOTHING_CACHES = ("nominal_geometry", "laws")
 
 _COLD_START = (
     "import time; start = time.perf_counter(); import rr_arm; "
@@ -259,6 +273,42 @@ def _case_breakdown(base, cases=20):
     }
 
 
+def _joint_tasks(repeats, scipy_loop):
+    """load_scenario + make_design, and simulate, for each of JOINT_TASKS, from nothing.
+
+    Interleaved with the scipy loop of the report; the ratio is load, design
+    and simulate together against it.
+    """
+    from rr_arm.design import make_design
+    from rr_arm.scenario import load_scenario
+    from rr_arm.simulation import simulate_design
+
+    def design_of(name, text):
+        return make_design(load_scenario(name=name, text=text))
+
+    timings = {label: ([], []) for label, _, _ in JOINT_TASKS}
+    scipy = []
+    for _, name, text in JOINT_TASKS:
+        simulate_design(design_of(name, text))  # warm-up
+    for _ in range(repeats):
+        for label, name, text in JOINT_TASKS:
+            caches.clear(*FROM_NOTHING_CACHES)
+            elapsed, design = _timed(lambda name=name, text=text: design_of(name, text))
+            timings[label][0].append(elapsed)
+            timings[label][1].append(_timed(lambda design=design: simulate_design(design))[0])
+        scipy.append(_timed(lambda: scipy_loop(rtol=1e-6, atol=1e-6))[0])
+    baseline = _stats(scipy)
+    rows = {}
+    for label, (designs, simulations) in timings.items():
+        total = [d + s for d, s in zip(designs, simulations, strict=True)]
+        rows[label] = {
+            "load_and_design": _stats(designs),
+            "simulate": _stats(simulations),
+            "ratio_to_scipy_loop": _stats(total)["median_s"] / baseline["median_s"],
+        }
+    return {"scipy_loop": baseline, "tasks": rows}
+
+
 def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
     """Runs every measurement; returns a JSON-ready dict."""
     try:
@@ -374,6 +424,8 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
         },
     }
 
+    joint_tasks = _joint_tasks(1 if quick else 3, scipy_loop)
+
     cold = []
     for _ in range(cold_starts):
         completed = subprocess.run(
@@ -398,6 +450,7 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
         "synthesis_finite_horizon": finite_horizon,
         "monte_carlo": monte_carlo,
         "cost_growth": cost_growth,
+        "joint_tasks": joint_tasks,
         "cold_start_import_to_first_simulate": _stats(cold),
     }
 
@@ -466,6 +519,16 @@ def format_benchmarks(report):
                 f"    {label} {key:<12} "
                 + " / ".join(f"{stats[name]['median_s'] * 1e3:.1f}" for name in IMPLEMENTATIONS)
             )
+    joint_tasks = report["joint_tasks"]
+    lines.append(
+        "  from nothing, median ms: load + design / simulate, and both against the scipy loop "
+        f"({joint_tasks['scipy_loop']['median_s'] * 1e3:.1f} ms, interleaved):"
+    )
+    for label, stats in joint_tasks["tasks"].items():
+        lines.append(
+            f"    {label:<18} {stats['load_and_design']['median_s'] * 1e3:8.1f} / "
+            f"{stats['simulate']['median_s'] * 1e3:7.1f}   {stats['ratio_to_scipy_loop']:5.1f}×"
+        )
     lines.append(
         line("cold start: import → first simulate", report["cold_start_import_to_first_simulate"])
     )

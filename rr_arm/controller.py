@@ -68,8 +68,10 @@ class ControllerConfig:
     # (1/m²); null means the goal's infinite-horizon cost-to-go.
     Qf: list[list[float]] | None = None
     # The largest joint speed |u_i| the arm accepts (rad/s or m/s), applied by
-    # a Drake Saturation block; null means unlimited.
-    max_joint_speed: float | None = None
+    # a Drake Saturation block: one number for every joint, one per joint, or
+    # urdf for the velocity limits the model's joints declare. null means
+    # unlimited.
+    max_joint_speed: list[float] | float | str | None = None
     # How the law is computed: leaf_system (the law's Python LeafSystem) or
     # compiled (the same law from the same gains in Drake's C++ systems, with
     # Python only at knot switches). null means leaf_system for a single run
@@ -95,11 +97,37 @@ def check_controller_config(config, *, knot_period):
             f"controller.implementation: must be null or one of {', '.join(IMPLEMENTATIONS)}, "
             f"got {shown(config.implementation)}"
         )
-    if config.max_joint_speed is not None and not 0.0 < config.max_joint_speed < math.inf:
-        raise RrArmError(
-            f"controller.max_joint_speed: must be positive and finite, got {config.max_joint_speed}"
-        )
+    check_max_joint_speed(config.max_joint_speed)
     check_control_period(config.control_period, knot_period=knot_period)
+
+
+def check_max_joint_speed(limit, *, num_joints=None):
+    """Raises unless the joint speed limit is None, urdf, or positive and finite (one per joint)."""
+    if limit is None or limit == "urdf":
+        return
+    if isinstance(limit, str):
+        raise RrArmError(
+            f"controller.max_joint_speed: must be a number, a list of numbers or urdf, "
+            f"got {shown(limit)}"
+        )
+    values = limit if isinstance(limit, list) else [limit]
+    for value in values:
+        if not 0.0 < value < math.inf:
+            raise RrArmError(
+                f"controller.max_joint_speed: must be positive and finite, got {shown(limit)}"
+            )
+    if isinstance(limit, list) and num_joints is not None and len(limit) != num_joints:
+        raise RrArmError(
+            f"controller.max_joint_speed: must hold one limit per joint ({num_joints}), "
+            f"got {len(limit)}"
+        )
+
+
+def joint_speed_limits(limit, num_joints):
+    """The checked, resolved max_joint_speed as one limit per joint, or None."""
+    if limit is None:
+        return None
+    return np.broadcast_to(np.asarray(limit, dtype=float), (num_joints,)).copy()
 
 
 def check_control_period(period, *, knot_period):
@@ -220,7 +248,7 @@ def AddTrackingLaw(*, builder, law, config, name):
         ports.reference = holds["reference"].get_output_port()
         ports.measurement = holds["measurement"].get_output_port()
     if config.max_joint_speed is not None:
-        limit = np.full(n, config.max_joint_speed)
+        limit = joint_speed_limits(config.max_joint_speed, n)
         saturation = builder.AddNamedSystem(f"{name}_joint_speed_limit", Saturation(-limit, limit))
         builder.Connect(ports.joint_velocity_command, saturation.get_input_port())
         ports.joint_velocity_command = saturation.get_output_port()

@@ -25,7 +25,11 @@ import numpy as np
 from rr_arm.arm import ArmModel
 from rr_arm.arm_models import NominalGeometry, make_arm_model, nominal_geometry
 from rr_arm.caches import Cache
-from rr_arm.controller import check_controller_config, resolved_implementation
+from rr_arm.controller import (
+    check_controller_config,
+    check_max_joint_speed,
+    resolved_implementation,
+)
 from rr_arm.errors import RrArmError
 from rr_arm.laws import TrackingLaw, synthesize
 from rr_arm.scenario import Scenario, check_scenario_fields
@@ -150,6 +154,9 @@ def make_design(scenario, *, where="single run"):
         raise RrArmError(
             f"initial_joint_offset: must hold one offset per joint ({n}), got {len(offset)}"
         )
+    controller = dataclasses.replace(
+        controller, max_joint_speed=_speed_limit(controller.max_joint_speed, arm.kinematics())
+    )
     key = (geometry.key, _law_key(controller))
     law = _laws.get(
         key,
@@ -163,6 +170,24 @@ def make_design(scenario, *, where="single run"):
         ),
     )
     return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key))
+
+
+def _speed_limit(limit, kinematics):
+    """controller.max_joint_speed with urdf resolved to the model's limits, checked per joint."""
+    n = kinematics.num_joints
+    check_max_joint_speed(limit, num_joints=n)
+    if limit != "urdf":
+        return limit
+    limits = kinematics.velocity_limits
+    missing = [
+        name for name, v in zip(kinematics.joint_names, limits, strict=True) if not v < np.inf
+    ]
+    if missing:
+        raise RrArmError(
+            f"controller.max_joint_speed: urdf needs a velocity limit on every joint of the "
+            f"model; {', '.join(missing)} have none"
+        )
+    return [float(v) for v in limits]
 
 
 def _law_key(controller):

@@ -77,6 +77,8 @@ class ArmKinematics:
         self.joint_names = tuple(joint.name() for joint in self._joints)
         self.lower_limits = plant.GetPositionLowerLimits()
         self.upper_limits = plant.GetPositionUpperLimits()
+        # The joint speed limits the model declares (rad/s or m/s; inf where none).
+        self.velocity_limits = plant.GetVelocityUpperLimits()
         self.home_joint_positions = (
             plant.GetDefaultPositions() if home is None else np.asarray(home, dtype=float)
         )

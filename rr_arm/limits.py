@@ -91,8 +91,14 @@ def shown(value):
 
 
 def shown_text(text):
-    """A name or path for a message: as it is, or cut to MAX_SHOWN_CHARACTERS."""
+    """A name or path for a message: as it is, or cut to MAX_SHOWN_CHARACTERS in the middle.
+
+    The end is kept (a path's file name), and as much of the start as fits.
+    """
     text = str(text)
     if len(text) > MAX_SHOWN_CHARACTERS:
-        return text[: MAX_SHOWN_CHARACTERS - 1] + "…"
+        tail = min(len(text.rsplit("/", 1)[-1]) + 1, MAX_SHOWN_CHARACTERS // 2)
+        tail = max(tail, MAX_SHOWN_CHARACTERS // 3)
+        head = MAX_SHOWN_CHARACTERS - tail - 1
+        return text[:head] + "…" + text[-tail:]
     return text

@@ -8,6 +8,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.arm_models import make_arm_model
+from rr_arm.model_files import drawing_source
 
 
 def AddJointReplay(*, builder, result, arm_config):
@@ -24,7 +25,8 @@ def AddJointReplay(*, builder, result, arm_config):
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     plant = MultibodyPlant(time_step=0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    make_arm_model(arm_config).add_to(plant)
+    arm = make_arm_model(arm_config)
+    arm.add_to(plant, source=drawing_source(arm.source))
     plant.Finalize()
     joints = PiecewisePolynomial.FirstOrderHold(result.time, result.joint_positions.T)
     source = builder.AddNamedSystem("joint_positions_replay", TrajectorySource(joints))

@@ -81,6 +81,9 @@ class SimulationResult:
             t_n, or None.
         joint_torques: the dynamic arm's joint torques at the sample times
             (N·m), after any torque limit, N×n; None on the kinematic plant.
+        joint_names: the simulated arm's joints, in order, or None.
+        velocity_limits: the joint speed limits its model declares (inf where
+            none), or None.
         margins: rr_arm.margins.SamplingMargins of a sampled controller: the
             stability its control period and delay are predicted to have.
     """
@@ -102,6 +105,8 @@ class SimulationResult:
     measurement_times: np.ndarray | None = None
     measurements: np.ndarray | None = None
     joint_torques: np.ndarray | None = None
+    joint_names: tuple | None = None
+    velocity_limits: np.ndarray | None = None
     margins: object = None
 
     @property
@@ -149,6 +154,23 @@ class SimulationResult:
             "max_orientation_error_to_path": float(to_path.max()),
             "final_orientation_error": float(final),
         }
+
+    def speed_note(self):
+        """None unless a command exceeds a joint speed limit the model declares: one line then."""
+        if self.velocity_limits is None:
+            return None
+        peaks = np.abs(self.joint_velocity_commands).max(axis=0)
+        over = np.flatnonzero(peaks > np.asarray(self.velocity_limits) * (1 + 1e-9))
+        if not over.size:
+            return None
+        worst = over[np.argmax(peaks[over] / np.asarray(self.velocity_limits)[over])]
+        name = self.joint_names[worst] if self.joint_names else f"joint {worst + 1}"
+        joints = "1 joint was" if over.size == 1 else f"{over.size} joints were"
+        return (
+            f"{joints} commanded faster than the model's velocity limits, "
+            f"{name} at {peaks[worst]:.3g} against {self.velocity_limits[worst]:.3g}; "
+            f"controller.max_joint_speed: urdf saturates the command at them"
+        )
 
     def convergence_note(self, *, tolerance=0.01):
         """None when the run ends within ``tolerance`` (m) of the goal, else one line on why not.

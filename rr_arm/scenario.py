@@ -17,7 +17,7 @@ import typing
 from importlib import resources
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
 from rr_arm.arm import ArmConfig, check_arm_config
 from rr_arm.arm_models import arm_model_class
@@ -333,10 +333,45 @@ def _pick_name(raw, *, name, source):
 
 def _load_typed(*, raw, text, child_name, defaults, source):
     _check_schema(raw, Scenario, "")
+    if _floats_in_unions(raw, Scenario):
+        # Drake's loader takes an integer for a float field, but not for a
+        # float in a union (max_joint_speed: 1); the schema allows it. raw
+        # is the one scenario, its YAML merges resolved.
+        text, child_name = yaml_dump(raw), None
     try:
         return yaml_load_typed(schema=Scenario, data=text, child_name=child_name, defaults=defaults)
     except Exception as e:  # The schema check above should leave nothing here.
         raise RrArmError(f"{source}: {str(e).splitlines()[0]}") from None
+
+
+def _floats_in_unions(value, schema):
+    """Makes float every integer that ``schema`` reads as a float of a union; whether any was.
+
+    ``value`` is raw YAML that passed _check_schema, changed in place.
+    """
+    if _is_optional(schema):
+        alternatives = _alternatives(schema)
+        if float in alternatives and isinstance(value, int) and not isinstance(value, bool):
+            return True
+        for inner in alternatives:
+            kind = _KINDS.get(typing.get_origin(inner) or inner, dict)
+            if isinstance(value, kind) and not isinstance(value, (bool, str, int, float)):
+                return _floats_in_unions(value, inner)
+        return False
+    origin = typing.get_origin(schema)
+    changed = False
+    if origin is list and isinstance(value, list):
+        for item in value:
+            changed |= _floats_in_unions(item, typing.get_args(schema)[0])
+    elif isinstance(value, dict) and origin is not dict and schema not in _KINDS:
+        fields = _fields_of(schema)
+        for key, item in value.items():
+            if key in fields:
+                if _floats_in_unions(item, fields[key]):
+                    changed = True
+                    if isinstance(item, int) and not isinstance(item, bool):
+                        value[key] = float(item)
+    return changed
 
 
 @functools.cache

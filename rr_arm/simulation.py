@@ -38,6 +38,7 @@ from pydrake.systems.analysis import (
 from pydrake.systems.framework import EventStatus
 
 from rr_arm.closed_loop import MakeClosedLoop
+from rr_arm.controller import joint_speed_limits
 from rr_arm.dynamic_arm import inverse_dynamics_torques
 from rr_arm.errors import RrArmError, SimulationError
 from rr_arm.limits import (
@@ -275,7 +276,7 @@ def simulate_closed_loop(closed_loop):
         reference = held.reference(measurements.times)[sample_index]
         commands = held.command(measurements.times, measurements.values)[sample_index]
     if design.controller.max_joint_speed is not None:
-        limit = design.controller.max_joint_speed
+        limit = joint_speed_limits(design.controller.max_joint_speed, commands.shape[1])
         commands = np.clip(commands, -limit, limit)
     joint_torques = None
     if closed_loop.dynamic is not None:
@@ -306,6 +307,8 @@ def simulate_closed_loop(closed_loop):
         measurement_times=None if measurements is None else measurements.times,
         measurements=None if measurements is None else measurements.values,
         joint_torques=joint_torques,
+        joint_names=design.simulated_kinematics.joint_names,
+        velocity_limits=design.simulated_kinematics.velocity_limits,
         margins=None
         if period is None
         else sampling_margins(

@@ -140,6 +140,16 @@ def performance_markdown(report):
                     "",
                 ]
             )
+    joint_tasks = report.get("joint_tasks")
+    for label, stats in (joint_tasks or {}).get("tasks", {}).items():
+        rows.append(
+            [
+                f"load + design, then `simulate`, from nothing: {label}",
+                f"{_ms(stats['load_and_design'])} + {_ms(stats['simulate'])}",
+                f"{stats['ratio_to_scipy_loop']:.1f}×",
+                "against the scipy loop timed with it",
+            ]
+        )
     rows.append(
         [
             "cold start: import → first simulate",

@@ -111,7 +111,7 @@ BAD_SCENARIOS = [
     ),
     (
         "arm: {lenghts: [0.5, 0.5]}",
-        r"arm\.lenghts: unknown key; allowed keys here are model, base_frame",
+        r"arm\.lenghts: unknown key; allowed keys here are model, packages, base_frame",
     ),
     ("speed: 3", r"speed: unknown key; allowed keys here are arm, plant_model"),
     (

@@ -36,7 +36,7 @@ PLANAR_LENGTHS = (0.4, 0.35, 0.25)
 # spatial_3r: joint2 sits this high above joint1; then the upper arm and the forearm.
 COLUMN_HEIGHT, UPPER_ARM, FOREARM = 0.3, 0.4, 0.35
 ARMS = ("planar_3r", "spatial_3r")
-URDFS = ("rr_arm.urdf", "planar_3r.urdf", "spatial_3r.urdf")
+URDFS = tuple(sorted(path.name for path in models_directory().glob("*.urdf")))
 MOVING_JOINT_TYPES = ("revolute", "continuous", "prismatic")
 # The IK check grid's spacing (s), and the knot period of both scenarios (s).
 GRID = 1e-3
@@ -526,7 +526,8 @@ def test_urdf_has_limits_inertias_and_no_world_link(filename):
             assert float(limit.get("lower")) < float(limit.get("upper"))
     links = {link.get("name"): link for link in robot.findall("link")}
     assert "world" not in links, "rr_arm welds the base to the world itself"
-    moved = moved_links(robot) - {"ee"}
+    # Frames on a fixed joint (the tracked point, a flange) need no mass.
+    moved = moved_links(robot) - {"ee", "tool0"}
     # Every shipped arm has at least its joints' child links to carry mass.
     assert len(moved) >= sum(j.get("type") == "revolute" for j in robot.findall("joint"))
     for name in moved:

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rr_arm.compare import compare
@@ -108,3 +109,43 @@ def test_the_margins_shown_in_the_results_are_what_the_command_prints(capsys):
     (shown,) = re.findall(r"```\n\$ rr-arm margins\n(.*?)```", text, re.DOTALL)
     assert main(["margins"]) == 0
     assert capsys.readouterr().out == shown
+
+
+def test_the_readme_own_arm_example_tracks_the_pose_it_says(tmp_path):
+    text = README.read_text()
+    block = text.split("<!-- own-arm -->\n```bash\n", 1)[1].split("```", 1)[0]
+    scenario = block.split("--scenario-text '", 1)[1].rsplit("'", 1)[0]
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rr_arm",
+            "simulate",
+            "--scenario-text",
+            scenario,
+            "--output",
+            str(tmp_path / "run.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    metrics = {}
+    for line in result.stdout.splitlines():
+        if line.startswith("  "):
+            label, value, _ = line.strip().rsplit(None, 2)
+            metrics[label] = float(value)
+    # "within a micrometre and a thousandth of a degree"
+    assert metrics["RMS error to path"] < 1e-3  # mm
+    assert metrics["max orientation error"] < 1e-3  # degrees
+    # "moves a tool 0.1 m past its flange 0.37 m while turning it 45°"
+    from rr_arm.task import TaskSpace
+
+    data = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)
+    task = TaskSpace(("x", "y", "z", "rx", "ry", "rz"))
+    start, goal = data[0, 15:22], data[-1, 15:22]
+    assert np.linalg.norm(goal[:3] - start[:3]) == pytest.approx(0.37, abs=0.005)
+    assert np.degrees(task.angle(goal, start)) == pytest.approx(45.0, abs=0.01)
+    header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
+    assert header[4:8] == ["qw", "qx", "qy", "qz"]

@@ -420,3 +420,49 @@ def test_a_pose_task_is_refused_by_the_position_only_api():
             config=ControllerConfig(),
             knot_period=0.1,
         )
+
+
+# 6. The model's joint speed limits.
+
+FAST = "trajectory: {duration: 0.5, knot_period: 0.1}\nsimulation: {duration: 1.5}"
+
+
+def test_urdf_speed_limits_saturate_each_joint_at_its_models_limit():
+    scenario = load_scenario(
+        name="industrial_6r_pose", text=FAST + "\ncontroller: {max_joint_speed: urdf}"
+    )
+    design = make_design(scenario)
+    limits = design.kinematics.plant.GetVelocityUpperLimits()
+    assert design.controller.max_joint_speed == list(limits)
+    result = simulate(scenario)
+    peaks = np.abs(result.joint_velocity_commands).max(axis=0)
+    assert (peaks <= limits + 1e-12).all()
+    assert np.isclose(peaks[0], limits[0])  # joint1 (2.5 rad/s) would need 2.7
+    assert result.speed_note() is None
+
+
+def test_a_run_past_the_models_speed_limits_says_so():
+    result = simulate(load_scenario(name="industrial_6r_pose", text=FAST))
+    assert result.speed_note() == (
+        "1 joint was commanded faster than the model's velocity limits, joint1 at 2.71 "
+        "against 2.5; controller.max_joint_speed: urdf saturates the command at them"
+    )
+    assert simulate(load_scenario(name="industrial_6r_pose")).speed_note() is None
+
+
+def test_per_joint_speed_limits_must_be_one_per_joint():
+    with pytest.raises(RrArmError, match=r"must hold one limit per joint \(6\), got 2"):
+        make_design(
+            load_scenario(name="industrial_6r_pose", text="controller: {max_joint_speed: [1, 1]}")
+        )
+
+
+def test_an_integer_speed_limit_reads_as_a_number_in_text_and_in_a_file(tmp_path):
+    assert load_scenario(text="controller: {max_joint_speed: 1}").controller.max_joint_speed == 1.0
+    scenarios = tmp_path / "scenarios.yaml"
+    scenarios.write_text(
+        "base: &base\n  controller: {max_joint_speed: 1}\n"
+        "other:\n  <<: *base\n  controller: {max_joint_speed: [2, 3]}\n"
+    )
+    assert load_scenario(filename=scenarios, name="base").controller.max_joint_speed == 1.0
+    assert load_scenario(filename=scenarios, name="other").controller.max_joint_speed == [2, 3]

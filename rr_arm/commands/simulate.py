@@ -33,6 +33,7 @@ def run(args, outputs):
     notes = [result.convergence_note(), result.margins and result.margins.note()]
     if notes[0] and notes[1] and notes[1] in notes[0]:
         notes.pop()
+    notes.append(result.speed_note())
     for note in filter(None, notes):
         print(f"note: {note}")
     if args.output is not None:

@@ -1,0 +1,293 @@
+"""Model files as people have them: packages, xacro, and what Drake would download.
+
+``package://NAME/...`` resolves through one Drake ``PackageMap`` per arm
+(``make_package_map``): the shipped ``rr_arm`` package, the packages on
+``ROS_PACKAGE_PATH``, every ``package.xml`` in the model's folder and the
+folders above it, and the scenario's own ``arm.packages`` (which win).
+A ``.xacro`` model is expanded with the ``xacro`` package (the optional
+extra ``rr_arm[models]``), its ``$(find NAME)`` resolved through the same
+map. A package Drake only knows how to download (``drake_models``) is
+refused in one line that says so.
+"""
+
+import contextlib
+import logging
+import os
+from importlib import resources
+from pathlib import Path
+
+from pydrake.multibody.parsing import PackageMap
+
+from rr_arm.errors import RrArmError
+from rr_arm.limits import shown_text
+
+# The model files rr_arm reads, by their extension.
+MODEL_SUFFIXES = (".urdf", ".sdf", ".xacro")
+
+
+def rr_arm_package_xml():
+    """The package.xml of the package ``rr_arm``: the Python package's folder.
+
+    So package://rr_arm/models/... names the shipped models.
+    """
+    return str(resources.files("rr_arm") / "package.xml")
+
+
+def check_packages(packages):
+    """Raises unless every ``arm.packages`` entry names an existing folder."""
+    for name, folder in packages.items():
+        if not Path(folder).is_dir():
+            raise RrArmError(
+                f"arm.packages.{name}: must be a folder holding the package, "
+                f"got {shown_text(folder)}"
+            )
+
+
+def make_package_map(packages=(), model_file=None):
+    """The PackageMap that resolves an arm's package:// URLs (see the module docstring).
+
+    Args:
+        packages: (name, folder) pairs, the scenario's arm.packages.
+        model_file: the model's file, whose folder and those above it are
+            searched for package.xml files; None for none.
+    """
+    package_map = PackageMap()
+    package_map.AddPackageXml(rr_arm_package_xml())
+    if os.environ.get("ROS_PACKAGE_PATH"):
+        package_map.AddMap(_quietly(_ros_packages))
+    if model_file is not None:
+        for folder in Path(model_file).resolve().parents:
+            manifest = folder / "package.xml"
+            if manifest.is_file():
+                # The nearest package.xml of a name is the one kept.
+                with contextlib.suppress(RuntimeError):
+                    package_map.AddPackageXml(str(manifest))
+    for name, folder in packages:
+        if package_map.Contains(name):
+            package_map.Remove(name)
+        package_map.Add(name, str(Path(folder).resolve()))
+    return package_map
+
+
+def _ros_packages():
+    package_map = PackageMap.MakeEmpty()
+    package_map.PopulateFromRosPackagePath()
+    return package_map
+
+
+def _quietly(make):
+    """``make()`` with Drake's info messages (a download starting, say) held back."""
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        return make()
+    finally:
+        logger.setLevel(level)
+
+
+def resolve_url(package_map, url, *, field_name="arm.model"):
+    """The file a package:// URL names.
+
+    Raises:
+        RrArmError: the package is unknown, or only Drake's downloader has it.
+    """
+    try:
+        return _quietly(lambda: package_map.ResolveUrl(url))
+    except RuntimeError as e:
+        raise model_error(e, name=url, field_name=field_name, doing="cannot be found") from None
+
+
+def model_error(error, *, name, field_name="arm.model", doing="does not parse"):
+    """A one-line RrArmError for Drake's error about a model, naming a needed download."""
+    text = str(error).strip()
+    if "when downloading" in text:
+        package = text.split("when downloading '", 1)[-1].split("'", 1)[0]
+        url, reason = "", ""
+        if "Candidate " in text:
+            url = text.split("Candidate ", 1)[1].split(" ", 1)[0]
+            reason = text.split("failed:", 2)[-1].strip().splitlines()[0]
+        return RrArmError(
+            f"{field_name}: {shown_text(name)} needs Drake to download the package {package!r}"
+            f"{f' from {url}' if url else ''}, which failed ({reason or 'no network'}); "
+            f"put the package on this machine and name its folder in arm.packages"
+        )
+    first = text.splitlines()[0] if text else type(error).__name__
+    return RrArmError(f"{field_name}: {shown_text(name)} {doing}: {first}")
+
+
+def expand_xacro(path, *, name, package_map):
+    """The URDF text of a .xacro file, ``$(find NAME)`` resolved through ``package_map``.
+
+    Raises:
+        RrArmError: the xacro package is missing, or the file does not expand.
+    """
+    try:
+        import xacro
+        from xacro import substitution_args
+    except ImportError:
+        raise RrArmError(
+            f"arm.model: {shown_text(name)} is a xacro file; expanding it needs the xacro "
+            f"package: pip install 'rr_arm[models]'"
+        ) from None
+
+    def find(package):
+        if not package_map.Contains(package):
+            raise RrArmError(
+                f"arm.model: {shown_text(name)} uses $(find {package}), a package that is "
+                f"not known; name its folder in arm.packages"
+            )
+        return package_map.GetPath(package)
+
+    original = substitution_args._eval_find
+    substitution_args._eval_find = find
+    try:
+        document = xacro.process_file(str(path))
+    except RrArmError:
+        raise
+    except Exception as e:
+        cause = getattr(e, "exc", None)
+        if isinstance(cause, RrArmError):
+            raise cause from None
+        raise RrArmError(
+            f"arm.model: {shown_text(name)} does not expand with xacro: "
+            f"{str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__}"
+        ) from None
+    finally:
+        substitution_args._eval_find = original
+    return document.toprettyxml(indent="  ")
+
+
+# Mesh formats Drake's SceneGraph and visualizers take as they are.
+DRAWN_MESH_SUFFIXES = (".obj", ".gltf", ".glb", ".vtk")
+# The side of the box that stands in for a mesh that cannot be converted (m).
+STAND_IN_BOX = 0.05
+_drawings = {}
+_converted_folder = None
+
+
+def drawing_source(source):
+    """The ModelSource to draw: its visual geometry only, every mesh one Drake draws.
+
+    Collision geometry is dropped (a drawing never needs it, and Drake's
+    SceneGraph refuses some meshes as collision shapes). A visual mesh in
+    another format (STL, DAE) is converted to OBJ with trimesh (the extra
+    ``rr_arm[models]``) into a folder of this process's; without trimesh it
+    is drawn as a box of STAND_IN_BOX, with a one-line warning. Made once
+    per model content.
+
+    Raises:
+        RrArmError: the model's XML does not parse, or a mesh it names
+            cannot be found or read.
+    """
+    import dataclasses
+    import hashlib
+    import xml.etree.ElementTree as ElementTree
+
+    if source.digest in _drawings:
+        return _drawings[source.digest]
+    text = source.text if source.text is not None else Path(source.filename).read_text()
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as e:
+        raise RrArmError(f"arm.model: {shown_text(source.name)} does not parse: {e}") from None
+    package_map = source.package_map()
+    folder = Path(source.origin).parent if source.origin else Path.cwd()
+    stand_ins = []
+    for parent in root.iter():
+        for collision in parent.findall("collision"):
+            parent.remove(collision)
+    for mesh in root.iter("mesh"):
+        uri = mesh.find("uri")
+        name = uri.text.strip() if uri is not None else mesh.get("filename", "")
+        filename = _mesh_file(name, package_map=package_map, folder=folder, source=source)
+        if Path(filename).suffix.lower() not in DRAWN_MESH_SUFFIXES:
+            converted = _converted(filename, source=source)
+            if converted is None:
+                stand_ins.append(name)
+                _make_box(mesh, uri)
+                continue
+            filename = converted
+        # A model given as text names its files by absolute file:// URIs.
+        url = Path(filename).resolve().as_uri()
+        if uri is not None:
+            uri.text = url
+        else:
+            mesh.set("filename", url)
+    if stand_ins:
+        print(
+            f"warning: {len(stand_ins)} meshes of {shown_text(source.name)} are drawn as boxes "
+            f"(e.g. {shown_text(stand_ins[0])}); pip install 'rr_arm[models]' to draw them",
+            file=__import__("sys").stderr,
+        )
+    drawn = ElementTree.tostring(root, encoding="unicode")
+    result = dataclasses.replace(
+        source,
+        filename=None,
+        text=drawn,
+        digest=hashlib.sha1(drawn.encode()).hexdigest(),
+        text_format="sdf" if root.tag == "sdf" else "urdf",
+    )
+    _drawings[source.digest] = result
+    return result
+
+
+def _mesh_file(name, *, package_map, folder, source):
+    """The file a mesh's filename or URI names."""
+    if name.startswith("package://"):
+        return resolve_url(package_map, name)
+    if name.startswith("file://"):
+        name = name[len("file://") :]
+    path = Path(name) if Path(name).is_absolute() else folder / name
+    if not path.is_file():
+        raise RrArmError(
+            f"arm.model: {shown_text(source.name)} names a mesh that is not there: "
+            f"{shown_text(name)}"
+        )
+    return str(path)
+
+
+def _converted(filename, *, source):
+    """An OBJ copy of a mesh file, made with trimesh; None without trimesh."""
+    global _converted_folder
+    try:
+        import trimesh
+    except ImportError:
+        return None
+    if _converted_folder is None:
+        import atexit
+        import shutil
+        import tempfile
+
+        _converted_folder = Path(tempfile.mkdtemp(prefix="rr_arm_meshes_"))
+        atexit.register(shutil.rmtree, _converted_folder, ignore_errors=True)
+    import hashlib
+
+    key = hashlib.sha1(Path(filename).read_bytes()).hexdigest()
+    target = _converted_folder / f"{key}.obj"
+    if not target.exists():
+        try:
+            mesh = trimesh.load(filename, force="mesh")
+            mesh.export(target)
+        except Exception as e:
+            raise RrArmError(
+                f"arm.model: {shown_text(source.name)} has a mesh trimesh cannot read: "
+                f"{shown_text(filename)} ({type(e).__name__})"
+            ) from None
+    return str(target)
+
+
+def _make_box(mesh, uri):
+    """Turns a mesh element into a box of STAND_IN_BOX, in place."""
+    size = " ".join([f"{STAND_IN_BOX:g}"] * 3)
+    mesh.clear()
+    if uri is not None:
+        # SDF: <geometry><box><size>…</size></box></geometry>.
+        mesh.tag = "box"
+        mesh.text = None
+        import xml.etree.ElementTree as ElementTree
+
+        ElementTree.SubElement(mesh, "size").text = size
+    else:
+        mesh.tag = "box"
+        mesh.set("size", size)

@@ -1,0 +1,174 @@
+"""Models as people have them: package:// meshes of another package, xacro, a world root.
+
+tests/data/mesh_arm is a package of its own (its package.xml names it
+mesh_arm_description) whose URDF names STL (binary and ASCII) and DAE meshes
+by package:// URIs and relative paths, and whose xacro file hangs the same
+arm from a link named world and finds its meshes with $(find …).
+"""
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import run_cli
+
+from rr_arm import RrArmError, load_scenario, make_design, model_files, simulate
+from rr_arm.arm_models import make_arm_model
+from rr_arm.limits import MAX_SHOWN_CHARACTERS, shown_text
+
+PACKAGE = Path(__file__).parent / "data" / "mesh_arm"
+URDF = PACKAGE / "urdf" / "mesh_arm.urdf"
+XACRO = PACKAGE / "urdf" / "mesh_arm.urdf.xacro"
+
+
+def scenario_text(model, **arm):
+    keys = ", ".join(f"{key}: {value}" for key, value in arm.items())
+    return (
+        f"arm: {{model: {model}, end_effector_frame: tool0, task_coordinates: [x, y, z], "
+        f"home: [0.0, -0.3, 0.8]{', ' + keys if keys else ''}}}\n"
+        "trajectory: {goal: [0.1, 0.35, 0.3], duration: 2.0, knot_period: 0.1}\n"
+        "controller: {design_model: kinematic, reference: continuous, feedforward: true}\n"
+        "simulation: {duration: 2.0}"
+    )
+
+
+def test_a_model_with_meshes_of_another_package_simulates_and_its_tip_is_the_closed_form():
+    result = simulate(load_scenario(text=scenario_text(URDF)))
+    assert result.metrics()["max_error_to_path"] < 1e-6
+    # Its tip in closed form: a column of 0.3 m, then 0.3 m and 0.25 m links.
+    q1, q2, q3 = result.joint_positions[-1]
+    reach = 0.3 * np.cos(q2) + 0.25 * np.cos(q2 + q3)
+    expected = [
+        reach * np.cos(q1),
+        reach * np.sin(q1),
+        0.3 - 0.3 * np.sin(q2) - 0.25 * np.sin(q2 + q3),
+    ]
+    np.testing.assert_allclose(result.ee_position[-1], expected, atol=1e-12)
+
+
+def test_the_xacro_of_the_same_arm_hung_from_world_gives_the_same_run():
+    from_urdf = simulate(load_scenario(text=scenario_text(URDF)))
+    from_xacro = simulate(load_scenario(text=scenario_text(XACRO, base_frame="world")))
+    np.testing.assert_allclose(from_xacro.joint_positions, from_urdf.joint_positions, atol=1e-12)
+
+
+def test_the_drawing_has_no_collision_geometry_and_only_meshes_drake_draws():
+    arm = make_arm_model(load_scenario(text=scenario_text(URDF)).arm)
+    drawing = model_files.drawing_source(arm.source)
+    assert "<collision" not in drawing.text
+    meshes = [part.split('"')[0] for part in drawing.text.split('filename="')[1:]]
+    assert len(meshes) == 3 and all(name.endswith(".obj") for name in meshes)
+    assert all(Path(name.removeprefix("file://")).is_file() for name in meshes)
+
+
+def test_without_trimesh_a_mesh_is_drawn_as_a_box_with_one_warning(monkeypatch, capsys):
+    arm = make_arm_model(load_scenario(text=scenario_text(URDF)).arm)
+    monkeypatch.setitem(sys.modules, "trimesh", None)
+    monkeypatch.setattr(model_files, "_drawings", {})
+    drawing = model_files.drawing_source(arm.source)
+    assert drawing.text.count("<box") == 3 and "<mesh" not in drawing.text
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and "3 meshes" in lines[0] and "rr_arm[models]" in lines[0]
+
+
+@pytest.mark.parametrize(
+    "model, output", [(URDF, "arm.gif"), (XACRO, "arm.html")], ids=["gif", "meshcat"]
+)
+def test_animate_draws_a_model_with_stl_and_dae_meshes(tmp_path, model, output):
+    extra = {"base_frame": "world"} if model == XACRO else {}
+    text = scenario_text(model, **extra).replace("duration: 2.0}", "duration: 1.0}")
+    result = run_cli(
+        "animate", "--scenario-text", text, "--output", str(tmp_path / output), timeout=300
+    )
+    assert result.returncode == 0, result.stderr
+    written = (tmp_path / output).read_bytes()
+    if output.endswith(".html"):
+        # Meshcat's page carries the converted meshes themselves.
+        assert written.count(b"obj") >= 3
+    else:
+        assert written.startswith(b"GIF8")
+
+
+def test_arm_packages_names_a_package_no_package_xml_finds(tmp_path):
+    copy = tmp_path / "models"
+    shutil.copytree(PACKAGE / "urdf", copy / "urdf")
+    shutil.copytree(PACKAGE / "meshes", copy / "meshes")
+    model = copy / "urdf" / "mesh_arm.urdf"
+    # The kinematics need no geometry; a drawing does, and says so before simulating.
+    assert make_design(load_scenario(text=scenario_text(model))).kinematics.num_joints == 3
+    result = run_cli(
+        "animate", "--scenario-text", scenario_text(model), "--output", str(tmp_path / "a.gif")
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "package://mesh_arm_description/meshes/column.dae cannot be found" in result.stderr
+    assert not (tmp_path / "a.gif").exists()
+    arm = load_scenario(text=scenario_text(model, packages=f"{{mesh_arm_description: {copy}}}")).arm
+    drawing = model_files.drawing_source(make_arm_model(arm).source)
+    assert drawing.text.count(".obj") == 3
+
+
+@pytest.mark.parametrize(
+    "arm, message",
+    [
+        (
+            {"packages": "{mesh_arm_description: /no/such/folder}"},
+            "arm.packages.mesh_arm_description: must be a folder holding the package, "
+            "got /no/such/folder",
+        ),
+        (
+            {"model": "package://nowhere/arm.urdf"},
+            "arm.model: package://nowhere/arm.urdf cannot be found",
+        ),
+        ({"base_frame": "link9"}, "arm.base_frame: "),
+        (
+            {"model": str(PACKAGE / "package.xml")},
+            "arm.model: must be a .urdf, .sdf or .xacro file",
+        ),
+    ],
+)
+def test_bad_model_keys_are_one_line_each(arm, message):
+    model = arm.pop("model", URDF)
+    result = run_cli("simulate", "--scenario-text", scenario_text(model, **arm))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert message in result.stderr
+
+
+def test_a_xacro_that_finds_an_unknown_package_is_one_line(tmp_path):
+    model = tmp_path / "arm.urdf.xacro"
+    model.write_text(XACRO.read_text().replace("$(find mesh_arm_description)", "$(find elsewhere)"))
+    with pytest.raises(RrArmError) as info:
+        load_scenario(text=scenario_text(model, base_frame="world")) and make_design(
+            load_scenario(text=scenario_text(model, base_frame="world"))
+        )
+    message = str(info.value)
+    assert "\n" not in message
+    assert "uses $(find elsewhere), a package that is not known" in message
+
+
+def test_a_package_drake_would_download_says_so_in_one_line():
+    # Drake's own message when its downloader cannot reach the network.
+    drake_message = (
+        "PackageMap: when downloading 'drake_models', the downloader experienced an error: "
+        "All downloads failed:\n\nCandidate https://github.com/RobotLocomotion/models/archive/"
+        "deee02d.tar.gz failed:\n<urlopen error [Errno -2] Name or service not known>\n\n"
+        "Candidate https://drake-mirror.csail.mit.edu/x.tar.gz failed:\n<urlopen error>"
+    )
+    error = model_files.model_error(
+        RuntimeError(drake_message), name="package://drake_models/iiwa.urdf"
+    )
+    assert str(error) == (
+        "arm.model: package://drake_models/iiwa.urdf needs Drake to download the package "
+        "'drake_models' from https://github.com/RobotLocomotion/models/archive/deee02d.tar.gz, "
+        "which failed (<urlopen error [Errno -2] Name or service not known>); put the package "
+        "on this machine and name its folder in arm.packages"
+    )
+
+
+def test_a_long_path_is_shortened_in_the_middle_keeping_its_file_name():
+    path = "/home/someone/" + "deep/" * 30 + "panda_description/urdf/panda_arm_hand.urdf"
+    shown = shown_text(path)
+    assert len(shown) == MAX_SHOWN_CHARACTERS
+    assert shown.startswith("/home/someone/deep/") and shown.endswith("/urdf/panda_arm_hand.urdf")
