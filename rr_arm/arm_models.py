@@ -4,8 +4,9 @@
 (rr_arm.planar_2r.Planar2R, which knows its inverse in closed form) from any
 other model file (rr_arm.arm.ArmModel). ``nominal_geometry`` makes an arm's
 model, its path and its nominal joint path, and keeps them per process by
-content (the model file's hash and the config values): Drake's
-InverseKinematics at every millisecond takes seconds on a 3-joint arm.
+content (the model file's hash and the config values): solving and
+checking the joint path every millisecond takes a tenth of a second to
+half a second on a 3- to 7-joint arm.
 """
 
 import dataclasses

@@ -273,12 +273,13 @@ class TvlqrController(Diagram):
         - reference
         - measurement
 
-    - ``ee_position``: the measured tracked point x (m, the task coordinates).
+    - ``ee_position``: the tool's measured signal x (rr_arm.task.TaskSpace:
+      the tracked positions in m, then a pose task's quaternion).
     - ``joint_velocity_command``: u (rad/s or m/s, one per joint), after
       Drake's Saturation at ``config.max_joint_speed`` when one is set; direct
       feedthrough of ``ee_position`` unless sampled.
-    - ``reference``: what the law drives x towards (m): the held knot's point
-      or p(t) (at t_n, when sampled); not direct feedthrough.
+    - ``reference``: the signal the law drives x towards: the held knot's
+      or p(t)'s (at t_n, when sampled); not direct feedthrough.
     - ``measurement``: only when sampled: y_n, the input the command was
       computed from.
 
@@ -357,11 +358,11 @@ def AddTvlqrController(
     - output ``reference``: what the law drives the point towards (m), for
       logging.
 
-    The nominal joint path θ̄(t) along ``path`` comes from Drake's
-    InverseKinematics on ``plant``, starting at ``home`` (see
-    rr_arm.joint_path), and is checked against the joint limits and the
-    singularity margin ``min_singular_value``; the config and the gains are
-    checked as a scenario's are.
+    The nominal joint path θ̄(t) along ``path`` follows the minimum-norm
+    joint velocity on ``plant`` from ``home`` (see rr_arm.joint_path), and is
+    checked against the joint limits and the singularity margin
+    ``min_singular_value``; the config and the gains are checked as a
+    scenario's are.
 
     Args:
         builder: a DiagramBuilder.

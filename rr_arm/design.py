@@ -11,8 +11,8 @@ the law, checking its gains. The closed loop, ``margins``, ``compare``,
 Two things are kept per process, keyed by the content they are made from
 (the model file's hash and the config values, never an object's id): the
 nominal geometry (rr_arm.arm_models.nominal_geometry: the arm's model, path
-and joint path; Drake's InverseKinematics at every millisecond takes seconds
-on a 3-joint arm) and the law (51 LQRs, or a Riccati ODE, for each set of
+and joint path; solved and checked every millisecond, a tenth of a second
+to half a second on a 3- to 7-joint arm) and the law (51 LQRs, or a Riccati ODE, for each set of
 weights); sweeps and comparisons that vary only the simulated arm, the
 sensor or the simulation reuse both. The dynamic arm's plants are parts of
 the diagram and are made with it (rr_arm.closed_loop).

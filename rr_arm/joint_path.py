@@ -169,20 +169,21 @@ def _solve_along(kinematics, path, velocity, times):
     """
     ik = _InverseKinematics(kinematics)
 
-    def rate(theta, t):
-        return minimum_norm_joint_velocity(kinematics.jacobian(theta), velocity.value(t)[:, 0])
+    def rate(theta, task_velocity):
+        return minimum_norm_joint_velocity(kinematics.jacobian(theta), task_velocity)
 
     def step(theta, theta_rate, t0, t1):
-        h, half = t1 - t0, t0 + 0.5 * (t1 - t0)
-        k2 = rate(theta + 0.5 * h * theta_rate, half)
-        k3 = rate(theta + 0.5 * h * k2, half)
-        k4 = rate(theta + h * k3, t1)
+        h = t1 - t0
+        middle, end = velocity.vector_values([t0 + 0.5 * h, t1]).T
+        k2 = rate(theta + 0.5 * h * theta_rate, middle)
+        k3 = rate(theta + 0.5 * h * k2, middle)
+        k4 = rate(theta + h * k3, end)
         predicted = theta + h / 6.0 * (theta_rate + 2.0 * k2 + 2.0 * k3 + k4)
         return ik.solve(path.value(t1)[:, 0], predicted)
 
     solved = [times[0]]
     positions = [kinematics.home_joint_positions]
-    rates = [rate(positions[0], times[0])]
+    rates = [rate(positions[0], velocity.value(times[0])[:, 0])]
     for t1 in times[1:]:
         theta = step(positions[-1], rates[-1], solved[-1], t1)
         targets = [t1] if theta is not None else np.linspace(solved[-1], t1, 11)[1:]
@@ -193,7 +194,7 @@ def _solve_along(kinematics, path, velocity, times):
                 return np.array(solved), np.array(positions), np.array(rates), t
             solved.append(t)
             positions.append(theta)
-            rates.append(rate(theta, t))
+            rates.append(rate(theta, velocity.value(t)[:, 0]))
             theta = None
     return np.array(solved), np.array(positions), np.array(rates), None
 

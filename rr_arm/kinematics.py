@@ -147,8 +147,7 @@ class ArmKinematics:
         )
         if not self.task.has_orientation:
             return self.task.jacobian(self.plant.CalcJacobianTranslationalVelocity(*arguments))
-        J = self.plant.CalcJacobianSpatialVelocity(*arguments)
-        return self.task.jacobian(J[3:], J[:3])
+        return self.plant.CalcJacobianSpatialVelocity(*arguments)[self.task.spatial_rows]
 
     def forwards(self, joint_positions):
         """``forward`` at each row of ``joint_positions`` (N×n): N×(signal size)."""
@@ -414,7 +413,7 @@ class ToolSignal(LeafSystem):
 
 
 class EndEffectorPosition(Diagram):
-    """The tracked point of an arm at the joint positions on its input, computed in C++.
+    """The tool's signal of an arm at the joint positions on its input.
 
     .. pydrake_system::
 

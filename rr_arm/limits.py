@@ -14,8 +14,8 @@ MAX_SCENARIO_VALUES = 100_000
 # Values shown in a message are cut to this many characters.
 MAX_SHOWN_CHARACTERS = 80
 
-# The path: checked every millisecond (by Drake's InverseKinematics at each
-# point for any arm but the 2R), so its duration is bounded; each knot
+# The path: its joint path checked every millisecond (and solved every
+# 5 ms for any arm but the 2R), so its duration is bounded; each knot
 # solves an LQR.
 MAX_PATH_DURATION = 120.0
 MAX_KNOTS = 10_000

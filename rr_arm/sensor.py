@@ -87,7 +87,11 @@ def check_sensor_config(config, *, control_period):
 
 
 class Sensor(Diagram):
-    """The tracked point, delayed by m control periods, plus Gaussian noise.
+    """The tool's signal, delayed by m control periods, plus Gaussian noise.
+
+    For a pose task the noise perturbs each component of the signal's
+    quaternion (dimensionless, noise_std as it is) as it does each position
+    (m); the law's error normalizes the quaternion.
 
     .. pydrake_system::
 

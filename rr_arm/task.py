@@ -211,12 +211,16 @@ class TaskSpace:
         world[..., self.rows] = values
         return world
 
+    @functools.cached_property
+    def spatial_rows(self):
+        """The rows of a spatial velocity [ω; v] (world frame) that are the task's, in its order."""
+        return np.array([3 + row for row in self.rows] + self.rotation_rows)
+
     def jacobian(self, translational_jacobian, angular_jacobian=None):
         """The task's rows of the tool's Jacobians (3×n each, v and ω in the world): m×n."""
-        rows = translational_jacobian[self.rows, :]
         if not self.has_orientation:
-            return rows
-        return np.vstack([rows, angular_jacobian[self.rotation_rows, :]])
+            return translational_jacobian[self.rows, :]
+        return np.vstack([angular_jacobian, translational_jacobian])[self.spatial_rows]
 
     def error(self, measured, reference):
         """e, the task coordinates of measured signals against reference ones (…×m).
