@@ -398,9 +398,18 @@ def _type_name(schema):
         names = " or ".join(_type_name(inner) for inner in _alternatives(schema))
         return f"null or {names}" if type(None) in typing.get_args(schema) else names
     if origin is list:
-        return f"a list of {_type_name(typing.get_args(schema)[0])}s"
+        return f"a list of {_plural(typing.get_args(schema)[0])}"
     return {float: "number", int: "integer", str: "string", bool: "true/false"}.get(
         schema, "mapping"
+    )
+
+
+def _plural(schema):
+    """What a list of ``schema`` holds, for a message: "numbers", "lists of numbers"."""
+    if typing.get_origin(schema) is list:
+        return f"lists of {_plural(typing.get_args(schema)[0])}"
+    return {float: "numbers", int: "integers", str: "strings", bool: "true/false values"}.get(
+        schema, "mappings"
     )
 
 

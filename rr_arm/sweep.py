@@ -31,6 +31,7 @@ from rr_arm.executors import default_executor, stop_executor
 from rr_arm.files import OutputError
 from rr_arm.limits import MAX_CASES, shown
 from rr_arm.results import METRIC_NAMES as METRIC_COLUMNS
+from rr_arm.results import ORIENTATION_METRIC_NAMES
 from rr_arm.scenario import Scenario, check_field, field_type, load_scenario
 from rr_arm.simulation import simulate_design
 
@@ -356,10 +357,15 @@ def run_case(base_text, case):
     return row
 
 
-def _columns(keys):
+def _metric_columns(task):
+    """The metrics a sweep's rows hold: METRIC_COLUMNS, and the orientation's for a pose task."""
+    return METRIC_COLUMNS + (ORIENTATION_METRIC_NAMES if task.has_orientation else ())
+
+
+def _columns(keys, metrics=METRIC_COLUMNS):
     # The last column is a checksum of the others: a line cut short by an
     # interrupted write fails it, whatever it was cut in.
-    return ("case", "case_id", *keys, "status", "error", *METRIC_COLUMNS, "check")
+    return ("case", "case_id", *keys, "status", "error", *metrics, "check")
 
 
 def _checksum(fields):
@@ -436,7 +442,7 @@ def _csv_value(value):
     return str(value)
 
 
-def _parse(row, keys):
+def _parse(row, keys, metrics=METRIC_COLUMNS):
     # A row read back from the results file has its checksum; a new one has not.
     parsed = {column: value for column, value in row.items() if column != "check"}
     parsed["case"] = int(row["case"])
@@ -446,7 +452,7 @@ def _parse(row, keys):
         except (TypeError, ValueError):
             # A text value (e.g. a design model's name) is written as itself.
             parsed[key] = row[key]
-    for metric in METRIC_COLUMNS:
+    for metric in metrics:
         value = row.get(metric, "")
         parsed[metric] = float(value) if value not in ("", None) else math.nan
     return parsed
@@ -493,11 +499,12 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
         null_values=design.arm.null_values(),
     )
     keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
-    columns = _columns(keys)
+    metrics = _metric_columns(design.task)
+    columns = _columns(keys, metrics)
     ids = [case_id(base_text, case) for case in cases]
     with _locked(results) if results else contextlib.nullcontext() as handle:
         recorded = _read_recorded(handle, results, columns) if results else {}
-        rows = {key: _parse(row, keys) for key, row in recorded.items() if key in ids}
+        rows = {key: _parse(row, keys, metrics) for key, row in recorded.items() if key in ids}
         pending = [(i, ids[i], cases[i]) for i in range(len(cases)) if ids[i] not in rows]
         owned = executor is None
         executor = executor or default_executor()
@@ -512,7 +519,7 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
                 if results:
                     csv.writer(handle, lineterminator="\n").writerow([*fields, _checksum(fields)])
                     handle.flush()
-                rows[key] = _parse(dict(zip(columns, fields, strict=False)), keys)
+                rows[key] = _parse(dict(zip(columns, fields, strict=False)), keys, metrics)
                 if progress:
                     progress(rows[key])
         except concurrent.futures.process.BrokenProcessPool:
@@ -543,6 +550,12 @@ def summarize(rows, variations, *, seconds=None):
             f"  final error (mm): median {np.median(finals):.3f}, 95th percentile "
             f"{np.percentile(finals, 95):.3f}, max {finals.max():.3f}"
         )
+        if "final_orientation_error" in ok[0]:
+            angles = np.array([row["final_orientation_error"] for row in ok])
+            lines.append(
+                f"  final orientation error (°): median {np.median(angles):.4f}, 95th "
+                f"percentile {np.percentile(angles, 95):.4f}, max {angles.max():.4f}"
+            )
         best = min(ok, key=lambda row: row["rms_error_to_path"])
         varied = {k: v for k, v in best.items() if k in variations.grid or k in variations.random}
         lines.append(

@@ -466,3 +466,30 @@ def test_an_integer_speed_limit_reads_as_a_number_in_text_and_in_a_file(tmp_path
     )
     assert load_scenario(filename=scenarios, name="base").controller.max_joint_speed == 1.0
     assert load_scenario(filename=scenarios, name="other").controller.max_joint_speed == [2, 3]
+
+
+# 7. Studies on a pose task.
+
+
+def test_a_sweep_of_a_pose_task_records_its_orientation_errors_and_resumes(tmp_path):
+    from rr_arm.executors import InlineExecutor
+    from rr_arm.sweep import Variations, sweep
+
+    base = load_scenario(name="industrial_6r_pose")
+    variations = Variations(grid={"controller.R": [1.0, 4.0]})
+    results = tmp_path / "sweep.csv"
+    rows = sweep(base, variations, executor=InlineExecutor(), results=results)
+    header = results.read_text().splitlines()[0].split(",")
+    assert header[-4:-1] == [
+        "rms_orientation_error_to_path",
+        "max_orientation_error_to_path",
+        "final_orientation_error",
+    ]
+    # Each row is the run's own metrics.
+    for row, scale in zip(rows, (1.0, 4.0), strict=True):
+        R = (scale * np.eye(6)).tolist()
+        direct = simulate(load_scenario(name="industrial_6r_pose", text=f"controller: {{R: {R}}}"))
+        for name in ("max_orientation_error_to_path", "final_orientation_error"):
+            assert row[name] == pytest.approx(direct.metrics()[name], rel=1e-6)
+    again = sweep(base, variations, executor=InlineExecutor(), results=results)
+    assert again == rows
