@@ -31,6 +31,7 @@ from rr_arm.limits import shown, shown_text
 from rr_arm.model_files import (
     MODEL_SUFFIXES,
     check_packages,
+    declared_efforts,
     expand_xacro,
     make_package_map,
     model_error,
@@ -278,7 +279,9 @@ def _lock_joint(plant, model, name, position, *, source):
     else:
         X_FM = RigidTransform(position * joint.translation_axis())
     parent, child = joint.frame_on_parent(), joint.frame_on_child()
-    for index in plant.GetJointActuatorIndices(model):
+    # A joint's actuator (a URDF <transmission>) goes with it; the per-model
+    # query lists none before the plant is finalized.
+    for index in plant.GetJointActuatorIndices():
         if plant.get_joint_actuator(index).joint().index() == joint.index():
             plant.RemoveJointActuator(plant.get_joint_actuator(index))
     plant.RemoveJoint(joint)
@@ -378,6 +381,13 @@ class ArmModel:
         model = AddArm(plant=plant, source=source or self.source, base_frame=config.base_frame)
         for name, position in config.locked_joints.items():
             _lock_joint(plant, model, name, position, source=self.source)
+        if config.locked_joints and not any(
+            plant.get_joint(index).num_positions() for index in plant.GetJointIndices(model)
+        ):
+            raise RrArmError(
+                f"arm.locked_joints: locks every moving joint of {shown_text(self.name)}; "
+                f"at least one must move"
+            )
         offset = config.end_effector_offset
         if offset is not None:
             if not plant.HasFrameNamed(config.end_effector_frame, model):
@@ -430,12 +440,18 @@ class ArmModel:
         plant = MultibodyPlant(time_step=0.0)
         model = self.add_to(plant)
         if plant.num_actuators() == 0:
+            efforts = declared_efforts(source)
             # Before Finalize a joint's place in the positions is unknown; the
             # joints' own order is the file's, which the actuators then follow.
             for index in plant.GetJointIndices(model):
                 joint = plant.get_joint(index)
                 if joint.num_positions():
-                    plant.AddJointActuator(f"{joint.name()}_actuator", joint)
+                    # The effort limit the file declares for the joint, if any.
+                    plant.AddJointActuator(
+                        f"{joint.name()}_actuator",
+                        joint,
+                        efforts.get(joint.name(), np.inf),
+                    )
         plant.mutable_gravity_field().set_gravity_vector(gravity)
         plant.Finalize()
         check_arm_plant(plant, source=source)
@@ -482,10 +498,13 @@ class ArmModel:
             return np.array(limits, dtype=float)
         efforts = plant.GetEffortUpperLimits()
         if not np.isfinite(efforts).all():
-            missing = [i for i, value in enumerate(efforts) if not np.isfinite(value)]
+            names = [joint.name() for joint in moving_joints(plant)]
+            missing = [
+                name for name, value in zip(names, efforts, strict=True) if not value < np.inf
+            ]
             raise RrArmError(
                 f"dynamics.torque_limits: urdf needs an effort limit on every joint of the "
-                f"model; joints {missing} have none"
+                f"model; {', '.join(missing)} have none"
             )
         return np.asarray(efforts, dtype=float)
 

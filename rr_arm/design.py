@@ -187,6 +187,16 @@ def _speed_limit(limit, kinematics):
             f"controller.max_joint_speed: urdf needs a velocity limit on every joint of the "
             f"model; {', '.join(missing)} have none"
         )
+    still = [
+        f"{name} ({v:g})"
+        for name, v in zip(kinematics.joint_names, limits, strict=True)
+        if not v > 0.0
+    ]
+    if still:
+        raise RrArmError(
+            f"controller.max_joint_speed: urdf needs a positive velocity limit on every joint "
+            f"of the model; {', '.join(still)} would never move"
+        )
     return [float(v) for v in limits]
 
 

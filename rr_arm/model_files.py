@@ -10,7 +10,7 @@ map. A package Drake only knows how to download (``drake_models``) is
 refused in one line that says so.
 """
 
-import contextlib
+import functools
 import logging
 import os
 from importlib import resources
@@ -54,14 +54,12 @@ def make_package_map(packages=(), model_file=None):
     package_map = PackageMap()
     package_map.AddPackageXml(rr_arm_package_xml())
     if os.environ.get("ROS_PACKAGE_PATH"):
-        package_map.AddMap(_quietly(_ros_packages))
+        package_map.AddMap(_ros_packages())
     if model_file is not None:
         for folder in Path(model_file).resolve().parents:
             manifest = folder / "package.xml"
             if manifest.is_file():
-                # The nearest package.xml of a name is the one kept.
-                with contextlib.suppress(RuntimeError):
-                    package_map.AddPackageXml(str(manifest))
+                _add_package_xml(package_map, manifest, field_name="arm.model")
     for name, folder in packages:
         if package_map.Contains(name):
             package_map.Remove(name)
@@ -70,9 +68,41 @@ def make_package_map(packages=(), model_file=None):
 
 
 def _ros_packages():
+    """The packages under ROS_PACKAGE_PATH's folders (those that do not exist are skipped).
+
+    Raises:
+        RrArmError: a package.xml there does not parse or names no package.
+    """
     package_map = PackageMap.MakeEmpty()
-    package_map.PopulateFromRosPackagePath()
+    for manifest in _ros_manifests(os.environ["ROS_PACKAGE_PATH"]):
+        _add_package_xml(package_map, manifest, field_name="ROS_PACKAGE_PATH")
     return package_map
+
+
+@functools.lru_cache(maxsize=4)
+def _ros_manifests(ros_package_path):
+    """The package.xml files under ROS_PACKAGE_PATH's folders, searched once per value."""
+    return tuple(
+        manifest
+        for entry in ros_package_path.split(os.pathsep)
+        if entry and Path(entry).is_dir()
+        for manifest in sorted(Path(entry).rglob("package.xml"))
+    )
+
+
+def _add_package_xml(package_map, manifest, *, field_name):
+    """Adds the package of a package.xml, the first of its name kept; one line if it is bad."""
+    try:
+        name = PackageMap.MakeEmpty()
+        name.AddPackageXml(str(manifest))
+    except RuntimeError as e:
+        raise RrArmError(
+            f"{field_name}: {shown_text(manifest)} is not a package.xml Drake can read: "
+            f"{str(e).strip().splitlines()[0]}"
+        ) from None
+    (package,) = name.GetPackageNames()
+    if not package_map.Contains(package):
+        package_map.AddMap(name)
 
 
 def _quietly(make):
@@ -158,6 +188,37 @@ def expand_xacro(path, *, name, package_map):
     return document.toprettyxml(indent="  ")
 
 
+def declared_efforts(source):
+    """The effort limit (N·m or N) each joint of a URDF or SDF declares, by joint name.
+
+    Drake gives an actuator the limit of a URDF <transmission>; a file
+    without transmissions still declares its joints' efforts, which these
+    are. Positive finite values only; {} for a model whose XML does not parse.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    text = source.text if source.text is not None else Path(source.filename).read_text()
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError:
+        return {}
+    efforts = {}
+    for joint in root.iter("joint"):
+        limit = joint.find("limit")
+        value = limit.get("effort") if limit is not None else None
+        if value is None:
+            # SDF: <joint><axis><limit><effort>.
+            effort = joint.find("axis/limit/effort")
+            value = effort.text if effort is not None else None
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            continue
+        if 0.0 < value < float("inf"):
+            efforts[joint.get("name")] = value
+    return efforts
+
+
 # Mesh formats Drake's SceneGraph and visualizers take as they are.
 DRAWN_MESH_SUFFIXES = (".obj", ".gltf", ".glb", ".vtk")
 # The side of the box that stands in for a mesh that cannot be converted (m).
@@ -201,6 +262,10 @@ def drawing_source(source):
         uri = mesh.find("uri")
         name = uri.text.strip() if uri is not None else mesh.get("filename", "")
         filename = _mesh_file(name, package_map=package_map, folder=folder, source=source)
+        if Path(filename).stat().st_size == 0:
+            raise RrArmError(
+                f"arm.model: {shown_text(source.name)} names an empty mesh file: {shown_text(name)}"
+            )
         if Path(filename).suffix.lower() not in DRAWN_MESH_SUFFIXES:
             converted = _converted(filename, source=source)
             if converted is None:
@@ -268,12 +333,17 @@ def _converted(filename, *, source):
     if not target.exists():
         try:
             mesh = trimesh.load(filename, force="mesh")
-            mesh.export(target)
         except Exception as e:
             raise RrArmError(
                 f"arm.model: {shown_text(source.name)} has a mesh trimesh cannot read: "
                 f"{shown_text(filename)} ({type(e).__name__})"
             ) from None
+        if len(getattr(mesh, "faces", ())) == 0:
+            raise RrArmError(
+                f"arm.model: {shown_text(source.name)} has a mesh with no faces to draw: "
+                f"{shown_text(filename)}"
+            )
+        mesh.export(target)
     return str(target)
 
 

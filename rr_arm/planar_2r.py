@@ -16,7 +16,14 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from rr_arm.arm import ArmConfig, ArmModel, models_directory, text_source
+from rr_arm.arm import (
+    RR_ARM_MODEL,
+    ArmConfig,
+    ArmModel,
+    check_arm_config,
+    models_directory,
+    text_source,
+)
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import SymbolicKinematics
@@ -67,7 +74,31 @@ class Planar2R(ArmModel):
 
     @classmethod
     def check_config(cls, config, *, plant_link_lengths=None):
-        """Raises RrArmError for link lengths or a home bend out of range."""
+        """Raises RrArmError for link lengths or a home bend out of range, or keys it cannot take.
+
+        Its closed-form inverse and its ring are those of the tip ``ee`` in
+        x and y, of both joints: it tracks [x, y], without a tool offset or a
+        locked joint (a model file of your own takes those).
+        """
+        # The fields' own ranges first: what only the 2R refuses comes after.
+        check_arm_config(config)
+        # More coordinates than its two joints is any arm's refusal (ArmModel.kinematics).
+        if len(config.task_coordinates) <= 2 and list(config.task_coordinates) != ["x", "y"]:
+            raise RrArmError(
+                f"arm.task_coordinates: the shipped 2R ({RR_ARM_MODEL}) tracks [x, y], "
+                f"got {shown(config.task_coordinates)}; for another task use a model file of "
+                f"your own"
+            )
+        for field_name, value in (
+            ("arm.end_effector_offset", config.end_effector_offset),
+            ("arm.locked_joints", config.locked_joints),
+        ):
+            if value:
+                raise RrArmError(
+                    f"{field_name}: the shipped 2R ({RR_ARM_MODEL}) takes none (its inverse "
+                    f"is of its tip ee, with both joints); leave it null, or use a model file "
+                    f"of your own"
+                )
         if config.link_lengths is not None:
             _check_lengths("arm.link_lengths", config.link_lengths)
         if plant_link_lengths is not None:

@@ -33,7 +33,7 @@ def csv_columns(task_coordinates=("x", "y"), num_joints=2):
     task, ``qw, qx, qy, qz``: the unit quaternion (w first) of the tool
     frame's orientation in the world (R_WT; the reference's for ``_ref`` and
     ``_path``). A quaternion and its negative are the same orientation; the
-    tool's sign is the one Drake's RotationMatrix.ToQuaternion gives.
+    tool's is written on the reference's hemisphere (a positive dot product).
     """
     task = (
         task_coordinates if isinstance(task_coordinates, TaskSpace) else TaskSpace(task_coordinates)
@@ -86,6 +86,7 @@ class SimulationResult:
             none), or None.
         margins: rr_arm.margins.SamplingMargins of a sampled controller: the
             stability its control period and delay are predicted to have.
+        controller: the ControllerConfig that ran, for the notes' advice, or None.
     """
 
     time: np.ndarray
@@ -108,6 +109,7 @@ class SimulationResult:
     joint_names: tuple | None = None
     velocity_limits: np.ndarray | None = None
     margins: object = None
+    controller: object = None
 
     @property
     def task_coordinates(self):
@@ -192,6 +194,12 @@ class SimulationResult:
         why = f"final error {final * 1e3:.1f} mm > {tolerance * 1e3:g} mm"
         if self.margins is not None and self.margins.goal_stable is False:
             return f"{why}: {self.margins.note()}"
+        if self._saturated():
+            return (
+                f"{why}: the joint speed limit (controller.max_joint_speed) held the "
+                f"command back, so the tip could not keep up; raise the limit or lengthen "
+                f"trajectory.duration"
+            )
         if self.goal_convergence_rate is None or hold <= 0.0:
             return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
         rate = self.goal_convergence_rate
@@ -199,8 +207,8 @@ class SimulationResult:
             return (
                 f"{why}: the error grew from {left * 1e3:.1f} mm to {final * 1e3:.1f} mm while "
                 f"the goal was held: the tip is too far from the goal for the last gain, designed "
-                f"at the goal's linearization, to bring it back; lower controller.R, use the "
-                f"report design model, or use feedforward so the tip keeps up with the path"
+                f"at the goal's linearization, to bring it back; "
+                + self._remedies("lower controller.R", "report", "feedforward")
             )
         expected = left * np.exp(-rate * hold)
         if final > 2.0 * expected + 1e-3:
@@ -214,9 +222,37 @@ class SimulationResult:
         return (
             f"{why}: {left * 1e3:.1f} mm were left when the path ended and the loop closes on "
             f"the goal at {rate:.3g} /s, so the {hold:g} s hold removes only a factor "
-            f"exp(−{rate:.3g} · {hold:g}) = {np.exp(-rate * hold):.2g}; lengthen "
-            f"simulation.duration, lower controller.R, or use feedforward"
+            f"exp(−{rate:.3g} · {hold:g}) = {np.exp(-rate * hold):.2g}; "
+            + self._remedies("lengthen simulation.duration", "lower controller.R", "feedforward")
         )
+
+    def _saturated(self):
+        """Whether a joint speed limit the controller applies held some command at its bound."""
+        limit = getattr(self.controller, "max_joint_speed", None)
+        if limit is None or isinstance(limit, str):
+            return False
+        limits = np.broadcast_to(np.asarray(limit, dtype=float), self.joint_positions.shape[1:])
+        return bool((np.abs(self.joint_velocity_commands) >= limits * (1 - 1e-9)).any())
+
+    def _remedies(self, *remedies):
+        """The remedies that would change something, as "a, b or c"."""
+        controller = self.controller
+        words = {
+            "report": "use the report design model",
+            "feedforward": "use feedforward so the tip keeps up with the path",
+        }
+        kept = [
+            words.get(remedy, remedy)
+            for remedy in remedies
+            if not (
+                controller is not None
+                and (
+                    (remedy == "report" and controller.design_model == "report")
+                    or (remedy == "feedforward" and controller.feedforward)
+                )
+            )
+        ]
+        return ", ".join(kept[:-1]) + (" or " if len(kept) > 1 else "") + kept[-1]
 
     def to_csv(self, path):
         """Writes the samples as CSV (header ``csv_columns``), atomically."""

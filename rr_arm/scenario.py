@@ -298,6 +298,7 @@ def _read_yaml(*, text, source):
         return {}
     if not isinstance(raw, dict):
         raise RrArmError(f"{source}: must be a YAML mapping of keys to values, got {shown(raw)}")
+    _check_unique_keys(text, source)
     count = _count_values(raw)
     if count > MAX_SCENARIO_VALUES:
         raise RrArmError(
@@ -305,6 +306,32 @@ def _read_yaml(*, text, source):
             f"at most {MAX_SCENARIO_VALUES} are allowed"
         )
     return raw
+
+
+def _check_unique_keys(text, source):
+    """Raises if a mapping of the YAML gives a key twice (YAML would keep the last silently)."""
+    import yaml
+
+    seen, stack = set(), [yaml.compose(text, Loader=yaml.SafeLoader)]
+    while stack:
+        node = stack.pop()
+        # An alias is the node it names: each is looked at once.
+        if node is None or id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            keys = {}
+            for key, value in node.value:
+                name = key.value if isinstance(key, yaml.ScalarNode) else None
+                if name is not None and name != "<<" and name in keys:
+                    raise RrArmError(
+                        f"{source}: key {shown(name)} is given twice in one mapping (lines "
+                        f"{keys[name] + 1} and {key.start_mark.line + 1}); give it once"
+                    )
+                keys[name] = key.start_mark.line
+                stack.append(value)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
 
 
 def _is_single_scenario(raw):

@@ -275,6 +275,7 @@ def simulate_closed_loop(closed_loop):
         sample_index = np.searchsorted(measurements.times, times, side="right") - 1
         reference = held.reference(measurements.times)[sample_index]
         commands = held.command(measurements.times, measurements.values)[sample_index]
+    ee_position = design.task.aligned(ee_position, reference)
     if design.controller.max_joint_speed is not None:
         limit = joint_speed_limits(design.controller.max_joint_speed, commands.shape[1])
         commands = np.clip(commands, -limit, limit)
@@ -308,6 +309,7 @@ def simulate_closed_loop(closed_loop):
         measurements=None if measurements is None else measurements.values,
         joint_torques=joint_torques,
         joint_names=design.simulated_kinematics.joint_names,
+        controller=design.controller,
         velocity_limits=design.simulated_kinematics.velocity_limits,
         margins=None
         if period is None

@@ -252,6 +252,20 @@ class TaskSpace:
         """
         return self.error if self.has_orientation else np.subtract
 
+    def aligned(self, signals, references):
+        """``signals`` with each quaternion on the hemisphere of its reference's (…×signal).
+
+        q and −q are the same orientation; logged on the reference's side, a
+        signal's quaternion does not jump where the reference's does not.
+        """
+        signals = np.array(signals, dtype=float)
+        if not self.has_orientation:
+            return signals
+        q = self.quaternion(signals)
+        flip = np.sum(q * self.quaternion(references), axis=-1) < 0.0
+        signals[..., len(self.positions) :] = np.where(flip[..., None], -q, q)
+        return signals
+
     def rate(self, signals, signal_rates):
         """The task velocity (…×m: m/s, then rad/s) of signals moving at ``signal_rates``.
 

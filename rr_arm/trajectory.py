@@ -138,7 +138,7 @@ def segment_durations(*, points, duration):
     return duration * lengths / lengths.sum()
 
 
-def make_cartesian_path(*, points, duration, timed_by=None):
+def make_cartesian_path(*, points, duration, durations=None):
     """The quintic-time-scaled straight-line path through ``points``, rest to rest.
 
     Each segment from points[i] to points[i + 1] is p(t) = a + (b − a) s(τ),
@@ -151,14 +151,15 @@ def make_cartesian_path(*, points, duration, timed_by=None):
         points: the start, the waypoints and the goal, each m task
             coordinates in metres.
         duration: the total time (s).
-        timed_by: how many of the leading coordinates the segments' lengths,
-            and so their durations, are measured in; None for all.
+        durations: each segment's duration (s), summing to ``duration``;
+            None for durations in proportion to the segments' lengths.
 
     Returns:
         An m×1 PiecewisePolynomial p(t) (m).
     """
     points = np.asarray(points, dtype=float)
-    durations = segment_durations(points=points[:, :timed_by], duration=duration)
+    if durations is None:
+        durations = segment_durations(points=points, duration=duration)
     breaks = np.concatenate([[0.0], np.cumsum(durations)])
     breaks[-1] = duration
     polynomials = []
@@ -209,13 +210,17 @@ def make_task_path(config, *, task, start):
     # The rotation of each segment (world frame) and the rotation turned through at each point.
     turns = rotation_vector(quaternion_product(quaternions[1:], conjugate(quaternions[:-1])))
     turned = np.vstack([np.zeros(3), np.cumsum(turns, axis=0)])
-    count = len(task.positions)
+    # A segment's length is sqrt(|Δp|² + |Δφ|²), metres and radians weighed as
+    # Q = I weighs them: a turn in place takes time, as a move does.
+    durations = segment_durations(points=np.hstack([positions, turned]), duration=config.duration)
     design_path = make_cartesian_path(
         points=np.hstack([positions, turned[:, task.rotation_rows]]),
         duration=config.duration,
-        timed_by=count,
+        durations=durations,
     )
-    position_path = make_cartesian_path(points=positions, duration=config.duration)
+    position_path = make_cartesian_path(
+        points=positions, duration=config.duration, durations=durations
+    )
     knots = knot_times(duration=config.duration, knot_period=config.knot_period)
     times = check_times(duration=config.duration, knots=knots)
     breaks = np.array(position_path.get_segment_times())
@@ -241,6 +246,8 @@ def _orientations(config, positions, *, home):
         given = [quaternion_of(rpy) for rpy in config.waypoint_orientations]
     else:
         lengths = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+        if not lengths.sum() > 0.0:
+            lengths = np.ones_like(lengths)
         fractions = np.cumsum(lengths)[:-1] / lengths.sum()
         turn = rotation_vector(quaternion_product(goal, conjugate(home)))
         given = [quaternion_product(exponential(f * turn), home) for f in fractions]

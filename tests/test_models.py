@@ -6,7 +6,9 @@ by package:// URIs and relative paths, and whose xacro file hangs the same
 arm from a link named world and finds its meshes with $(find …).
 """
 
+import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -172,3 +174,96 @@ def test_a_long_path_is_shortened_in_the_middle_keeping_its_file_name():
     shown = shown_text(path)
     assert len(shown) == MAX_SHOWN_CHARACTERS
     assert shown.startswith("/home/someone/deep/") and shown.endswith("/urdf/panda_arm_hand.urdf")
+
+
+def test_a_joint_with_a_transmission_locks_its_actuator_away(tmp_path):
+    # planar_3r's joints each have a <transmission>, as ROS arms do.
+    from rr_arm.arm import ArmConfig
+
+    base = dict(model="package://rr_arm/models/planar_3r.urdf", task_coordinates=["x", "y"])
+    full = make_arm_model(ArmConfig(**base, home=[0.2, 0.3, 0.3])).kinematics()
+    arm = make_arm_model(ArmConfig(**base, home=[0.2, 0.3], locked_joints={"joint3": 0.3}))
+    locked = arm.kinematics()
+    np.testing.assert_allclose(locked.forward([0.4, -0.2]), full.forward([0.4, -0.2, 0.3]))
+    dynamic = arm.dynamic_plant(gravity=[0, 0, -9.81])
+    assert dynamic.num_actuators() == 2
+
+
+def test_a_bad_package_xml_on_ros_package_path_is_one_line(tmp_path):
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "package.xml").write_text("<package><oops")
+    env = {**os.environ, "ROS_PACKAGE_PATH": f"/no/such/folder:{tmp_path}"}
+    result = subprocess.run(
+        [sys.executable, "-m", "rr_arm", "simulate"], capture_output=True, text=True, env=env
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "ROS_PACKAGE_PATH: " in result.stderr and "broken/package.xml" in result.stderr
+
+
+def test_ros_package_path_names_the_meshes_package(tmp_path, monkeypatch):
+    shutil.copytree(PACKAGE / "urdf", tmp_path / "urdf")
+    shutil.copytree(PACKAGE / "meshes", tmp_path / "meshes")
+    model = tmp_path / "urdf" / "mesh_arm.urdf"
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(PACKAGE.parent))
+    arm = make_arm_model(load_scenario(text=scenario_text(model)).arm)
+    assert model_files.drawing_source(arm.source).text.count(".obj") == 3
+
+
+def test_an_empty_mesh_is_refused_before_the_run(tmp_path):
+    shutil.copytree(PACKAGE, tmp_path / "mesh_arm")
+    (tmp_path / "mesh_arm" / "meshes" / "upper_arm.stl").write_bytes(b"")
+    model = tmp_path / "mesh_arm" / "urdf" / "mesh_arm.urdf"
+    result = run_cli(
+        "animate", "--scenario-text", scenario_text(model), "--output", str(tmp_path / "a.gif")
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "names an empty mesh file: package://mesh_arm_description/meshes/upper_arm.stl" in (
+        result.stderr
+    )
+    assert not (tmp_path / "a.gif").exists()
+
+
+def test_the_urdfs_joint_efforts_are_the_torque_limits_without_transmissions():
+    design = make_design(
+        load_scenario(
+            name="industrial_6r_pose", text="plant: dynamic\ndynamics: {torque_limits: urdf}"
+        )
+    )
+    plant = design.arm.dynamic_plant(gravity=[0, 0, -9.81])
+    limits = design.arm.torque_limits("urdf", plant)
+    np.testing.assert_array_equal(limits, [150, 150, 80, 30, 30, 20])
+
+
+def test_a_zero_velocity_limit_cannot_be_the_speed_limit(tmp_path):
+    shutil.copytree(PACKAGE, tmp_path / "mesh_arm")
+    model = tmp_path / "mesh_arm" / "urdf" / "mesh_arm.urdf"
+    model.write_text(model.read_text().replace('velocity="5"', 'velocity="0"', 1))
+    with pytest.raises(RrArmError, match=r"positive velocity limit .* joint1 \(0\) would never"):
+        make_design(
+            load_scenario(
+                text=scenario_text(model).replace(
+                    "feedforward: true}", "feedforward: true, max_joint_speed: urdf}"
+                )
+            )
+        )
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("arm: {task_coordinates: [x]}\ntrajectory: {goal: [0.6]}", "tracks [x, y]"),
+        (
+            "arm: {end_effector_offset: {xyz: [-0.05, 0, 0]}}",
+            "arm.end_effector_offset: the shipped 2R",
+        ),
+        ("arm: {locked_joints: {joint2: 0.5}}", "arm.locked_joints: the shipped 2R"),
+        (
+            "controller: {design_model: kinematic, design_model: report}",
+            "key 'design_model' is given twice in one mapping",
+        ),
+    ],
+)
+def test_what_the_shipped_2r_or_yaml_cannot_take_is_one_line(text, message):
+    result = run_cli("simulate", "--scenario-text", text)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert message in result.stderr

@@ -493,3 +493,85 @@ def test_a_sweep_of_a_pose_task_records_its_orientation_errors_and_resumes(tmp_p
             assert row[name] == pytest.approx(direct.metrics()[name], rel=1e-6)
     again = sweep(base, variations, executor=InlineExecutor(), results=results)
     assert again == rows
+
+
+def test_drakes_differential_ik_in_compare_tracks_the_pose_with_its_rotation_flags():
+    from rr_arm.compare import ORIENTATION_COLUMNS, _row, simulate_differential_ik
+
+    result = simulate_differential_ik(designed(name="industrial_6r_pose"))
+    row = _row(result, arm="nominal")
+    # Open loop at the log period, it lags the turning tool a little and
+    # reaches the goal pose; without its rotation flags it would not turn.
+    assert row["max_orientation_error_to_path"] < 0.5
+    assert row["final_orientation_error"] < 1e-3
+    assert row["final_error"] < 1e-6
+    assert set(ORIENTATION_COLUMNS) <= set(row)
+
+
+# 8. Segments timed by their turn, notes that fit the run, quaternions on one side.
+
+HOME_6R = [0.5740612269064527, 0.0, 0.17478238924999773]
+
+
+def test_the_tool_turns_in_place():
+    result = simulate(
+        load_scenario(
+            name="industrial_6r_pose",
+            text=f"trajectory: {{goal: {HOME_6R}, goal_orientation: [0, 1.57, 0.785]}}",
+        )
+    )
+    metrics = result.metrics()
+    assert metrics["max_error_to_path"] < 1e-6
+    assert metrics["max_orientation_error_to_path"] < 1e-3
+    assert np.degrees(result.task.angle(result.path[-1], result.path[0])) == pytest.approx(
+        np.degrees(0.785), abs=1e-6
+    )
+
+
+def test_a_short_segment_with_a_large_turn_takes_its_share_of_the_time():
+    # 10 µm to the waypoint while the tool turns 29°: timed by |Δp| alone it
+    # would take a fraction of a millisecond.
+    scenario = load_scenario(
+        name="industrial_6r_pose",
+        text=(
+            "trajectory: {waypoints: [[0.57407, 0, 0.17478238925]], "
+            "waypoint_orientations: [[0, 1.57, 0.5]]}"
+        ),
+    )
+    design = make_design(scenario)
+    breaks = design.design_path.get_segment_times()
+    turn, move = 0.5, np.linalg.norm(np.subtract([0.42, 0.35, 0.27], [0.57407, 0, 0.17478]))
+    second_turn = np.radians(45) - 0.5
+    lengths = [np.hypot(1e-5, turn), np.hypot(move, abs(second_turn))]
+    assert breaks[1] == pytest.approx(5.0 * lengths[0] / sum(lengths), rel=1e-3)
+    metrics = simulate(scenario).metrics()
+    assert metrics["max_orientation_error_to_path"] < 1e-3
+
+
+def test_the_notes_advise_what_would_change_the_run():
+    saturated = simulate(
+        load_scenario(name="industrial_6r_pose", text="controller: {max_joint_speed: 0.05}")
+    )
+    note = saturated.convergence_note()
+    assert "the joint speed limit (controller.max_joint_speed) held the command back" in note
+    assert "feedforward" not in note
+    slow = simulate(
+        load_scenario(text="controller: {R: [[10, 0], [0, 10]]}\nsimulation: {duration: 5.5}")
+    )
+    note = slow.convergence_note()
+    # The report's design model is already in use; feedforward is not.
+    assert note.endswith("lower controller.R or use feedforward so the tip keeps up with the path")
+    assert "report design model" not in note
+
+
+def test_the_logged_quaternion_stays_on_the_references_side_through_a_half_turn():
+    result = simulate(
+        load_scenario(
+            name="industrial_6r_pose", text="trajectory: {goal_orientation: [0, 1.57, 3.14159]}"
+        )
+    )
+    task = result.task
+    dots = np.sum(task.quaternion(result.ee_position) * task.quaternion(result.reference), axis=1)
+    assert (dots > 0.999).all()
+    steps = np.linalg.norm(np.diff(task.quaternion(result.ee_position), axis=0), axis=1)
+    assert steps.max() < 0.05
