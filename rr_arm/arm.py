@@ -27,15 +27,19 @@ from pydrake.multibody.tree import FixedOffsetFrame, FrameIndex
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, moving_joints
-from rr_arm.limits import shown, shown_text
+from rr_arm.limits import MAX_MODEL_BYTES, MAX_POINT_COORDINATE, shown, shown_text
 from rr_arm.model_files import (
     MODEL_SUFFIXES,
+    DrakeWarnings,
+    check_model_xml,
     check_packages,
     declared_efforts,
     expand_xacro,
     make_package_map,
     model_error,
+    read_bounded,
     resolve_url,
+    show_model_warnings,
 )
 from rr_arm.task import TaskSpace
 
@@ -178,10 +182,9 @@ def file_source(name, *, packages=()):
     path = Path(filename)
     if path.suffix.lower() not in MODEL_SUFFIXES:
         raise RrArmError(f"arm.model: must be a .urdf, .sdf or .xacro file, got {shown_text(name)}")
-    try:
-        content = path.read_bytes()
-    except OSError as e:
-        raise RrArmError(f"arm.model: {shown_text(name)} cannot be read ({e.strerror})") from None
+    content = read_bounded(
+        path, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
+    )
     origin = str(path.resolve())
     if path.suffix.lower() == ".xacro":
         text = expand_xacro(path, name=name, package_map=make_package_map(packages, origin))
@@ -190,7 +193,7 @@ def file_source(name, *, packages=()):
     return ModelSource(name, origin, None, hashlib.sha1(content).hexdigest(), packages, origin)
 
 
-def AddArm(*, plant, source, base_frame, model_name=None):
+def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
     """Adds the arm's model to ``plant`` (not yet finalized), welds its base, and returns it.
 
     Args:
@@ -200,6 +203,8 @@ def AddArm(*, plant, source, base_frame, model_name=None):
             the model already welds it to the world, it is left as it is.
         model_name: the model instance's name, to add more than one arm;
             None keeps the model's own name.
+        messages: a list to which Drake's warnings about the model are
+            added (each is also printed once per process), or None.
 
     Returns:
         The model instance.
@@ -208,15 +213,21 @@ def AddArm(*, plant, source, base_frame, model_name=None):
         RrArmError: the model does not parse, holds other than one model, or
             has no such base frame.
     """
+    check_model_xml(source)
     parser = Parser(plant, model_name) if model_name else Parser(plant)
     parser.package_map().AddMap(source.package_map())
     try:
-        if source.text is not None:
-            models = parser.AddModelsFromString(source.text, source.text_format)
-        else:
-            models = parser.AddModels(file_name=source.filename)
-    except Exception as e:
+        with DrakeWarnings() as warnings:
+            if source.text is not None:
+                models = parser.AddModelsFromString(source.text, source.text_format)
+            else:
+                models = parser.AddModels(file_name=source.filename)
+    except (Exception, SystemExit) as e:
+        # SystemExit: an assertion inside Drake that the checks above missed.
         raise model_error(e, name=source.name) from None
+    show_model_warnings(warnings.messages, name=source.name)
+    if messages is not None:
+        messages.extend(warnings.messages)
     if len(models) != 1:
         raise RrArmError(
             f"arm.model: {shown_text(source.name)} holds {len(models)} models; "
@@ -294,6 +305,14 @@ def _frame_names(plant, model, limit=12):
     return shown + (f", … ({len(names)} in all)" if len(names) > limit else "")
 
 
+def _finalize(plant, *, source):
+    """plant.Finalize(), its errors about the model (a closed kinematic loop) in one line."""
+    try:
+        plant.Finalize()
+    except (RuntimeError, SystemExit) as e:
+        raise model_error(e, name=source.name, doing="cannot be an arm") from None
+
+
 def check_arm_plant(plant, *, source):
     """Raises unless the finalized plant is an arm: revolute or prismatic joints only, n ≥ 1."""
     if plant.GetFloatingBaseBodies():
@@ -364,7 +383,7 @@ class ArmModel:
                     f"{RR_ARM_MODEL}) only; with arm.model {config.model} leave it null{hint}"
                 )
 
-    def add_to(self, plant, *, source=None):
+    def add_to(self, plant, *, source=None, messages=None):
         """Adds the arm to ``plant`` (not finalized): its model, welded base, locks and tool frame.
 
         ``source`` is the ModelSource to parse (rr_arm.model_files.drawing_source
@@ -378,7 +397,12 @@ class ArmModel:
                 unknown, of an unsupported type, or locked outside its limits.
         """
         config = self.config
-        model = AddArm(plant=plant, source=source or self.source, base_frame=config.base_frame)
+        model = AddArm(
+            plant=plant,
+            source=source or self.source,
+            base_frame=config.base_frame,
+            messages=messages,
+        )
         for name, position in config.locked_joints.items():
             _lock_joint(plant, model, name, position, source=self.source)
         if config.locked_joints and not any(
@@ -417,7 +441,7 @@ class ArmModel:
         if self._plant is None:
             plant = MultibodyPlant(time_step=0.0)
             self.add_to(plant)
-            plant.Finalize()
+            _finalize(plant, source=self.source)
             check_arm_plant(plant, source=self.source)
             self._plant = plant
         return self._plant
@@ -438,7 +462,14 @@ class ArmModel:
         """
         source = self.source
         plant = MultibodyPlant(time_step=0.0)
-        model = self.add_to(plant)
+        messages = []
+        model = self.add_to(plant, messages=messages)
+        invalid = [message for message in messages if "inertia" in message.lower()]
+        if invalid:
+            raise RrArmError(
+                f"plant: dynamic needs physically valid inertias, and Drake finds one of "
+                f"{shown_text(source.name)} is not: {invalid[0]}"
+            )
         if plant.num_actuators() == 0:
             efforts = declared_efforts(source)
             # Before Finalize a joint's place in the positions is unknown; the
@@ -453,7 +484,7 @@ class ArmModel:
                         efforts.get(joint.name(), np.inf),
                     )
         plant.mutable_gravity_field().set_gravity_vector(gravity)
-        plant.Finalize()
+        _finalize(plant, source=source)
         check_arm_plant(plant, source=source)
         n = plant.num_velocities()
         if plant.num_actuated_dofs() != n or not np.array_equal(
@@ -564,6 +595,13 @@ class ArmModel:
                 f"arm.home[{joint}]: {kinematics.home_joint_positions[joint]:.6g} lies outside "
                 f"{kinematics.joint_names[joint]}'s limits "
                 f"[{kinematics.lower_limits[joint]:.6g}, {kinematics.upper_limits[joint]:.6g}]"
+            )
+        tool = kinematics.world_position(kinematics.home_joint_positions)
+        if not (np.abs(tool) <= MAX_POINT_COORDINATE).all():
+            raise RrArmError(
+                f"arm.model: the tool of {shown_text(config.model)} at the home pose is at "
+                f"{shown(tool.tolist())} m; every point must lie within ±"
+                f"{MAX_POINT_COORDINATE:g} m of the world origin"
             )
         return kinematics
 

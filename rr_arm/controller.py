@@ -35,6 +35,8 @@ from rr_arm.limits import MIN_CONTROL_PERIOD, shown
 # How a law is computed: a Python LeafSystem, or Drake's C++ systems of the
 # same trajectories.
 IMPLEMENTATIONS = ("leaf_system", "compiled")
+# The name AddTvlqrController gives its block unless told.
+DEFAULT_CONTROLLER_NAME = "tvlqr_controller"
 # What controller.implementation: null means, by where the law runs.
 DEFAULT_IMPLEMENTATION = {"single run": "leaf_system", "sweep": "compiled"}
 
@@ -345,7 +347,7 @@ def AddTvlqrController(
     knot_period,
     home=None,
     min_singular_value=0.01,
-    name="tvlqr_controller",
+    name=None,
 ):
     """Adds a TvlqrController for your own arm to your DiagramBuilder and returns it.
 
@@ -378,16 +380,22 @@ def AddTvlqrController(
             plant's default positions.
         min_singular_value: the smallest singular value the task Jacobian may
             have along the nominal joint path.
-        name: the name of the added system.
+        name: the name of the added system; None for DEFAULT_CONTROLLER_NAME,
+            numbered (``_2``, ``_3`` …) when the builder has one already.
 
     Raises:
-        RrArmError: naming what is wrong with the arguments.
+        RrArmError: naming what is wrong with the arguments: bounds as a
+            scenario's (the path's duration, the knot period and count), a
+            home that is not finite, a margin outside (0, 1000], a name the
+            builder has.
     """
     from rr_arm.joint_path import solve_joint_path
     from rr_arm.kinematics import ArmKinematics
     from rr_arm.task import TaskSpace
 
     _check_arguments(builder, plant, end_effector_frame, path, config, knot_period, home)
+    _check_bounds(path, knot_period, home, min_singular_value)
+    name = _free_name(builder, name or DEFAULT_CONTROLLER_NAME)
     if TaskSpace(task_coordinates).has_orientation:
         raise RrArmError(
             f"task_coordinates: AddTvlqrController tracks positions, got "
@@ -418,6 +426,36 @@ def AddTvlqrController(
         config, path=path, kinematics=kinematics, joint_path=joint_path, knot_period=knot_period
     )
     return builder.AddNamedSystem(name, TvlqrController(law=law, config=config))
+
+
+def _free_name(builder, name):
+    """``name``, or for the default one a numbered one no system of ``builder`` has yet."""
+    taken = {system.get_name() for system in builder.GetSystems()}
+    if name not in taken:
+        return name
+    if name != DEFAULT_CONTROLLER_NAME:
+        raise RrArmError(
+            f"name: the builder already has a system named {shown(name)}; pass another name="
+        )
+    count = 2
+    while f"{name}_{count}" in taken:
+        count += 1
+    return f"{name}_{count}"
+
+
+def _check_bounds(path, knot_period, home, min_singular_value):
+    """Raises unless the path, knots, home and margin are within a scenario's bounds."""
+    from rr_arm.trajectory import check_timing
+
+    if home is not None and not np.isfinite(np.asarray(home, dtype=float)).all():
+        raise RrArmError(f"home: must be finite, got {shown(list(home))}")
+    if not 0.0 < min_singular_value <= 1e3:
+        raise RrArmError(f"min_singular_value: must lie in (0, 1000], got {min_singular_value!r}")
+    if path.start_time() != 0.0:
+        raise RrArmError(f"path: must start at t = 0, got {path.start_time():g} s")
+    check_timing(
+        float(path.end_time()), float(knot_period), names=("path's duration", "knot_period")
+    )
 
 
 def _check_arguments(builder, plant, end_effector_frame, path, config, knot_period, home):

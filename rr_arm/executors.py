@@ -92,6 +92,18 @@ def default_executor(workers=None):
     return pool
 
 
+def shut_down(executor, *, wait):
+    """executor.shutdown, cancelling what has not started where the executor can.
+
+    Dask's ClientExecutor takes no ``cancel_futures``; its futures are
+    cancelled by whoever submitted them.
+    """
+    try:
+        executor.shutdown(wait=wait, cancel_futures=True)
+    except TypeError:
+        executor.shutdown(wait=wait)
+
+
 def stop_executor(executor):
     """Cancels what has not started and ends a process pool's workers now, not after their cases.
 
@@ -99,7 +111,7 @@ def stop_executor(executor):
     """
     # Taken first: shutdown() forgets a process pool's processes.
     processes = list((getattr(executor, "_processes", None) or {}).values())
-    executor.shutdown(wait=False, cancel_futures=True)
+    shut_down(executor, wait=False)
     for process in processes:
         if process.is_alive():
             process.terminate()

@@ -11,6 +11,10 @@ import reprlib
 # expanded (an alias "bomb" of a few hundred bytes can stand for billions).
 MAX_SCENARIO_BYTES = 1_000_000
 MAX_SCENARIO_VALUES = 100_000
+# A model file (URDF, SDF, xacro) and a mesh file it names (bytes): read
+# only if regular files, and no more than this.
+MAX_MODEL_BYTES = 20_000_000
+MAX_MESH_BYTES = 200_000_000
 # Values shown in a message are cut to this many characters.
 MAX_SHOWN_CHARACTERS = 80
 

@@ -13,16 +13,164 @@ refused in one line that says so.
 import functools
 import logging
 import os
+import stat
 from importlib import resources
 from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import shown_text
+from rr_arm.limits import MAX_MESH_BYTES, MAX_MODEL_BYTES, shown_text
 
 # The model files rr_arm reads, by their extension.
 MODEL_SUFFIXES = (".urdf", ".sdf", ".xacro")
+
+
+def read_bounded(path, *, bound, field_name, what):
+    """The bytes of a regular file of at most ``bound`` bytes, read without blocking on it.
+
+    Raises:
+        RrArmError: naming ``field_name``: the path is missing, unreadable, not a
+            regular file (a FIFO, a device) or larger than ``bound``.
+    """
+    try:
+        # Opened without blocking: a FIFO with no writer must not wait for ever.
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as e:
+        raise RrArmError(
+            f"{field_name}: {what} {shown_text(path)} cannot be read ({e.strerror})"
+        ) from None
+    with os.fdopen(descriptor, "rb") as f:
+        status = os.fstat(f.fileno())
+        if not stat.S_ISREG(status.st_mode):
+            raise RrArmError(
+                f"{field_name}: {what} {shown_text(path)} is not a regular file "
+                f"(a device, a pipe or a folder)"
+            )
+        if status.st_size > bound:
+            raise RrArmError(
+                f"{field_name}: {what} {shown_text(path)} is larger than {bound:,} bytes, "
+                f"the most rr_arm reads"
+            )
+        os.set_blocking(f.fileno(), True)
+        content = f.read(bound + 1)
+    if len(content) > bound:
+        raise RrArmError(
+            f"{field_name}: {what} {shown_text(path)} is larger than {bound:,} bytes, "
+            f"the most rr_arm reads"
+        )
+    return content
+
+
+def model_text(source):
+    """A ModelSource's XML text: its text, or its file's, read within MAX_MODEL_BYTES."""
+    if source.text is not None:
+        return source.text
+    content = read_bounded(
+        source.filename, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
+    )
+    return content.decode("utf-8", errors="replace")
+
+
+def check_model_xml(source):
+    """Raises for what Drake would abort on or rr_arm would get wrong, read from the XML.
+
+    A file that is not UTF-8, a joint whose lower limit lies above its upper
+    one (Drake aborts the process), and a mimic joint (a coupling rr_arm's
+    kinematics do not model: the run would ignore it).
+
+    Raises:
+        RrArmError: naming arm.model, the joint and what is wrong.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    if source.text is None:
+        content = read_bounded(
+            source.filename, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
+        )
+        try:
+            text = content.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise RrArmError(
+                f"arm.model: {shown_text(source.name)} is not UTF-8 text (byte {e.start} is "
+                f"{content[e.start]:#x})"
+            ) from None
+    else:
+        text = source.text
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as e:
+        raise RrArmError(f"arm.model: {shown_text(source.name)} does not parse: {e}") from None
+    for joint in root.iter("joint"):
+        name = joint.get("name")
+        if joint.find("mimic") is not None or joint.find("axis/mimic") is not None:
+            raise RrArmError(
+                f"arm.model: joint {name!r} of {shown_text(source.name)} mimics another joint, "
+                f"a coupling rr_arm's kinematics do not model; lock it (arm.locked_joints) or "
+                f"remove the <mimic>"
+            )
+        limit = joint.find("limit")
+        lower, upper = (None, None) if limit is None else (limit.get("lower"), limit.get("upper"))
+        if limit is None:
+            lower_node, upper_node = joint.find("axis/limit/lower"), joint.find("axis/limit/upper")
+            lower = None if lower_node is None else lower_node.text
+            upper = None if upper_node is None else upper_node.text
+        try:
+            lower, upper = float(lower), float(upper)
+        except (TypeError, ValueError):
+            continue
+        if lower > upper:
+            raise RrArmError(
+                f"arm.model: joint {name!r} of {shown_text(source.name)} has its lower limit "
+                f"{lower:g} above its upper limit {upper:g}"
+            )
+
+
+class DrakeWarnings(logging.Handler):
+    """Drake's warnings while a model is parsed, kept instead of printed.
+
+    Use as a context manager; ``messages`` holds each warning's first line.
+    """
+
+    def __init__(self):
+        super().__init__(level=logging.WARNING)
+        self.messages = []
+
+    def emit(self, record):
+        line = record.getMessage().strip().splitlines()[0]
+        # "file.urdf:25: warning: While parsing …" → "line 25: While parsing …".
+        where, _, what = line.partition(": warning: ")
+        if what and where.rsplit(":", 1)[-1].isdigit():
+            line = f"line {where.rsplit(':', 1)[-1]}: {what}"
+        self.messages.append(line)
+
+    def __enter__(self):
+        logger = logging.getLogger("drake")
+        self._saved = logger.level, logger.propagate
+        logger.setLevel(logging.WARNING)
+        logger.propagate = False
+        logger.addHandler(self)
+        return self
+
+    def __exit__(self, *exc):
+        logger = logging.getLogger("drake")
+        logger.removeHandler(self)
+        logger.setLevel(self._saved[0])
+        logger.propagate = self._saved[1]
+        return False
+
+
+_shown_warnings = set()
+
+
+def show_model_warnings(messages, *, name):
+    """Prints each of Drake's warnings about a model once per process, one line each."""
+    import sys
+
+    for message in messages:
+        if (name, message) not in _shown_warnings:
+            _shown_warnings.add((name, message))
+            print(f"warning: arm.model: {shown_text(name)}: {message}", file=sys.stderr)
 
 
 def rr_arm_package_xml():
@@ -197,7 +345,7 @@ def declared_efforts(source):
     """
     import xml.etree.ElementTree as ElementTree
 
-    text = source.text if source.text is not None else Path(source.filename).read_text()
+    text = model_text(source)
     try:
         root = ElementTree.fromstring(text)
     except ElementTree.ParseError:
@@ -247,7 +395,7 @@ def drawing_source(source):
 
     if source.digest in _drawings:
         return _drawings[source.digest]
-    text = source.text if source.text is not None else Path(source.filename).read_text()
+    text = model_text(source)
     try:
         root = ElementTree.fromstring(text)
     except ElementTree.ParseError as e:
@@ -328,7 +476,10 @@ def _converted(filename, *, source):
         atexit.register(shutil.rmtree, _converted_folder, ignore_errors=True)
     import hashlib
 
-    key = hashlib.sha1(Path(filename).read_bytes()).hexdigest()
+    content = read_bounded(
+        filename, bound=MAX_MESH_BYTES, field_name="arm.model", what="the mesh file"
+    )
+    key = hashlib.sha1(content).hexdigest()
     target = _converted_folder / f"{key}.obj"
     if not target.exists():
         try:

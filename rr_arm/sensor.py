@@ -113,13 +113,18 @@ class Sensor(Diagram):
     ``diagram.SetRandomContext(context, RandomGenerator(seed))``.
 
     Args:
-        config: a SensorConfig, checked (check_sensor_config).
+        config: a SensorConfig; checked here (check_sensor_config).
         control_period: T (s).
-        size: the number of task coordinates m.
+        size: the size of the measured signal (the task's signal_size).
+
+    Raises:
+        RrArmError: a field of ``config`` out of range for ``control_period``.
     """
 
     def __init__(self, *, config, control_period, size):
         super().__init__()
+        # As a scenario's: a delay of whole periods, a noise and seed in range.
+        check_sensor_config(config, control_period=control_period)
         builder = DiagramBuilder()
         samples = delay_samples(config, control_period)
         self.delay = None

@@ -27,7 +27,7 @@ from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load
 
 from rr_arm.design import make_design
 from rr_arm.errors import RrArmError
-from rr_arm.executors import default_executor, stop_executor
+from rr_arm.executors import default_executor, shut_down, stop_executor
 from rr_arm.files import OutputError
 from rr_arm.limits import MAX_CASES, shown
 from rr_arm.results import METRIC_NAMES as METRIC_COLUMNS
@@ -319,10 +319,41 @@ def check_sweep(base_scenario, variations, *, seed=0):
     return design
 
 
-def case_id(base_text, case):
-    """A stable id of a case: what identifies it in a results file."""
-    text = base_text + "\n#\n" + json.dumps(case, sort_keys=True)
+def case_id(base_text, case, models=""):
+    """A stable id of a case: what identifies it in a results file.
+
+    ``models`` is the content hash of the model files the case reads
+    (model_digests): a case of a changed model file is another case.
+    """
+    text = base_text + "\n#\n" + json.dumps(case, sort_keys=True) + "\n#\n" + models
     return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def model_digests(base_scenario, case, _digests=None):
+    """The content hashes of the model files a case reads (arm.model, plant_model), as text."""
+    from rr_arm.arm_models import make_arm_model
+
+    digests = {} if _digests is None else _digests
+    arm = dataclasses.replace(
+        base_scenario.arm,
+        model=case.get("arm.model", base_scenario.arm.model),
+        packages=case.get("arm.packages", base_scenario.arm.packages),
+    )
+    models = [(arm, arm.model), (arm, case.get("plant_model", base_scenario.plant_model))]
+    parts = []
+    for config, model in models:
+        if model is None:
+            continue
+        if model not in digests:
+            try:
+                digests[model] = make_arm_model(
+                    dataclasses.replace(config, model=model)
+                ).source.digest
+            except RrArmError:
+                # The case itself will fail and say why.
+                digests[model] = "unreadable"
+        parts.append(digests[model])
+    return ",".join(parts)
 
 
 _base_scenarios = {}
@@ -501,7 +532,8 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
     keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
     metrics = _metric_columns(design.task)
     columns = _columns(keys, metrics)
-    ids = [case_id(base_text, case) for case in cases]
+    digests = {}
+    ids = [case_id(base_text, case, model_digests(base_scenario, case, digests)) for case in cases]
     with _locked(results) if results else contextlib.nullcontext() as handle:
         recorded = _read_recorded(handle, results, columns) if results else {}
         rows = {key: _parse(row, keys, metrics) for key, row in recorded.items() if key in ids}
@@ -535,7 +567,7 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
                 stop_executor(executor)
             raise
         if owned:
-            executor.shutdown(cancel_futures=True)
+            shut_down(executor, wait=True)
     return [rows[key] for key in ids]
 
 

@@ -57,34 +57,43 @@ class TrajectoryConfig:
     knot_period: float = 0.1
 
 
+def check_timing(duration, knot_period, *, names=("trajectory.duration", "trajectory.knot_period")):
+    """Raises unless a path's duration and knot period are within the bounds, as a scenario's.
+
+    ``names`` are what the messages call the two (a scenario's fields, or
+    the arguments of the Python API).
+    """
+    duration_name, period_name = names
+    for field_name, value in ((duration_name, duration), (period_name, knot_period)):
+        if not value > 0.0:
+            raise RrArmError(f"{field_name}: must be positive (> 0), got {value}")
+    if duration > MAX_PATH_DURATION:
+        raise RrArmError(
+            f"{duration_name}: must be at most {MAX_PATH_DURATION:g} s (the path is checked "
+            f"every millisecond), got {float(duration)!r}"
+        )
+    if knot_period < MIN_KNOT_PERIOD:
+        raise RrArmError(
+            f"{period_name}: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
+            f"spacing), got {float(knot_period)!r}"
+        )
+    knots = duration / knot_period
+    if knots > MAX_KNOTS:
+        raise RrArmError(
+            f"{period_name}: {knot_period} s gives {knots:.3g} knots over "
+            f"{duration_name} {duration} s; at most {MAX_KNOTS:g} are allowed, so "
+            f"knot_period ≥ {duration / MAX_KNOTS:.3g} s"
+        )
+    knot_times(duration=duration, knot_period=knot_period)
+
+
 def check_trajectory_config(config, *, task):
     """Raises RrArmError naming the trajectory field that is out of range.
 
     ``task`` is the arm's TaskSpace, whose coordinates the goal and the
     waypoints give.
     """
-    for field_name in ("duration", "knot_period"):
-        value = getattr(config, field_name)
-        if not value > 0.0:
-            raise RrArmError(f"trajectory.{field_name}: must be positive (> 0), got {value}")
-    if config.duration > MAX_PATH_DURATION:
-        raise RrArmError(
-            f"trajectory.duration: must be at most {MAX_PATH_DURATION:g} s (the path is checked "
-            f"every millisecond), got {float(config.duration)!r}"
-        )
-    if config.knot_period < MIN_KNOT_PERIOD:
-        raise RrArmError(
-            f"trajectory.knot_period: must be at least {MIN_KNOT_PERIOD:g} s (the path's check "
-            f"spacing), got {float(config.knot_period)!r}"
-        )
-    knots = config.duration / config.knot_period
-    if knots > MAX_KNOTS:
-        raise RrArmError(
-            f"trajectory.knot_period: {config.knot_period} s gives {knots:.3g} knots over "
-            f"trajectory.duration {config.duration} s; at most {MAX_KNOTS:g} are allowed, so "
-            f"knot_period ≥ {config.duration / MAX_KNOTS:.3g} s"
-        )
-    knot_times(duration=config.duration, knot_period=config.knot_period)
+    check_timing(config.duration, config.knot_period)
     task.check_point("trajectory.goal", config.goal)
     for i, waypoint in enumerate(config.waypoints):
         task.check_point(f"trajectory.waypoints[{i}]", waypoint)

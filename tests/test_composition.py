@@ -140,3 +140,100 @@ def test_a_path_that_does_not_start_at_home_is_refused():
             knot_period=0.1,
             home=[0.1, 0.1],
         )
+
+
+def _report_plant():
+    plant = MultibodyPlant(time_step=0.0)
+    Parser(plant).AddModels(str(models_directory() / "rr_arm.urdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    return plant
+
+
+def _add(builder, plant, **changes):
+    home = np.array([0.1, 0.1])
+    start = [0.5 * np.cos(0.1) + 0.5 * np.cos(0.2), 0.5 * np.sin(0.1) + 0.5 * np.sin(0.2)]
+    arguments = dict(
+        builder=builder,
+        plant=plant,
+        end_effector_frame=plant.GetFrameByName("ee"),
+        task_coordinates=["x", "y"],
+        path=quintic_path(start, [-0.5, 0.6], 5.0),
+        config=ControllerConfig(),
+        knot_period=0.1,
+        home=home,
+    )
+    return AddTvlqrController(**{**arguments, **changes})
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"knot_period": 1e-5}, r"knot_period: must be at least 0\.001 s"),
+        (
+            {"path": quintic_path([0.9, 0.1], [-0.5, 0.6], 1e5)},
+            r"path's duration: must be at most 120 s",
+        ),
+        ({"home": [float("nan"), 0.1]}, r"home: must be finite"),
+        ({"min_singular_value": float("nan")}, r"min_singular_value: must lie in \(0, 1000\]"),
+        ({"min_singular_value": -1.0}, r"min_singular_value: must lie in \(0, 1000\]"),
+    ],
+)
+def test_the_api_enforces_a_scenarios_bounds_before_drake_is_asked(changes, message):
+    with pytest.raises(RrArmError, match=message):
+        _add(DiagramBuilder(), _report_plant(), **changes)
+
+
+def test_two_controllers_in_one_builder_get_names_of_their_own():
+    builder, plant = DiagramBuilder(), _report_plant()
+    first, second = _add(builder, plant), _add(builder, plant)
+    assert (first.get_name(), second.get_name()) == ("tvlqr_controller", "tvlqr_controller_2")
+    builder.Build()
+    with pytest.raises(RrArmError, match=r"name: the builder already has a system named 'arm'"):
+        builder = DiagramBuilder()
+        _add(builder, plant, name="arm")
+        _add(builder, plant, name="arm")
+
+
+def test_the_sensor_checks_its_config_as_a_scenario_does():
+    from rr_arm.sensor import Sensor, SensorConfig
+
+    for config, message in [
+        (SensorConfig(delay=0.015), r"sensor.delay: must be a whole multiple"),
+        (SensorConfig(noise_std=-0.1), r"sensor.noise_std: must lie in \[0, 1\] m"),
+        (SensorConfig(seed=-1), r"sensor.seed: must be a non-negative integer"),
+    ]:
+        with pytest.raises(RrArmError, match=message):
+            Sensor(config=config, control_period=0.01, size=2)
+
+
+def test_simulate_checks_a_scenario_changed_after_it_was_loaded():
+    import dataclasses
+
+    from rr_arm import load_scenario, simulate
+
+    report = load_scenario(name="report")
+    for changed, message in [
+        (
+            dataclasses.replace(
+                report,
+                controller=dataclasses.replace(report.controller, control_period=0.01),
+                sensor=dataclasses.replace(report.sensor, delay=0.015),
+            ),
+            r"sensor\.delay: must be a whole multiple",
+        ),
+        (
+            dataclasses.replace(
+                report, controller=dataclasses.replace(report.controller, control_period=0.03)
+            ),
+            r"controller\.control_period: must divide trajectory\.knot_period",
+        ),
+        (
+            dataclasses.replace(
+                report, dynamics=dataclasses.replace(report.dynamics, torque_limits=[1.0, 1.0])
+            ),
+            r"dynamics\.torque_limits: need plant: dynamic",
+        ),
+    ]:
+        with pytest.raises(RrArmError, match=message):
+            simulate(changed)

@@ -267,3 +267,148 @@ def test_what_the_shipped_2r_or_yaml_cannot_take_is_one_line(text, message):
     result = run_cli("simulate", "--scenario-text", text)
     assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
     assert message in result.stderr
+
+
+def test_a_sweep_reruns_its_cases_when_the_model_file_changes(tmp_path):
+    from rr_arm.executors import InlineExecutor
+    from rr_arm.sweep import Variations, sweep
+
+    model = tmp_path / "arm.urdf"
+    model.write_text(URDF.read_text().replace("../meshes/", str(PACKAGE / "meshes") + "/"))
+    base = load_scenario(text=scenario_text(model))
+    variations = Variations(grid={"controller.R": [1.0, 2.0]})
+    results = tmp_path / "sweep.csv"
+    first = sweep(base, variations, executor=InlineExecutor(), results=results)
+    # The forearm 5 cm longer: another arm, whose cases are not the rows already written.
+    model.write_text(
+        model.read_text().replace('<origin xyz="0.25 0 0"/>', '<origin xyz="0.3 0 0"/>')
+    )
+    second = sweep(base, variations, executor=InlineExecutor(), results=results)
+    assert [row["case_id"] for row in first] != [row["case_id"] for row in second]
+    assert all(a["final_error"] != b["final_error"] for a, b in zip(first, second, strict=True))
+    assert len(results.read_text().splitlines()) == 1 + 4
+
+
+# Model files that a careless or hostile scenario names.
+
+SPATIAL = (Path(__file__).parent.parent / "rr_arm" / "models" / "spatial_3r.urdf").read_text()
+
+
+def _bad_models(folder):
+    """(name, make it in ``folder``, what the one line says)."""
+    import os as _os
+
+    def text(name, content, encoding="utf-8"):
+        path = folder / name
+        path.write_bytes(content.encode(encoding))
+        return path
+
+    def fifo():
+        path = folder / "pipe.urdf"
+        _os.mkfifo(path)
+        return path
+
+    def zero():
+        path = folder / "zero.urdf"
+        path.symlink_to("/dev/zero")
+        return path
+
+    def sparse():
+        path = folder / "huge.urdf"
+        with path.open("wb") as f:
+            f.truncate(9_000_000_000)
+        return path
+
+    loop = SPATIAL.replace(
+        "</robot>",
+        '<joint name="loop" type="revolute"><parent link="forearm"/><child link="column"/>'
+        '<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        "</robot>",
+    )
+    return [
+        (fifo, "is not a regular file"),
+        (zero, "is not a regular file"),
+        (sparse, "is larger than 20,000,000 bytes"),
+        (
+            lambda: text(
+                "limits.urdf",
+                SPATIAL.replace(
+                    'lower="-3.141592653589793" upper="3.141592653589793"',
+                    'lower="1.0" upper="-1.0"',
+                    1,
+                ),
+            ),
+            "joint 'joint1' of",
+        ),
+        (lambda: text("loop.urdf", loop), "form one or more loops"),
+        (
+            lambda: text("latin1.urdf", SPATIAL.replace('"joint2"', '"joint\xff2"'), "latin-1"),
+            "is not UTF-8 text (byte",
+        ),
+        (
+            lambda: text(
+                "mimic.urdf",
+                SPATIAL.replace(
+                    '<joint name="joint3" type="revolute">',
+                    '<joint name="joint3" type="revolute"><mimic joint="joint2"/>',
+                ),
+            ),
+            "joint 'joint3' of",
+        ),
+        (
+            lambda: text(
+                "far.urdf",
+                SPATIAL.replace('<origin xyz="0 0 0.3"/>', '<origin xyz="1e308 0 0.3"/>'),
+            ),
+            "every point must lie within ±1000 m",
+        ),
+    ]
+
+
+@pytest.mark.parametrize("index", range(8))
+def test_a_bad_model_file_is_one_line_in_bounded_time(tmp_path, index):
+    make, message = _bad_models(tmp_path)[index]
+    model = make()
+    result = run_cli(
+        "simulate",
+        "--scenario-name",
+        "spatial_3r",
+        "--scenario-text",
+        f"arm: {{model: {model}}}",
+        timeout=60,
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "arm.model: " in result.stderr and message in result.stderr
+
+
+def test_an_invalid_inertia_is_a_warning_for_kinematics_and_a_refusal_for_dynamics(tmp_path):
+    model = tmp_path / "inertia.urdf"
+    model.write_text(
+        SPATIAL.replace(
+            '<inertia ixx="0.0045" ixy="0" ixz="0" iyy="0.0045" iyz="0" izz="1e-06"/>',
+            '<inertia ixx="0.0045" ixy="0" ixz="0" iyy="0.0045" iyz="0" izz="1"/>',
+            1,
+        )
+    )
+    text = f"arm: {{model: {model}}}"
+    kinematic = run_cli("simulate", "--scenario-name", "spatial_3r", "--scenario-text", text)
+    assert kinematic.returncode == 0, kinematic.stderr
+    (warning,) = kinematic.stderr.splitlines()
+    assert (
+        warning.startswith("warning: arm.model: ") and "line 25: While parsing inertia" in warning
+    )
+    dynamic = run_cli(
+        "simulate", "--scenario-name", "spatial_3r", "--scenario-text", text + "\nplant: dynamic"
+    )
+    assert dynamic.returncode == 2, dynamic.stderr
+    assert "plant: dynamic needs physically valid inertias" in dynamic.stderr.splitlines()[-1]
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+def test_an_output_whose_links_loop_is_one_line(tmp_path, command):
+    (tmp_path / "a.csv").symlink_to(tmp_path / "b.csv")
+    (tmp_path / "b.csv").symlink_to(tmp_path / "a.csv")
+    extra = ["--grid", "controller.R=1,2"] if command == "sweep" else []
+    result = run_cli(command, *extra, "--output", str(tmp_path / "a.csv"))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "--output: " in result.stderr and "cannot be resolved" in result.stderr

@@ -116,6 +116,7 @@ class Outputs:
     def add(self, path, flag, *, in_place=False):
         """Checks a file the command writes (appends to, ``in_place``); returns its Path."""
         path = Path(path)
+        _check_resolvable(path, flag)
         key = _same_file_key(path)
         if key in self._files and self._files[key][1] != flag:
             raise FlagError(
@@ -136,6 +137,7 @@ class Outputs:
         The folder may not exist yet (the command makes it).
         """
         path = Path(path)
+        _check_resolvable(path, flag)
         self._flags[_same_file_key(path)] = flag
         try:
             check_output_folder(path)
@@ -177,6 +179,14 @@ class Outputs:
 def _listed(items):
     """ "a", "a or b", "a, b or c"."""
     return " or ".join([", ".join(items[:-1]), items[-1]] if len(items) > 1 else items)
+
+
+def _check_resolvable(path, flag):
+    """Refuses a path whose symbolic links loop (or that cannot be resolved at all)."""
+    try:
+        path.resolve()
+    except (RuntimeError, OSError) as e:
+        raise FlagError(flag, f"{path} cannot be resolved ({e}); name another file") from None
 
 
 def _same_file_key(path):

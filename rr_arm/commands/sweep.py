@@ -16,7 +16,7 @@ import time
 from pydrake.common.yaml import yaml_load
 
 from rr_arm.commands.common import Command, FlagError, Output, load, progress
-from rr_arm.executors import default_executor, stop_executor
+from rr_arm.executors import default_executor, shut_down, stop_executor
 from rr_arm.limits import MAX_CASES, SCHEDULER_TIMEOUT, max_workers, shown
 from rr_arm.sweep import (
     Uniform,
@@ -167,7 +167,7 @@ def _dask_client(address):
 
 
 def _shut_down(executor, client):
-    executor.shutdown(wait=False, cancel_futures=True)
+    shut_down(executor, wait=False)
     if client is not None:
         client.close()
 
