@@ -159,6 +159,13 @@ def _record_animation(result, arm_config, kinematics, workspace, frame_period):
     visualizer.start_recording()
     simulator.AdvanceTo(result.time[-1])
     visualizer.stop_recording()
+    # Drake publishes at initialization and again at t = 0: the same frame
+    # twice, which a GIF would show for two frame periods.
+    frames = visualizer._recorded_contexts
+    times = [context.get_time() for context in frames]
+    visualizer._recorded_contexts = [
+        frame for i, frame in enumerate(frames) if i == 0 or times[i] > times[i - 1]
+    ]
     return visualizer.get_recording_as_animation(repeat=False)
 
 

@@ -41,6 +41,7 @@ COLUMNS = (
     "reference",
     "feedforward",
     "synthesis",
+    "outcome",
     "rms_error_to_path",
     "max_error_to_path_after_0.5s",
     "final_error",
@@ -184,6 +185,7 @@ def _row(result, **labels):
     orientation = {name: metrics[name] for name in ORIENTATION_COLUMNS if name in metrics}
     return orientation | {
         **labels,
+        "outcome": result.outcome(),
         "rms_error_to_path": metrics["rms_error_to_path"],
         "max_error_to_path_after_0.5s": float(settled.max()) if settled.size else math.nan,
         "final_error": metrics["final_error"],

@@ -383,7 +383,7 @@ def drawing_source(source):
     another format (STL, DAE) is converted to OBJ with trimesh (the extra
     ``rr_arm[models]``) into a folder of this process's; without trimesh it
     is drawn as a box of STAND_IN_BOX, with a one-line warning. Made once
-    per model content.
+    per model content and place.
 
     Raises:
         RrArmError: the model's XML does not parse, or a mesh it names
@@ -393,8 +393,10 @@ def drawing_source(source):
     import hashlib
     import xml.etree.ElementTree as ElementTree
 
-    if source.digest in _drawings:
-        return _drawings[source.digest]
+    # Relative and package paths resolve from where the model is.
+    key = (source.digest, source.origin, source.packages)
+    if key in _drawings:
+        return _drawings[key]
     text = model_text(source)
     try:
         root = ElementTree.fromstring(text)
@@ -441,7 +443,7 @@ def drawing_source(source):
         digest=hashlib.sha1(drawn.encode()).hexdigest(),
         text_format="sdf" if root.tag == "sdf" else "urdf",
     )
-    _drawings[source.digest] = result
+    _drawings[key] = result
     return result
 
 

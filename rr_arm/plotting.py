@@ -396,14 +396,36 @@ def plot_closed_loop_rates(rates_by_label, knot_times, *, knot_period, ax=None):
 
 
 @styled
-def plot_final_error_histogram(final_errors, *, bins=20, ax=None):
-    """A histogram of final errors (m), drawn in mm."""
+def plot_final_error_histogram(final_errors, *, outcomes=None, bins=20, ax=None):
+    """A histogram of final errors (m), drawn in mm, on a log count axis.
+
+    On a log axis one run in a thousand shows as a bar; each run that did
+    not converge (``outcomes``, from SimulationResult.outcome) is also
+    marked by a red tick under the axis, so that none is hidden in a bar.
+    """
     fig, ax = new_axes(ax, (7, 4))
-    ax.hist(np.asarray(final_errors) * 1e3, bins=bins, color="tab:blue", edgecolor="k")
+    errors = np.asarray(final_errors) * 1e3
+    ax.hist(errors, bins=bins, color="tab:blue", edgecolor="k")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=0.5)
     ax.set_xlabel("final error at the end of the run (mm)")
-    ax.set_ylabel("runs")
-    ax.set_title(f"Final errors of {len(final_errors)} runs")
-    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.set_ylabel("runs (log scale)")
+    title = f"Final errors of {len(final_errors)} runs"
+    if outcomes is not None:
+        failed = np.array([not outcome.startswith("converged") for outcome in outcomes])
+        if failed.any():
+            ax.plot(
+                errors[failed],
+                np.full(failed.sum(), 0.7),
+                "|",
+                color=REFERENCE_COLOR,
+                ms=14,
+                mew=2,
+                label="did not converge",
+            )
+            ax.legend(loc="upper right")
+        title += f": {failed.sum()} did not converge"
+    ax.set_title(title)
     return fig
 
 
@@ -540,7 +562,10 @@ def plot_sweep(rows, variations):
     first number, for a matrix such as controller.R).
     """
     if variations.random:
-        return plot_final_error_histogram([row["final_error"] for row in rows])
+        return plot_final_error_histogram(
+            [row["final_error"] for row in rows],
+            outcomes=[row.get("outcome") or "converged" for row in rows],
+        )
     key = next(iter(variations.grid))
     name = key.rsplit(".", 1)[-1]
     labelled = [{**row, name: _first_number(row[key])} for row in rows]

@@ -87,6 +87,13 @@ class SimulationResult:
         margins: rr_arm.margins.SamplingMargins of a sampled controller: the
             stability its control period and delay are predicted to have.
         controller: the ControllerConfig that ran, for the notes' advice, or None.
+        singular_time: the first sample time at which the simulated arm met a
+            singularity (its task Jacobian's smallest singular value below a
+            tenth of arm.min_singular_value) or crossed one (a square
+            Jacobian's determinant changed sign: an elbow that flipped), or
+            None.
+        limits_time: the first sample time at which a joint was outside its
+            limits, or None.
     """
 
     time: np.ndarray
@@ -110,6 +117,8 @@ class SimulationResult:
     velocity_limits: np.ndarray | None = None
     margins: object = None
     controller: object = None
+    singular_time: float | None = None
+    limits_time: float | None = None
 
     @property
     def task_coordinates(self):
@@ -157,6 +166,43 @@ class SimulationResult:
             "final_orientation_error": float(final),
         }
 
+    def outcome(self, *, tolerance=0.01):
+        """What happened, in a few words that a sweep counts: converged or not, and why.
+
+        - ``converged``: within ``tolerance`` (m) of the goal at the end;
+        - ``converged after a singularity``: so, after the arm met or crossed
+          a singularity on the way (an elbow that flipped);
+        - ``not converged: joint limits`` / ``: singularity`` /
+          ``: predicted unstable`` / ``: too slow``: the first that applies.
+        """
+        final = float(self.task.distance(self.ee_position[-1], self.goal))
+        if final <= tolerance:
+            if self.singular_time is None:
+                return "converged"
+            return "converged after a singularity"
+        if self.limits_time is not None:
+            return "not converged: joint limits"
+        if self.singular_time is not None:
+            return "not converged: singularity"
+        if self.margins is not None and self.margins.goal_stable is False:
+            return "not converged: predicted unstable"
+        return "not converged: too slow"
+
+    def event_note(self, *, tolerance=0.01):
+        """None unless a run that converged met a singularity or a joint limit on the way."""
+        if self.outcome(tolerance=tolerance) != "converged after a singularity":
+            return None
+        limits = (
+            ""
+            if self.limits_time is None
+            else f", and a joint left its limits at t = {self.limits_time:.3g} s"
+        )
+        return (
+            f"the arm met or crossed a singularity at t = {self.singular_time:.3g} s (an elbow "
+            f"that flipped, or a start out of the simulated arm's reach){limits}, though it "
+            f"ended within {tolerance * 1e3:g} mm of the goal"
+        )
+
     def speed_note(self):
         """None unless a command exceeds a joint speed limit the model declares: one line then."""
         if self.velocity_limits is None:
@@ -192,6 +238,17 @@ class SimulationResult:
             else final
         )
         why = f"final error {final * 1e3:.1f} mm > {tolerance * 1e3:g} mm"
+        if self.limits_time is not None:
+            return (
+                f"{why}: a joint left its limits at t = {self.limits_time:.3g} s (the "
+                f"kinematic plant does not stop it), where the designed gains no longer hold"
+            )
+        if self.singular_time is not None:
+            return (
+                f"{why}: the arm met or crossed a singularity at t = {self.singular_time:.3g} s "
+                f"(a goal or start out of the simulated arm's reach, or an elbow that flipped), "
+                f"where the designed gains no longer hold"
+            )
         if self.margins is not None and self.margins.goal_stable is False:
             return f"{why}: {self.margins.note()}"
         if self._saturated():

@@ -276,6 +276,7 @@ def simulate_closed_loop(closed_loop):
         reference = held.reference(measurements.times)[sample_index]
         commands = held.command(measurements.times, measurements.values)[sample_index]
     ee_position = design.task.aligned(ee_position, reference)
+    singular_time, limits_time = _events(design, times, joint_positions)
     if design.controller.max_joint_speed is not None:
         limit = joint_speed_limits(design.controller.max_joint_speed, commands.shape[1])
         commands = np.clip(commands, -limit, limit)
@@ -310,6 +311,8 @@ def simulate_closed_loop(closed_loop):
         joint_torques=joint_torques,
         joint_names=design.simulated_kinematics.joint_names,
         controller=design.controller,
+        singular_time=singular_time,
+        limits_time=limits_time,
         velocity_limits=design.simulated_kinematics.velocity_limits,
         margins=None
         if period is None
@@ -317,6 +320,31 @@ def simulate_closed_loop(closed_loop):
             law.schedule, control_period=period, delay=design.scenario.sensor.delay
         ),
     )
+
+
+def _events(design, times, joint_positions):
+    """When the simulated arm first met or crossed a singularity, and first left a joint limit.
+
+    A singularity: the task Jacobian's smallest singular value below a tenth
+    of arm.min_singular_value, or a square Jacobian's determinant of the
+    other sign than at the start (an elbow that flipped between samples).
+    """
+    kinematics = design.simulated_kinematics
+    jacobians = kinematics.jacobians(joint_positions)
+    gram = jacobians @ np.swapaxes(jacobians, 1, 2)
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, 0], 0.0))
+    singular = smallest < 0.1 * design.simulated_arm.config.min_singular_value
+    if jacobians.shape[1] == jacobians.shape[2]:
+        determinants = np.linalg.det(jacobians)
+        singular |= np.sign(determinants) != np.sign(determinants[0])
+    outside = (joint_positions < kinematics.lower_limits - 1e-9) | (
+        joint_positions > kinematics.upper_limits + 1e-9
+    )
+    first = [
+        times[np.argmax(flags)] if flags.any() else None
+        for flags in (singular, outside.any(axis=1))
+    ]
+    return tuple(None if t is None else float(t) for t in first)
 
 
 def _control_samples(period, end_time):

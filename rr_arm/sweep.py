@@ -8,6 +8,7 @@ cluster. Each case gives the metrics of ``SimulationResult.metrics()`` and its
 parameters, or the error that stopped it.
 """
 
+import collections
 import concurrent.futures
 import concurrent.futures.process
 import contextlib
@@ -377,7 +378,8 @@ def run_case(base_text, case):
     row = {"status": "ok", "error": ""}
     try:
         design = make_design(load_case(base_text, case), where="sweep")
-        row.update(simulate_design(design).metrics())
+        result = simulate_design(design)
+        row.update(result.metrics(), outcome=result.outcome())
     except RrArmError as e:
         row.update(status="failed", error=str(e))
     except (Exception, SystemExit) as e:
@@ -396,7 +398,7 @@ def _metric_columns(task):
 def _columns(keys, metrics=METRIC_COLUMNS):
     # The last column is a checksum of the others: a line cut short by an
     # interrupted write fails it, whatever it was cut in.
-    return ("case", "case_id", *keys, "status", "error", *metrics, "check")
+    return ("case", "case_id", *keys, "status", "outcome", "error", *metrics, "check")
 
 
 def _checksum(fields):
@@ -571,11 +573,34 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
     return [rows[key] for key in ids]
 
 
-def summarize(rows, variations, *, seconds=None):
-    """Lines that sum a sweep's table up: counts, final errors, the best case, a failure."""
+def summarize(rows, variations, *, seconds=None, nominal=None):
+    """Lines that sum a sweep's table up: counts and outcomes, errors, transients, the best case.
+
+    Args:
+        nominal: the metrics of the base scenario's own run, or None: the
+            cases whose peak joint speed or largest distance from the path
+            exceed 1.5 times its are counted.
+    """
     ok = [row for row in rows if row["status"] == "ok"]
     took = "" if seconds is None else f" in {seconds:.1f} s"
     lines = [f"{len(rows)} cases{took}: {len(ok)} ok, {len(rows) - len(ok)} failed"]
+    outcomes = collections.Counter(row.get("outcome") or "?" for row in ok)
+    if outcomes:
+        lines.append(
+            "  outcomes: "
+            + ", ".join(f"{count} {outcome}" for outcome, count in outcomes.most_common())
+        )
+    if ok and nominal is not None:
+        for key, label, unit, scale in (
+            ("peak_joint_speed", "peak joint speed", "rad/s", 1.0),
+            ("max_error_to_path", "largest distance from the path", "mm", 1e3),
+        ):
+            over = [row for row in ok if row[key] > 1.5 * nominal[key]]
+            worst = max(row[key] for row in ok)
+            lines.append(
+                f"  {len(over)} cases exceed 1.5× the nominal {label} "
+                f"({nominal[key] * scale:.3g} {unit}); the largest is {worst * scale:.3g} {unit}"
+            )
     if ok:
         finals = np.array([row["final_error"] for row in ok]) * 1e3
         lines.append(

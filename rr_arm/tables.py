@@ -41,6 +41,7 @@ RESULTS_LABELS = (
     ("reference", "reference"),
     ("feedforward", "feedforward"),
     ("synthesis", "synthesis"),
+    ("outcome", "outcome"),
 )
 
 

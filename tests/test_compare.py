@@ -27,7 +27,8 @@ def test_compare_writes_a_table_with_every_row(tmp_path, capsys):
     assert len(keys) == expected, "no combination twice"
     assert sum(r["synthesis"] == "drake_differential_ik" for r in rows) == 2
     for row in rows:
-        for column in COLUMNS[7:]:
+        assert row["outcome"] == "converged" or row["outcome"].startswith("not converged: ")
+        for column in COLUMNS[COLUMNS.index("outcome") + 1 :]:
             assert np.isfinite(float(row[column]))
     printed = capsys.readouterr().out
     assert "drake_differential_ik" in printed and "finite_horizon" in printed

@@ -149,3 +149,36 @@ def test_the_readme_own_arm_example_tracks_the_pose_it_says(tmp_path):
     assert np.degrees(task.angle(goal, start)) == pytest.approx(45.0, abs=0.01)
     header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
     assert header[4:8] == ["qw", "qx", "qy", "qz"]
+
+
+def test_the_readme_delay_bounds_are_what_margins_prints(capsys):
+    from rr_arm.cli import main
+
+    assert main(["margins"]) == 0
+    table = {
+        float(period): (float(path), float(goal))
+        for period, path, goal in re.findall(
+            r"^\s+([\d.]+)\s+([\d.]+) / ([\d.]+)$", capsys.readouterr().out, re.MULTILINE
+        )
+    }
+    text = " ".join(README.read_text().split())
+    match = re.search(
+        r"a measurement delay up to ([\d.]+) s along the path and ([\d.]+) s at the held goal "
+        r"at 100 Hz \(([\d.]+) and ([\d.]+) s at 10 Hz\)",
+        text,
+    )
+    assert match, "the README's sentence on the delay bounds"
+    at_100_hz, at_10_hz = table[0.01], table[0.1]
+    assert tuple(float(v) for v in match.groups()) == (*at_100_hz, *at_10_hz)
+
+
+def test_the_synthesis_times_in_the_results_are_the_committed_benchmarks():
+    report = json.loads((DOCS / "benchmarks.json").read_text())
+    text = " ".join((DOCS / "results.md").read_text("utf-8").split())
+    knot, low, high = re.search(
+        r"([\d.]+) ms for the 51 per-knot LQRs, ([\d.]+)–([\d.]+) ms for the finite-horizon",
+        text,
+    ).groups()
+    finite = [stats["median_s"] * 1e3 for stats in report["synthesis_finite_horizon"].values()]
+    assert float(knot) == round(report["synthesis_knot_lqr"]["median_s"] * 1e3, 1)
+    assert (float(low), float(high)) == (round(min(finite), 1), round(max(finite), 1))

@@ -1634,6 +1634,9 @@ def test_every_bound_in_limits_is_exercised_here():
         "MAX_POINT_COORDINATE",
         # Outside it: R = 1e-9 I with finite_horizon, in the same test.
         "MAX_FINITE_HORIZON_RATE",
+        # Sparse files past them, in tests/test_models.py.
+        "MAX_MODEL_BYTES",
+        "MAX_MESH_BYTES",
     }
     bounds = {
         name

@@ -412,3 +412,42 @@ def test_an_output_whose_links_loop_is_one_line(tmp_path, command):
     result = run_cli(command, *extra, "--output", str(tmp_path / "a.csv"))
     assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
     assert "--output: " in result.stderr and "cannot be resolved" in result.stderr
+
+
+def test_the_summary_names_a_custom_arm_and_its_joints_in_the_csvs_order():
+    result = run_cli("simulate", "--scenario-text", scenario_text(URDF))
+    assert result.returncode == 0, result.stderr
+    header, joints = result.stdout.splitlines()[:2]
+    assert header.startswith("scenario ") and "mesh_arm.urdf (text over report)" in header
+    assert header.endswith("; converged")
+    assert joints == "joints, as the CSV's theta1…theta3 and u1…u3: joint1, joint2, joint3"
+
+
+def test_every_gif_frame_lasts_one_frame_period(tmp_path):
+    from PIL import Image
+
+    result = run_cli(
+        "animate",
+        "--output",
+        str(tmp_path / "arm.gif"),
+        "--scenario-text",
+        "simulation: {duration: 1.0}",
+    )
+    assert result.returncode == 0, result.stderr
+    with Image.open(tmp_path / "arm.gif") as image:
+        durations = []
+        for frame in range(image.n_frames):
+            image.seek(frame)
+            durations.append(image.info["duration"])
+    # 25 frames per second from t = 0 to 1 s, the first no longer than the rest.
+    assert durations == [40] * 26
+
+
+def test_a_mesh_past_the_bound_is_refused_before_it_is_read(tmp_path):
+    shutil.copytree(PACKAGE, tmp_path / "mesh_arm")
+    with (tmp_path / "mesh_arm" / "meshes" / "upper_arm.stl").open("r+b") as f:
+        f.truncate(300_000_000)  # sparse: nothing is written
+    model = tmp_path / "mesh_arm" / "urdf" / "mesh_arm.urdf"
+    arm = make_arm_model(load_scenario(text=scenario_text(model)).arm)
+    with pytest.raises(RrArmError, match=r"is larger than 200,000,000 bytes"):
+        model_files.drawing_source(arm.source)

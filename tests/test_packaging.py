@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # What the tests read from the sdist: the suite, its data, the notebooks it executes, the
 # diagrams and docs it compares; and the package with its data.
 SHIPPED_FOLDERS = ["tests", "notebooks", "diagrams", "docs", "rr_arm"]
-SHIPPED_FILES = ["README.md", "pyproject.toml"]
+SHIPPED_FILES = ["README.md", "pyproject.toml", "LICENSE"]
 PACKAGE_DATA = ["scenarios.yaml", "package.xml", "models/*.urdf"]
 # The warnings the packaging configuration once gave (`project.license` as a table, a data
 # folder missing from `packages`).
@@ -123,3 +123,15 @@ def test_the_build_gives_no_configuration_warning(checkout, built):
         line for line in output.splitlines() if any(text in line for text in CONFIGURATION_WARNINGS)
     ]
     assert not lines, "\n".join(lines)
+
+
+def test_the_license_ships_in_the_sdist_and_the_wheel(checkout, built):
+    sdist, wheel, _ = built
+    text = (ROOT / "LICENSE").read_text()
+    assert text.startswith("BSD 3-Clause License")
+    with tarfile.open(sdist) as archive:
+        (member,) = [name for name in archive.getnames() if name.endswith("/LICENSE")]
+        assert archive.extractfile(member).read().decode() == text
+    with zipfile.ZipFile(wheel) as archive:
+        (member,) = [name for name in archive.namelist() if name.endswith("licenses/LICENSE")]
+        assert archive.read(member).decode() == text

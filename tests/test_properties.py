@@ -113,8 +113,9 @@ def test_random_valid_scenarios_converge_or_say_why(case):
         scenario = load_scenario(text=scenario_text(case))
         designed(base=scenario)
     except RrArmError as e:
-        # Only a segment through the hole may make a drawn scenario invalid.
-        assert "crosses the inner hole" in str(e)
+        # Only a segment through the hole, or two equal points in a row, may
+        # make a drawn scenario invalid.
+        assert "crosses the inner hole" in str(e) or "repeats point" in str(e)
         assume(False)
     result = simulate(scenario)
     assert np.isfinite(result.ee_position).all()
@@ -122,6 +123,11 @@ def test_random_valid_scenarios_converge_or_say_why(case):
     final = result.metrics()["final_error"]
     if note is None:
         assert final <= 0.01
+        return
+    if result.limits_time is not None or result.singular_time is not None:
+        # Past a joint limit or a singularity the designed gains no longer
+        # hold: the note says which, and when.
+        assert "left its limits at t = " in note or "a singularity at t = " in note
         return
     left = np.linalg.norm(result.ee_position[result.time >= result.path_duration][0] - result.goal)
     if final > left:

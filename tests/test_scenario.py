@@ -135,7 +135,10 @@ BAD_ARMS = [
     ),
     ("arm: {base_frame: plate}", r"arm\.base_frame: .* has no frame 'plate'; its frames are"),
     ("arm: {base_frame: link1}", r"arm\.base_frame: 'link1' is moved by joint 'joint1'"),
-    ("arm: {model: /no/such/arm.urdf}", r"arm\.model: /no/such/arm\.urdf cannot be read"),
+    (
+        "arm: {model: /no/such/arm.urdf}",
+        r"arm\.model: the model file /no/such/arm\.urdf cannot be read",
+    ),
     ("arm: {model: arm.obj}", r"arm\.model: must be a \.urdf, \.sdf or \.xacro file"),
     ("arm: {model: package://nobody/arm.urdf}", r"arm\.model: package://nobody/arm\.urdf cannot"),
     (

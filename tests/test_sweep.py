@@ -11,7 +11,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from rr_arm import RrArmError, UniformRelative, Variations, load_scenario, simulate, sweep
 from rr_arm.arm_models import make_arm_model
 from rr_arm.executors import InlineExecutor
-from rr_arm.sweep import Uniform, expand_cases
+from rr_arm.sweep import Uniform, expand_cases, summarize
 
 BASE = load_scenario(name="report", text="simulation: {duration: 2.0}")
 VARIATIONS = Variations(
@@ -205,3 +205,57 @@ def test_numpy_values_in_a_grid_are_carried_as_plain_numbers():
         rows = sweep(BASE, Variations(grid={"plant_link_lengths": values}), executor=executor)
     assert [row["status"] for row in rows] == ["ok", "ok"], [row["error"] for row in rows]
     assert rows[0]["plant_link_lengths"] == pytest.approx([0.45, 0.45])
+
+
+# Outcomes: what happened in a run, beyond "it ran".
+
+SHORT_ARM = [0.46821019865336566, 0.5060609980452634]  # reach 0.974 m, short of the 0.99 m start
+
+
+def test_a_run_says_whether_it_converged_and_what_it_met_on_the_way():
+    nominal = simulate(load_scenario(name="report"))
+    assert nominal.outcome() == "converged"
+    assert nominal.singular_time is None and nominal.limits_time is None
+    flipped = simulate(load_scenario(text="plant_link_lengths: [0.468, 0.506]"))
+    # Its elbow flips through the stretched pose at the start, and it still converges.
+    assert flipped.outcome() == "converged after a singularity"
+    assert flipped.singular_time < 0.1
+    assert flipped.joint_positions[:, 1].min() < 0.0 < flipped.joint_positions[0, 1]
+    assert "crossed a singularity at t = " in flipped.event_note()
+    lost = simulate(load_scenario(text=f"plant_link_lengths: {SHORT_ARM}"))
+    assert lost.outcome() == "not converged: joint limits"
+    assert lost.metrics()["final_error"] > 1.0
+    assert "a joint left its limits at t = " in lost.convergence_note()
+
+
+def test_a_monte_carlo_summary_counts_outcomes_and_transients_against_the_nominal():
+    variations = Variations(grid={"plant_link_lengths": [[0.5, 0.5], [0.468, 0.506], SHORT_ARM]})
+    base = load_scenario(name="report")
+    rows = sweep(base, variations, executor=InlineExecutor())
+    assert [row["outcome"] for row in rows] == [
+        "converged",
+        "converged after a singularity",
+        "not converged: joint limits",
+    ]
+    nominal = simulate(base).metrics()
+    lines = summarize(rows, variations, nominal=nominal)
+    assert lines[1] == (
+        "  outcomes: 1 converged, 1 converged after a singularity, 1 not converged: joint limits"
+    )
+    speeds = [row["peak_joint_speed"] for row in rows]
+    over = sum(speed > 1.5 * nominal["peak_joint_speed"] for speed in speeds)
+    assert lines[2].startswith(f"  {over} cases exceed 1.5× the nominal peak joint speed")
+
+
+def test_the_monte_carlo_plot_shows_a_lost_run_on_a_log_count_axis():
+    from rr_arm.plotting import plot_sweep
+
+    rows = [{"final_error": 0.004, "outcome": "converged"}] * 999 + [
+        {"final_error": 1.03, "outcome": "not converged: joint limits"}
+    ]
+    fig = plot_sweep(rows, Variations(random={"plant_link_lengths": UniformRelative(0.1)}))
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    (marks,) = [line for line in ax.lines if line.get_label() == "did not converge"]
+    assert list(marks.get_xdata()) == [1030.0]
+    assert "1 did not converge" in ax.get_title()

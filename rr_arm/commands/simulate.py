@@ -4,9 +4,12 @@ Simulate one scenario, print its metrics, and write every sampled signal as
 CSV (for the 2R: time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2; for
 other arms the tracked positions and joints it has, and for a pose task the
 tool's quaternion qw,qx,qy,qz of its world orientation after the positions).
+The joints' names, in the CSV's order, are printed with the metrics.
 """
 
+from rr_arm.arm import RR_ARM_MODEL
 from rr_arm.commands.common import Command, Output, load
+from rr_arm.limits import shown_text
 from rr_arm.run import simulate
 
 
@@ -20,8 +23,18 @@ def run(args, outputs):
     scenario = load(args, outputs)
     result = simulate(scenario)
     metrics = result.metrics()
-    name = args.scenario_name or ("report" if args.scenario_file is None else args.scenario_file)
-    print(f"scenario {name}: {len(result.time)} samples over {result.time[-1]:g} s")
+    name = args.scenario_name or args.scenario_file
+    if name is None:
+        # Text merged over the defaults: the report's arm, or the model it names.
+        model = scenario.arm.model
+        name = "report" if model == RR_ARM_MODEL else f"{shown_text(model)} (text over report)"
+    print(
+        f"scenario {name}: {len(result.time)} samples over {result.time[-1]:g} s; "
+        f"{result.outcome()}"
+    )
+    joints = result.joint_names or ()
+    count = len(joints)
+    print(f"joints, as the CSV's theta1…theta{count} and u1…u{count}: {', '.join(joints)}")
     print(f"  RMS error to reference  {metrics['rms_error_to_reference'] * 1e3:9.3f} mm")
     print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
     print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
@@ -33,7 +46,7 @@ def run(args, outputs):
     notes = [result.convergence_note(), result.margins and result.margins.note()]
     if notes[0] and notes[1] and notes[1] in notes[0]:
         notes.pop()
-    notes.append(result.speed_note())
+    notes += [result.event_note(), result.speed_note()]
     for note in filter(None, notes):
         print(f"note: {note}")
     if args.output is not None:

@@ -125,7 +125,8 @@ def run(args, outputs):
         raise
     finally:
         _shut_down(executor, client)
-    print("\n".join(summarize(rows, variations, seconds=time.perf_counter() - start)))
+    seconds = time.perf_counter() - start
+    print("\n".join(summarize(rows, variations, seconds=seconds, nominal=_nominal(base))))
     if args.output is not None:
         print(f"wrote {args.output}")
     ok = [row for row in rows if row["status"] == "ok"]
@@ -170,6 +171,17 @@ def _shut_down(executor, client):
     shut_down(executor, wait=False)
     if client is not None:
         client.close()
+
+
+def _nominal(base):
+    """The base scenario's own run's metrics, for the transients the summary counts; or None."""
+    from rr_arm.errors import RrArmError
+    from rr_arm.run import simulate
+
+    try:
+        return simulate(base).metrics()
+    except RrArmError:
+        return None
 
 
 def _plot_sweep(rows, variations, path):
