@@ -309,8 +309,24 @@ def _joint_tasks(repeats, scipy_loop):
     return {"scipy_loop": baseline, "tasks": rows}
 
 
-def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
-    """Runs every measurement; returns a JSON-ready dict."""
+# The measurements run_benchmarks reports its progress by, in order.
+STAGES = (
+    "simulate against the scipy loop",
+    "loggers against the recorder",
+    "synthesis",
+    "Monte Carlo",
+    "cost growth",
+    "from nothing, by joints and task",
+    "cold starts",
+)
+
+
+def run_benchmarks(*, repeats=9, cold_starts=7, quick=False, progress=None):
+    """Runs every measurement; returns a JSON-ready dict.
+
+    ``progress`` is called with the name of each of STAGES as it ends, or None.
+    """
+    done = progress or (lambda stage: None)
     try:
         from rr_arm.scipy_loop import run as scipy_loop
     except ImportError:
@@ -358,7 +374,9 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
             "ratio_to_c_loop": (stats["median_s"] / c_loop["median_s"]) if c_loop else None,
         }
 
+    done(STAGES[0])
     loggers = _loggers(scenarios, repeats)
+    done(STAGES[1])
     design = make_design(report)
 
     def synthesis(**options):
@@ -385,6 +403,7 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
         for design_model in ("kinematic", "report", "discrete")
     }
 
+    done(STAGES[2])
     cases = 10 if quick else 200
     base = _with_implementation(report, None)
     monte_carlo = {
@@ -397,6 +416,7 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
     }
     monte_carlo["ratio_to_scipy_loop"] = monte_carlo["per_case_s_in_process"] / baseline["median_s"]
 
+    done(STAGES[3])
     growth_repeats = 1 if quick else 3
     periods = KNOT_PERIODS[:2] if quick else KNOT_PERIODS
     cost_growth = {
@@ -424,7 +444,9 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
         },
     }
 
+    done(STAGES[4])
     joint_tasks = _joint_tasks(1 if quick else 3, scipy_loop)
+    done(STAGES[5])
 
     cold = []
     for _ in range(cold_starts):
@@ -432,6 +454,7 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False):
             [sys.executable, "-c", _COLD_START], capture_output=True, text=True, check=True
         )
         cold.append(float(completed.stdout.strip().splitlines()[-1]))
+    done(STAGES[6])
 
     return {
         "machine": {
@@ -516,8 +539,8 @@ def format_benchmarks(report):
     for group, label in (("knots", "knots"), ("arms", "arm")):
         for key, stats in report["cost_growth"][group].items():
             lines.append(
-                f"    {label} {key:<12} "
-                + " / ".join(f"{stats[name]['median_s'] * 1e3:.1f}" for name in IMPLEMENTATIONS)
+                f"    {label + ' ' + key:<18} "
+                + " / ".join(f"{stats[name]['median_s'] * 1e3:8.1f}" for name in IMPLEMENTATIONS)
             )
     joint_tasks = report["joint_tasks"]
     lines.append(

@@ -196,6 +196,12 @@ def _row(result, **labels):
     }
 
 
+def comparison_size(base):
+    """How many rows compare(base) gives: every combination on each arm, and differential IK."""
+    per_arm = len(R_SCALES) * len(DESIGN_MODELS) * len(COMBINATIONS) + 1
+    return per_arm * len(arms(base))
+
+
 def compare(base=None, *, progress=None):
     """Runs every valid combination for R = I and 0.1 I on the nominal and mismatched arm.
 

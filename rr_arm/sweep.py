@@ -491,7 +491,16 @@ def _parse(row, keys, metrics=METRIC_COLUMNS):
     return parsed
 
 
-def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, progress=None):
+def sweep(
+    base_scenario,
+    variations,
+    *,
+    executor=None,
+    seed=0,
+    results=None,
+    progress=None,
+    started=None,
+):
     """Runs every case of ``variations`` over ``base_scenario``; returns the table.
 
     Args:
@@ -504,6 +513,8 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
         results: a CSV path appended to as each case finishes. Cases already
             in it are not run again, so an interrupted sweep resumes.
         progress: called with each row as it finishes (e.g. a tqdm update).
+        started: called with (cases, cases read back from ``results``) once
+            they are known, before any case runs; or None.
 
     Returns:
         A list of dicts, one per case in case order: ``case``, ``case_id``,
@@ -540,6 +551,8 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
         recorded = _read_recorded(handle, results, columns) if results else {}
         rows = {key: _parse(row, keys, metrics) for key, row in recorded.items() if key in ids}
         pending = [(i, ids[i], cases[i]) for i in range(len(cases)) if ids[i] not in rows]
+        if started:
+            started(len(cases), len(cases) - len(pending))
         owned = executor is None
         executor = executor or default_executor()
         futures = {}
@@ -573,17 +586,20 @@ def sweep(base_scenario, variations, *, executor=None, seed=0, results=None, pro
     return [rows[key] for key in ids]
 
 
-def summarize(rows, variations, *, seconds=None, nominal=None):
+def summarize(rows, variations, *, seconds=None, nominal=None, read_back=0):
     """Lines that sum a sweep's table up: counts and outcomes, errors, transients, the best case.
 
     Args:
         nominal: the metrics of the base scenario's own run, or None: the
             cases whose peak joint speed or largest distance from the path
             exceed 1.5 times its are counted.
+        read_back: how many of the rows were read back from a results file,
+            not run.
     """
     ok = [row for row in rows if row["status"] == "ok"]
     took = "" if seconds is None else f" in {seconds:.1f} s"
-    lines = [f"{len(rows)} cases{took}: {len(ok)} ok, {len(rows) - len(ok)} failed"]
+    back = "" if not read_back else f" ({read_back} read back from the results file, not run)"
+    lines = [f"{len(rows)} cases{took}{back}: {len(ok)} ok, {len(rows) - len(ok)} failed"]
     outcomes = collections.Counter(row.get("outcome") or "?" for row in ok)
     if outcomes:
         lines.append(

@@ -14,6 +14,7 @@ from rr_arm.commands.common import (
     Output,
     add_markdown_option,
     check_markdown,
+    progress,
     write_markdown,
 )
 from rr_arm.tables import PERFORMANCE_TABLE, performance_markdown
@@ -30,7 +31,7 @@ def add_options(parser):
 
 
 def run(args, outputs):
-    from rr_arm.bench import format_benchmarks, run_benchmarks, write_json
+    from rr_arm.bench import STAGES, format_benchmarks, run_benchmarks, write_json
 
     check_markdown(args.markdown, PERFORMANCE_TABLE)
     if args.quick and args.markdown is not None:
@@ -41,7 +42,10 @@ def run(args, outputs):
         if not 1 <= value <= 1000:
             raise FlagError(flag, f"must lie in [1, 1000], got {value}")
     repeats, cold_starts = (2, 1) if args.quick else (args.repeats, args.cold_starts)
-    report = run_benchmarks(repeats=repeats, cold_starts=cold_starts, quick=args.quick)
+    with progress("bench", "measurement", total=len(STAGES)) as update:
+        report = run_benchmarks(
+            repeats=repeats, cold_starts=cold_starts, quick=args.quick, progress=update
+        )
     print(format_benchmarks(report))
     if args.json is not None:
         write_json(report, args.json)

@@ -237,27 +237,30 @@ def design(args, outputs):
 
 
 @contextlib.contextmanager
-def progress(desc, unit):
-    """Yields a progress callback whose bar appears with the first finished unit.
+def progress(desc, unit, *, total=None):
+    """Yields a progress callback; its bar, with the total and an ETA, shows at once.
 
-    So an error before any unit is done (a bad scenario, a locked results
-    file) prints alone on its line, not after a bar.
+    The command's checks run before it, so that no message mixes with the
+    bar; it is cleared when done. The callback takes a finished unit (any
+    value); its ``start(total, done)`` sets the total and the units already
+    done once the work knows them (a sweep's cases, those read back).
     """
     from tqdm import tqdm
 
-    bar = None
+    bar = tqdm(desc=desc, unit=unit, total=total, leave=False, disable=None)
 
-    def update(row):
-        nonlocal bar
-        if bar is None:
-            bar = tqdm(desc=desc, unit=unit, leave=False, disable=None)
+    def update(row=None):
         bar.update()
 
+    def start(count, done=0):
+        bar.reset(total=count)
+        bar.update(done)
+
+    update.start = start
     try:
         yield update
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
 
 
 def add_markdown_option(parser, page):

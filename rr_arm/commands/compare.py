@@ -17,7 +17,7 @@ from rr_arm.commands.common import (
     progress,
     write_markdown,
 )
-from rr_arm.compare import compare, format_comparison, write_comparison
+from rr_arm.compare import compare, comparison_size, format_comparison, write_comparison
 from rr_arm.tables import RESULTS_TABLE, results_markdown
 
 
@@ -30,7 +30,7 @@ def run(args, outputs):
     check_markdown(args.markdown, RESULTS_TABLE)
     # Designed once here, before the long loop.
     base = design(args, outputs)
-    with progress("compare", "run") as update:
+    with progress("compare", "run", total=comparison_size(base)) as update:
         rows = compare(base, progress=update)
     print(format_comparison(rows))
     if args.output is not None:

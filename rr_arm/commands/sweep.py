@@ -110,7 +110,14 @@ def run(args, outputs):
         executor = default_executor(args.workers)
     start = time.perf_counter()
     try:
+        read_back = 0
         with progress("sweep", "case") as update:
+
+            def started(count, done):
+                nonlocal read_back
+                read_back = done
+                update.start(count, done)
+
             rows = sweep(
                 base,
                 variations,
@@ -118,6 +125,7 @@ def run(args, outputs):
                 seed=args.seed,
                 results=args.output,
                 progress=update,
+                started=started,
             )
     except BaseException:
         # Ctrl-C or SIGTERM: end the workers now, not after their cases.
@@ -126,7 +134,10 @@ def run(args, outputs):
     finally:
         _shut_down(executor, client)
     seconds = time.perf_counter() - start
-    print("\n".join(summarize(rows, variations, seconds=seconds, nominal=_nominal(base))))
+    summary = summarize(
+        rows, variations, seconds=seconds, nominal=_nominal(base), read_back=read_back
+    )
+    print("\n".join(summary))
     if args.output is not None:
         print(f"wrote {args.output}")
     ok = [row for row in rows if row["status"] == "ok"]
