@@ -259,3 +259,22 @@ def test_the_monte_carlo_plot_shows_a_lost_run_on_a_log_count_axis():
     (marks,) = [line for line in ax.lines if line.get_label() == "did not converge"]
     assert list(marks.get_xdata()) == [1030.0]
     assert "1 did not converge" in ax.get_title()
+
+
+def test_a_resumed_sweep_says_its_rows_were_read_back_and_starts_its_bar_with_the_total(tmp_path):
+    variations = Variations(grid={"controller.R": [1.0, 2.0]})
+    base = load_scenario(name="report")
+    results = tmp_path / "sweep.csv"
+    sweep(base, variations, executor=InlineExecutor(), results=results)
+    calls = []
+    rows = sweep(
+        base,
+        variations,
+        executor=InlineExecutor(),
+        results=results,
+        started=lambda count, done: calls.append((count, done)),
+    )
+    assert calls == [(2, 2)]
+    assert summarize(rows, variations, seconds=0.1, read_back=2)[0] == (
+        "2 cases in 0.1 s (2 read back from the results file, not run): 2 ok, 0 failed"
+    )
