@@ -53,20 +53,27 @@ def drawing_dot(stem, scenario=None):
 
 
 def drawing_svg(stem, scenario=None):
-    """One of DRAWINGS as SVG text, rendered by graphviz's ``dot``; None where it is missing.
+    """One of DRAWINGS as SVG text, rendered by graphviz's ``dot``; None where it cannot be.
 
-    For a notebook: ``display(SVG(drawing_svg("closed_loop")))``.
+    None where ``dot`` is missing, or fails (a broken or unconfigured
+    graphviz, or one that takes more than 60 s), so that a notebook falls
+    back to the DOT text. For a notebook: ``display(SVG(drawing_svg("closed_loop")))``.
     """
     dot_program = shutil.which("dot")
     if dot_program is None:
         return None
-    return subprocess.run(
-        [dot_program, "-Tsvg"],
-        input=drawing_dot(stem, scenario),
-        text=True,
-        check=True,
-        capture_output=True,
-    ).stdout
+    try:
+        svg = subprocess.run(
+            [dot_program, "-Tsvg"],
+            input=drawing_dot(stem, scenario),
+            text=True,
+            check=True,
+            capture_output=True,
+            timeout=60,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return svg if svg.lstrip().startswith(("<?xml", "<svg", "<!DOCTYPE")) else None
 
 
 def write_diagram_drawings(output_dir, scenario=None):

@@ -387,6 +387,12 @@ def plot_closed_loop_rates(rates_by_label, knot_times, *, knot_period, ax=None):
         ax.plot(knot_times, rates[:, -1], "--", color=color, label=f"{label}: fast mode")
     ax.axhline(1.0 / knot_period, color="k", lw=0.8, ls=":", label="1 / knot period")
     ax.set_yscale("log")
+    # Plain numbers on the log axis ("2", "30"), not "2×10⁰"; minor ones
+    # only where it spans few decades, as matplotlib's own formatter does.
+    from matplotlib.ticker import LogFormatter
+
+    ax.yaxis.set_major_formatter(LogFormatter())
+    ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
     ax.set_xlabel("knot time t_k (s)")
     ax.set_ylabel("closed-loop rate (1/s)")
     ax.set_title("How fast the arm closes on each held knot")
@@ -490,7 +496,7 @@ def plot_dynamic(rows, *, fig=None):
         ax_error.set_title(f"({next(letters)}) tracking error, {title}")
         gap = 1e3 * np.linalg.norm(dynamic.ee_position - kinematic.ee_position, axis=1)
         ax_gap.plot(kinematic.time, gap, color="tab:red")
-        ax_gap.set_ylabel("dynamic tip − kinematic tip (mm)")
+        ax_gap.set_ylabel("|dynamic tip − kinematic tip| (mm)")
         ax_gap.set_xlabel("time (s)")
         ax_gap.set_title(f"({next(letters)}) what the torque loop costs, {title}")
     place_legends(fig, [(ax, {}) for ax in axes[0]])
@@ -505,7 +511,8 @@ def plot_delay_boundary(rows, *, predicted, ax=None):
         rows: sweep rows with ``controller.control_period``, ``sensor.delay``
             and ``final_error`` (m).
         predicted: {label: (control periods, largest stable delays)} (s), each
-            drawn as a line.
+            drawn as marks at the periods it is given (a delay is a whole
+            number of periods, so the bound is not continuous in T).
     """
     fig, ax = new_axes(ax, (8, 4.5))
     periods = np.array([row["controller.control_period"] for row in rows]) * 1e3
@@ -525,7 +532,17 @@ def plot_delay_boundary(rows, *, predicted, ax=None):
     for (label, (line_periods, line_delays)), style in zip(
         predicted.items(), ("-", "--", ":"), strict=False
     ):
-        ax.plot(line_delays, np.asarray(line_periods) * 1e3, style, color="tab:red", label=label)
+        marker = {"-": "|", "--": "_", ":": "x"}[style]
+        ax.plot(
+            line_delays,
+            np.asarray(line_periods) * 1e3,
+            marker,
+            color="tab:red",
+            ms=16,
+            mew=2.5,
+            linestyle="none",
+            label=label,
+        )
     ax.set_xlabel("sensor delay d (s)")
     ax.set_ylabel("control period T (ms)")
     ax.set_title("Final error, and the predicted stability boundary")

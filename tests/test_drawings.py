@@ -1,3 +1,4 @@
+import os
 import shutil
 from pathlib import Path
 
@@ -54,3 +55,14 @@ def test_diagram_command_renders_the_svg(tmp_path, capsys):
     for stem in DRAWINGS:
         svg = (tmp_path / f"{stem}.svg").read_text()
         assert "<svg" in svg and "tvlqr_controller" in svg and "joint_integrator" in svg
+
+
+def test_a_broken_dot_falls_back_to_none_for_the_notebooks(tmp_path, monkeypatch):
+    from rr_arm.drawings import drawing_dot, drawing_svg
+
+    broken = tmp_path / "dot"
+    broken.write_text("#!/bin/sh\necho 'Format: \"svg\" not recognized' >&2\nexit 1\n")
+    broken.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    assert drawing_svg("closed_loop") is None
+    assert drawing_dot("closed_loop").startswith("digraph")
