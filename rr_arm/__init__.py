@@ -1,7 +1,8 @@
 """TVLQR tracking control of a URDF/SDF arm (the report's 2R by default) on Drake's systems."""
 
-from rr_arm.arm import RR_ARM_MODEL, AddArm, ArmConfig, ArmModel
+from rr_arm.arm import RR_ARM_MODEL, ArmConfig, ArmModel
 from rr_arm.arm_models import make_arm_model
+from rr_arm.arm_plant import AddArm
 from rr_arm.closed_loop import LOGGED_SIGNALS, AddClosedLoop, ClosedLoop
 from rr_arm.controller import AddTvlqrController, ControllerConfig, TvlqrController
 from rr_arm.deprecated import MakeClosedLoop, MakeTvlqrLaw

@@ -1,4 +1,4 @@
-"""The arm: its config, its URDF or SDF model in a MultibodyPlant, and what rr_arm knows of it.
+"""The arm: its config, and what rr_arm knows of it beyond its plant (an ArmModel).
 
 Any model whose joints are revolute or prismatic works: its ``base_frame`` is
 welded to the world and the origin of its ``end_effector_frame`` is the
@@ -8,45 +8,36 @@ of the report is an ArmModel that knows more in closed form
 (rr_arm.planar_2r.Planar2R); ``rr_arm.planar_2r.make_arm_model`` is the one
 place that tells the two apart.
 
+How a model is read and added to a plant is rr_arm.arm_plant's.
+
 This module must not use ``from __future__ import annotations``: the scenario
 loader reads ArmConfig's field types at run time.
 """
 
 import dataclasses
-import hashlib
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis
-from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import FixedOffsetFrame, FrameIndex
+from pydrake.multibody.tree import FrameIndex
 
+from rr_arm.arm_plant import (
+    TOOL_FRAME,
+    AddArm,
+    add_tool_frame,
+    check_arm_plant,
+    file_source,
+    finalize,
+    lock_joints,
+)
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, moving_joints
-from rr_arm.limits import MAX_MODEL_BYTES, MAX_POINT_COORDINATE, shown, shown_text
-from rr_arm.model_files import (
-    MODEL_SUFFIXES,
-    DrakeWarnings,
-    check_model_xml,
-    check_packages,
-    declared_efforts,
-    expand_xacro,
-    make_package_map,
-    model_error,
-    read_bounded,
-    resolve_url,
-    show_model_warnings,
-)
+from rr_arm.limits import MAX_POINT_COORDINATE, shown, shown_text
+from rr_arm.model_files import check_packages, declared_efforts
 from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
-SUPPORTED_JOINT_TYPES = ("revolute", "prismatic")
-# The name of the tool frame that arm.end_effector_offset adds to the model.
-TOOL_FRAME = "rr_arm_tool"
 
 
 @dataclasses.dataclass
@@ -128,210 +119,6 @@ def models_directory():
     return resources.files("rr_arm") / "models"
 
 
-@dataclasses.dataclass(frozen=True)
-class ModelSource:
-    """Where a model comes from: a file, or a model's text.
-
-    Attributes:
-        name: the scenario's ``model`` string, for messages.
-        filename: the model file, or None for ``text``.
-        text: the model's URDF text (the 2R's, rewritten; a xacro file's
-            expansion), or None for ``filename``.
-        digest: a hash of the model's content, so that anything kept for a
-            model is never reused for a changed file.
-        packages: the scenario's arm.packages, as (name, folder) pairs.
-        origin: the file the model came from (a xacro file for its
-            expansion), whose folders are searched for package.xml files;
-            None for none.
-        text_format: ``text``'s format, urdf or sdf.
-    """
-
-    name: str
-    filename: str | None
-    text: str | None
-    digest: str
-    packages: tuple = ()
-    origin: str | None = None
-    text_format: str = "urdf"
-
-    def package_map(self):
-        """The PackageMap of the model's package:// URLs (rr_arm.model_files)."""
-        return make_package_map(self.packages, self.origin)
-
-
-def text_source(name, text):
-    """The ModelSource of a URDF given as text."""
-    return ModelSource(name, None, text, hashlib.sha1(text.encode()).hexdigest())
-
-
-def file_source(name, *, packages=()):
-    """Finds and reads a model file or package URL once; expands a xacro file.
-
-    Args:
-        name: the scenario's ``arm.model``.
-        packages: the scenario's arm.packages, as (name, folder) pairs.
-
-    Raises:
-        RrArmError: the file is missing or unreadable, a package is unknown
-            (or only downloadable), or a xacro file does not expand.
-    """
-    packages = tuple(packages)
-    filename = name
-    if name.startswith("package://"):
-        filename = resolve_url(make_package_map(packages), name)
-    path = Path(filename)
-    if path.suffix.lower() not in MODEL_SUFFIXES:
-        raise RrArmError(f"arm.model: must be a .urdf, .sdf or .xacro file, got {shown_text(name)}")
-    content = read_bounded(
-        path, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
-    )
-    origin = str(path.resolve())
-    if path.suffix.lower() == ".xacro":
-        text = expand_xacro(path, name=name, package_map=make_package_map(packages, origin))
-        digest = hashlib.sha1(text.encode()).hexdigest()
-        return ModelSource(name, None, text, digest, packages, origin)
-    return ModelSource(name, origin, None, hashlib.sha1(content).hexdigest(), packages, origin)
-
-
-def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
-    """Adds the arm's model to ``plant`` (not yet finalized), welds its base, and returns it.
-
-    Args:
-        plant: a MultibodyPlant that is not finalized.
-        source: the ModelSource (see ArmModel.source).
-        base_frame: the name of the model's frame to weld to the world; if
-            the model already welds it to the world, it is left as it is.
-        model_name: the model instance's name, to add more than one arm;
-            None keeps the model's own name.
-        messages: a list to which Drake's warnings about the model are
-            added (each is also printed once per process), or None.
-
-    Returns:
-        The model instance.
-
-    Raises:
-        RrArmError: the model does not parse, holds other than one model, or
-            has no such base frame.
-    """
-    check_model_xml(source)
-    parser = Parser(plant, model_name) if model_name else Parser(plant)
-    parser.package_map().AddMap(source.package_map())
-    try:
-        with DrakeWarnings() as warnings:
-            if source.text is not None:
-                models = parser.AddModelsFromString(source.text, source.text_format)
-            else:
-                models = parser.AddModels(file_name=source.filename)
-    except (Exception, SystemExit) as e:
-        # SystemExit: an assertion inside Drake that the checks above missed.
-        raise model_error(e, name=source.name) from None
-    show_model_warnings(warnings.messages, name=source.name)
-    if messages is not None:
-        messages.extend(warnings.messages)
-    if len(models) != 1:
-        raise RrArmError(
-            f"arm.model: {shown_text(source.name)} holds {len(models)} models; "
-            f"it must hold exactly one arm"
-        )
-    (model,) = models
-    if base_frame == "world":
-        # The model's own joints to its link named world attach it.
-        return model
-    if not plant.HasFrameNamed(base_frame, model):
-        raise RrArmError(
-            f"arm.base_frame: {shown_text(source.name)} has no frame {shown(base_frame)}; "
-            f"its frames are {_frame_names(plant, model)}"
-        )
-    base = plant.GetFrameByName(base_frame, model)
-    if base.body().index() == plant.world_body().index():
-        # A frame on the world: the model is attached where it says.
-        return model
-    parents = [
-        plant.get_joint(index)
-        for index in plant.GetJointIndices(model)
-        if plant.get_joint(index).child_body().index() == base.body().index()
-    ]
-    if not parents:
-        plant.WeldFrames(plant.world_frame(), base)
-    elif not (parents[0].type_name() == "weld" and parents[0].parent_body().index() == 0):
-        raise RrArmError(
-            f"arm.base_frame: {shown(base_frame)} is moved by joint {parents[0].name()!r} of "
-            f"{shown_text(source.name)}; the base must be the root of the arm"
-        )
-    return model
-
-
-def _lock_joint(plant, model, name, position, *, source):
-    """Welds joint ``name`` of ``model`` at ``position`` (rad or m), in place of the joint."""
-    if not plant.HasJointNamed(name, model):
-        names = [
-            plant.get_joint(index).name()
-            for index in plant.GetJointIndices(model)
-            if plant.get_joint(index).num_positions()
-        ]
-        raise RrArmError(
-            f"arm.locked_joints: {shown_text(source.name)} has no joint {shown(name)}; its "
-            f"moving joints are {', '.join(names)}"
-        )
-    joint = plant.GetJointByName(name, model)
-    if joint.type_name() not in SUPPORTED_JOINT_TYPES:
-        raise RrArmError(
-            f"arm.locked_joints.{name}: is a {joint.type_name()} joint; only "
-            f"{' and '.join(SUPPORTED_JOINT_TYPES)} joints can be locked"
-        )
-    lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
-    if not lower <= position <= upper:
-        raise RrArmError(
-            f"arm.locked_joints.{name}: must lie within the joint's limits "
-            f"[{lower:.6g}, {upper:.6g}], got {position!r}"
-        )
-    if joint.type_name() == "revolute":
-        X_FM = RigidTransform(AngleAxis(position, joint.revolute_axis()), np.zeros(3))
-    else:
-        X_FM = RigidTransform(position * joint.translation_axis())
-    parent, child = joint.frame_on_parent(), joint.frame_on_child()
-    # A joint's actuator (a URDF <transmission>) goes with it; the per-model
-    # query lists none before the plant is finalized.
-    for index in plant.GetJointActuatorIndices():
-        if plant.get_joint_actuator(index).joint().index() == joint.index():
-            plant.RemoveJointActuator(plant.get_joint_actuator(index))
-    plant.RemoveJoint(joint)
-    plant.WeldFrames(parent, child, X_FM)
-
-
-def _frame_names(plant, model, limit=12):
-    names = [plant.get_frame(index).name() for index in plant.GetFrameIndices(model)]
-    shown = ", ".join(names[:limit])
-    return shown + (f", … ({len(names)} in all)" if len(names) > limit else "")
-
-
-def _finalize(plant, *, source):
-    """plant.Finalize(), its errors about the model (a closed kinematic loop) in one line."""
-    try:
-        plant.Finalize()
-    except (RuntimeError, SystemExit) as e:
-        raise model_error(e, name=source.name, doing="cannot be an arm") from None
-
-
-def check_arm_plant(plant, *, source):
-    """Raises unless the finalized plant is an arm: revolute or prismatic joints only, n ≥ 1."""
-    if plant.GetFloatingBaseBodies():
-        raise RrArmError(
-            f"arm.model: {shown_text(source.name)} has bodies that are not attached to the base; "
-            f"every link must hang from arm.base_frame"
-        )
-    joints = [plant.get_joint(index) for index in plant.GetJointIndices()]
-    for joint in joints:
-        if joint.num_positions() and joint.type_name() not in SUPPORTED_JOINT_TYPES:
-            raise RrArmError(
-                f"arm.model: joint {joint.name()!r} of {shown_text(source.name)} is a "
-                f"{joint.type_name()} "
-                f"joint; only {' and '.join(SUPPORTED_JOINT_TYPES)} joints are supported"
-            )
-    if plant.num_positions() == 0:
-        raise RrArmError(f"arm.model: {shown_text(source.name)} has no moving joints")
-
-
 class ArmModel:
     """An arm of a URDF or SDF model file, and what rr_arm knows of it beyond the plant.
 
@@ -403,29 +190,14 @@ class ArmModel:
             base_frame=config.base_frame,
             messages=messages,
         )
-        for name, position in config.locked_joints.items():
-            _lock_joint(plant, model, name, position, source=self.source)
-        if config.locked_joints and not any(
-            plant.get_joint(index).num_positions() for index in plant.GetJointIndices(model)
-        ):
-            raise RrArmError(
-                f"arm.locked_joints: locks every moving joint of {shown_text(self.name)}; "
-                f"at least one must move"
-            )
-        offset = config.end_effector_offset
-        if offset is not None:
-            if not plant.HasFrameNamed(config.end_effector_frame, model):
-                raise RrArmError(
-                    f"arm.end_effector_frame: {shown_text(self.name)} has no frame "
-                    f"{shown(config.end_effector_frame)}; its frames are "
-                    f"{_frame_names(plant, model)}"
-                )
-            plant.AddFrame(
-                FixedOffsetFrame(
-                    TOOL_FRAME,
-                    plant.GetFrameByName(config.end_effector_frame, model),
-                    RigidTransform(RollPitchYaw(offset.rpy), offset.xyz),
-                )
+        lock_joints(plant, model, config.locked_joints, source=self.source)
+        if config.end_effector_offset is not None:
+            add_tool_frame(
+                plant,
+                model,
+                parent=config.end_effector_frame,
+                offset=config.end_effector_offset,
+                source=self.source,
             )
         return model
 
@@ -441,7 +213,7 @@ class ArmModel:
         if self._plant is None:
             plant = MultibodyPlant(time_step=0.0)
             self.add_to(plant)
-            _finalize(plant, source=self.source)
+            finalize(plant, source=self.source)
             check_arm_plant(plant, source=self.source)
             self._plant = plant
         return self._plant
@@ -484,7 +256,7 @@ class ArmModel:
                         efforts.get(joint.name(), np.inf),
                     )
         plant.mutable_gravity_field().set_gravity_vector(gravity)
-        _finalize(plant, source=source)
+        finalize(plant, source=source)
         check_arm_plant(plant, source=source)
         n = plant.num_velocities()
         if plant.num_actuated_dofs() != n or not np.array_equal(

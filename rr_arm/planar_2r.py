@@ -22,8 +22,8 @@ from rr_arm.arm import (
     ArmModel,
     check_arm_config,
     models_directory,
-    text_source,
 )
+from rr_arm.arm_plant import text_source
 from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import SymbolicKinematics
