@@ -34,8 +34,9 @@ def make_arm_model(config):
             cannot be found or read.
     """
     model_class = arm_model_class(config)
-    model_class.check_config(config)
+    # Any arm's ranges first, then what the arm's model takes of them.
     check_arm_config(config)
+    model_class.check_config(config)
     return model_class(config)
 
 

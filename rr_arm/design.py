@@ -180,26 +180,21 @@ def _speed_limit(limit, kinematics):
     check_max_joint_speed(limit, num_joints=n)
     if limit != "urdf":
         return limit
-    limits = kinematics.velocity_limits
-    missing = [
-        name for name, v in zip(kinematics.joint_names, limits, strict=True) if not v < np.inf
-    ]
-    if missing:
-        raise RrArmError(
-            f"controller.max_joint_speed: urdf needs a velocity limit on every joint of the "
-            f"model; {', '.join(missing)} have none"
-        )
-    still = [
-        f"{name} ({v:g})"
-        for name, v in zip(kinematics.joint_names, limits, strict=True)
-        if not v > 0.0
-    ]
-    if still:
-        raise RrArmError(
-            f"controller.max_joint_speed: urdf needs a positive velocity limit on every joint "
-            f"of the model; {', '.join(still)} would never move"
-        )
-    return [float(v) for v in limits]
+    named = list(zip(kinematics.joint_names, kinematics.velocity_limits, strict=True))
+    for wanted, bad, what in (
+        ("a velocity limit", [name for name, v in named if not v < np.inf], "have none"),
+        (
+            "a positive velocity limit",
+            [f"{name} ({v:g})" for name, v in named if not v > 0.0],
+            "would never move",
+        ),
+    ):
+        if bad:
+            raise RrArmError(
+                f"controller.max_joint_speed: urdf needs {wanted} on every joint of the "
+                f"model; {', '.join(bad)} {what}"
+            )
+    return [float(v) for _, v in named]
 
 
 def _law_key(controller):

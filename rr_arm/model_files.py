@@ -10,10 +10,17 @@ map. A package Drake only knows how to download (``drake_models``) is
 refused in one line that says so.
 """
 
+import atexit
+import dataclasses
 import functools
+import hashlib
 import logging
 import os
+import shutil
 import stat
+import sys
+import tempfile
+import xml.etree.ElementTree as ElementTree
 from importlib import resources
 from pathlib import Path
 
@@ -63,13 +70,23 @@ def read_bounded(path, *, bound, field_name, what):
 
 
 def model_text(source):
-    """A ModelSource's XML text: its text, or its file's, read within MAX_MODEL_BYTES."""
+    """A ModelSource's XML text: its text, or its file's, read within MAX_MODEL_BYTES.
+
+    Raises:
+        RrArmError: the file cannot be read (read_bounded) or is not UTF-8.
+    """
     if source.text is not None:
         return source.text
     content = read_bounded(
         source.filename, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
     )
-    return content.decode("utf-8", errors="replace")
+    try:
+        return content.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise RrArmError(
+            f"arm.model: {shown_text(source.name)} is not UTF-8 text (byte {e.start} is "
+            f"{content[e.start]:#x})"
+        ) from None
 
 
 def check_model_xml(source):
@@ -82,21 +99,12 @@ def check_model_xml(source):
     Raises:
         RrArmError: naming arm.model, the joint and what is wrong.
     """
-    import xml.etree.ElementTree as ElementTree
 
-    if source.text is None:
-        content = read_bounded(
-            source.filename, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
-        )
-        try:
-            text = content.decode("utf-8")
-        except UnicodeDecodeError as e:
-            raise RrArmError(
-                f"arm.model: {shown_text(source.name)} is not UTF-8 text (byte {e.start} is "
-                f"{content[e.start]:#x})"
-            ) from None
-    else:
-        text = source.text
+    # A model's content is checked once per process: AddArm parses it for
+    # each plant (kinematic, dynamic, drawing, every sweep case's).
+    if source.digest in _checked_models:
+        return
+    text = model_text(source)
     try:
         root = ElementTree.fromstring(text)
     except ElementTree.ParseError as e:
@@ -124,6 +132,10 @@ def check_model_xml(source):
                 f"arm.model: joint {name!r} of {shown_text(source.name)} has its lower limit "
                 f"{lower:g} above its upper limit {upper:g}"
             )
+    _checked_models.add(source.digest)
+
+
+_checked_models = set()
 
 
 class DrakeWarnings(logging.Handler):
@@ -165,7 +177,6 @@ _shown_warnings = set()
 
 def show_model_warnings(messages, *, name):
     """Prints each of Drake's warnings about a model once per process, one line each."""
-    import sys
 
     for message in messages:
         if (name, message) not in _shown_warnings:
@@ -343,7 +354,6 @@ def declared_efforts(source):
     without transmissions still declares its joints' efforts, which these
     are. Positive finite values only; {} for a model whose XML does not parse.
     """
-    import xml.etree.ElementTree as ElementTree
 
     text = model_text(source)
     try:
@@ -389,9 +399,6 @@ def drawing_source(source):
         RrArmError: the model's XML does not parse, or a mesh it names
             cannot be found or read.
     """
-    import dataclasses
-    import hashlib
-    import xml.etree.ElementTree as ElementTree
 
     # Relative and package paths resolve from where the model is.
     key = (source.digest, source.origin, source.packages)
@@ -433,7 +440,7 @@ def drawing_source(source):
         print(
             f"warning: {len(stand_ins)} meshes of {shown_text(source.name)} are drawn as boxes "
             f"(e.g. {shown_text(stand_ins[0])}); pip install 'rr_arm[models]' to draw them",
-            file=__import__("sys").stderr,
+            file=sys.stderr,
         )
     drawn = ElementTree.tostring(root, encoding="unicode")
     result = dataclasses.replace(
@@ -470,14 +477,8 @@ def _converted(filename, *, source):
     except ImportError:
         return None
     if _converted_folder is None:
-        import atexit
-        import shutil
-        import tempfile
-
         _converted_folder = Path(tempfile.mkdtemp(prefix="rr_arm_meshes_"))
         atexit.register(shutil.rmtree, _converted_folder, ignore_errors=True)
-    import hashlib
-
     content = read_bounded(
         filename, bound=MAX_MESH_BYTES, field_name="arm.model", what="the mesh file"
     )
@@ -508,8 +509,6 @@ def _make_box(mesh, uri):
         # SDF: <geometry><box><size>…</size></box></geometry>.
         mesh.tag = "box"
         mesh.text = None
-        import xml.etree.ElementTree as ElementTree
-
         ElementTree.SubElement(mesh, "size").text = size
     else:
         mesh.tag = "box"

@@ -20,7 +20,6 @@ from rr_arm.arm import (
     RR_ARM_MODEL,
     ArmConfig,
     ArmModel,
-    check_arm_config,
     models_directory,
 )
 from rr_arm.arm_plant import text_source
@@ -80,8 +79,6 @@ class Planar2R(ArmModel):
         x and y, of both joints: it tracks [x, y], without a tool offset or a
         locked joint (a model file of your own takes those).
         """
-        # The fields' own ranges first: what only the 2R refuses comes after.
-        check_arm_config(config)
         # More coordinates than its two joints is any arm's refusal (ArmModel.kinematics).
         if len(config.task_coordinates) <= 2 and list(config.task_coordinates) != ["x", "y"]:
             raise RrArmError(

@@ -165,9 +165,10 @@ def check_scenario(scenario):
         knot_period=trajectory.knot_period,
         control_period=controller.control_period,
     )
+    # Any arm's ranges first, then what the arm's model takes of them.
+    check_arm_config(arm)
     arm_model_class(arm).check_config(arm, plant_link_lengths=scenario.plant_link_lengths)
     check_law_config(controller, num_task_coordinates=len(arm.task_coordinates))
-    check_arm_config(arm)
     check_trajectory_config(trajectory, task=TaskSpace(arm.task_coordinates))
     check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
     check_sensor_config(scenario.sensor, control_period=controller.control_period)

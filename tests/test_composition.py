@@ -125,10 +125,7 @@ def test_a_users_2r_reproduces_the_report_with_numeric_ik():
 
 
 def test_a_path_that_does_not_start_at_home_is_refused():
-    plant = MultibodyPlant(time_step=0.0)
-    Parser(plant).AddModels(str(models_directory() / "rr_arm.urdf"))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
-    plant.Finalize()
+    plant = _report_plant()
     with pytest.raises(RrArmError, match=r"path: must start at the home pose's tracked point"):
         AddTvlqrController(
             builder=DiagramBuilder(),

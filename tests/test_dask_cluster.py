@@ -96,6 +96,15 @@ def cluster(tmp_path):
                 process.wait()
 
 
+def _start_sweep(address, output, cases, *scenario_text):
+    """``rr-arm sweep`` of controller.R = 1 … cases on the cluster, its rows to ``output``."""
+    grid = "controller.R=" + ",".join(str(r) for r in range(1, cases + 1))
+    text = ["--scenario-text", *scenario_text] if scenario_text else []
+    return start_cli(
+        "sweep", "--scheduler", address, "--grid", grid, *text, "--output", str(output)
+    )
+
+
 def _rows(path):
     with path.open() as f:
         return list(csv.DictReader(f))
@@ -104,9 +113,7 @@ def _rows(path):
 def test_a_sweep_on_a_real_cluster_writes_every_row_and_exits_0(cluster, tmp_path):
     address, _ = cluster
     output = tmp_path / "sweep.csv"
-    process = start_cli(
-        "sweep", "--scheduler", address, "--grid", "controller.R=1,2,3,4", "--output", str(output)
-    )
+    process = _start_sweep(address, output, 4)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 0, err
     rows = _rows(output)
@@ -117,17 +124,7 @@ def test_a_sweep_on_a_real_cluster_writes_every_row_and_exits_0(cluster, tmp_pat
 def test_a_worker_killed_mid_sweep_loses_no_row_and_duplicates_none(cluster, tmp_path):
     address, workers = cluster
     output = tmp_path / "sweep.csv"
-    process = start_cli(
-        "sweep",
-        "--scheduler",
-        address,
-        "--grid",
-        "controller.R=1,2,3,4,5,6,7,8",
-        "--scenario-text",
-        SLOW,
-        "--output",
-        str(output),
-    )
+    process = _start_sweep(address, output, 8, SLOW)
     _wait_for(lambda: output.exists() and len(_rows(output)) >= 1, 120, "a first row")
     workers[0].kill()
     out, err = process.communicate(timeout=300)
@@ -140,17 +137,7 @@ def test_a_worker_killed_mid_sweep_loses_no_row_and_duplicates_none(cluster, tmp
 def test_ctrl_c_mid_sweep_on_a_cluster_exits_130_keeping_whole_rows(cluster, tmp_path):
     address, _ = cluster
     output = tmp_path / "sweep.csv"
-    process = start_cli(
-        "sweep",
-        "--scheduler",
-        address,
-        "--grid",
-        "controller.R=1,2,3,4,5,6,7,8",
-        "--scenario-text",
-        SLOW,
-        "--output",
-        str(output),
-    )
+    process = _start_sweep(address, output, 8, SLOW)
     _wait_for(lambda: output.exists() and len(_rows(output)) >= 1, 120, "a first row")
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=60)
@@ -160,17 +147,7 @@ def test_ctrl_c_mid_sweep_on_a_cluster_exits_130_keeping_whole_rows(cluster, tmp
     cases = [int(row["case"]) for row in rows]
     assert len(cases) == len(set(cases)) and len(cases) < 8
     # A rerun resumes: it runs only the cases that are missing.
-    process = start_cli(
-        "sweep",
-        "--scheduler",
-        address,
-        "--grid",
-        "controller.R=1,2,3,4,5,6,7,8",
-        "--scenario-text",
-        SLOW,
-        "--output",
-        str(output),
-    )
+    process = _start_sweep(address, output, 8, SLOW)
     out, err = process.communicate(timeout=300)
     assert process.returncode == 0, err
     assert sorted(int(row["case"]) for row in _rows(output)) == list(range(8))
