@@ -190,9 +190,13 @@ def save_animation(animation, path, *, fps, progress=None):
         animation.save(str(path), writer=writer, dpi=80, progress_callback=progress)
     except Exception as e:
         # Interrupted before a frame is written, matplotlib's PillowWriter
-        # fails to finish (IndexError) and hides the KeyboardInterrupt.
-        if isinstance(e.__context__, KeyboardInterrupt):
-            raise e.__context__ from None
+        # fails to finish (IndexError) and hides the KeyboardInterrupt, which
+        # may sit more than one exception down the chain.
+        cause = e.__context__
+        while cause is not None and not isinstance(cause, KeyboardInterrupt):
+            cause = cause.__context__
+        if cause is not None:
+            raise cause from None
         raise
 
 
