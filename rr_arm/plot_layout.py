@@ -279,28 +279,32 @@ def place_legends(fig, requests, *, passes=3):
 
 
 class TaskView:
-    """How a figure looks at an arm: its task plane, or an oblique view of a spatial task.
+    """How a figure looks at an arm: a plane of the world, or an oblique view of a spatial task.
 
-    For two task coordinates (e.g. x and y) the view is that plane, the
-    first coordinate to the right; for any other number, an oblique
+    For two task coordinates (e.g. x and y), or a ``plane`` named, the view
+    is that plane, its first axis to the right; otherwise an oblique
     projection seen from the front right and above, z up.
 
     Args:
         task_coordinates: the arm's task coordinates, e.g. ("x", "y").
+        plane: two world axes to look at, e.g. ("x", "z"), or None.
     """
 
     # The oblique view's camera: azimuth from +x and elevation (rad).
     AZIMUTH, ELEVATION = np.radians(-60.0), np.radians(22.0)
 
-    def __init__(self, task_coordinates):
+    def __init__(self, task_coordinates, *, plane=None):
         # The positions of a pose task: what a figure of the arm shows.
         self.task_coordinates = tuple(a for a in task_coordinates if a in POSITION_AXES)
         self._rows = [POSITION_AXES.index(axis) for axis in self.task_coordinates]
-        self.planar = len(self._rows) == 2
+        if plane is None and len(self._rows) == 2:
+            plane = self.task_coordinates
+        self.planar = plane is not None
         if self.planar:
             self.matrix = np.zeros((2, 3))
-            self.matrix[0, self._rows[0]] = self.matrix[1, self._rows[1]] = 1.0
-            self.labels = tuple(f"{axis} (m)" for axis in self.task_coordinates)
+            for row, axis in enumerate(plane):
+                self.matrix[row, POSITION_AXES.index(axis)] = 1.0
+            self.labels = tuple(f"{axis} (m)" for axis in plane)
         else:
             az, el = self.AZIMUTH, self.ELEVATION
             right = np.array([-np.sin(az), np.cos(az), 0.0])
@@ -317,15 +321,19 @@ class TaskView:
         """World points (k×3, m) in the view (k×2)."""
         return np.atleast_2d(points) @ self.matrix.T
 
-    def task(self, points):
-        """Signals' positions (k×m, m; a pose's quaternion ignored) in the view (k×2).
+    def positions(self, points):
+        """Signals' positions (k×m, m; a pose's quaternion ignored) as world points (k×3).
 
         Untracked coordinates are at 0.
         """
         points = np.atleast_2d(points)[:, : len(self._rows)]
         world = np.zeros((len(points), 3))
         world[:, self._rows] = points
-        return self.world(world)
+        return world
+
+    def task(self, points):
+        """Signals' positions (k×m, m; a pose's quaternion ignored) in the view (k×2)."""
+        return self.world(self.positions(points))
 
     def draw_axes(self, ax, *, length=22.0, ignore=(), avoid=(), avoid_width=0.0):
         """Draws the world's x, y and z directions in a free corner (oblique views only).

@@ -21,6 +21,7 @@ from rr_arm.plot_layout import (
     place_legend,
     place_legends,
     pyplot,
+    root_figure,
     styled,
 )
 
@@ -46,36 +47,93 @@ def draw_arm(ax, kinematics, joint_positions, *, color, label, view=None):
     ax.plot(points[-1, 0], points[-1, 1], "o", color=color, mec="k", ms=6, zorder=3)
 
 
+def arm_name(kinematics):
+    """The arm's name: its model's (the URDF's robot name), as the plant holds it."""
+    plant = kinematics.plant
+    return plant.GetModelInstanceName(kinematics.end_effector_frame.model_instance())
+
+
 @styled
-def plot_configurations(result, kinematics, *, workspace=None, waypoints=(), ax=None):
+def plot_configurations(
+    result, kinematics, *, workspace=None, waypoints=(), run=None, title=None, ax=None
+):
     """The report's Fig. 2: the arm at its initial, interim and final configurations.
+
+    A planar task is drawn in its plane. A spatial one is drawn in two
+    orthogonal views of the world, each with its axes in metres: from
+    above (x, y), and from the side (x or y, whichever the arm spans more
+    of, and z).
 
     Args:
         result: a SimulationResult; its joint positions give the
             configurations at t = 0, mid-trajectory (half the path's
             duration) and the end.
         kinematics: the simulated arm's ArmKinematics, whose MultibodyPlant
-            frames draw the links, in its task plane (or an oblique view of a
-            spatial task).
+            frames draw the links.
         workspace: the shipped 2R's Workspace ring to draw, or None.
         waypoints: intermediate points to mark (m, task coordinates).
-        ax: axes to draw on; a new figure when None (widened to hold the
+        run: what ran, for the title (e.g. "R = 0.1 I"), or None.
+        title: the whole title, or None for one naming the arm and ``run``.
+        ax: axes to draw on: one for a planar task, a pair (above, side)
+            for a spatial one; a new figure when None (widened to hold the
             legend beside the axes when it fits nowhere inside).
     """
-    grow = ax is None
-    fig, ax = new_axes(ax, (6.4, 6.0))
-    view = TaskView(kinematics.task_coordinates)
-    if workspace is not None:
-        draw_workspace(ax, workspace)
-    path, ee = view.task(result.path), view.task(result.ee_position)
-    ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOR, lw=2, label="Cartesian path")
-    ax.plot(ee[:, 0], ee[:, 1], ":", color="k", lw=1, label="end effector")
     interim_time = result.path_duration / 2
     instants = [
         (0, "(a) initial, t = 0 s", "tab:blue"),
         (int(np.argmin(np.abs(result.time - interim_time))), "(b) interim", "tab:purple"),
         (len(result.time) - 1, "(c) final", "tab:red"),
     ]
+    arms = [kinematics.link_points(result.joint_positions[i]) for i, _, _ in instants]
+    if title is None:
+        title = f"{arm_name(kinematics)}: initial, interim and final configurations"
+        if run:
+            title = f"{title}, {run}"
+    coordinates = kinematics.task_coordinates
+    if TaskView(coordinates).planar:
+        grow = ax is None
+        fig, ax = new_axes(ax, (6.4, 6.0))
+        _draw_configurations(
+            ax, TaskView(coordinates), result, kinematics, instants, arms, workspace, waypoints
+        )
+        ax.set_title(title)
+        place_legend(ax, locations=CORNERS, ncols=(1, 2), grow=grow)
+        return fig
+    # From the side: along the horizontal axis the arm and the path span least.
+    world = np.vstack([*arms, TaskView(coordinates).positions(result.path)])
+    span = np.ptp(world, axis=0)
+    side = "x" if span[0] >= span[1] else "y"
+    views = (
+        ("from above", TaskView(coordinates, plane=("x", "y"))),
+        ("from the side", TaskView(coordinates, plane=(side, "z"))),
+    )
+    if ax is None:
+        fig, axes = pyplot().subplots(1, 2, figsize=(11.0, 6.4))
+        # Fixed margins: the title above, the shared legend below.
+        fig.subplots_adjust(left=0.07, right=0.98, top=0.86, bottom=0.2, wspace=0.2)
+    else:
+        axes = np.ravel(ax)
+        if len(axes) != 2:
+            raise ValueError(
+                f"a spatial task is drawn in two views: ax must be a pair of axes, got {len(axes)}"
+            )
+        fig = root_figure(axes[0])
+    for axes_, (label, view) in zip(axes, views, strict=True):
+        new_axes(axes_, None)
+        _draw_configurations(axes_, view, result, kinematics, instants, arms, None, waypoints)
+        axes_.set_title(label)
+    fig.suptitle(title)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncols=4)
+    return fig
+
+
+def _draw_configurations(ax, view, result, kinematics, instants, arms, workspace, waypoints):
+    if workspace is not None:
+        draw_workspace(ax, workspace)
+    path, ee = view.task(result.path), view.task(result.ee_position)
+    ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOR, lw=2, label="Cartesian path")
+    ax.plot(ee[:, 0], ee[:, 1], ":", color="k", lw=1, label="end effector")
     for index, label, color in instants:
         if index:
             label = f"{label}, t = {result.time[index]:.2g} s"
@@ -103,16 +161,9 @@ def plot_configurations(result, kinematics, *, workspace=None, waypoints=(), ax=
         ax.set_xlim(-reach, reach)
         ax.set_ylim(-reach, reach)
     else:
-        arms = [
-            view.world(kinematics.link_points(result.joint_positions[i])) for i, _, _ in instants
-        ]
-        view.limits(ax, np.vstack([path, ee, *arms, np.zeros((1, 2))]))
+        view.limits(ax, np.vstack([path, ee, *map(view.world, arms), np.zeros((1, 2))]))
     ax.set_xlabel(view.labels[0])
     ax.set_ylabel(view.labels[1])
-    ax.set_title("Initial, interim and final configurations")
-    view.draw_axes(ax)
-    place_legend(ax, locations=CORNERS, ncols=(1, 2), grow=grow)
-    return fig
 
 
 def _errors_mm(result):

@@ -101,6 +101,7 @@ def _configurations(runs, labels):
         design.simulated_kinematics,
         workspace=design.simulated_arm.workspace,
         waypoints=design.scenario.trajectory.waypoints,
+        run=labels["report"],
     )
 
 

@@ -4,9 +4,9 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from rr_arm import load_scenario, simulate
+from rr_arm import load_scenario, make_design, simulate, simulate_design
 from rr_arm.cli import COMMANDS, main
-from rr_arm.plotting import plot_tracking
+from rr_arm.plotting import plot_configurations, plot_tracking
 from rr_arm.reproduce import METRICS_HEADER, reproduce
 
 COMMANDS_BY_NAME = {command.name: command for command in COMMANDS}
@@ -101,6 +101,42 @@ def test_figure3_has_six_axes_with_units():
         assert ax.get_xlabel() == "time (s)"
     # The two rows share their axes for comparison.
     np.testing.assert_allclose(axes[0].get_ylim(), axes[3].get_ylim())
+
+
+def test_a_spatial_arm_is_drawn_in_two_world_views_in_metres():
+    design = make_design(load_scenario(name="spatial_3r", text="simulation: {duration: 1.0}"))
+    result = simulate_design(design)
+    kinematics = design.simulated_kinematics
+    fig = plot_configurations(result, kinematics, run="held knots")
+    above, side = fig.get_axes()
+    assert (above.get_xlabel(), above.get_ylabel()) == ("x (m)", "y (m)")
+    horizontal = side.get_xlabel()[0]
+    assert horizontal in "xy" and side.get_ylabel() == "z (m)"
+    assert fig.get_suptitle() == (
+        "spatial_3r: initial, interim and final configurations, held knots"
+    )
+    # Each view shows world coordinates: the goal where it is, the final tip
+    # where the plant's kinematics put it.
+    goal = dict(zip("xyz", result.goal, strict=True))
+    tip = kinematics.link_points(result.joint_positions[-1])[-1]
+    for ax, axes_names in ((above, "xy"), (side, horizontal + "z")):
+        (marker,) = [line for line in ax.get_lines() if line.get_label() == "goal"]
+        np.testing.assert_allclose(marker.get_xydata()[0], [goal[a] for a in axes_names])
+        final = [line for line in ax.get_lines() if line.get_label().startswith("(c) final")]
+        np.testing.assert_allclose(
+            final[0].get_xydata()[-1], [tip["xyz".index(a)] for a in axes_names]
+        )
+    with pytest.raises(ValueError, match="pair of axes"):
+        plot_configurations(result, kinematics, ax=above)
+
+
+def test_a_planar_arms_title_names_the_arm_and_the_run():
+    result = simulate(load_scenario(text="simulation: {duration: 1.0}"))
+    design = make_design(load_scenario(text="simulation: {duration: 1.0}"))
+    fig = plot_configurations(result, design.simulated_kinematics, run="R = I")
+    (ax,) = fig.get_axes()
+    assert ax.get_title() == "rr_arm: initial, interim and final configurations, R = I"
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (m)", "y (m)")
 
 
 def test_reproduce_refuses_a_file_as_output_dir(tmp_path, capsys):
