@@ -49,6 +49,9 @@ def path_in_world(result):
 # polar angle to 1e-6 and nudging the degenerate axes; this lean makes +y the
 # image's up by construction and moves no point by as much as a pixel.
 _TOP_DOWN_LEAN = 1e-4
+# The top-down camera's vertical field of view (degrees): narrow, so that the
+# links' thickness barely changes their scale, as from far above.
+TOP_DOWN_FOV = 20.0
 
 
 def run_extent(result, *, arm_config):
@@ -74,24 +77,22 @@ def _margin(lower, upper):
 
 
 def top_down_camera(result, *, arm_config):
-    """The orthographic camera that ``record_meshcat`` looks down on an x–y task with.
+    """The camera that ``record_meshcat`` looks straight down on an x–y task with.
 
-    It looks straight down, to within ``_TOP_DOWN_LEAN`` (1e-4 rad), at the
-    middle of ``run_extent``: world +x is the image's right and +y its up, at
-    the same scale along both. Its view is a square about the target, as wide
-    as the box's larger side plus a margin each side (the links' thickness and
-    a border): the image shows x − target_x from ``camera.left`` and
-    y − target_y over [``camera.bottom``, ``camera.top``]. Meshcat fits an orthographic camera to
-    its pane by keeping left, bottom and top and moving right (to
-    left + (top − bottom)·width/height), so the square fills the pane's height
-    from its left edge: it is all in view in any pane at least as wide as it
-    is tall, and the pane's extra width lies to the right, where Meshcat's
-    control panel is. Meshcat's orbit controls still turn, pan and zoom the
-    view in the browser.
+    A perspective camera with a narrow vertical field of view
+    (``TOP_DOWN_FOV``) looks down, to within ``_TOP_DOWN_LEAN`` (1e-4 rad),
+    at the middle of ``run_extent`` on its lowest plane: world +x is the
+    image's right and +y its up, at the same scale along both. It stands
+    high enough that a square about the target, as wide as the box's larger
+    side plus a margin each side (the links' thickness and a border), fills
+    the view's height. A perspective view stays centred on its target in a
+    pane of any shape, so the run is in the middle of the page, and in view
+    in any pane at least as wide as it is tall. Meshcat's orbit controls
+    still turn, pan and zoom the view in the browser.
 
     Returns:
         (camera, camera_in_world, target_in_world): a
-        ``pydrake.geometry.Meshcat.OrthographicCamera`` and the two points (m)
+        ``pydrake.geometry.Meshcat.PerspectiveCamera`` and the two points (m)
         for ``Meshcat.SetCameraPose``.
     """
     from pydrake.geometry import Meshcat
@@ -99,9 +100,8 @@ def top_down_camera(result, *, arm_config):
     lower, upper = run_extent(result, arm_config=arm_config)
     half = 0.5 * float(np.max(upper[:2] - lower[:2])) + _margin(lower, upper)
     centre = 0.5 * (lower + upper)
-    camera = Meshcat.OrthographicCamera()
-    camera.left, camera.right, camera.bottom, camera.top = -half, half, -half, half
-    height = float(upper[2] - lower[2]) + 1.0
+    camera = Meshcat.PerspectiveCamera(fov=TOP_DOWN_FOV)
+    height = half / np.tan(np.radians(TOP_DOWN_FOV) / 2)
     target_in_world = np.array([centre[0], centre[1], lower[2]])
     camera_in_world = target_in_world + height * np.array(
         [0.0, -np.sin(_TOP_DOWN_LEAN), np.cos(_TOP_DOWN_LEAN)]
@@ -133,14 +133,58 @@ def oblique_camera(result, *, arm_config):
     return camera, target_in_world + distance * direction, target_in_world
 
 
+# The path's tube: its radius as a fraction of the run's largest extent, and
+# the sides of its cross-section. (WebGL draws lines 1 px wide, whatever the
+# width asked for.)
+PATH_WIDTH = 0.004
+TUBE_SIDES = 12
+
+
+def path_tube(points, *, radius, sides=TUBE_SIDES):
+    """A triangle mesh of a tube of ``radius`` (m) along the polyline ``points`` (k×3, m).
+
+    Repeated points are dropped; each cross-section is square to the local
+    direction, its frame carried along the polyline without twisting
+    (parallel transport).
+
+    Returns:
+        (vertices, faces): the mesh's points (m×3) and its triangles (j×3,
+        indices into vertices, wound outwards).
+    """
+    points = np.asarray(points, dtype=float)
+    keep = np.r_[True, np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9 * (1.0 + radius)]
+    points = points[keep]
+    if len(points) < 2:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int32)
+    tangents = np.gradient(points, axis=0)
+    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
+    normal = np.cross(tangents[0], np.eye(3)[np.argmin(np.abs(tangents[0]))])
+    angles = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+    rings = []
+    for point, tangent in zip(points, tangents, strict=True):
+        normal = normal - normal.dot(tangent) * tangent
+        normal /= np.linalg.norm(normal)
+        binormal = np.cross(tangent, normal)
+        rings.append(
+            point + radius * (np.outer(np.cos(angles), normal) + np.outer(np.sin(angles), binormal))
+        )
+    vertices = np.vstack(rings)
+    ring, side = np.meshgrid(np.arange(len(points) - 1), np.arange(sides), indexing="ij")
+    a = (ring * sides + side).ravel()
+    b = (ring * sides + (side + 1) % sides).ravel()
+    c, d = a + sides, b + sides
+    faces = np.vstack([np.c_[a, b, d], np.c_[a, d, c]]).astype(np.int32)
+    return vertices, faces
+
+
 def record_meshcat(result, *, meshcat, arm_config, path_color=(0.17, 0.63, 0.17, 1.0)):
     """Replays a run in Drake's Meshcat, records it, and publishes the recording.
 
-    The path is drawn as a line. A planar x–y task is seen straight from
-    above through an orthographic camera (``top_down_camera``: +x right, +y
-    up, with Meshcat's grid and axes); any other task through a perspective
-    camera from the front, right and above (``oblique_camera``). Either frames
-    the arm throughout the run and the path. (Meshcat's own 2D mode,
+    The path is drawn as a tube (``path_tube``, ``PATH_WIDTH`` of the run's
+    extent in radius). A planar x–y task is seen straight from above
+    (``top_down_camera``: +x right, +y up, with Meshcat's grid and axes); any
+    other task from the front, right and above (``oblique_camera``). Either
+    frames the arm throughout the run and the path, centred in the page. (Meshcat's own 2D mode,
     ``Set2dRenderMode``, looks along +y at the x–z plane by default, and hides
     the grid and the axes.)
     Nothing waits for a browser: Meshcat serves whoever connects, and
@@ -161,7 +205,9 @@ def record_meshcat(result, *, meshcat, arm_config, path_color=(0.17, 0.63, 0.17,
     scene_graph = AddJointReplay(builder=builder, result=result, arm_config=arm_config)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
-    meshcat.SetLine("/path", path_in_world(result), line_width=3.0, rgba=Rgba(*path_color))
+    lower, upper = run_extent(result, arm_config=arm_config)
+    vertices, faces = path_tube(path_in_world(result).T, radius=PATH_WIDTH * np.max(upper - lower))
+    meshcat.SetTriangleMesh("/path", vertices.T, faces.T, rgba=Rgba(*path_color))
     if tuple(result.task_coordinates) == ("x", "y"):
         view = top_down_camera(result, arm_config=arm_config)
     else:

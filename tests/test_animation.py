@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -48,3 +49,31 @@ def test_animate_also_writes_mp4_with_ffmpeg(tmp_path):
 def test_animate_bad_arguments(capsys, args, match):
     assert main(["animate", *args]) == 2
     assert match in capsys.readouterr().err
+
+
+def test_the_meshcat_path_is_a_tube_of_its_radius_around_the_path():
+    from rr_arm.replay import path_tube
+
+    # A quarter circle of radius 0.5 m with a repeated end (the path held at the goal).
+    angles = np.linspace(0.0, np.pi / 2, 50)
+    points = np.c_[0.5 * np.cos(angles), 0.5 * np.sin(angles), np.zeros(50)]
+    points = np.vstack([points, points[-1:], points[-1:]])
+    sides = 12
+    vertices, faces = path_tube(points, radius=0.01, sides=sides)
+    assert vertices.shape == (50 * sides, 3)
+    assert faces.shape == (2 * sides * 49, 3) and faces.min() == 0
+    assert faces.max() == len(vertices) - 1
+    rings = vertices.reshape(50, sides, 3)
+    offsets = rings - points[:50, None, :]
+    np.testing.assert_allclose(np.linalg.norm(offsets, axis=2), 0.01, rtol=1e-12)
+    # Each ring is square to the circle: its offsets have no tangential part
+    # (central differences are exact on a circle; the end rings lean by half a step).
+    tangents = np.c_[-np.sin(angles), np.cos(angles), np.zeros(50)]
+    along = np.abs(np.einsum("kjs,ks->kj", offsets, tangents))
+    assert along[1:-1].max() < 1e-9
+    assert along.max() < 0.01 * np.sin(angles[1] / 2 + 1e-9)
+    # Every triangle faces away from the path.
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    normals = np.cross(b - a, c - a)
+    centre_of_ring = points[:50][faces[:, 0] // sides]
+    assert (np.einsum("fs,fs->f", normals, a - centre_of_ring) > 0).all()

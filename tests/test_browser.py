@@ -7,7 +7,7 @@ the browser's file descriptors 3 and 4). Two screenshots are taken: one as soon
 as the recording plays, paused at the time the page reports, and one after the
 recording has played to its end. Each must show the links' colours along the
 links that forward kinematics puts there at that time, through the top-down
-orthographic camera's linear world-to-pixel map.
+camera's pinhole projection, centred in the page.
 """
 
 import base64
@@ -230,15 +230,17 @@ def _colour_classes(image):
 def _pixels(points, view):
     """Where world points (k×3, m) appear in a WIDTH×HEIGHT screenshot (columns, rows).
 
-    The top-down orthographic camera maps x–y linearly: Meshcat keeps the
-    camera's left, bottom and top and stretches right to the pane, so a metre
-    is HEIGHT/(top − bottom) pixels along both axes, x − target_x = left is
-    the left edge and y − target_y = top the top edge; rows grow downwards.
+    The top-down camera is a pinhole looking straight down at its target,
+    with its vertical field of view over the screenshot's height: a point
+    at depth D below the camera is (HEIGHT/2)/(D tan(fov/2)) pixels per
+    metre from the screenshot's centre, +x to the right and +y up; rows
+    grow downwards.
     """
-    camera, _, target = view
-    scale = HEIGHT / (camera.top - camera.bottom)
-    columns = (points[:, 0] - target[0] - camera.left) * scale
-    rows = (camera.top - (points[:, 1] - target[1])) * scale
+    camera, camera_in_world, target = view
+    depth = camera_in_world[2] - points[:, 2]
+    scale = (HEIGHT / 2) / (depth * np.tan(np.radians(camera.fov) / 2))
+    columns = WIDTH / 2 + (points[:, 0] - target[0]) * scale
+    rows = HEIGHT / 2 - (points[:, 1] - target[1]) * scale
     return columns, rows
 
 
