@@ -4,8 +4,8 @@ Each command is a module of rr_arm.commands that declares itself (a
 Command: its options, its outputs and what it runs); COMMANDS lists them.
 Every output a command declares is checked before any work. Exit status: 0
 on success, 2 for bad input (one line naming the field), 1 for an internal
-error, 130 when interrupted and 143 when terminated. Every message is one
-line on stderr.
+error, 3 when the controller lost its driver, 130 when interrupted and 143
+when terminated. Every message is one line on stderr.
 """
 
 import argparse
@@ -18,7 +18,9 @@ from rr_arm.commands import (
     animate,
     bench,
     compare,
+    control,
     diagram,
+    driver,
     margins,
     reproduce,
     simulate,
@@ -29,12 +31,24 @@ from rr_arm.commands.common import FlagError, Outputs, add_scenario_options
 # The commands, in the order ``rr-arm --help`` lists them.
 COMMANDS = tuple(
     module.COMMAND
-    for module in (simulate, reproduce, animate, compare, sweep, bench, margins, diagram)
+    for module in (
+        simulate,
+        reproduce,
+        animate,
+        compare,
+        sweep,
+        bench,
+        margins,
+        diagram,
+        driver,
+        control,
+    )
 )
 
 EXIT_OK = 0
 EXIT_INTERNAL_ERROR = 1
 EXIT_BAD_INPUT = 2
+EXIT_LINK_LOST = 3
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 EXIT_BROKEN_PIPE = 141
@@ -45,6 +59,7 @@ exit status:
   1  internal error (a bug: please report it)
   2  bad input: the message names the field and the allowed range, or a
      simulation that cannot go on (it names the simulated time and the cause)
+  3  the link was lost: `control` had no new status within lcm.status_timeout
   130  interrupted (Ctrl-C); no partial file is left
   141  the reader of the output went away (e.g. `| head`)
   143  terminated (SIGTERM); no partial file is left
@@ -112,6 +127,7 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     from rr_arm.errors import RrArmError
     from rr_arm.files import OutputError
+    from rr_arm.lcm_link import LinkLost
 
     # Drake's warnings (e.g. about a model's inertias) would print lines of
     # their own; the errors they lead to are reported here, in one.
@@ -131,6 +147,9 @@ def main(argv=None):
         flag = outputs.flag(e.path)
         _error(f"error: {flag + ': ' if flag else ''}{e}")
         return EXIT_BAD_INPUT
+    except LinkLost as e:
+        _error(str(e))
+        return EXIT_LINK_LOST
     except RrArmError as e:
         _error(f"error: {e}")
         return EXIT_BAD_INPUT

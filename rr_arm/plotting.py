@@ -645,3 +645,82 @@ def plot_sweep(rows, variations):
 def _first_number(value):
     array = np.asarray(value, dtype=float)
     return float(array.ravel()[0]) if array.size else float("nan")
+
+
+@styled
+def plot_lcm_run(run, in_process, *, fig=None):
+    """A run over LCM: its tracking against the same run in one process, its latency, its losses.
+
+    (a) The distance from the tool each controller measured to the path,
+    and between the two measurements (mm, log scale), at the control
+    samples; (b)
+    the latency from each status's arrival to the command sent on it (ms),
+    with its p50 and p99; (c) the statuses lost so far, against the time
+    since the first arrived.
+
+    Args:
+        run: a ControlRun (rr_arm.lcm_controller).
+        in_process: the SimulationResult of the same scenario in one
+            process (rr_arm.lcm_controller.in_process_run).
+        fig: a figure to draw in; a new one when None.
+    """
+    from rr_arm.lcm_link import quantile_ms
+
+    fig = fig or pyplot().figure(figsize=(13.0, 4.2), layout="constrained")
+    ax_error, ax_latency, ax_lost = fig.subplots(1, 3)
+    result = run.result
+    t = result.time
+    task = result.task
+    floor = 1e-6  # mm: zero distances are drawn here, on a log axis
+    mine = 1e3 * task.distance(result.ee_position, result.path)
+    # What each controller measured at its samples: over LCM, the status;
+    # in one process, the delayed measurement y_n = x(t_n − d).
+    seen = (
+        in_process.measurements if in_process.measurements is not None else in_process.ee_position
+    )
+    when = (
+        in_process.measurement_times
+        if in_process.measurement_times is not None
+        else in_process.time
+    )
+    theirs = np.array([np.interp(t, when, c) for c in seen.T]).T
+    path = result.path
+    ax_error.semilogy(
+        t, np.maximum(mine, floor), color="tab:blue", label="over LCM: measured to the path"
+    )
+    ax_error.semilogy(
+        t,
+        np.maximum(1e3 * task.distance(theirs, path), floor),
+        ":",
+        color="k",
+        label="in one process: measured to the path",
+    )
+    ax_error.semilogy(
+        t,
+        np.maximum(1e3 * task.distance(result.ee_position, theirs), floor),
+        color=REFERENCE_COLOR,
+        label="between the two runs",
+    )
+    ax_error.set_xlabel("time (s)")
+    ax_error.set_ylabel("distance (mm; 0 drawn at 1e-6)")
+    ax_error.set_title("(a) tracking, over LCM and in one process")
+    latency = 1e3 * run.latency[np.isfinite(run.latency)]
+    ax_latency.hist(latency, bins=40, color="tab:blue", alpha=0.8)
+    for q, style in ((0.5, "--"), (0.99, ":")):
+        value = quantile_ms(run.latency[np.isfinite(run.latency)], q)
+        ax_latency.axvline(value, color="k", ls=style, label=f"p{round(100 * q)} {value:.2f} ms")
+    ax_latency.set_xlabel("status received → command sent (ms)")
+    ax_latency.set_ylabel("control samples")
+    ax_latency.set_title("(b) latency")
+    arrivals = run.status_arrivals
+    if len(arrivals):
+        made = arrivals[:, 0]
+        gaps = np.round(np.diff(made) / run.status_period)
+        lost = np.r_[0, np.cumsum(np.maximum(gaps - 1, 0))]
+        ax_lost.step(arrivals[:, 1] - arrivals[0, 1], lost, where="post", color="tab:blue")
+    ax_lost.set_xlabel("time since the first status (s)")
+    ax_lost.set_ylabel("statuses lost")
+    ax_lost.set_title(f"(c) {run.statuses_lost} of {run.statuses_expected} statuses lost")
+    ax_lost.yaxis.get_major_locator().set_params(integer=True)
+    place_legends(fig, [(ax_error, {}), (ax_latency, {})])
+    return fig

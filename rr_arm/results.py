@@ -311,8 +311,12 @@ class SimulationResult:
         ]
         return ", ".join(kept[:-1]) + (" or " if len(kept) > 1 else "") + kept[-1]
 
-    def to_csv(self, path):
-        """Writes the samples as CSV (header ``csv_columns``), atomically."""
+    def to_csv(self, path, *, extra=None):
+        """Writes the samples as CSV (header ``csv_columns``), atomically.
+
+        ``extra``: more columns after those, {name: one value per sample}.
+        """
+        extra = extra or {}
         table = np.column_stack(
             [
                 self.time,
@@ -321,9 +325,10 @@ class SimulationResult:
                 self.path,
                 self.joint_positions,
                 self.joint_velocity_commands,
+                *extra.values(),
             ]
         )
         buffer = io.StringIO()
-        header = csv_columns(self.task, self.joint_positions.shape[1])
+        header = [*csv_columns(self.task, self.joint_positions.shape[1]), *extra]
         np.savetxt(buffer, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
         write_text_atomically(path, buffer.getvalue())

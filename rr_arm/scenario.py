@@ -22,9 +22,11 @@ from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 from rr_arm.arm import ArmConfig, check_arm_config
 from rr_arm.arm_models import arm_model_class
 from rr_arm.controller import ControllerConfig, check_controller_config
+from rr_arm.driver import FaultConfig, check_fault_config
 from rr_arm.dynamic_arm import DynamicsConfig, check_dynamics_config
 from rr_arm.errors import RrArmError
 from rr_arm.laws import check_law_config
+from rr_arm.lcm_link import LcmConfig, check_lcm_config
 from rr_arm.limits import MAX_SCENARIO_BYTES, MAX_SCENARIO_VALUES, shown, shown_text
 from rr_arm.sensor import SensorConfig, check_sensor_config
 from rr_arm.simulation import SimulationConfig, check_simulation_config
@@ -59,6 +61,11 @@ class Scenario:
     # The measurement a sampled controller reads: its delay and noise.
     sensor: SensorConfig = dataclasses.field(default_factory=SensorConfig)
     simulation: SimulationConfig = dataclasses.field(default_factory=SimulationConfig)
+    # The LCM link of ``rr-arm driver`` and ``rr-arm control``: its URL,
+    # channels, status period and timeouts.
+    lcm: LcmConfig = dataclasses.field(default_factory=LcmConfig)
+    # The faults ``rr-arm driver`` puts on the link, on purpose.
+    faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
 
 
 def scenario_names():
@@ -172,6 +179,8 @@ def check_scenario(scenario):
     check_trajectory_config(trajectory, task=TaskSpace(arm.task_coordinates))
     check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
     check_sensor_config(scenario.sensor, control_period=controller.control_period)
+    check_lcm_config(scenario.lcm)
+    check_fault_config(scenario.faults)
 
 
 def check_scenario_fields(scenario, *, num_joints=None):

@@ -161,3 +161,12 @@ torque_limited:
   <<: *report
   plant: dynamic
   dynamics: {torque_limits: [2.0, 2.0]}
+
+# The report's run over LCM, for `rr-arm driver` and `rr-arm control` in two
+# shells: the driver publishes the 2R's status at 200 Hz, the controller
+# commands it at 100 Hz. Drake's default LCM URL (multicast that stays on the
+# machine); faults: none.
+report_over_lcm:
+  <<: *report
+  controller: {control_period: 0.01}
+  lcm: {status_period: 0.005, command_timeout: 0.2, status_timeout: 0.2}

@@ -46,7 +46,7 @@ from rr_arm import (
 )
 from rr_arm.cli import COMMANDS, main
 from rr_arm.executors import InlineExecutor, default_executor
-from rr_arm.scenario import Scenario
+from rr_arm.scenario import Scenario, scenario_names
 from rr_arm.sweep import _checksum, check_variations
 
 # The module: ``rr_arm.sweep`` is the function that rr_arm re-exports.
@@ -592,7 +592,15 @@ def test_every_option_that_names_an_output_is_declared():
         parser = argparse.ArgumentParser()
         command.add_options(parser)
         destinations = set(vars(parser.parse_args([])))
-        named = destinations & {"output", "output_dir", "plot", "json", "markdown"}
+        named = destinations & {
+            "output",
+            "output_dir",
+            "plot",
+            "json",
+            "markdown",
+            "figure",
+            "lcm_log",
+        }
         assert named == {output.dest for output in command.outputs}, command.name
 
 
@@ -1602,7 +1610,9 @@ def test_a_message_shows_a_value_of_any_size_cut_short(text, field):
 def test_a_scenario_name_of_any_size_is_shown_cut_short():
     with pytest.raises(RrArmError) as raised:
         designed(name="x" * 5000)
-    assert len(str(raised.value)) < 2 * limits.MAX_SHOWN_CHARACTERS + 180
+    # The name cut short, then the names there are.
+    names = ", ".join(scenario_names())
+    assert len(str(raised.value)) < 2 * limits.MAX_SHOWN_CHARACTERS + len(names) + 60
 
 
 @pytest.mark.parametrize(

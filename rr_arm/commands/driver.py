@@ -1,0 +1,44 @@
+"""Run the simulated arm as an LCM driver: joint status out, joint position commands in.
+
+Run the scenario's simulated arm (plant: kinematic or dynamic) in real time
+and speak Drake's arm-driver messages on the scenario's lcm section: it
+publishes lcmt_iiwa_status every lcm.status_period and follows the joint
+positions of lcmt_iiwa_command, and holds the arm when no command has
+arrived for lcm.command_timeout. The scenario's faults section drops, delays
+and freezes messages on purpose. Runs until --duration, Ctrl-C or SIGTERM;
+pair it with `rr-arm control` in another shell.
+"""
+
+import math
+
+from rr_arm.commands.common import Command, FlagError, load
+from rr_arm.driver import run_driver
+
+# The longest --duration (s): a day.
+MAX_DRIVER_SECONDS = 86400.0
+
+
+def add_options(parser):
+    parser.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help=f"stop after this many seconds, in (0, {MAX_DRIVER_SECONDS:g}] (default: run "
+        "until interrupted)",
+    )
+
+
+def run(args, outputs):
+    if args.duration is not None and not 0.0 < args.duration <= MAX_DRIVER_SECONDS:
+        raise FlagError(
+            "--duration", f"must lie in (0, {MAX_DRIVER_SECONDS:g}] s, got {args.duration!r}"
+        )
+    scenario = load(args, outputs)
+    holds = run_driver(scenario, duration=args.duration, say=lambda text: print(text, flush=True))
+    end = (
+        "" if args.duration is None or math.isinf(args.duration) else f" after {args.duration:g} s"
+    )
+    print(f"driver: stopped{end}; it held the arm {holds} time(s) for want of commands", flush=True)
+
+
+COMMAND = Command("driver", __doc__, add_options, run)

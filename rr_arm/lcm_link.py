@@ -1,0 +1,285 @@
+"""The contract between the arm's driver and the controller: LCM channels, messages and clocks.
+
+The driver (rr_arm.driver) publishes the arm's joint status as Drake's
+``lcmt_iiwa_status`` every ``status_period`` and follows the joint positions
+of ``lcmt_iiwa_command``; the controller (rr_arm.lcm_controller) reads the
+status and sends the commands. Both messages carry any ``num_joints``, and
+both sides reach them through Drake's own systems: LcmInterfaceSystem,
+LcmSubscriberSystem and LcmPublisherSystem, and pydrake.manipulation's
+IiwaStatusSender / IiwaStatusReceiver and IiwaCommandReceiver /
+IiwaCommandSender, so that the controller can face Drake's iiwa driver as
+well. Each message's ``utime`` is the wall clock (µs since the Unix epoch)
+when it was made: one clock for both processes on one machine.
+
+This module must not use ``from __future__ import annotations``: the scenario
+loader reads LcmConfig's field types at run time.
+"""
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from rr_arm.errors import RrArmError
+from rr_arm.limits import shown
+
+# Drake's own default LCM URL (DrakeLcm with no URL): UDP multicast, TTL 0,
+# so no packet leaves the machine.
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+# The simulators of both processes step at least this often (s), so that
+# LcmInterfaceSystem hands a message on within this long of its arrival,
+# and the watchdogs look at the clock this often.
+POLL_PERIOD = 1e-3
+# Each side publishes this long (s) after it samples (the driver its arm, the
+# controller its law): a publish event at the sample time itself would send
+# what the sample's update has not yet taken.
+PUBLISH_OFFSET = 1e-4
+# The bounds of the contract's periods and timeouts (s).
+MIN_STATUS_PERIOD = 1e-3
+MAX_TIMEOUT = 60.0
+
+
+@dataclasses.dataclass
+class LcmConfig:
+    # The LCM URL both sides use; null means Drake's default,
+    # udpm://239.255.76.67:7667?ttl=0 (multicast that stays on the machine).
+    # memq:// is a bus within one process.
+    url: str | None = None
+    # The channel of the driver's lcmt_iiwa_status messages.
+    status_channel: str = "IIWA_STATUS"
+    # The channel of the controller's lcmt_iiwa_command messages.
+    command_channel: str = "IIWA_COMMAND"
+    # How often the driver publishes the status (s); Drake's iiwa driver
+    # publishes every 5 ms. Allowed range [0.001, 1].
+    status_period: float = 0.005
+    # The driver holds the arm still when no new command has arrived for
+    # this long (s). Allowed range (0, 60].
+    command_timeout: float = 0.2
+    # The controller stops commanding and exits when the newest status is
+    # this old (s), or when none arrives this long after it starts.
+    # Allowed range (0, 60].
+    status_timeout: float = 0.2
+
+
+def check_lcm_config(config):
+    """Raises RrArmError naming the lcm field that is out of range."""
+    if config.url is not None and not (
+        isinstance(config.url, str) and config.url.startswith(("udpm://", "memq://"))
+    ):
+        raise RrArmError(
+            f"lcm.url: must be null, a udpm:// or a memq:// URL, got {shown(config.url)}"
+        )
+    for name in ("status_channel", "command_channel"):
+        channel = getattr(config, name)
+        if not isinstance(channel, str) or not 0 < len(channel) <= 63:
+            raise RrArmError(
+                f"lcm.{name}: must be a name of 1 to 63 characters, got {shown(channel)}"
+            )
+    if config.status_channel == config.command_channel:
+        raise RrArmError(
+            f"lcm.command_channel: must differ from lcm.status_channel, both are "
+            f"{shown(config.status_channel)}"
+        )
+    if not MIN_STATUS_PERIOD <= config.status_period <= 1.0:
+        raise RrArmError(
+            f"lcm.status_period: must lie in [{MIN_STATUS_PERIOD:g}, 1] s, "
+            f"got {config.status_period!r}"
+        )
+    for name in ("command_timeout", "status_timeout"):
+        value = getattr(config, name)
+        if not 0.0 < value <= MAX_TIMEOUT:
+            raise RrArmError(f"lcm.{name}: must lie in (0, {MAX_TIMEOUT:g}] s, got {value!r}")
+
+
+def lcm_url(config):
+    """The URL ``config`` names, or Drake's default."""
+    return config.url or DEFAULT_LCM_URL
+
+
+def make_lcm(config):
+    """A DrakeLcm on ``config``'s URL."""
+    from pydrake.lcm import DrakeLcm
+
+    return DrakeLcm(lcm_url(config))
+
+
+def wall_clock():
+    """The wall clock (s since the Unix epoch), as every message's utime reads it."""
+    return time.time()
+
+
+def to_utime(seconds):
+    return int(round(seconds * 1e6))
+
+
+class WallClock(LeafSystem):
+    """Outputs its side's clock on the wall (s since the Unix epoch) on its ``time`` port.
+
+    The simulator's time, anchored to the wall clock when the simulation
+    starts: paced in real time, it runs with the wall; when the simulator
+    falls behind, the stamps it makes show it. Messages made every period
+    are stamped a period apart, so a missing one is a gap.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._anchor = self.DeclareDiscreteState(1)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclareVectorOutputPort("time", 1, self._calc)
+
+    def _initialize(self, context, state):
+        state.set_value(self._anchor, [wall_clock() - context.get_time()])
+
+    def _calc(self, context, output):
+        anchor = context.get_discrete_state(self._anchor).value()[0]
+        output.SetAtIndex(0, anchor + context.get_time())
+
+
+class StaleLink(LeafSystem):
+    """Watches a message's time stamp and says how long ago it last changed.
+
+    Every POLL_PERIOD it compares the stamp on its ``stamp`` input (a
+    receiver's time output, in s) with the last it saw; its state is the
+    context time of the last change. ``age(context)`` is the time since
+    then. With ``timeout`` set, an update that finds the stamp older than
+    that ends the simulation (EventStatus.ReachedTermination) with
+    ``message``; ``on_stale`` and ``on_fresh`` are called when the stamp goes
+    stale and when it changes again.
+    """
+
+    def __init__(self, *, timeout, on_stale=None, on_fresh=None, terminate=False):
+        super().__init__()
+        self._timeout = timeout
+        self._on_stale, self._on_fresh, self._terminate = on_stale, on_fresh, terminate
+        self._stamp = self.DeclareVectorInputPort("stamp", 1)
+        # [last stamp seen, context time it changed, stale (0 or 1)]
+        self._state = self.DeclareDiscreteState(3)
+        self.DeclarePeriodicDiscreteUpdateEvent(POLL_PERIOD, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.stale_since = None
+
+    def get_stamp_input_port(self):
+        return self._stamp
+
+    def _initialize(self, context, state):
+        stamp = self._stamp.Eval(context)[0]
+        state.set_value(self._state, [stamp, context.get_time(), 0.0])
+
+    def _update(self, context, state):
+        last, changed, stale = context.get_discrete_state(self._state).value()
+        stamp = self._stamp.Eval(context)[0]
+        now = context.get_time()
+        if stamp != last:
+            if stale and self._on_fresh is not None:
+                self._on_fresh(now)
+            state.set_value(self._state, [stamp, now, 0.0])
+            return EventStatus.Succeeded()
+        if not stale and now - changed > self._timeout:
+            state.set_value(self._state, [last, changed, 1.0])
+            self.stale_since = changed
+            if self._on_stale is not None:
+                self._on_stale(now, now - changed)
+            if self._terminate:
+                return EventStatus.ReachedTermination(self, "stale")
+        return EventStatus.Succeeded()
+
+    def is_stale(self, context):
+        return bool(context.get_discrete_state(self._state).value()[2])
+
+
+def status_message(joint_positions, *, utime):
+    """An lcmt_iiwa_status of an arm still at ``joint_positions``, made at ``utime`` (µs)."""
+    from drake import lcmt_iiwa_status
+
+    n = len(joint_positions)
+    message = lcmt_iiwa_status()
+    message.utime, message.num_joints = int(utime), n
+    message.joint_position_measured = [float(q) for q in joint_positions]
+    message.joint_position_commanded = list(message.joint_position_measured)
+    for field in (
+        "joint_velocity_estimated",
+        "joint_position_ipo",
+        "joint_torque_measured",
+        "joint_torque_commanded",
+        "joint_torque_external",
+    ):
+        setattr(message, field, [0.0] * n)
+    return message
+
+
+def make_subscriber(channel, message_type, lcm):
+    """Drake's LcmSubscriberSystem of ``channel``, of C++ messages (for pydrake.manipulation)."""
+    from pydrake.systems.lcm import LcmSubscriberSystem
+
+    return LcmSubscriberSystem.Make(channel, message_type, lcm, use_cpp_serializer=True)
+
+
+def make_publisher(channel, message_type, lcm, *, period):
+    """Drake's LcmPublisherSystem of ``channel``: C++ messages every ``period``, offset."""
+    from pydrake.systems.lcm import LcmPublisherSystem
+
+    return LcmPublisherSystem.Make(
+        channel,
+        message_type,
+        lcm,
+        publish_period=period,
+        publish_offset=PUBLISH_OFFSET,
+        use_cpp_serializer=True,
+    )
+
+
+def make_status_subscriber(lcm, config):
+    """The LcmSubscriberSystem of the status channel, for IiwaStatusReceiver."""
+    from drake import lcmt_iiwa_status
+
+    return make_subscriber(config.status_channel, lcmt_iiwa_status, lcm)
+
+
+def check_num_joints(message, num_joints, *, channel):
+    """Raises RrArmError when a status message's joint count is not the arm's."""
+    if message.num_joints != num_joints or len(message.joint_position_measured) != num_joints:
+        raise RrArmError(
+            f"lcm.status_channel: {channel} carries {message.num_joints} joints, "
+            f"the scenario's arm has {num_joints}"
+        )
+
+
+def wait_for_status(lcm, config, *, num_joints):
+    """Waits up to ``config.status_timeout`` for a status; returns its measured joints.
+
+    Raises:
+        RrArmError: none arrived, or it is for another number of joints.
+    """
+    from drake import lcmt_iiwa_status
+
+    received = []
+
+    def on_status(data):
+        # pydrake's subscriptions last as long as the DrakeLcm: take the first only.
+        if not received:
+            received.append(lcmt_iiwa_status.decode(data))
+
+    lcm.Subscribe(config.status_channel, on_status)
+    deadline = time.monotonic() + config.status_timeout
+    while not received and time.monotonic() < deadline:
+        lcm.HandleSubscriptions(max(1, int(1e3 * (deadline - time.monotonic()))))
+    if not received:
+        raise LinkLost(
+            f"no status on {config.status_channel} at {lcm_url(config)} within "
+            f"lcm.status_timeout = {config.status_timeout:g} s: is the driver running?"
+        )
+    message = received[-1]
+    check_num_joints(message, num_joints, channel=config.status_channel)
+    return np.array(message.joint_position_measured, dtype=float)
+
+
+class LinkLost(RrArmError):
+    """The other side of the link went quiet: no status within its timeout."""
+
+
+def quantile_ms(values, q):
+    """The q-quantile of ``values`` (s) in ms, or nan for none."""
+    values = np.asarray(values, dtype=float)
+    return float(1e3 * np.quantile(values, q)) if len(values) else math.nan

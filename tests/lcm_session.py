@@ -1,0 +1,216 @@
+"""Runs `rr-arm driver` and `rr-arm control` as two processes, with faults, and reports in JSON.
+
+Run inside a private network namespace made for it (tests/test_lcm.py does
+this with `unshare -n`, loopback up and multicast routed on it), so that no
+packet leaves it. Usage: ``python lcm_session.py CASE FOLDER``; it prints one
+JSON object. Every process it starts is killed before it exits.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+# The report's run over LCM, shortened: a 2 s path, 3 s in all; a restart
+# then holds the goal for 3 s.
+SHORT = "trajectory: {duration: 2.0}\nsimulation: {duration: 3.0}"
+RESTART = "trajectory: {duration: 2.0}\nsimulation: {duration: 5.0}"
+
+
+class Session:
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.processes = []
+
+    def start(self, name, *args):
+        log = open(self.folder / f"{name}.log", "w")
+        process = subprocess.Popen(
+            [sys.executable, "-m", "rr_arm", *args],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+            start_new_session=True,
+        )
+        self.processes.append(process)
+        return process
+
+    def log(self, name):
+        return (self.folder / f"{name}.log").read_text()
+
+    def wait_for(self, name, text, timeout=30.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log(name):
+                return time.monotonic()
+            time.sleep(0.01)
+        raise TimeoutError(f"{name} never said {text!r}: {self.log(name)!r}")
+
+    def close(self):
+        for process in self.processes:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+
+
+class StatusListener:
+    """Records every status on the bus, with its arrival (monotonic clock), in a thread."""
+
+    def __init__(self, channel="IIWA_STATUS"):
+        from drake import lcmt_iiwa_status
+        from pydrake.lcm import DrakeLcm
+
+        self.rows = []
+        self._lcm = DrakeLcm()
+        self._lcm.Subscribe(channel, self._on_status)
+        self._decode = lcmt_iiwa_status.decode
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _on_status(self, data):
+        message = self._decode(data)
+        self.rows.append((time.monotonic(), message.utime, list(message.joint_position_measured)))
+
+    def _run(self):
+        while not self._stop:
+            self._lcm.HandleSubscriptions(10)
+
+    def stop(self):
+        self._stop = True
+        self._thread.join()
+
+
+def report(session):
+    """The report's run over LCM, with its CSV, LCM log and figure."""
+    driver = session.start(
+        "driver", "driver", "--scenario-name", "report_over_lcm", "--duration", "9"
+    )
+    session.wait_for("driver", "driver: the")
+    control = session.start(
+        "control",
+        "control",
+        "--scenario-name",
+        "report_over_lcm",
+        "--output",
+        str(session.folder / "run.csv"),
+        "--lcm-log",
+        str(session.folder / "run.lcmlog"),
+        "--figure",
+        str(session.folder / "run.png"),
+    )
+    control_exit = control.wait(timeout=30)
+    driver_exit = driver.wait(timeout=30)
+    return {"control_exit": control_exit, "driver_exit": driver_exit}
+
+
+def driver_killed(session):
+    """SIGTERM to the driver mid-run: the controller stops within its status timeout."""
+    driver = session.start("driver", "driver", "--scenario-name", "report_over_lcm")
+    session.wait_for("driver", "driver: the")
+    control = session.start("control", "control", "--scenario-name", "report_over_lcm")
+    session.wait_for("control", "planned from")
+    time.sleep(1.0)
+    killed = time.monotonic()
+    driver.send_signal(signal.SIGTERM)
+    driver_exit = driver.wait(timeout=10)
+    control_exit = control.wait(timeout=10)
+    return {
+        "driver_exit": driver_exit,
+        "control_exit": control_exit,
+        "control_stopped_after": time.monotonic() - killed,
+    }
+
+
+def controller_killed(session):
+    """SIGTERM to the controller mid-move: the driver holds the arm; a restart reaches the goal."""
+    listener = StatusListener()
+    driver = session.start(
+        "driver", "driver", "--scenario-name", "report_over_lcm", "--scenario-text", SHORT
+    )
+    session.wait_for("driver", "driver: the")
+    control = session.start(
+        "control", "control", "--scenario-name", "report_over_lcm", "--scenario-text", SHORT
+    )
+    session.wait_for("control", "planned from")
+    time.sleep(0.8)
+    killed = time.monotonic()
+    control.send_signal(signal.SIGTERM)
+    control_exit = control.wait(timeout=10)
+    held_at = session.wait_for("driver", "holding the arm", timeout=5)
+    time.sleep(0.5)
+    after = [q for t, _, q in listener.rows if t > held_at + 0.01]
+    motion = float(np.ptp(np.array(after), axis=0).max()) if after else None
+    restart = session.start(
+        "restart",
+        "control",
+        "--scenario-name",
+        "report_over_lcm",
+        "--scenario-text",
+        RESTART,
+        "--output",
+        str(session.folder / "restart.csv"),
+    )
+    restart_exit = restart.wait(timeout=30)
+    driver.send_signal(signal.SIGINT)
+    driver_exit = driver.wait(timeout=10)
+    listener.stop()
+    return {
+        "control_exit": control_exit,
+        "restart_exit": restart_exit,
+        "driver_exit": driver_exit,
+        "held_after_kill": held_at - killed,
+        "motion_after_hold": motion,
+        "statuses_after_hold": len(after),
+    }
+
+
+def away_from_home(session):
+    """A driver whose arm starts away from home: the controller plans from where it is."""
+    offset = "initial_joint_offset: [0.3, 0.2]"
+    driver = session.start(
+        "driver",
+        "driver",
+        "--scenario-name",
+        "report_over_lcm",
+        "--scenario-text",
+        f"{RESTART}\n{offset}",
+        "--duration",
+        "7",
+    )
+    session.wait_for("driver", "driver: the")
+    control = session.start(
+        "control",
+        "control",
+        "--scenario-name",
+        "report_over_lcm",
+        "--scenario-text",
+        RESTART,
+        "--output",
+        str(session.folder / "run.csv"),
+    )
+    control_exit = control.wait(timeout=30)
+    driver_exit = driver.wait(timeout=30)
+    return {"control_exit": control_exit, "driver_exit": driver_exit}
+
+
+CASES = {case.__name__: case for case in (report, driver_killed, controller_killed, away_from_home)}
+
+
+def main():
+    case, folder = sys.argv[1], sys.argv[2]
+    session = Session(folder)
+    try:
+        outcome = CASES[case](session)
+    finally:
+        session.close()
+    print(json.dumps(outcome))
+
+
+if __name__ == "__main__":
+    main()
