@@ -8,6 +8,7 @@ from rr_arm.controller import AddTvlqrController, ControllerConfig, TvlqrControl
 from rr_arm.deprecated import MakeClosedLoop, MakeTvlqrLaw
 from rr_arm.deprecated import removed_name as __getattr__  # noqa: F401 (removed names)
 from rr_arm.design import Design, make_arm_kinematics, make_design, make_joint_path
+from rr_arm.driver import AddArmDriver, FaultConfig
 from rr_arm.dynamic_arm import DynamicsConfig
 from rr_arm.errors import RrArmError
 from rr_arm.gains import DESIGN_MODELS, KnotSchedule, knot_gain, make_knot_schedule
@@ -15,6 +16,9 @@ from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, EndEffectorPosition
 from rr_arm.law_systems import TvlqrLaw
 from rr_arm.laws import LAWS, REFERENCES, SYNTHESES, TrackingLaw, synthesize
+from rr_arm.lcm_controller import AddLcmController
+from rr_arm.lcm_link import LcmConfig
+from rr_arm.lcm_runs import ControlRun, run_control, run_driver, run_in_process
 from rr_arm.margins import SamplingMargins, sampling_margins
 from rr_arm.planar_2r import Planar2R, Workspace, arm_urdf
 from rr_arm.results import CSV_COLUMNS, SimulationResult, csv_columns
@@ -34,20 +38,25 @@ from rr_arm.trajectory import (
 
 __all__ = [
     "AddArm",
+    "AddArmDriver",
     "AddClosedLoop",
+    "AddLcmController",
     "AddTvlqrController",
     "ArmConfig",
     "ArmKinematics",
     "ArmModel",
     "CSV_COLUMNS",
     "ClosedLoop",
+    "ControlRun",
     "ControllerConfig",
     "DESIGN_MODELS",
     "Design",
     "DynamicsConfig",
     "EndEffectorPosition",
+    "FaultConfig",
     "KnotSchedule",
     "LAWS",
+    "LcmConfig",
     "LOGGED_SIGNALS",
     "MakeClosedLoop",
     "MakeTvlqrLaw",
@@ -80,6 +89,9 @@ __all__ = [
     "make_arm_model",
     "make_cartesian_path",
     "make_design",
+    "run_control",
+    "run_driver",
+    "run_in_process",
     "make_joint_path",
     "make_knot_schedule",
     "make_path",

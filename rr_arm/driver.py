@@ -41,19 +41,14 @@ from rr_arm.errors import RrArmError
 from rr_arm.lcm_link import (
     POLL_PERIOD,
     WallClock,
-    check_lcm_config,
     lcm_url,
-    make_lcm,
     make_publisher,
     make_subscriber,
 )
-from rr_arm.limits import shown
+from rr_arm.limits import MAX_DRIVER_SECONDS, shown
 
 # The bounds of the faults' times (s).
 MAX_FAULT_SECONDS = 10.0
-# The simulator runs in slices of this long (s), between which the process
-# can be interrupted.
-SLICE = 0.05
 
 
 @dataclasses.dataclass
@@ -68,7 +63,7 @@ class FaultConfig:
     # per message. Allowed range [0, 10].
     jitter: float = 0.0
     # The driver's time (s) at which its status freezes: it sends nothing
-    # new for freeze_duration. null means never.
+    # new for freeze_duration. null means never. Allowed range [0, 86400].
     freeze_at: float | None = None
     # How long the status stays frozen (s). Allowed range (0, 10].
     freeze_duration: float = 1.0
@@ -86,9 +81,10 @@ def check_fault_config(config):
             raise RrArmError(
                 f"faults.{name}: must lie in [0, {MAX_FAULT_SECONDS:g}] s, got {value!r}"
             )
-    if config.freeze_at is not None and not 0.0 <= config.freeze_at <= 600.0:
+    if config.freeze_at is not None and not 0.0 <= config.freeze_at <= MAX_DRIVER_SECONDS:
         raise RrArmError(
-            f"faults.freeze_at: must be null or lie in [0, 600] s, got {config.freeze_at!r}"
+            f"faults.freeze_at: must be null or lie in [0, {MAX_DRIVER_SECONDS:g}] s, "
+            f"got {config.freeze_at!r}"
         )
     if not 0.0 < config.freeze_duration <= MAX_FAULT_SECONDS:
         raise RrArmError(
@@ -129,8 +125,10 @@ class FaultyLink(LeafSystem):
     Every ``period`` it looks at its ``message`` input: one whose stamp
     (entry 0) differs from the last is new. A new message is dropped with
     probability ``faults.drop``, else delivered ``faults.latency`` plus
-    U(0, ``faults.jitter``) later. Its ``message`` output is the newest
-    message delivered so far (by stamp); from ``faults.freeze_at`` for
+    U(0, ``faults.jitter``) later, at the first look after that (so the
+    delay is rounded up to whole periods). Its ``message`` output is the
+    newest message delivered so far (by stamp), starting with the input at
+    initialization as it is; from ``faults.freeze_at`` for
     ``faults.freeze_duration`` (when ``freezes``) nothing new is delivered.
 
     Args:
@@ -143,7 +141,7 @@ class FaultyLink(LeafSystem):
 
     def __init__(self, *, size, period, faults, seed, freezes=False):
         super().__init__()
-        self._faults, self._freezes = faults, freezes
+        self._faults, self._freezes, self._seed = faults, freezes, seed
         self._random = np.random.default_rng(seed)
         self._input = self.DeclareVectorInputPort("message", size)
         self._link = self.DeclareAbstractState(
@@ -162,6 +160,8 @@ class FaultyLink(LeafSystem):
         output.SetFromVector(context.get_abstract_state(0).get_value().delivered)
 
     def _initialize(self, context, state):
+        # The same seed, the same faults: from every initialization on.
+        self._random = np.random.default_rng(self._seed)
         message = np.array(self._input.Eval(context))
         state.get_mutable_abstract_state(0).set_value(_Link(message[0], [], message))
 
@@ -230,10 +230,15 @@ class CommandHold(LeafSystem):
             },
         )
         self.DeclarePeriodicDiscreteUpdateEvent(POLL_PERIOD, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.holds = 0
 
     def get_position_measured_input_port(self):
         return self._measured
+
+    def _initialize(self, context, discrete_state):
+        self.holds = 0
+        discrete_state.set_value(self._state, context.get_discrete_state(self._state).value())
 
     def _output(self, context, output):
         state = context.get_discrete_state(self._state).value()
@@ -419,42 +424,3 @@ def describe(design, lcm_config, faults):
         ]
         text += f"; faults: {', '.join(p for p in parts if p)}"
     return text
-
-
-def run_driver(scenario, *, lcm=None, say=print, duration=None):
-    """Runs the scenario's simulated arm as the driver on ``lcm``, in real time.
-
-    Until ``duration`` (s; None: until interrupted). Returns the number of
-    times it held the arm for want of commands.
-    """
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.lcm import LcmInterfaceSystem
-
-    from rr_arm.design import make_design
-
-    check_lcm_config(scenario.lcm)
-    check_fault_config(scenario.faults)
-    design = make_design(scenario)
-    lcm = lcm if lcm is not None else make_lcm(scenario.lcm)
-    builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
-    driver = AddArmDriver(
-        builder=builder,
-        design=design,
-        lcm=lcm,
-        lcm_config=scenario.lcm,
-        faults=scenario.faults,
-        say=lambda text: say(f"driver: {text}"),
-    )
-    diagram = builder.Build()
-    diagram.set_name("rr_arm_lcm_driver")
-    say(describe(design, scenario.lcm, scenario.faults))
-    simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0)
-    context = simulator.get_mutable_context()
-    simulator.Initialize()
-    end = math.inf if duration is None else duration
-    while context.get_time() < end - 1e-9:
-        simulator.AdvanceTo(min(context.get_time() + SLICE, end))
-    return driver.hold.holds

@@ -99,10 +99,22 @@ def lcm_url(config):
 
 
 def make_lcm(config):
-    """A DrakeLcm on ``config``'s URL."""
+    """A DrakeLcm on ``config``'s URL.
+
+    Raises:
+        RrArmError: LCM cannot open it (a malformed URL, or no route for
+            its multicast group).
+    """
     from pydrake.lcm import DrakeLcm
 
-    return DrakeLcm(lcm_url(config))
+    try:
+        return DrakeLcm(lcm_url(config))
+    except RuntimeError as e:
+        raise RrArmError(
+            f"lcm.url: LCM cannot open {shown(lcm_url(config))} ({' '.join(str(e).split())}); "
+            f"a udpm:// URL needs a multicast route, e.g. on the loopback: "
+            f"ip route add 224.0.0.0/4 dev lo"
+        ) from None
 
 
 def wall_clock():
@@ -138,55 +150,43 @@ class WallClock(LeafSystem):
 
 
 class StaleLink(LeafSystem):
-    """Watches a message's time stamp and says how long ago it last changed.
+    """Ends the simulation when a message's time stamp has not changed for ``timeout``.
 
     Every POLL_PERIOD it compares the stamp on its ``stamp`` input (a
-    receiver's time output, in s) with the last it saw; its state is the
-    context time of the last change. ``age(context)`` is the time since
-    then. With ``timeout`` set, an update that finds the stamp older than
-    that ends the simulation (EventStatus.ReachedTermination) with
-    ``message``; ``on_stale`` and ``on_fresh`` are called when the stamp goes
-    stale and when it changes again.
+    receiver's time output, in s) with the last it saw; its state holds that
+    stamp and the context time it last changed. An update that finds no
+    change for longer than ``timeout`` ends the simulation
+    (EventStatus.ReachedTermination); ``last_change(context)`` then says
+    when the stamp last changed.
     """
 
-    def __init__(self, *, timeout, on_stale=None, on_fresh=None, terminate=False):
+    def __init__(self, *, timeout):
         super().__init__()
         self._timeout = timeout
-        self._on_stale, self._on_fresh, self._terminate = on_stale, on_fresh, terminate
         self._stamp = self.DeclareVectorInputPort("stamp", 1)
-        # [last stamp seen, context time it changed, stale (0 or 1)]
-        self._state = self.DeclareDiscreteState(3)
+        # [last stamp seen, context time it changed]
+        self._state = self.DeclareDiscreteState(2)
         self.DeclarePeriodicDiscreteUpdateEvent(POLL_PERIOD, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.stale_since = None
 
     def get_stamp_input_port(self):
         return self._stamp
 
     def _initialize(self, context, state):
-        stamp = self._stamp.Eval(context)[0]
-        state.set_value(self._state, [stamp, context.get_time(), 0.0])
+        state.set_value(self._state, [self._stamp.Eval(context)[0], context.get_time()])
 
     def _update(self, context, state):
-        last, changed, stale = context.get_discrete_state(self._state).value()
-        stamp = self._stamp.Eval(context)[0]
-        now = context.get_time()
+        last, changed = context.get_discrete_state(self._state).value()
+        stamp, now = self._stamp.Eval(context)[0], context.get_time()
         if stamp != last:
-            if stale and self._on_fresh is not None:
-                self._on_fresh(now)
-            state.set_value(self._state, [stamp, now, 0.0])
-            return EventStatus.Succeeded()
-        if not stale and now - changed > self._timeout:
-            state.set_value(self._state, [last, changed, 1.0])
-            self.stale_since = changed
-            if self._on_stale is not None:
-                self._on_stale(now, now - changed)
-            if self._terminate:
-                return EventStatus.ReachedTermination(self, "stale")
+            state.set_value(self._state, [stamp, now])
+        elif now - changed > self._timeout:
+            return EventStatus.ReachedTermination(self, "the stamp went stale")
         return EventStatus.Succeeded()
 
-    def is_stale(self, context):
-        return bool(context.get_discrete_state(self._state).value()[2])
+    def last_change(self, context):
+        """The context time at which the stamp last changed (s)."""
+        return float(context.get_discrete_state(self._state).value()[1])
 
 
 def status_message(joint_positions, *, utime):

@@ -32,6 +32,8 @@ MAX_SAMPLES = 1_000_000
 MIN_LOG_PERIOD = 1e-4
 MAX_STEPS = 1_000_000
 MAX_PACED_SECONDS = 600.0
+# The longest `rr-arm driver --duration` (s): a day.
+MAX_DRIVER_SECONDS = 86400.0
 
 # Sampled control: the control period's smallest value (s), and the
 # measurement delay's largest, in control periods (its buffer is state).

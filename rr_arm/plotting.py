@@ -659,9 +659,9 @@ def plot_lcm_run(run, in_process, *, fig=None):
     since the first arrived.
 
     Args:
-        run: a ControlRun (rr_arm.lcm_controller).
+        run: a ControlRun (rr_arm.lcm_runs).
         in_process: the SimulationResult of the same scenario in one
-            process (rr_arm.lcm_controller.in_process_run).
+            process (rr_arm.lcm_runs.in_process_run).
         fig: a figure to draw in; a new one when None.
     """
     from rr_arm.lcm_link import quantile_ms

@@ -2,8 +2,11 @@
 
 Run inside a private network namespace made for it (tests/test_lcm.py does
 this with `unshare -n`, loopback up and multicast routed on it), so that no
-packet leaves it. Usage: ``python lcm_session.py CASE FOLDER``; it prints one
-JSON object. Every process it starts is killed before it exits.
+packet leaves it, and a PID namespace of its own (`unshare -p --fork
+--kill-child`), so that every process it starts ends with it. Usage:
+``python lcm_session.py CASE FOLDER``; it prints one JSON object. It kills
+every process it started before it exits, and every driver has a
+``--duration``.
 """
 
 import json
@@ -35,7 +38,6 @@ class Session:
             stdout=log,
             stderr=subprocess.STDOUT,
             env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
-            start_new_session=True,
         )
         self.processes.append(process)
         return process
@@ -54,7 +56,7 @@ class Session:
     def close(self):
         for process in self.processes:
             if process.poll() is None:
-                os.killpg(process.pid, signal.SIGKILL)
+                process.kill()
                 process.wait()
 
 
@@ -111,7 +113,9 @@ def report(session):
 
 def driver_killed(session):
     """SIGTERM to the driver mid-run: the controller stops within its status timeout."""
-    driver = session.start("driver", "driver", "--scenario-name", "report_over_lcm")
+    driver = session.start(
+        "driver", "driver", "--scenario-name", "report_over_lcm", "--duration", "20"
+    )
     session.wait_for("driver", "driver: the")
     control = session.start("control", "control", "--scenario-name", "report_over_lcm")
     session.wait_for("control", "planned from")
@@ -131,7 +135,14 @@ def controller_killed(session):
     """SIGTERM to the controller mid-move: the driver holds the arm; a restart reaches the goal."""
     listener = StatusListener()
     driver = session.start(
-        "driver", "driver", "--scenario-name", "report_over_lcm", "--scenario-text", SHORT
+        "driver",
+        "driver",
+        "--scenario-name",
+        "report_over_lcm",
+        "--scenario-text",
+        SHORT,
+        "--duration",
+        "20",
     )
     session.wait_for("driver", "driver: the")
     control = session.start(

@@ -41,7 +41,7 @@ def test_the_readme_is_a_front_door():
     # The two commands that work on a fresh machine.
     assert "pip install . && rr-arm reproduce" in text
     assert re.search(r"<!-- test-command -->\n```bash\n.*pip install -e '\.\[test\]'.*pytest", text)
-    for page in ("docs/design.md", "docs/results.md", "docs/performance.md"):
+    for page in ("docs/design.md", "docs/results.md", "docs/performance.md", "docs/lcm.md"):
         assert f"({page})" in text
         assert (ROOT / page).is_file()
 
@@ -182,3 +182,16 @@ def test_the_synthesis_times_in_the_results_are_the_committed_benchmarks():
     finite = [stats["median_s"] * 1e3 for stats in report["synthesis_finite_horizon"].values()]
     assert float(knot) == round(report["synthesis_knot_lqr"]["median_s"] * 1e3, 1)
     assert (float(low), float(high)) == (round(min(finite), 1), round(max(finite), 1))
+
+
+def test_the_readme_lcm_commands_are_commands_rr_arm_takes():
+    from rr_arm.cli import make_parser
+
+    text = README.read_text(encoding="utf-8")
+    block = text.split("## On a robot")[1].split("```bash\n")[1].split("```")[0]
+    lines = [line.split("#")[0].strip().rstrip("&").strip() for line in block.splitlines()]
+    commands = [line.split()[1:] for line in lines if line]
+    assert [args[0] for args in commands] == ["driver", "control"]
+    for args in commands:
+        parsed = make_parser().parse_args(args)
+        assert parsed.scenario_name == "report_over_lcm"

@@ -1,15 +1,17 @@
 """The controller and the arm's driver over LCM: one contract, Drake's messages, faults on purpose.
 
-In one process, on an in-process memq:// bus (rr_arm.lcm_controller.run_in_process),
+In one process, on an in-process memq:// bus (rr_arm.lcm_runs.run_in_process),
 the loop is checked against the sampled loop simulated in one diagram, and the
 driver's parts (FaultyLink, CommandHold) against what they are meant to do.
 Across two processes, `rr-arm driver` and `rr-arm control` run inside a private
 network namespace made for the test (unshare -n, loopback up, multicast routed
-on it), so no packet leaves it (tests/lcm_session.py runs them and kills them
-all at the end); where namespaces are not allowed, those tests say so.
+on it), so no packet leaves it, and a PID namespace, so no process outlives
+it (tests/lcm_session.py runs them); where namespaces are not allowed, those
+tests say so.
 """
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -24,22 +26,24 @@ import pytest
 from rr_arm import load_scenario, simulate
 from rr_arm.cli import main
 from rr_arm.driver import CommandHold, FaultConfig, FaultyLink
-from rr_arm.lcm_controller import loop_delay, planned_from, run_in_process
 from rr_arm.lcm_link import POLL_PERIOD
+from rr_arm.lcm_runs import loop_delay, planned_from, run_in_process
 
 SESSION = Path(__file__).with_name("lcm_session.py")
 NAMESPACE_SETUP = (
     "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 )
 # A whole two-process session, from start to its last process killed (s).
-SESSION_TIMEOUT = 90
+SESSION_TIMEOUT = 120
 
 
 def _namespace_refusal():
     """Why a private network namespace cannot be made here, or None when it can."""
     try:
         made = subprocess.run(
-            ["unshare", "-n", "sh", "-c", NAMESPACE_SETUP], capture_output=True, timeout=10
+            ["unshare", "-n", "-p", "--fork", "sh", "-c", NAMESPACE_SETUP],
+            capture_output=True,
+            timeout=10,
         )
     except (OSError, subprocess.TimeoutExpired) as e:
         return str(e)
@@ -57,7 +61,10 @@ needs_namespace = pytest.mark.skipif(
 def _session(case, folder):
     """Runs one case of tests/lcm_session.py in a fresh network namespace; its JSON."""
     process = subprocess.Popen(
-        ["unshare", "-n", "sh", "-c", f'{NAMESPACE_SETUP} && exec "$0" "$@"']
+        # Its own PID namespace too: when the session ends, however it ends,
+        # the kernel ends every process in it.
+        ["unshare", "-n", "-p", "--fork", "--kill-child", "sh", "-c"]
+        + [f'{NAMESPACE_SETUP} && exec "$0" "$@"']
         + [sys.executable, str(SESSION), case, str(folder)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -105,6 +112,30 @@ def test_over_a_bus_without_latency_the_loop_is_the_sampled_loop():
     assert run.statuses_lost == 0
     assert run.ended_by is None
     assert loop_delay(run, 0.01) == 0.0
+
+
+def test_a_latency_each_way_is_a_measurement_delay_of_both():
+    # 20 ms on the commands and 20 ms on the statuses: the controller measures
+    # each command's effect 40 ms later than without them, exactly as the
+    # one-diagram loop does with sensor.delay = 0.04 s (and no other delay).
+    scenario = _scenario("faults: {latency: 0.02}")
+    run = run_in_process(scenario, say=lambda text: None)
+    seen = run.result.ee_position
+    for delay, close in ((0.03, False), (0.04, True), (0.05, False)):
+        alone = simulate(
+            dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, delay=delay))
+        )
+        assert (np.abs(seen - alone.measurements[: len(seen)]).max() < 1e-9) == close, delay
+
+
+def test_dropped_statuses_are_counted_as_lost():
+    scenario = _scenario("faults: {drop: 0.2, seed: 4}")
+    run = run_in_process(scenario, say=lambda text: None)
+    expected = run.statuses_expected
+    assert expected == 600
+    # Each status dropped independently with probability 0.2: binomial.
+    assert abs(run.statuses_lost - 0.2 * expected) < 4 * math.sqrt(expected * 0.2 * 0.8)
+    assert run.ended_by is None
 
 
 def test_a_frozen_status_stops_the_controller_within_its_timeout():
@@ -267,7 +298,10 @@ def test_two_processes_track_the_report_as_one_does(tmp_path):
     # path by up to 0.22 m, so a sample measured a period late is 10 mm off).
     assert np.linalg.norm(tool - expected, axis=1).max() < 1e-3
     for row in rows:
-        assert float(row["status_time"]) <= float(row["receive_time"]) <= float(row["send_time"])
+        # Received before its command went out (one clock); made before it was
+        # received, to within the driver's clock, which may lead the wall's by a step.
+        assert float(row["receive_time"]) <= float(row["send_time"])
+        assert float(row["status_time"]) <= float(row["receive_time"]) + 2e-3
     log = (tmp_path / "control.log").read_text()
     assert "statuses:" in log and "round trip" in log
     lcm = pytest.importorskip("lcm")

@@ -15,8 +15,8 @@ import contextlib
 from pathlib import Path
 
 from rr_arm.commands.common import Command, FlagError, Output, load
-from rr_arm.lcm_controller import control_summary, run_control
 from rr_arm.lcm_link import LinkLost
+from rr_arm.lcm_runs import control_summary, run_control
 
 
 def add_options(parser):
@@ -64,7 +64,7 @@ def run(args, outputs):
         print(f"wrote {args.lcm_log}")
     if args.figure is not None:
         from rr_arm.files import atomic_output
-        from rr_arm.lcm_controller import in_process_run
+        from rr_arm.lcm_runs import in_process_run
         from rr_arm.plotting import plot_lcm_run
 
         figure = plot_lcm_run(run, in_process_run(scenario, run))

@@ -9,13 +9,9 @@ and freezes messages on purpose. Runs until --duration, Ctrl-C or SIGTERM;
 pair it with `rr-arm control` in another shell.
 """
 
-import math
-
 from rr_arm.commands.common import Command, FlagError, load
-from rr_arm.driver import run_driver
-
-# The longest --duration (s): a day.
-MAX_DRIVER_SECONDS = 86400.0
+from rr_arm.lcm_runs import run_driver
+from rr_arm.limits import MAX_DRIVER_SECONDS
 
 
 def add_options(parser):
@@ -34,11 +30,14 @@ def run(args, outputs):
             "--duration", f"must lie in (0, {MAX_DRIVER_SECONDS:g}] s, got {args.duration!r}"
         )
     scenario = load(args, outputs)
-    holds = run_driver(scenario, duration=args.duration, say=lambda text: print(text, flush=True))
-    end = (
-        "" if args.duration is None or math.isinf(args.duration) else f" after {args.duration:g} s"
+    run = run_driver(scenario, duration=args.duration, say=lambda text: print(text, flush=True))
+    print(
+        f"driver: stopped after {args.duration:g} s; it held the arm {run.holds} time(s) for "
+        f"want of commands; its clock ended {1e3 * abs(run.lag):.1f} ms "
+        f"{'behind' if run.lag > 0 else 'ahead of'} the wall clock; CPU "
+        f"{100 * run.cpu_share:.0f}% of one core",
+        flush=True,
     )
-    print(f"driver: stopped{end}; it held the arm {holds} time(s) for want of commands", flush=True)
 
 
 COMMAND = Command("driver", __doc__, add_options, run)

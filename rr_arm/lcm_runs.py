@@ -1,0 +1,520 @@
+"""The two processes over LCM, and both in one: ``rr-arm driver`` and ``rr-arm control``.
+
+``run_driver`` runs a scenario's simulated arm as the driver
+(rr_arm.driver.AddArmDriver) and ``run_control`` its law as the controller
+(rr_arm.lcm_controller.AddLcmController), each in its own real-time Simulator
+on the scenario's LCM URL. ``run_in_process`` puts both in one diagram on an
+in-process ``memq://`` bus. A controller's run comes back as a ControlRun:
+the run as ``simulate`` records one, with the times of its messages, and
+what ``rr-arm control`` prints and plots of it.
+"""
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from drake import lcmt_iiwa_status
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmInterfaceSystem
+
+from rr_arm.design import make_arm_kinematics, make_design
+from rr_arm.driver import AddArmDriver, check_fault_config, describe
+from rr_arm.errors import RrArmError
+from rr_arm.lcm_controller import AddLcmController
+from rr_arm.lcm_link import (
+    POLL_PERIOD,
+    PUBLISH_OFFSET,
+    check_lcm_config,
+    lcm_url,
+    make_lcm,
+    make_status_subscriber,
+    quantile_ms,
+    status_message,
+    to_utime,
+    wait_for_status,
+    wall_clock,
+)
+from rr_arm.results import SimulationResult
+from rr_arm.run import simulate
+
+
+class StatusArrivals:
+    """Each distinct status that arrives on an LCM channel: when, and the command it follows.
+
+    Subscribed with ``lcm.Subscribe``, so it hears the statuses as
+    LcmInterfaceSystem hands them on (wall clock). ``received`` maps each
+    utime to its first arrival; ``followed`` lists (arrival, position
+    commanded) in order.
+    """
+
+    def __init__(self, lcm, channel):
+        self.received, self.followed = {}, []
+        lcm.Subscribe(channel, self._on_status)
+
+    def _on_status(self, data):
+        message = lcmt_iiwa_status.decode(data)
+        if message.utime not in self.received:
+            now = wall_clock()
+            self.received[message.utime] = now
+            self.followed.append((now, tuple(message.joint_position_commanded)))
+
+
+# The simulators run in slices of this long (s), between which the process
+# can be interrupted.
+SLICE = 0.05
+
+
+@dataclasses.dataclass
+class ControlRun:
+    """A run of the controller over LCM, as recorded.
+
+    Attributes:
+        result: the run as a SimulationResult, one row per control sample:
+            the measured tool signal as ``ee_position``, the measured joints,
+            the commands u.
+        status_time: when each row's status was made (the driver's utime, s
+            since the Unix epoch).
+        receive_time: when the controller received that status (wall, s).
+        send_time: when the row's command went out (wall, s).
+        round_trip: per row, from its command going out to the arrival of
+            the first status that shows the arm following it (s; nan for a
+            command no status showed, e.g. one dropped).
+        status_arrivals: each distinct status received after the one the
+            run started on (those sent while it planned are not read), in
+            order: [when it was made (s since the Unix epoch), when it
+            arrived (wall, s)].
+        statuses_expected: how many the driver should have sent over that
+            time, at its status period.
+        status_period: the driver's status period (s), as the scenario has it.
+        ended_by: None, or the LinkLost message that ended the run.
+        start_joint_positions: the measured joints it planned from.
+        cpu_share: the controller's CPU time over the run's wall-clock time
+            (1 is one core busy).
+    """
+
+    result: object
+    status_time: np.ndarray
+    receive_time: np.ndarray
+    send_time: np.ndarray
+    round_trip: np.ndarray
+    status_arrivals: np.ndarray
+    statuses_expected: int
+    status_period: float
+    ended_by: str | None
+    start_joint_positions: np.ndarray
+    cpu_share: float = math.nan
+
+    @property
+    def latency(self):
+        """Status receive → command send, per row (s)."""
+        return self.send_time - self.receive_time
+
+    @property
+    def missed_periods(self):
+        """Commands sent more than 1.5 control periods after the one before: late by over T/2."""
+        period = self.result.controller.control_period
+        return int(np.sum(np.diff(self.send_time) > 1.5 * period))
+
+    @property
+    def lag(self):
+        """How much later than its schedule the run's last command went out (s; < 0: earlier)."""
+        if len(self.send_time) < 2:
+            return 0.0
+        return float(
+            (self.send_time[-1] - self.send_time[0]) - (self.result.time[-1] - self.result.time[0])
+        )
+
+    @property
+    def measurement_age(self):
+        """Status made → command sent, per row (s): how old each sample's measurement was."""
+        return self.send_time - self.status_time
+
+    @property
+    def statuses_lost(self):
+        """Statuses the driver should have sent that never arrived."""
+        return max(self.statuses_expected - len(self.status_arrivals), 0)
+
+    @property
+    def wall_start(self):
+        """The wall clock at the run's t = 0 (s since the Unix epoch)."""
+        return float(self.send_time[0] - self.result.time[0] - PUBLISH_OFFSET)
+
+    def to_csv(self, path):
+        """Writes ``simulate``'s CSV columns, then status_time, receive_time and send_time.
+
+        The three are wall-clock times less ``wall_start``: seconds on the
+        run's own time axis, to a microsecond.
+        """
+        start = self.wall_start
+        self.result.to_csv(
+            path,
+            extra={
+                "status_time": self.status_time - start,
+                "receive_time": self.receive_time - start,
+                "send_time": self.send_time - start,
+            },
+        )
+
+
+def check_control_scenario(scenario):
+    """Raises RrArmError for a scenario the controller cannot run over LCM."""
+    check_link_periods(scenario)
+    if scenario.controller.control_period is None:
+        raise RrArmError(
+            "controller.control_period: must be set to control over LCM (the commands go out "
+            "every control period), e.g. controller: {control_period: 0.01}"
+        )
+
+
+def check_link_periods(scenario):
+    """Raises RrArmError for periods and timeouts of the link that cannot work together.
+
+    The status timeout must outlast a status period (or every run would end
+    at once), the command timeout a control period (or the driver would hold
+    between commands), and the control period the simulators' step
+    (POLL_PERIOD), after which each command goes out.
+    """
+    config, period = scenario.lcm, scenario.controller.control_period
+    check_lcm_config(config)
+    if not config.status_timeout > config.status_period:
+        raise RrArmError(
+            f"lcm.status_timeout: must exceed lcm.status_period ({config.status_period:g} s), "
+            f"got {config.status_timeout:g} s"
+        )
+    if period is None:
+        return
+    if period < POLL_PERIOD:
+        raise RrArmError(
+            f"controller.control_period: must be at least {POLL_PERIOD:g} s over LCM, "
+            f"got {period:g} s"
+        )
+    if not config.command_timeout > period:
+        raise RrArmError(
+            f"lcm.command_timeout: must exceed controller.control_period ({period:g} s), "
+            f"got {config.command_timeout:g} s"
+        )
+
+
+def planned_from(scenario, joint_positions):
+    """``scenario`` planned from the measured ``joint_positions``: its home there, no offset."""
+    arm = dataclasses.replace(scenario.arm, home=[float(q) for q in joint_positions])
+    return dataclasses.replace(scenario, arm=arm, initial_joint_offset=None)
+
+
+def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
+    """Runs the scenario's law against the driver on ``lcm`` until its duration ends.
+
+    Args:
+        scenario: a checked Scenario with a control period.
+        lcm: a DrakeLcmInterface, or None for one on ``scenario.lcm.url``.
+        say: called with each line the controller has to say.
+        lcm_log: an object with ``write_event(utime, channel, data)`` (the
+            ``lcm`` package's EventLog) to log every message on the two
+            channels, or None.
+
+    Returns:
+        A ControlRun; ``ended_by`` says when the status went stale first.
+
+    Raises:
+        LinkLost: no status arrived within ``lcm.status_timeout`` of the start.
+        RrArmError: the status does not fit the scenario's arm, or no path
+            from the measured pose.
+    """
+
+    check_control_scenario(scenario)
+    config = scenario.lcm
+    lcm = lcm if lcm is not None else make_lcm(config)
+    n = make_arm_kinematics(scenario.arm).num_joints
+    arrivals = StatusArrivals(lcm, config.status_channel)
+    if lcm_log is not None:
+        for channel in (config.status_channel, config.command_channel):
+            lcm.Subscribe(
+                channel,
+                lambda data, channel=channel: lcm_log.write_event(
+                    to_utime(wall_clock()), channel, data
+                ),
+            )
+    # Made before the first status arrives, so that the run starts with it.
+    subscriber = make_status_subscriber(lcm, config)
+    start = wait_for_status(lcm, config, num_joints=n)
+    design = make_design(planned_from(scenario, start))
+    period = design.controller.control_period
+    say(
+        f"control: {design.controller.implementation} law every {1e3 * period:g} ms at "
+        f"{lcm_url(config)}, planned from the measured joints "
+        f"[{', '.join(f'{q:.4g}' for q in start)}]"
+    )
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    handles = AddLcmController(
+        builder=builder,
+        design=design,
+        lcm=lcm,
+        lcm_config=config,
+        initial_joint_positions=start,
+        subscriber=subscriber,
+    )
+    diagram = builder.Build()
+    diagram.set_name("rr_arm_lcm_controller")
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    simulator.Initialize()
+    ended_by, cpu_share = _advance(simulator, handles, scenario)
+    return _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+
+
+def _control_run(design, rows, arrivals, start, ended_by, cpu_share):
+    received = arrivals.received
+
+    def column(name):
+        return np.array([row[name] for row in rows], dtype=float)
+
+    times = column("time")
+    path = design.path
+    status_time = column("status_time").ravel()
+    receive_time = np.array(
+        [received.get(int(round(s * 1e6)), math.nan) for s in status_time], dtype=float
+    )
+    # After the status the run started on: those sent while it planned are
+    # not read (LCM keeps only what fits its receive buffer meanwhile).
+    first = to_utime(status_time[0]) if len(status_time) else 0
+    utimes = sorted(utime for utime in received if utime > first)
+    period = design.scenario.lcm.status_period
+    # The driver stamps its statuses a period apart: a gap is the ones lost.
+    gaps = np.round(np.diff(utimes) * 1e-6 / period)
+    expected = int(np.sum(gaps)) + 1 if utimes else 0
+    result = SimulationResult(
+        time=times,
+        ee_position=column("measurement"),
+        reference=column("reference"),
+        path=path.vector_values(times).T,
+        joint_positions=column("joint_positions"),
+        joint_velocity_commands=column("joint_velocity_command"),
+        goal=np.asarray(path.value(path.end_time())).ravel(),
+        path_duration=path.end_time(),
+        num_steps=0,
+        num_derivative_evaluations=0,
+        synthesis_wall_time=design.synthesis_wall_time,
+        simulation_wall_time=float(times[-1]) if len(times) else 0.0,
+        goal_convergence_rate=design.law.schedule.goal_rate(),
+        task=design.task,
+        joint_names=design.kinematics.joint_names,
+        controller=design.controller,
+    )
+    return ControlRun(
+        result=result,
+        status_time=status_time,
+        receive_time=receive_time,
+        send_time=column("send_time").ravel(),
+        round_trip=_round_trips(column("position_sent"), column("send_time").ravel(), arrivals),
+        status_arrivals=np.array(
+            [[utime * 1e-6, received[utime]] for utime in utimes], dtype=float
+        ).reshape(-1, 2),
+        statuses_expected=expected,
+        status_period=period,
+        ended_by=ended_by,
+        start_joint_positions=start,
+        cpu_share=cpu_share,
+    )
+
+
+def run_in_process(scenario, *, say=print, realtime=False):
+    """The driver and the controller in one diagram on one in-process ``memq://`` LCM.
+
+    The same systems as ``rr-arm driver`` and ``rr-arm control`` (AddArmDriver
+    and AddLcmController, each on the messages of the other), for where two
+    processes cannot talk: the controller plans from the driver's start.
+    Without ``realtime`` the run goes as fast as it can, so the wall-clock
+    times it records say nothing of latency.
+
+    Returns:
+        A ControlRun.
+    """
+
+    check_control_scenario(scenario)
+    check_fault_config(scenario.faults)
+    config = scenario.lcm
+    lcm = DrakeLcm("memq://")
+    driven = make_design(scenario)
+    start = driven.initial_joint_positions
+    design = make_design(planned_from(scenario, start))
+    arrivals = StatusArrivals(lcm, config.status_channel)
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    AddArmDriver(
+        builder=builder,
+        design=driven,
+        lcm=lcm,
+        lcm_config=config,
+        faults=scenario.faults,
+        say=lambda text: say(f"driver: {text}"),
+    )
+    handles = AddLcmController(
+        builder=builder, design=design, lcm=lcm, lcm_config=config, initial_joint_positions=start
+    )
+    diagram = builder.Build()
+    # The driver has been up a moment when the controller starts: its first status.
+    lcm.Publish(config.status_channel, status_message(start, utime=to_utime(wall_clock())).encode())
+    lcm.HandleSubscriptions(0)
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0 if realtime else 0.0)
+    simulator.Initialize()
+    ended_by, cpu_share = _advance(simulator, handles, scenario)
+    return _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+
+
+def _advance(simulator, handles, scenario):
+    """Advances to the scenario's duration in slices.
+
+    Returns:
+        (ended_by, cpu_share): why the status went stale, or None; and the
+        process's CPU time over the wall-clock time it took (1 is one core).
+    """
+    context = simulator.get_mutable_context()
+    duration, config = scenario.simulation.duration, scenario.lcm
+    cpu, wall = time.process_time(), time.monotonic()
+    ended_by = None
+    while context.get_time() < duration - 1e-9:
+        status = simulator.AdvanceTo(min(context.get_time() + SLICE, duration))
+        if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+            now = context.get_time()
+            since = handles.stale.last_change(handles.stale.GetMyContextFromRoot(context))
+            ended_by = (
+                f"control: no new status on {config.status_channel} for "
+                f"{now - since:.3f} s at t = {now:.3f} s "
+                f"(lcm.status_timeout {config.status_timeout:g} s); stopped commanding"
+            )
+            break
+    return ended_by, (time.process_time() - cpu) / max(time.monotonic() - wall, 1e-9)
+
+
+def _round_trips(sent, send_time, arrivals):
+    """For each command: from its sending to the first later status that follows it (s, or nan)."""
+    by_position = {}
+    for arrival, position in arrivals.followed:
+        by_position.setdefault(position, []).append(arrival)
+    trips = np.full(len(sent), math.nan)
+    for k, (position, sent_at) in enumerate(zip(sent, send_time, strict=True)):
+        later = [t for t in by_position.get(tuple(position), ()) if t > sent_at]
+        if later:
+            trips[k] = later[0] - sent_at
+    return trips
+
+
+def control_summary(run):
+    """The lines ``rr-arm control`` prints of a run: its errors, latency and losses."""
+    result = run.result
+    metrics = result.metrics()
+    trips = run.round_trip[np.isfinite(run.round_trip)]
+    stopped_error = result.task.distance(result.ee_position[-1:], result.path[-1:])[0]
+    outcome = "stopped: the status went stale" if run.ended_by else result.outcome()
+    lines = [
+        f"control: {len(result.time)} control samples over {result.time[-1]:g} s; {outcome}",
+        f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm",
+        f"  max error to path       {metrics['max_error_to_path'] * 1e3:9.3f} mm",
+        f"  final error             {metrics['final_error'] * 1e3:9.3f} mm"
+        if not run.ended_by
+        else f"  error to path, stopped  {1e3 * stopped_error:9.3f} mm",
+    ]
+    if "max_orientation_error_to_path" in metrics:
+        lines.append(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
+    lines += [
+        f"  latency, status received → command sent: p50 "
+        f"{quantile_ms(run.latency, 0.5):.3f} ms, p99 {quantile_ms(run.latency, 0.99):.3f} ms",
+        f"  round trip, command sent → its status received: p50 "
+        f"{quantile_ms(trips, 0.5):.3f} ms, p99 {quantile_ms(trips, 0.99):.3f} ms",
+        f"  statuses: {len(run.status_arrivals)} received, {run.statuses_lost} lost of "
+        f"{run.statuses_expected}",
+        f"  real time: {run.missed_periods} commands late by over half a period, the last "
+        f"{1e3 * abs(run.lag):.1f} ms {'late' if run.lag > 0 else 'early'}; "
+        f"CPU {100 * run.cpu_share:.0f}% of one core",
+    ]
+    return lines
+
+
+def in_process_run(scenario, run):
+    """The same scenario simulated in one process, for comparison with a run over LCM.
+
+    Planned from the joints the run measured first, at the same control
+    period, with the measurement delay of ``loop_delay``.
+    """
+
+    period = scenario.controller.control_period
+    delay = loop_delay(run, period)
+    planned = planned_from(scenario, run.start_joint_positions)
+    sensor = dataclasses.replace(planned.sensor, delay=delay)
+    simulation = dataclasses.replace(
+        planned.simulation, duration=float(run.result.time[-1]) or period
+    )
+    return simulate(dataclasses.replace(planned, sensor=sensor, simulation=simulation))
+
+
+def loop_delay(run, period):
+    """The measurement delay (s, whole control periods) that a run's round trips amount to.
+
+    Without latency a command sent just after t_n is measured at t_{n+1},
+    as in the sampled loop without delay; a median round trip r (command
+    sent → the status that follows it received) makes that the
+    ⌈r/T⌉-th sample instead, a delay of ⌈r/T⌉ − 1 periods.
+    """
+    trips = run.round_trip[np.isfinite(run.round_trip)]
+    if not len(trips):
+        return 0.0
+    return max(math.ceil(float(np.median(trips)) / period - 1e-9) - 1, 0) * period
+
+
+def run_driver(scenario, *, lcm=None, say=print, duration=None):
+    """Runs the scenario's simulated arm as the driver on ``lcm``, in real time.
+
+    Until ``duration`` (s; None: until interrupted). Returns a DriverRun.
+    """
+
+    check_link_periods(scenario)
+    check_fault_config(scenario.faults)
+    design = make_design(scenario)
+    lcm = lcm if lcm is not None else make_lcm(scenario.lcm)
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    driver = AddArmDriver(
+        builder=builder,
+        design=design,
+        lcm=lcm,
+        lcm_config=scenario.lcm,
+        faults=scenario.faults,
+        say=lambda text: say(f"driver: {text}"),
+    )
+    diagram = builder.Build()
+    diagram.set_name("rr_arm_lcm_driver")
+    say(describe(design, scenario.lcm, scenario.faults))
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+    end = math.inf if duration is None else duration
+    cpu, wall = time.process_time(), time.monotonic()
+    while context.get_time() < end - 1e-9:
+        simulator.AdvanceTo(min(context.get_time() + SLICE, end))
+    wall = time.monotonic() - wall
+    return DriverRun(
+        holds=driver.hold.holds,
+        cpu_share=(time.process_time() - cpu) / max(wall, 1e-9),
+        lag=wall - context.get_time(),
+    )
+
+
+@dataclasses.dataclass
+class DriverRun:
+    """What a driver's run ended with.
+
+    Attributes:
+        holds: how many times it held the arm for want of commands.
+        cpu_share: its CPU time over the run's wall-clock time (1 is one core).
+        lag: how far behind the wall clock its simulation ended (s).
+    """
+
+    holds: int
+    cpu_share: float
+    lag: float
