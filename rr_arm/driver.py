@@ -4,7 +4,7 @@
 in real time and speaks the contract of rr_arm.lcm_link, as a
 position-controlled arm's driver does:
 
-    LcmSubscriberSystem(command) → IiwaCommandReceiver → [faults] → CommandHold
+    [CheckedChannel] → LcmSubscriberSystem(command) → IiwaCommandReceiver → [faults] → CommandHold
         → the arm → [faults] → IiwaStatusSender → LcmPublisherSystem(status)
 
 The kinematic arm is an ideal position servo: its joints are at the last
@@ -40,10 +40,10 @@ from pydrake.systems.framework import LeafSystem
 from rr_arm.errors import RrArmError
 from rr_arm.lcm_link import (
     POLL_PERIOD,
+    CheckedChannel,
     WallClock,
     lcm_url,
     make_publisher,
-    make_subscriber,
 )
 from rr_arm.limits import MAX_DRIVER_SECONDS, shown
 
@@ -273,6 +273,7 @@ class ArmDriver:
     """The handles of AddArmDriver's systems."""
 
     hold: CommandHold
+    commands: CheckedChannel
     command_link: FaultyLink
     status_link: FaultyLink
     joint_positions: object
@@ -296,6 +297,7 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     """
     from drake import lcmt_iiwa_command, lcmt_iiwa_status
     from pydrake.manipulation import IiwaCommandReceiver, IiwaControlMode, IiwaStatusSender
+    from pydrake.systems.lcm import LcmInterfaceSystem
     from pydrake.systems.primitives import (
         ConstantVectorSource,
         Demultiplexer,
@@ -310,9 +312,9 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     start = design.initial_joint_positions
     period = lcm_config.status_period
     command_period = design.controller.control_period or period
-    subscriber = builder.AddNamedSystem(
-        "command_subscriber", make_subscriber(lcm_config.command_channel, lcmt_iiwa_command, lcm)
-    )
+    commands = CheckedChannel(lcm, lcm_config.command_channel, lcmt_iiwa_command, num_joints=n)
+    builder.AddNamedSystem("checked_command_lcm", LcmInterfaceSystem(commands.lcm))
+    subscriber = builder.AddNamedSystem("command_subscriber", commands.subscriber())
     receiver = builder.AddNamedSystem(
         "command_receiver", IiwaCommandReceiver(n, IiwaControlMode.kPositionOnly)
     )
@@ -333,7 +335,7 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
             num_joints=n,
             timeout=lcm_config.command_timeout,
             initial_positions=start,
-            say=say,
+            say=lambda text: say(text + (f"; {commands.refusal}" if commands.refusal else "")),
         ),
     )
     builder.Connect(command.get_output_port(0), hold.GetInputPort("stamp"))
@@ -402,7 +404,7 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
         make_publisher(lcm_config.status_channel, lcmt_iiwa_status, lcm, period=period),
     )
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return ArmDriver(hold, command_link, status_link, joint_positions, plant)
+    return ArmDriver(hold, commands, command_link, status_link, joint_positions, plant)
 
 
 def describe(design, lcm_config, faults):

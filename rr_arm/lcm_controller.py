@@ -4,7 +4,7 @@ AddLcmController adds what ``rr-arm control`` runs (rr_arm.lcm_runs) against
 whatever driver publishes the status of rr_arm.lcm_link's contract
 (``rr-arm driver``, or Drake's iiwa driver for a 7-joint arm):
 
-    LcmSubscriberSystem(status) → IiwaStatusReceiver → the tool's kinematics
+    [CheckedChannel] → LcmSubscriberSystem(status) → IiwaStatusReceiver → the tool's kinematics
         → the law (sampled every control period) → u → Integrator
         → PeriodEnd → IiwaCommandSender → LcmPublisherSystem(command)
 
@@ -30,10 +30,11 @@ from pydrake.systems.framework import LeafSystem
 
 from rr_arm.lcm_link import (
     PUBLISH_OFFSET,
+    CheckedChannel,
     StaleLink,
     WallClock,
+    checked_status,
     make_publisher,
-    make_status_subscriber,
     wall_clock,
 )
 
@@ -99,28 +100,30 @@ class LcmController:
     law: object
     recorder: LinkRecorder
     stale: StaleLink
+    status: CheckedChannel
 
 
-def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_positions, subscriber=None):
+def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_positions, status=None):
     """Adds the controller's side of the contract to ``builder``, on ``lcm`` (module docstring).
 
     Args:
-        builder: a DiagramBuilder, to which the caller adds an
+        builder: a DiagramBuilder, to which the caller has added an
             LcmInterfaceSystem for ``lcm``.
         design: the Design to run, planned from ``initial_joint_positions``;
             its controller must have a control period.
         lcm: a DrakeLcmInterface.
         lcm_config: the LcmConfig.
         initial_joint_positions: the measured joints the run starts from.
-        subscriber: the status channel's LcmSubscriberSystem
-            (rr_arm.lcm_link.make_status_subscriber), made before the first
-            status arrived so that the run starts with it; None makes one.
+        status: the status channel behind its check
+            (rr_arm.lcm_link.checked_status), made before the first status
+            arrived so that the run starts with it; None makes one.
 
     Returns:
         An LcmController.
     """
     from drake import lcmt_iiwa_command
     from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
+    from pydrake.systems.lcm import LcmInterfaceSystem
     from pydrake.systems.primitives import Demultiplexer, Integrator, Multiplexer, ZeroOrderHold
 
     from rr_arm.controller import AddTrackingLaw
@@ -128,9 +131,9 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
 
     period = design.controller.control_period
     n = design.kinematics.num_joints
-    subscriber = builder.AddNamedSystem(
-        "status_subscriber", subscriber or make_status_subscriber(lcm, lcm_config)
-    )
+    status = status or checked_status(lcm, lcm_config, num_joints=n)
+    builder.AddNamedSystem("checked_status_lcm", LcmInterfaceSystem(status.lcm))
+    subscriber = builder.AddNamedSystem("status_subscriber", status.subscriber())
     receiver = builder.AddNamedSystem("status_receiver", IiwaStatusReceiver(n))
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
     measured = receiver.get_position_measured_output_port()
@@ -168,11 +171,11 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
     )
     # The status's stamp and joints as the law's sample took them at t_n
     # (its measurement hold): a status handed on after the sample is the next row's.
-    status = builder.AddNamedSystem("sampled_status", Multiplexer([1, n]))
-    builder.Connect(receiver.get_time_measured_output_port(), status.get_input_port(0))
-    builder.Connect(measured, status.get_input_port(1))
+    sampled = builder.AddNamedSystem("sampled_status", Multiplexer([1, n]))
+    builder.Connect(receiver.get_time_measured_output_port(), sampled.get_input_port(0))
+    builder.Connect(measured, sampled.get_input_port(1))
     held = builder.AddNamedSystem("sampled_status_hold", ZeroOrderHold(period, 1 + n))
-    builder.Connect(status.get_output_port(), held.get_input_port())
+    builder.Connect(sampled.get_output_port(), held.get_input_port())
     split = builder.AddNamedSystem("sampled_status_split", Demultiplexer([1, n]))
     builder.Connect(held.get_output_port(), split.get_input_port())
     for name, port in (
@@ -184,4 +187,4 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
         ("position_sent", ahead.get_output_port()),
     ):
         builder.Connect(port, recorder.GetInputPort(name))
-    return LcmController(law, recorder, stale)
+    return LcmController(law, recorder, stale, status)

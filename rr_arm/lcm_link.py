@@ -230,11 +230,70 @@ def make_publisher(channel, message_type, lcm, *, period):
     )
 
 
-def make_status_subscriber(lcm, config):
-    """The LcmSubscriberSystem of the status channel, for IiwaStatusReceiver."""
+class CheckedChannel:
+    """One channel's messages, passed on only when they fit the arm: its own bus behind a check.
+
+    Drake's IiwaStatusReceiver and IiwaCommandReceiver abort the process on
+    a message for another number of joints. This relay hears ``channel`` on
+    ``lcm`` and publishes each message that decodes as ``message_type`` and
+    is for ``num_joints`` joints on a bus of its own (``self.lcm``, memq://),
+    where the receivers' LcmSubscriberSystem (``subscriber()``) listens;
+    any other message is refused, counted and named in ``refusal``. Add an
+    LcmInterfaceSystem for ``self.lcm`` after the one for ``lcm``, so that a
+    message is passed on in the same step it arrives.
+    """
+
+    def __init__(self, lcm, channel, message_type, *, num_joints):
+        from pydrake.lcm import DrakeLcm
+
+        self.lcm = DrakeLcm("memq://")
+        self.channel, self.num_joints = channel, num_joints
+        self._type = message_type
+        self.refused, self.refusal = 0, None
+        lcm.Subscribe(channel, self._relay)
+
+    def subscriber(self):
+        """The LcmSubscriberSystem of the checked messages (C++ messages)."""
+        return make_subscriber(self.channel, self._type, self.lcm)
+
+    def _relay(self, data):
+        # Called from LCM's C code: it must not raise.
+        try:
+            message = self._type.decode(data)
+        except Exception:
+            return self._refuse(f"a message that is not an {self._type.__name__}")
+        n = self.num_joints
+        lengths = {len(getattr(message, name)) for name in _JOINT_FIELDS[self._type.__name__]}
+        torques = getattr(message, "num_torques", 0)
+        if message.num_joints != n or lengths != {n} or torques not in (0, n):
+            return self._refuse(f"a message for {message.num_joints} joints; the arm has {n}")
+        self.lcm.Publish(self.channel, data)
+
+    def _refuse(self, what):
+        self.refused += 1
+        self.refusal = f"{self.channel}: refused {self.refused} message(s), the last {what}"
+
+
+# The per-joint fields of each message, which must all hold num_joints values.
+_JOINT_FIELDS = {
+    "lcmt_iiwa_status": (
+        "joint_position_measured",
+        "joint_velocity_estimated",
+        "joint_position_commanded",
+        "joint_position_ipo",
+        "joint_torque_measured",
+        "joint_torque_commanded",
+        "joint_torque_external",
+    ),
+    "lcmt_iiwa_command": ("joint_position",),
+}
+
+
+def checked_status(lcm, config, *, num_joints):
+    """The status channel behind its check (CheckedChannel), for IiwaStatusReceiver."""
     from drake import lcmt_iiwa_status
 
-    return make_subscriber(config.status_channel, lcmt_iiwa_status, lcm)
+    return CheckedChannel(lcm, config.status_channel, lcmt_iiwa_status, num_joints=num_joints)
 
 
 def check_num_joints(message, num_joints, *, channel):

@@ -28,9 +28,9 @@ from rr_arm.lcm_link import (
     POLL_PERIOD,
     PUBLISH_OFFSET,
     check_lcm_config,
+    checked_status,
     lcm_url,
     make_lcm,
-    make_status_subscriber,
     quantile_ms,
     status_message,
     to_utime,
@@ -238,7 +238,7 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
                 ),
             )
     # Made before the first status arrives, so that the run starts with it.
-    subscriber = make_status_subscriber(lcm, config)
+    status = checked_status(lcm, config, num_joints=n)
     start = wait_for_status(lcm, config, num_joints=n)
     design = make_design(planned_from(scenario, start))
     period = design.controller.control_period
@@ -255,10 +255,12 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
         lcm=lcm,
         lcm_config=config,
         initial_joint_positions=start,
-        subscriber=subscriber,
+        status=status,
     )
     diagram = builder.Build()
     diagram.set_name("rr_arm_lcm_controller")
+    # The first status, checked, into the subscriber before the run starts.
+    status.lcm.HandleSubscriptions(0)
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(1.0)
     simulator.Initialize()
@@ -359,6 +361,7 @@ def run_in_process(scenario, *, say=print, realtime=False):
     # The driver has been up a moment when the controller starts: its first status.
     lcm.Publish(config.status_channel, status_message(start, utime=to_utime(wall_clock())).encode())
     lcm.HandleSubscriptions(0)
+    handles.status.lcm.HandleSubscriptions(0)
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(1.0 if realtime else 0.0)
     simulator.Initialize()
@@ -382,10 +385,12 @@ def _advance(simulator, handles, scenario):
         if status.reason() == status.ReturnReason.kReachedTerminationCondition:
             now = context.get_time()
             since = handles.stale.last_change(handles.stale.GetMyContextFromRoot(context))
+            refused = handles.status.refusal
             ended_by = (
                 f"control: no new status on {config.status_channel} for "
                 f"{now - since:.3f} s at t = {now:.3f} s "
                 f"(lcm.status_timeout {config.status_timeout:g} s); stopped commanding"
+                + (f"; {refused}" if refused else "")
             )
             break
     return ended_by, (time.process_time() - cpu) / max(time.monotonic() - wall, 1e-9)

@@ -248,6 +248,43 @@ def test_the_driver_holds_the_arm_when_commands_stop():
     assert hold.get_output_port().Eval(context)[0] == held == pytest.approx(0.29)
 
 
+def test_a_status_for_another_arm_is_refused_not_handed_to_drake():
+    # Drake's IiwaStatusReceiver aborts the process on a status for another
+    # number of joints; behind its CheckedChannel it never sees one.
+    from pydrake.lcm import DrakeLcm
+    from pydrake.manipulation import IiwaStatusReceiver
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.lcm import LcmInterfaceSystem
+
+    from rr_arm.lcm_link import LcmConfig, checked_status, status_message
+
+    lcm, config = DrakeLcm("memq://"), LcmConfig()
+    status = checked_status(lcm, config, num_joints=2)
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    builder.AddSystem(LcmInterfaceSystem(status.lcm))
+    subscriber = builder.AddSystem(status.subscriber())
+    receiver = builder.AddSystem(IiwaStatusReceiver(2))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = receiver.GetMyContextFromRoot(simulator.get_context())
+    simulator.Initialize()
+    lcm.Publish(config.status_channel, status_message([0.1, 0.2], utime=5).encode())
+    simulator.AdvanceTo(0.01)
+    lcm.Publish(config.status_channel, status_message([0.3, 0.4, 0.5], utime=6).encode())
+    lcm.Publish(config.status_channel, b"not a status")
+    simulator.AdvanceTo(0.02)
+    np.testing.assert_array_equal(
+        receiver.get_position_measured_output_port().Eval(context), [0.1, 0.2]
+    )
+    assert status.refused == 2
+    assert status.refusal == (
+        "IIWA_STATUS: refused 2 message(s), the last a message that is not an lcmt_iiwa_status"
+    )
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [
@@ -258,6 +295,11 @@ def test_the_driver_holds_the_arm_when_commands_stop():
         ("faults: {drop: 1.0}", r"faults.drop: must lie in \[0, 1\)"),
         ("faults: {jitter: 11}", r"faults.jitter: must lie in \[0, 10\] s"),
         ("faults: {seed: -1}", "faults.seed: must be an integer"),
+        ("lcm: {status_timeout: 0.005}", "lcm.status_timeout: must exceed lcm.status_period"),
+        (
+            "controller: {control_period: 0.1}\nlcm: {command_timeout: 0.05}",
+            r"lcm.command_timeout: must exceed controller.control_period \(0.1 s\)",
+        ),
     ],
 )
 def test_a_bad_link_is_one_line_naming_the_field(text, match, capsys):
