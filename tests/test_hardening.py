@@ -1647,6 +1647,8 @@ def test_every_bound_in_limits_is_exercised_here():
         # Sparse files past them, in tests/test_models.py.
         "MAX_MODEL_BYTES",
         "MAX_MESH_BYTES",
+        # test_the_driver_runs_at_most_a_day, below.
+        "MAX_DRIVER_SECONDS",
     }
     bounds = {
         name
@@ -1854,3 +1856,13 @@ def test_a_loop_slower_than_its_design_is_said_so_not_blamed_on_the_hold():
     )
     note = result.convergence_note()
     assert "the loop is slower than its design" in note
+
+
+def test_the_driver_runs_at_most_a_day(capsys):
+    day = limits.MAX_DRIVER_SECONDS
+    assert main(["driver", "--duration", repr(day * 1.0001)]) == 2
+    err = capsys.readouterr().err
+    assert f"--duration: must lie in (0, {day:g}] s" in err
+    text = f"faults: {{freeze_at: {day * 1.0001!r}}}"
+    assert main(["driver", "--scenario-text", text, "--duration", "1"]) == 2
+    assert f"faults.freeze_at: must be null or lie in [0, {day:g}] s" in capsys.readouterr().err
