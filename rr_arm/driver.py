@@ -18,8 +18,9 @@ has arrived for ``lcm.command_timeout``, and says so; the arm follows the
 commands again when they resume. Until the first command it holds the arm
 where it starts: its home pose plus ``initial_joint_offset``.
 
-Faults, on purpose (FaultConfig, seeded): a fraction of the commands the
-driver receives and of the statuses it sends are dropped, each delivered
+Faults, on purpose (FaultConfig, seeded; without any, the FaultyLinks are
+left out): a fraction of the commands the driver receives and of the
+statuses it sends are dropped, each delivered
 after a latency plus a uniform jitter, and the status can freeze for a
 while. A dropped or late status is not sent anew: the publisher, which
 publishes every status period, sends the last delivered message again,
@@ -32,6 +33,7 @@ loader reads FaultConfig's field types at run time.
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -108,15 +110,21 @@ def has_faults(config):
     )
 
 
-@dataclasses.dataclass
-class _Link:
-    """A FaultyLink's state: the last stamp taken in, the messages in flight, the one delivered."""
+class _Link(typing.NamedTuple):
+    """A FaultyLink's state: the last stamp taken in, the messages in flight, the one delivered.
+
+    Immutable, tuples throughout: Drake copies abstract state at every
+    update, and an immutable value is its own copy.
+    """
 
     stamp: float
-    in_flight: list
-    delivered: np.ndarray
+    in_flight: tuple  # ((delivery time, message), ...)
+    delivered: tuple
     taken: int = 0
     dropped: int = 0
+
+    def __deepcopy__(self, memo):
+        return self
 
 
 class FaultyLink(LeafSystem):
@@ -145,7 +153,7 @@ class FaultyLink(LeafSystem):
         self._random = np.random.default_rng(seed)
         self._input = self.DeclareVectorInputPort("message", size)
         self._link = self.DeclareAbstractState(
-            AbstractValue.Make(_Link(math.nan, [], np.zeros(size)))
+            AbstractValue.Make(_Link(math.nan, (), (0.0,) * size))
         )
         self.DeclareVectorOutputPort(
             "message",
@@ -162,35 +170,35 @@ class FaultyLink(LeafSystem):
     def _initialize(self, context, state):
         # The same seed, the same faults: from every initialization on.
         self._random = np.random.default_rng(self._seed)
-        message = np.array(self._input.Eval(context))
-        state.get_mutable_abstract_state(0).set_value(_Link(message[0], [], message))
+        message = tuple(self._input.Eval(context).tolist())
+        state.get_mutable_abstract_state(0).set_value(_Link(message[0], (), message))
 
     def _update(self, context, state):
-        link = dataclasses.replace(context.get_abstract_state(0).get_value())
+        link = context.get_abstract_state(0).get_value()
+        stamp, in_flight, delivered, taken, dropped = link
         now = context.get_time()
-        message = np.array(self._input.Eval(context))
-        if message[0] != link.stamp:
-            link.stamp = message[0]
-            link.taken += 1
+        message = tuple(self._input.Eval(context).tolist())
+        if message[0] != stamp:
+            stamp, taken = message[0], taken + 1
             if self._random.random() < self._faults.drop:
-                link.dropped += 1
+                dropped += 1
             else:
                 delay = self._faults.latency + self._random.uniform(0.0, self._faults.jitter)
-                link.in_flight = [*link.in_flight, (now + delay, message)]
+                in_flight = (*in_flight, (now + delay, message))
+        faults = self._faults
         frozen = (
             self._freezes
-            and self._faults.freeze_at is not None
-            and self._faults.freeze_at
-            <= now
-            < self._faults.freeze_at + self._faults.freeze_duration
+            and faults.freeze_at is not None
+            and faults.freeze_at <= now < faults.freeze_at + faults.freeze_duration
         )
-        if not frozen:
-            due = [m for t, m in link.in_flight if t <= now + 1e-9]
-            link.in_flight = [(t, m) for t, m in link.in_flight if t > now + 1e-9]
-            for m in due:
-                if m[0] > link.delivered[0]:
-                    link.delivered = m
-        state.get_mutable_abstract_state(0).set_value(link)
+        if not frozen and in_flight:
+            for due, sent in in_flight:
+                if due <= now + 1e-9 and sent[0] > delivered[0]:
+                    delivered = sent
+            in_flight = tuple((due, sent) for due, sent in in_flight if due > now + 1e-9)
+        state.get_mutable_abstract_state(0).set_value(
+            _Link(stamp, in_flight, delivered, taken, dropped)
+        )
 
     def counts(self, context):
         """(messages taken in, dropped)."""
@@ -274,8 +282,8 @@ class ArmDriver:
 
     hold: CommandHold
     commands: CheckedChannel
-    command_link: FaultyLink
-    status_link: FaultyLink
+    command_link: FaultyLink | None
+    status_link: FaultyLink | None
     joint_positions: object
     plant: object = None
 
@@ -322,13 +330,11 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     received = builder.AddNamedSystem("received_command", Multiplexer([1, n]))
     builder.Connect(receiver.get_time_output_port(), received.get_input_port(0))
     builder.Connect(receiver.get_commanded_position_output_port(), received.get_input_port(1))
-    command_link = builder.AddNamedSystem(
-        "command_link",
-        FaultyLink(size=1 + n, period=POLL_PERIOD, faults=faults, seed=faults.seed),
+    command_link, delivered = _through_faults(
+        builder, "command_link", received.get_output_port(), POLL_PERIOD, faults, faults.seed
     )
-    builder.Connect(received.get_output_port(), command_link.get_input_port())
     command = builder.AddNamedSystem("command", Demultiplexer([1, n]))
-    builder.Connect(command_link.get_output_port(), command.get_input_port())
+    builder.Connect(delivered, command.get_input_port())
     hold = builder.AddNamedSystem(
         "command_hold",
         CommandHold(
@@ -382,15 +388,11 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
         )
     ):
         builder.Connect(port, status.get_input_port(index))
-    status_link = builder.AddNamedSystem(
-        "status_link",
-        FaultyLink(
-            size=1 + 4 * n, period=period, faults=faults, seed=faults.seed + 1, freezes=True
-        ),
+    status_link, delivered = _through_faults(
+        builder, "status_link", status.get_output_port(), period, faults, faults.seed + 1, True
     )
-    builder.Connect(status.get_output_port(), status_link.get_input_port())
     sent = builder.AddNamedSystem("sent_status", Demultiplexer([1, n, n, n, n]))
-    builder.Connect(status_link.get_output_port(), sent.get_input_port())
+    builder.Connect(delivered, sent.get_input_port())
     sender = builder.AddNamedSystem("status_sender", IiwaStatusSender(n))
     builder.Connect(sent.get_output_port(0), sender.get_time_measured_input_port())
     builder.Connect(sent.get_output_port(1), sender.get_position_commanded_input_port())
@@ -405,6 +407,22 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     )
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
     return ArmDriver(hold, commands, command_link, status_link, joint_positions, plant)
+
+
+def _through_faults(builder, name, port, period, faults, seed, freezes=False):
+    """``port``'s messages through a FaultyLink named ``name``; none without faults.
+
+    Returns:
+        (the FaultyLink or None, the output port of what is delivered).
+    """
+    if not has_faults(faults):
+        return None, port
+    link = builder.AddNamedSystem(
+        name,
+        FaultyLink(size=port.size(), period=period, faults=faults, seed=seed, freezes=freezes),
+    )
+    builder.Connect(port, link.get_input_port())
+    return link, link.get_output_port()
 
 
 def describe(design, lcm_config, faults):

@@ -17,6 +17,7 @@ def test_the_notebooks_exist():
         "05_dynamic_arm.ipynb",
         "06_any_arm.ipynb",
         "07_sampling_delay_noise.ipynb",
+        "08_over_lcm.ipynb",
     ]
 
 
