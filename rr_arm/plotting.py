@@ -653,10 +653,9 @@ def plot_lcm_run(run, in_process, *, fig=None):
 
     (a) The distance from the tool each controller measured to the path,
     and between the two measurements (mm, log scale), at the control
-    samples; (b)
-    the latency from each status's arrival to the command sent on it (ms),
-    with its p50 and p99; (c) the statuses lost so far, against the time
-    since the first arrived.
+    samples; (b) the latency from each status's arrival to the command sent
+    on it (ms), with its p50 and p99; (c) the statuses lost so far, against
+    the driver's clock.
 
     Args:
         run: a ControlRun (rr_arm.lcm_runs).
@@ -703,24 +702,26 @@ def plot_lcm_run(run, in_process, *, fig=None):
     )
     ax_error.set_xlabel("time (s)")
     ax_error.set_ylabel("distance (mm; 0 drawn at 1e-6)")
-    ax_error.set_title("(a) tracking, over LCM and in one process")
-    latency = 1e3 * run.latency[np.isfinite(run.latency)]
-    ax_latency.hist(latency, bins=40, color="tab:blue", alpha=0.8)
-    for q, style in ((0.5, "--"), (0.99, ":")):
-        value = quantile_ms(run.latency[np.isfinite(run.latency)], q)
-        ax_latency.axvline(value, color="k", ls=style, label=f"p{round(100 * q)} {value:.2f} ms")
+    ax_error.set_title("(a) tracking\nover LCM and in one process")
+    finite = run.latency[np.isfinite(run.latency)]
+    ax_latency.hist(1e3 * finite, bins=40, color="tab:blue", alpha=0.8)
+    quantiles = {q: quantile_ms(finite, q) for q in (0.5, 0.99)}
+    for value, style in zip(quantiles.values(), ("--", ":"), strict=True):
+        ax_latency.axvline(value, color="k", ls=style)
     ax_latency.set_xlabel("status received → command sent (ms)")
     ax_latency.set_ylabel("control samples")
-    ax_latency.set_title("(b) latency")
+    ax_latency.set_title(
+        f"(b) latency\np50 {quantiles[0.5]:.2f} ms (dashed), p99 {quantiles[0.99]:.2f} ms (dotted)"
+    )
     arrivals = run.status_arrivals
     if len(arrivals):
         made = arrivals[:, 0]
         gaps = np.round(np.diff(made) / run.status_period)
         lost = np.r_[0, np.cumsum(np.maximum(gaps - 1, 0))]
-        ax_lost.step(arrivals[:, 1] - arrivals[0, 1], lost, where="post", color="tab:blue")
-    ax_lost.set_xlabel("time since the first status (s)")
+        ax_lost.step(made - made[0], lost, where="post", color="tab:blue")
+    ax_lost.set_xlabel("time on the driver's clock since the first status (s)")
     ax_lost.set_ylabel("statuses lost")
-    ax_lost.set_title(f"(c) {run.statuses_lost} of {run.statuses_expected} statuses lost")
+    ax_lost.set_title(f"(c) statuses lost\n{run.statuses_lost} of {run.statuses_expected}")
     ax_lost.yaxis.get_major_locator().set_params(integer=True)
-    place_legends(fig, [(ax_error, {}), (ax_latency, {})])
+    place_legend(ax_error)
     return fig
