@@ -4,8 +4,8 @@ Wait for the driver's joint status on the scenario's lcm section, plan the
 path from the measured joints to the goal, and run the scenario's law in
 real time (it needs controller.control_period): the tool's pose from the
 measured joints, a joint position command every control period. Stops
-commanding and exits with status 3 when the status is older than
-lcm.status_timeout. Writes the run as simulate's CSV plus status_time,
+commanding, writes what it recorded and exits with status 3 when no new
+status came for lcm.status_timeout. Writes the run as simulate's CSV plus status_time,
 receive_time and send_time (wall clock, s from the run's start), optionally an LCM log
 of every message (needs the lcm package: pip install 'rr_arm[lcm]') and a
 figure of the run against the same scenario simulated in one process.
