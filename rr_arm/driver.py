@@ -320,7 +320,9 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     start = design.initial_joint_positions
     period = lcm_config.status_period
     command_period = design.controller.control_period or period
-    commands = CheckedChannel(lcm, lcm_config.command_channel, lcmt_iiwa_command, num_joints=n)
+    commands = CheckedChannel(
+        lcm, lcm_config.command_channel, lcmt_iiwa_command, num_joints=n, say=say
+    )
     builder.AddNamedSystem("checked_command_lcm", LcmInterfaceSystem(commands.lcm))
     subscriber = builder.AddNamedSystem("command_subscriber", commands.subscriber())
     receiver = builder.AddNamedSystem(

@@ -17,6 +17,7 @@ loader reads LcmConfig's field types at run time.
 
 import dataclasses
 import math
+import re
 import time
 
 import numpy as np
@@ -57,25 +58,25 @@ class LcmConfig:
     # The driver holds the arm still when no new command has arrived for
     # this long (s). Allowed range (0, 60].
     command_timeout: float = 0.2
-    # The controller stops commanding and exits when the newest status is
-    # this old (s), or when none arrives this long after it starts.
-    # Allowed range (0, 60].
+    # The controller stops commanding and exits when no new status (a new
+    # utime) has come for this long (s). Allowed range (0, 60], more than
+    # status_period.
     status_timeout: float = 0.2
+    # How long the controller waits for the driver's first status when it
+    # starts (s): a driver started at the same time takes a few seconds to
+    # load its arm. Allowed range (0, 60].
+    startup_timeout: float = 10.0
 
 
 def check_lcm_config(config):
     """Raises RrArmError naming the lcm field that is out of range."""
-    if config.url is not None and not (
-        isinstance(config.url, str) and config.url.startswith(("udpm://", "memq://"))
-    ):
-        raise RrArmError(
-            f"lcm.url: must be null, a udpm:// or a memq:// URL, got {shown(config.url)}"
-        )
+    if config.url is not None:
+        _check_url(config.url)
     for name in ("status_channel", "command_channel"):
         channel = getattr(config, name)
-        if not isinstance(channel, str) or not 0 < len(channel) <= 63:
+        if not isinstance(channel, str) or not re.fullmatch(r"[A-Za-z0-9_./-]{1,63}", channel):
             raise RrArmError(
-                f"lcm.{name}: must be a name of 1 to 63 characters, got {shown(channel)}"
+                f"lcm.{name}: must be 1 to 63 letters, digits or _ . - /, got {shown(channel)}"
             )
     if config.status_channel == config.command_channel:
         raise RrArmError(
@@ -87,10 +88,34 @@ def check_lcm_config(config):
             f"lcm.status_period: must lie in [{MIN_STATUS_PERIOD:g}, 1] s, "
             f"got {config.status_period!r}"
         )
-    for name in ("command_timeout", "status_timeout"):
+    for name in ("command_timeout", "status_timeout", "startup_timeout"):
         value = getattr(config, name)
         if not 0.0 < value <= MAX_TIMEOUT:
             raise RrArmError(f"lcm.{name}: must lie in (0, {MAX_TIMEOUT:g}] s, got {value!r}")
+
+
+def _check_url(url):
+    """Raises RrArmError unless ``url`` is memq:// or udpm://GROUP:PORT[?ttl=N], GROUP multicast."""
+    bad = (
+        f"lcm.url: must be null, memq:// or udpm://GROUP:PORT?ttl=N with GROUP a multicast "
+        f"address (224.0.0.0 to 239.255.255.255), PORT in [1, 65535] and N in [0, 255], "
+        f"got {shown(url)}"
+    )
+    if not isinstance(url, str):
+        raise RrArmError(bad)
+    if url == "memq://":
+        return
+    match = re.fullmatch(r"udpm://(\d+)\.(\d+)\.(\d+)\.(\d+):(\d+)(?:\?ttl=(\d+))?", url)
+    if match is None:
+        raise RrArmError(bad)
+    *octets, port, ttl = match.groups()
+    if not (
+        224 <= int(octets[0]) <= 239
+        and all(int(o) <= 255 for o in octets)
+        and 1 <= int(port) <= 65535
+        and (ttl is None or int(ttl) <= 255)
+    ):
+        raise RrArmError(bad)
 
 
 def lcm_url(config):
@@ -238,17 +263,18 @@ class CheckedChannel:
     ``lcm`` and publishes each message that decodes as ``message_type`` and
     is for ``num_joints`` joints on a bus of its own (``self.lcm``, memq://),
     where the receivers' LcmSubscriberSystem (``subscriber()``) listens;
-    any other message is refused, counted and named in ``refusal``. Add an
+    any other message is refused, counted and named in ``refusal`` (and to
+    ``say``: the first, and every thousandth). Add an
     LcmInterfaceSystem for ``self.lcm`` after the one for ``lcm``, so that a
     message is passed on in the same step it arrives.
     """
 
-    def __init__(self, lcm, channel, message_type, *, num_joints):
+    def __init__(self, lcm, channel, message_type, *, num_joints, say=None):
         from pydrake.lcm import DrakeLcm
 
         self.lcm = DrakeLcm("memq://")
         self.channel, self.num_joints = channel, num_joints
-        self._type = message_type
+        self._type, self._say = message_type, say
         self.refused, self.refusal = 0, None
         lcm.Subscribe(channel, self._relay)
 
@@ -272,6 +298,9 @@ class CheckedChannel:
     def _refuse(self, what):
         self.refused += 1
         self.refusal = f"{self.channel}: refused {self.refused} message(s), the last {what}"
+        # The first, then every thousandth, said at once.
+        if self._say is not None and self.refused % 1000 == 1:
+            self._say(self.refusal)
 
 
 # The per-joint fields of each message, which must all hold num_joints values.
@@ -289,11 +318,13 @@ _JOINT_FIELDS = {
 }
 
 
-def checked_status(lcm, config, *, num_joints):
+def checked_status(lcm, config, *, num_joints, say=None):
     """The status channel behind its check (CheckedChannel), for IiwaStatusReceiver."""
     from drake import lcmt_iiwa_status
 
-    return CheckedChannel(lcm, config.status_channel, lcmt_iiwa_status, num_joints=num_joints)
+    return CheckedChannel(
+        lcm, config.status_channel, lcmt_iiwa_status, num_joints=num_joints, say=say
+    )
 
 
 def check_num_joints(message, num_joints, *, channel):
@@ -306,28 +337,35 @@ def check_num_joints(message, num_joints, *, channel):
 
 
 def wait_for_status(lcm, config, *, num_joints):
-    """Waits up to ``config.status_timeout`` for a status; returns its measured joints.
+    """Waits up to ``config.startup_timeout`` for a status; returns its measured joints.
+
+    Messages that are not statuses are skipped.
 
     Raises:
-        RrArmError: none arrived, or it is for another number of joints.
+        LinkLost: none arrived.
+        RrArmError: it is for another number of joints.
     """
     from drake import lcmt_iiwa_status
 
     received = []
 
     def on_status(data):
-        # pydrake's subscriptions last as long as the DrakeLcm: take the first only.
+        # Called from LCM's C code: it must not raise. pydrake's subscriptions
+        # last as long as the DrakeLcm: take the first only.
         if not received:
-            received.append(lcmt_iiwa_status.decode(data))
+            try:
+                received.append(lcmt_iiwa_status.decode(data))
+            except Exception:
+                pass
 
     lcm.Subscribe(config.status_channel, on_status)
-    deadline = time.monotonic() + config.status_timeout
+    deadline = time.monotonic() + config.startup_timeout
     while not received and time.monotonic() < deadline:
-        lcm.HandleSubscriptions(max(1, int(1e3 * (deadline - time.monotonic()))))
+        lcm.HandleSubscriptions(max(1, min(100, int(1e3 * (deadline - time.monotonic())))))
     if not received:
         raise LinkLost(
             f"no status on {config.status_channel} at {lcm_url(config)} within "
-            f"lcm.status_timeout = {config.status_timeout:g} s: is the driver running?"
+            f"lcm.startup_timeout = {config.startup_timeout:g} s: is the driver running?"
         )
     message = received[-1]
     check_num_joints(message, num_joints, channel=config.status_channel)

@@ -55,7 +55,12 @@ class StatusArrivals:
         lcm.Subscribe(channel, self._on_status)
 
     def _on_status(self, data):
-        message = lcmt_iiwa_status.decode(data)
+        # Called from LCM's C code: it must not raise (CheckedChannel counts
+        # what does not decode).
+        try:
+            message = lcmt_iiwa_status.decode(data)
+        except Exception:
+            return
         if message.utime not in self.received:
             now = wall_clock()
             self.received[message.utime] = now
@@ -109,8 +114,13 @@ class ControlRun:
 
     @property
     def latency(self):
-        """Status receive → command send, per row (s)."""
-        return self.send_time - self.receive_time
+        """Status received → the first command sent on it (s), one per status used.
+
+        A sample that reuses the status of the sample before (none newer had
+        come) is not counted again.
+        """
+        new = np.r_[True, np.diff(self.status_time) != 0]
+        return (self.send_time - self.receive_time)[new]
 
     @property
     def missed_periods(self):
@@ -238,7 +248,7 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
                 ),
             )
     # Made before the first status arrives, so that the run starts with it.
-    status = checked_status(lcm, config, num_joints=n)
+    status = checked_status(lcm, config, num_joints=n, say=say)
     start = wait_for_status(lcm, config, num_joints=n)
     design = make_design(planned_from(scenario, start))
     period = design.controller.control_period
@@ -409,6 +419,13 @@ def _round_trips(sent, send_time, arrivals):
     return trips
 
 
+def _quantiles(values):
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return "none measured"
+    return f"p50 {quantile_ms(values, 0.5):.3f} ms, p99 {quantile_ms(values, 0.99):.3f} ms"
+
+
 def control_summary(run):
     """The lines ``rr-arm control`` prints of a run: its errors, latency and losses."""
     result = run.result
@@ -427,14 +444,13 @@ def control_summary(run):
     if "max_orientation_error_to_path" in metrics:
         lines.append(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
     lines += [
-        f"  latency, status received → command sent: p50 "
-        f"{quantile_ms(run.latency, 0.5):.3f} ms, p99 {quantile_ms(run.latency, 0.99):.3f} ms",
-        f"  round trip, command sent → its status received: p50 "
-        f"{quantile_ms(trips, 0.5):.3f} ms, p99 {quantile_ms(trips, 0.99):.3f} ms",
+        f"  latency, status received → first command on it: {_quantiles(run.latency)}",
+        f"  round trip, command sent → first status following it received: {_quantiles(trips)}",
         f"  statuses: {len(run.status_arrivals)} received, {run.statuses_lost} lost of "
         f"{run.statuses_expected}",
-        f"  real time: {run.missed_periods} commands late by over half a period, the last "
-        f"{1e3 * abs(run.lag):.1f} ms {'late' if run.lag > 0 else 'early'}; "
+        f"  real time: {run.missed_periods} of {len(run.send_time)} commands over half a "
+        f"period late; the run ended {1e3 * abs(run.lag):.1f} ms "
+        f"{'behind' if run.lag > 0 else 'ahead of'} its schedule; "
         f"CPU {100 * run.cpu_share:.0f}% of one core",
     ]
     return lines

@@ -704,14 +704,19 @@ def plot_lcm_run(run, in_process, *, fig=None):
     ax_error.set_ylabel("distance (mm; 0 drawn at 1e-6)")
     ax_error.set_title("(a) tracking\nover LCM and in one process")
     finite = run.latency[np.isfinite(run.latency)]
+    if not len(finite):
+        finite = np.zeros(0)
     ax_latency.hist(1e3 * finite, bins=40, color="tab:blue", alpha=0.8)
     quantiles = {q: quantile_ms(finite, q) for q in (0.5, 0.99)}
     for value, style in zip(quantiles.values(), ("--", ":"), strict=True):
-        ax_latency.axvline(value, color="k", ls=style)
-    ax_latency.set_xlabel("status received → command sent (ms)")
-    ax_latency.set_ylabel("control samples")
+        if np.isfinite(value):
+            ax_latency.axvline(value, color="k", ls=style)
+    ax_latency.set_xlabel("status received → first command on it (ms)")
+    ax_latency.set_ylabel("statuses used")
     ax_latency.set_title(
         f"(b) latency\np50 {quantiles[0.5]:.2f} ms (dashed), p99 {quantiles[0.99]:.2f} ms (dotted)"
+        if len(finite)
+        else "(b) latency\nnone measured"
     )
     arrivals = run.status_arrivals
     if len(arrivals):
@@ -723,5 +728,6 @@ def plot_lcm_run(run, in_process, *, fig=None):
     ax_lost.set_ylabel("statuses lost")
     ax_lost.set_title(f"(c) statuses lost\n{run.statuses_lost} of {run.statuses_expected}")
     ax_lost.yaxis.get_major_locator().set_params(integer=True)
-    place_legend(ax_error)
+    ax_error.legend(loc="best")
+    ax_lost.set_ylim(bottom=0)
     return fig

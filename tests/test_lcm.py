@@ -18,6 +18,8 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -260,7 +262,8 @@ def test_a_status_for_another_arm_is_refused_not_handed_to_drake():
     from rr_arm.lcm_link import LcmConfig, checked_status, status_message
 
     lcm, config = DrakeLcm("memq://"), LcmConfig()
-    status = checked_status(lcm, config, num_joints=2)
+    said = []
+    status = checked_status(lcm, config, num_joints=2, say=said.append)
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     builder.AddSystem(LcmInterfaceSystem(status.lcm))
@@ -279,7 +282,11 @@ def test_a_status_for_another_arm_is_refused_not_handed_to_drake():
     np.testing.assert_array_equal(
         receiver.get_position_measured_output_port().Eval(context), [0.1, 0.2]
     )
-    assert status.refused == 2
+    assert status.refused == 2 and said == [
+        status.refusal.replace("2 message(s)", "1 message(s)").replace(
+            "a message that is not an lcmt_iiwa_status", "a message for 3 joints; the arm has 2"
+        )
+    ]
     assert status.refusal == (
         "IIWA_STATUS: refused 2 message(s), the last a message that is not an lcmt_iiwa_status"
     )
@@ -290,7 +297,12 @@ def test_a_status_for_another_arm_is_refused_not_handed_to_drake():
     [
         ("lcm: {status_period: 0.0}", r"lcm.status_period: must lie in \[0.001, 1\] s"),
         ("lcm: {command_timeout: -1}", r"lcm.command_timeout: must lie in \(0, 60\] s"),
-        ("lcm: {url: 'tcp://x'}", "lcm.url: must be null, a udpm:// or a memq:// URL"),
+        ("lcm: {url: 'tcp://x'}", "lcm.url: must be null, memq:// or udpm://GROUP:PORT"),
+        ("lcm: {url: 'udpm://239.255.76.67:99999?ttl=0'}", "PORT in \\[1, 65535\\]"),
+        ("lcm: {url: 'udpm://8.8.8.8:7667?ttl=0'}", "GROUP a multicast address"),
+        ("lcm: {url: 'udpm://239.255.76.67:7667?ttl=0&ttl=5'}", "lcm.url: must be null"),
+        ("lcm: {status_channel: 'a b'}", "lcm.status_channel: must be 1 to 63 letters"),
+        ("lcm: {startup_timeout: 0}", r"lcm.startup_timeout: must lie in \(0, 60\] s"),
         ("lcm: {command_channel: IIWA_STATUS}", "lcm.command_channel: must differ"),
         ("faults: {drop: 1.0}", r"faults.drop: must lie in \[0, 1\)"),
         ("faults: {jitter: 11}", r"faults.jitter: must lie in \[0, 10\] s"),
@@ -309,13 +321,31 @@ def test_a_bad_link_is_one_line_naming_the_field(text, match, capsys):
     assert pytest.importorskip("re").search(match, err), err
 
 
+def test_the_first_status_is_waited_for_past_messages_that_are_not_statuses():
+    from pydrake.lcm import DrakeLcm
+
+    from rr_arm.lcm_link import LcmConfig, status_message, wait_for_status
+
+    lcm, config = DrakeLcm("memq://"), LcmConfig(startup_timeout=5.0)
+    got = []
+    waiting = threading.Thread(
+        target=lambda: got.append(wait_for_status(lcm, config, num_joints=2)), daemon=True
+    )
+    waiting.start()
+    time.sleep(0.3)  # it is waiting
+    lcm.Publish(config.status_channel, b"\x00garbage" * 3)
+    lcm.Publish(config.status_channel, status_message([0.1, 0.2], utime=7).encode())
+    waiting.join(timeout=5.0)
+    np.testing.assert_array_equal(got[0], [0.1, 0.2])
+
+
 def test_control_needs_a_control_period_and_a_driver(capsys):
     assert main(["control", "--scenario-text", "lcm: {url: 'memq://'}"]) == 2
     assert "controller.control_period: must be set" in capsys.readouterr().err
-    text = "controller: {control_period: 0.01}\nlcm: {url: 'memq://', status_timeout: 0.1}"
+    text = "controller: {control_period: 0.01}\nlcm: {url: 'memq://', startup_timeout: 0.1}"
     assert main(["control", "--scenario-text", text]) == 3
     err = capsys.readouterr().err
-    assert "no status on IIWA_STATUS at memq:// within lcm.status_timeout = 0.1 s" in err
+    assert "no status on IIWA_STATUS at memq:// within lcm.startup_timeout = 0.1 s" in err
     assert len(err.strip().splitlines()) == 1
 
 
