@@ -15,7 +15,7 @@ the goal). Each command is a joint position: the integral of the law's
 velocity command up to the next sample, ∫₀^{t_{n+1}} u = θ_c(t_n) + u_n·T,
 where the block's command takes the arm by then; it is sent just after
 each sample t_n. The controller stops commanding and ends the run when the
-newest status is older than ``lcm.status_timeout`` (LinkLost).
+newest status has not changed for ``lcm.status_timeout`` (LinkLost).
 
 The run is recorded as ``simulate`` records one (rr_arm.results), one row
 per control sample, with the measured tool signal, and beside it when the
