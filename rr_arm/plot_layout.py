@@ -1,7 +1,7 @@
 """How rr_arm's figures look and are laid out: one style, and legends and labels that cover nothing.
 
 PLOT_STYLE (grid, font sizes, colours) is set once for every figure; each
-plot function of rr_arm.plotting draws under it (``styled``) and puts its
+plot function of rr_arm.plotting and rr_arm.study_plots draws under it (``styled``) and puts its
 legends where they cover no data (``place_legend``: the first free spot
 inside the axes, or beside them) and its point labels where they cover no
 other (``label_points``). ``TaskView`` is how a task's coordinates are seen

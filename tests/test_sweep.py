@@ -248,7 +248,7 @@ def test_a_monte_carlo_summary_counts_outcomes_and_transients_against_the_nomina
 
 
 def test_the_monte_carlo_plot_shows_a_lost_run_on_a_log_count_axis():
-    from rr_arm.plotting import plot_sweep
+    from rr_arm.study_plots import plot_sweep
 
     rows = [{"final_error": 0.004, "outcome": "converged"}] * 999 + [
         {"final_error": 1.03, "outcome": "not converged: joint limits"}

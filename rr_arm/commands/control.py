@@ -65,7 +65,7 @@ def run(args, outputs):
     if args.figure is not None:
         from rr_arm.files import atomic_output
         from rr_arm.lcm_runs import in_process_run
-        from rr_arm.plotting import plot_lcm_run
+        from rr_arm.study_plots import plot_lcm_run
 
         figure = plot_lcm_run(run, in_process_run(scenario, run))
         with atomic_output(args.figure) as temporary:

@@ -202,7 +202,7 @@ def _plot_sweep(rows, variations, path):
     import matplotlib.pyplot as plt
 
     from rr_arm.files import atomic_output
-    from rr_arm.plotting import plot_sweep
+    from rr_arm.study_plots import plot_sweep
 
     fig = plot_sweep(rows, variations)
     with atomic_output(path) as temporary:
