@@ -264,17 +264,18 @@ class CheckedChannel:
     is for ``num_joints`` joints on a bus of its own (``self.lcm``, memq://),
     where the receivers' LcmSubscriberSystem (``subscriber()``) listens;
     any other message is refused, counted and named in ``refusal`` (and to
-    ``say``: the first, and every thousandth). Add an
+    ``say``: the first, and every thousandth); ``on_message`` hears each
+    message passed on, decoded (one decode for both). Add an
     LcmInterfaceSystem for ``self.lcm`` after the one for ``lcm``, so that a
     message is passed on in the same step it arrives.
     """
 
-    def __init__(self, lcm, channel, message_type, *, num_joints, say=None):
+    def __init__(self, lcm, channel, message_type, *, num_joints, say=None, on_message=None):
         from pydrake.lcm import DrakeLcm
 
         self.lcm = DrakeLcm("memq://")
         self.channel, self.num_joints = channel, num_joints
-        self._type, self._say = message_type, say
+        self._type, self._say, self._on_message = message_type, say, on_message
         self.refused, self.refusal = 0, None
         lcm.Subscribe(channel, self._relay)
 
@@ -294,6 +295,8 @@ class CheckedChannel:
         if message.num_joints != n or lengths != {n} or torques not in (0, n):
             return self._refuse(f"a message for {message.num_joints} joints; the arm has {n}")
         self.lcm.Publish(self.channel, data)
+        if self._on_message is not None:
+            self._on_message(message)
 
     def _refuse(self, what):
         self.refused += 1
@@ -318,12 +321,17 @@ _JOINT_FIELDS = {
 }
 
 
-def checked_status(lcm, config, *, num_joints, say=None):
+def checked_status(lcm, config, *, num_joints, say=None, on_message=None):
     """The status channel behind its check (CheckedChannel), for IiwaStatusReceiver."""
     from drake import lcmt_iiwa_status
 
     return CheckedChannel(
-        lcm, config.status_channel, lcmt_iiwa_status, num_joints=num_joints, say=say
+        lcm,
+        config.status_channel,
+        lcmt_iiwa_status,
+        num_joints=num_joints,
+        say=say,
+        on_message=on_message,
     )
 
 

@@ -14,7 +14,6 @@ import math
 import time
 
 import numpy as np
-from drake import lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -42,25 +41,18 @@ from rr_arm.run import simulate
 
 
 class StatusArrivals:
-    """Each distinct status that arrives on an LCM channel: when, and the command it follows.
+    """Each distinct status that arrives: when, and the command it follows.
 
-    Subscribed with ``lcm.Subscribe``, so it hears the statuses as
-    LcmInterfaceSystem hands them on (wall clock). ``received`` maps each
-    utime to its first arrival; ``followed`` lists (arrival, position
-    commanded) in order.
+    The status channel's CheckedChannel hands it each status it passes on
+    (``add``), as LcmInterfaceSystem hands them on (wall clock).
+    ``received`` maps each utime to its first arrival; ``followed`` lists
+    (arrival, position commanded) in order.
     """
 
-    def __init__(self, lcm, channel):
+    def __init__(self):
         self.received, self.followed = {}, []
-        lcm.Subscribe(channel, self._on_status)
 
-    def _on_status(self, data):
-        # Called from LCM's C code: it must not raise (CheckedChannel counts
-        # what does not decode).
-        try:
-            message = lcmt_iiwa_status.decode(data)
-        except Exception:
-            return
+    def add(self, message):
         if message.utime not in self.received:
             now = wall_clock()
             self.received[message.utime] = now
@@ -238,7 +230,7 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
     config = scenario.lcm
     lcm = lcm if lcm is not None else make_lcm(config)
     n = make_arm_kinematics(scenario.arm).num_joints
-    arrivals = StatusArrivals(lcm, config.status_channel)
+    arrivals = StatusArrivals()
     if lcm_log is not None:
         for channel in (config.status_channel, config.command_channel):
             lcm.Subscribe(
@@ -248,7 +240,7 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
                 ),
             )
     # Made before the first status arrives, so that the run starts with it.
-    status = checked_status(lcm, config, num_joints=n, say=say)
+    status = checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add)
     start = wait_for_status(lcm, config, num_joints=n)
     design = make_design(planned_from(scenario, start))
     period = design.controller.control_period
@@ -287,9 +279,7 @@ def _control_run(design, rows, arrivals, start, ended_by, cpu_share):
     times = column("time")
     path = design.path
     status_time = column("status_time").ravel()
-    receive_time = np.array(
-        [received.get(int(round(s * 1e6)), math.nan) for s in status_time], dtype=float
-    )
+    receive_time = np.array([received.get(to_utime(s), math.nan) for s in status_time], dtype=float)
     # After the status the run started on: those sent while it planned are
     # not read (LCM keeps only what fits its receive buffer meanwhile).
     first = to_utime(status_time[0]) if len(status_time) else 0
@@ -353,7 +343,7 @@ def run_in_process(scenario, *, say=print, realtime=False):
     driven = make_design(scenario)
     start = driven.initial_joint_positions
     design = make_design(planned_from(scenario, start))
-    arrivals = StatusArrivals(lcm, config.status_channel)
+    arrivals = StatusArrivals()
     builder = DiagramBuilder()
     builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
     AddArmDriver(
@@ -364,8 +354,14 @@ def run_in_process(scenario, *, say=print, realtime=False):
         faults=scenario.faults,
         say=lambda text: say(f"driver: {text}"),
     )
+    n = design.kinematics.num_joints
     handles = AddLcmController(
-        builder=builder, design=design, lcm=lcm, lcm_config=config, initial_joint_positions=start
+        builder=builder,
+        design=design,
+        lcm=lcm,
+        lcm_config=config,
+        initial_joint_positions=start,
+        status=checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add),
     )
     diagram = builder.Build()
     # The driver has been up a moment when the controller starts: its first status.
