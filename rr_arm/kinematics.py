@@ -15,7 +15,7 @@ import operator
 
 import numpy as np
 from pydrake.math import RigidTransform_
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import SymbolicVectorSystem
@@ -288,6 +288,7 @@ class SymbolicKinematics:
     def __init__(self, kinematics, parameters=()):
         plant = kinematics.plant.ToSymbolic()
         context = plant.CreateDefaultContext()
+        _give_massless_links_mass(plant, context)
         self.joint_positions = MakeVectorVariable(kinematics.num_joints, "q")
         self.parameters = MakeVectorVariable(len(parameters), "p")
         values = []
@@ -354,6 +355,22 @@ class SymbolicKinematics:
     def _arguments(self, joint_positions):
         Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
         return np.column_stack([Q, np.broadcast_to(self.values, (len(Q), len(self.values)))])
+
+
+def _give_massless_links_mass(plant, context):
+    """Sets a unit mass, in ``context``, on each link of a symbolic ``plant`` that has none.
+
+    Drake 1.55 and newer evaluate every link's mass properties before any
+    pose (composite bodies), summing them with ``SpatialInertia +=``, which
+    divides by the total mass; on Expression scalars a link of mass 0 (a
+    URDF link with no ``<inertial>``, such as a tool frame) makes that a
+    division by the constant 0, and every kinematics query throws. Poses do
+    not depend on masses, so any nonzero mass gives the same expressions.
+    """
+    for index in range(1, plant.num_bodies()):
+        body = plant.get_body(BodyIndex(index))
+        if body.default_mass() == 0:
+            body.SetMass(context, Expression(1.0))
 
 
 def AddEndEffectorPosition(*, builder, kinematics, name):
