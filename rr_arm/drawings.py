@@ -1,5 +1,6 @@
 """Graphviz drawings of the closed-loop diagram, for ``diagrams/``."""
 
+import importlib.metadata
 import itertools
 import re
 import shutil
@@ -24,6 +25,11 @@ DRAWINGS = {
 # makes the DOT the same in every process.
 _SYSTEM_ID = re.compile(r"(digraph _|clusters|cluster|(?<![\w])s)(\d+)")
 _EDGE = re.compile(r"^s\d+\w*:\S+ -> s\d+\w*:\S+( \[.*\])?;?$")
+_DRAWN_BY = re.compile(r"// Drawn by rr-arm diagram with Drake (\S+)\.\n")
+_CLUSTER = re.compile(r"^subgraph cluster(\d+)diagram \{")
+_NODE = re.compile(r"^(s\w+) \[shape=")
+_PORT = re.compile(r'PORT="(\w+)"[^>]*>([^<]*)</TD>')
+_CONNECTION = re.compile(r"^(s\w+):(\w+):[ew] -> (s\w+):(\w+):[ew]", re.MULTILINE)
 
 
 def normalize_graphviz(dot):
@@ -41,9 +47,53 @@ def normalize_graphviz(dot):
 
 
 def closed_loop_dot(scenario=None):
-    """A closed-loop diagram's Graphviz DOT (``GetGraphvizString``), ids renumbered."""
+    """A closed-loop diagram's Graphviz DOT (``GetGraphvizString``), ids renumbered.
+
+    Its first line is a comment naming the Drake that drew it: Drake's own
+    systems gain ports from one release to the next (a MultibodyPlant's
+    list grew in 1.55), so only the same Drake draws the same DOT, while
+    the wiring (``graphviz_wiring``) stays.
+    """
     scenario = scenario or load_scenario(name="report")
-    return normalize_graphviz(MakeClosedLoop(make_design(scenario)).diagram.GetGraphvizString())
+    dot = MakeClosedLoop(make_design(scenario)).diagram.GetGraphvizString()
+    return f"// Drawn by rr-arm diagram with Drake {drake_version()}.\n" + normalize_graphviz(dot)
+
+
+def drake_version():
+    """The installed Drake's version, e.g. ``1.51.1``."""
+    return importlib.metadata.version("drake")
+
+
+def dot_drake_version(dot):
+    """The Drake version that drew ``dot`` (its first line's comment), or None."""
+    match = _DRAWN_BY.match(dot)
+    return match.group(1) if match else None
+
+
+def graphviz_wiring(dot):
+    """Each connection in a Drake DOT, as ``system.port -> system.port`` by name, sorted.
+
+    Names, not Drake's port numbers: what is connected to what, whatever
+    other ports a Drake release gives its systems.
+    """
+    names, ports, nodes = {}, {}, ()
+    for line in dot.split("\n"):
+        if match := _CLUSTER.match(line):
+            # A diagram's exported ports are the nodes sNin and sNout.
+            nodes = (f"s{match.group(1)}in", f"s{match.group(1)}out")
+        elif match := _NODE.match(line):
+            nodes = (match.group(1),)
+        elif line.startswith("name="):
+            for node in nodes:
+                names.setdefault(node, line[len("name=") :])
+        for port, label in _PORT.findall(line):
+            ports[nodes[0], port] = label
+    connections = []
+    for a, pa, b, pb in _CONNECTION.findall(dot):
+        source = f"{names.get(a, a)}.{ports.get((a, pa), pa)}"
+        target = f"{names.get(b, b)}.{ports.get((b, pb), pb)}"
+        connections.append(f"{source} -> {target}")
+    return sorted(connections)
 
 
 def drawing_dot(stem, scenario=None):

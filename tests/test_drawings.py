@@ -5,15 +5,34 @@ from pathlib import Path
 import pytest
 
 from rr_arm.cli import main
-from rr_arm.drawings import DRAWINGS, closed_loop_dot, drawing_dot
+from rr_arm.drawings import (
+    DRAWINGS,
+    closed_loop_dot,
+    dot_drake_version,
+    drake_version,
+    drawing_dot,
+    graphviz_wiring,
+)
 
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 
 
 @pytest.mark.parametrize("stem", DRAWINGS)
 def test_committed_dot_is_what_the_code_builds(stem):
-    committed = (DIAGRAMS / f"{stem}.dot").read_text()
-    assert committed == drawing_dot(stem), "run `rr-arm diagram` and commit diagrams/"
+    committed, built = (DIAGRAMS / f"{stem}.dot").read_text(), drawing_dot(stem)
+    # Every Drake wires the same systems; the Drake that drew the file draws it byte for byte.
+    assert graphviz_wiring(committed) == graphviz_wiring(built), "run `rr-arm diagram`"
+    if dot_drake_version(committed) == drake_version():
+        assert committed == built, "run `rr-arm diagram` and commit diagrams/"
+
+
+def test_the_wiring_names_each_connection_by_its_systems_and_ports():
+    wiring = graphviz_wiring(drawing_dot("dynamic_closed_loop"))
+    assert "tvlqr_controller.joint_velocity_command -> joint_integrator.u0" in wiring
+    assert "inverse_dynamics_controller.actuation -> arm_plant.actuation" in wiring
+    # A port of a diagram inside the diagram: its exported name.
+    assert "arm_plant.state -> inverse_dynamics_controller.estimated_state" in wiring
+    assert len(wiring) == len(set(wiring)) == 18
 
 
 def test_dot_names_every_subsystem_and_the_blocks_ports():
