@@ -20,6 +20,7 @@ import shutil
 import stat
 import sys
 import tempfile
+import warnings
 import xml.etree.ElementTree as ElementTree
 from importlib import resources
 from pathlib import Path
@@ -141,7 +142,7 @@ _checked_models = set()
 class DrakeWarnings(logging.Handler):
     """Drake's warnings while a model is parsed, kept instead of printed.
 
-    Use as a context manager; ``messages`` holds each warning's first line.
+    Use as a context manager; ``messages`` holds each warning in one line.
     """
 
     def __init__(self):
@@ -149,7 +150,11 @@ class DrakeWarnings(logging.Handler):
         self.messages = []
 
     def emit(self, record):
-        line = record.getMessage().strip().splitlines()[0]
+        # Drake says why on the lines after the first (an inertia's "do not
+        # satisfy the triangle inequality"), between the rows of a matrix.
+        first, *rest = record.getMessage().strip().splitlines()
+        kept = [first, *(part for part in rest if not part.strip().startswith("["))]
+        line = " ".join(" ".join(kept).split())
         # "file.urdf:25: warning: While parsing …" → "line 25: While parsing …".
         where, _, what = line.partition(": warning: ")
         if what and where.rsplit(":", 1)[-1].isdigit():
@@ -486,7 +491,11 @@ def _converted(filename, *, source):
     target = _converted_folder / f"{key}.obj"
     if not target.exists():
         try:
-            mesh = trimesh.load(filename, force="mesh")
+            with warnings.catch_warnings():
+                # pycollada sets array shapes, which NumPy 2.5 deprecates:
+                # its warning is no news to a user.
+                warnings.simplefilter("ignore", DeprecationWarning)
+                mesh = trimesh.load(filename, force="mesh")
         except Exception as e:
             raise RrArmError(
                 f"arm.model: {shown_text(source.name)} has a mesh trimesh cannot read: "

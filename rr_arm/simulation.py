@@ -257,7 +257,7 @@ def simulate_closed_loop(closed_loop):
             f"simulation failed at t = {context.get_time():.6g} s: {_cause(str(e))}"
         ) from None
     if measurements is not None:
-        simulator.set_monitor(None)
+        simulator.clear_monitor()
         measurements.finish(context)
     continuous = dense.vector_values(times)
     finite = np.isfinite(continuous).all(axis=0)

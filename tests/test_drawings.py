@@ -84,4 +84,4 @@ def test_a_broken_dot_falls_back_to_none_for_the_notebooks(tmp_path, monkeypatch
     broken.chmod(0o755)
     monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
     assert drawing_svg("closed_loop") is None
-    assert drawing_dot("closed_loop").startswith("digraph")
+    assert drawing_dot("closed_loop").split("\n", 1)[1].startswith("digraph")
