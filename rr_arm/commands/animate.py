@@ -10,7 +10,7 @@ offline in a browser.
 import contextlib
 from pathlib import Path
 
-from rr_arm.commands.common import Command, FlagError, Output, load
+from rr_arm.commands.common import Command, FlagError, Output, load, progress
 
 
 def add_options(parser):
@@ -45,20 +45,12 @@ def run(args, outputs):
 
 
 def _encoding_bar(path):
-    """A tqdm bar for encoding ``path``: a context manager yielding a (frame, total) callback."""
-    from tqdm import tqdm
+    """The progress of encoding ``path``: a context manager yielding a (frame, total) callback."""
 
     @contextlib.contextmanager
     def bar():
-        with tqdm(
-            desc=f"encoding {path.name}", unit="frame", leave=False, disable=None
-        ) as progress:
-
-            def update(frame, total):
-                progress.total = total
-                progress.update(frame + 1 - progress.n)
-
-            yield update
+        with progress(f"encoding {path.name}", "frame") as update:
+            yield lambda frame, total: update.set(frame + 1, total)
 
     return bar()
 

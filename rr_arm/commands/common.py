@@ -9,6 +9,10 @@ status and one line on stderr.
 
 import contextlib
 import dataclasses
+import os
+import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -183,8 +187,12 @@ def _listed(items):
 
 def _check_resolvable(path, flag):
     """Refuses a path whose symbolic links loop (or that cannot be resolved at all)."""
+    # Strict: Python 3.13's lenient resolve no longer raises on a loop. A
+    # path that does not exist yet (an output to make) is no loop.
     try:
-        path.resolve()
+        os.path.realpath(path, strict=True)
+    except FileNotFoundError:
+        pass
     except (RuntimeError, OSError) as e:
         raise FlagError(flag, f"{path} cannot be resolved ({e}); name another file") from None
 
@@ -237,30 +245,134 @@ def design(args, outputs):
 
 
 @contextlib.contextmanager
-def progress(desc, unit, *, total=None):
-    """Yields a progress callback; its bar, with the total and an ETA, shows at once.
+def progress(desc, unit, *, total=None, stream=None):
+    """Yields a progress callback: a bar on a terminal, plain lines elsewhere.
+
+    On a terminal with a size, tqdm's bar, with the total and an ETA, shown
+    at once and cleared when done. Elsewhere, ProgressLines: on a terminal
+    without a size (a pseudo-terminal left at 0×0, where tqdm draws
+    nothing), a line at once and every LINE_INTERVAL_TERMINAL seconds;
+    where stderr is not a terminal (a CI log, a pipe), a line every
+    LINE_INTERVAL_LOG seconds, so that a quick command writes none.
 
     The command's checks run before it, so that no message mixes with the
-    bar; it is cleared when done. The callback takes a finished unit (any
-    value); its ``start(total, done)`` sets the total and the units already
-    done once the work knows them (a sweep's cases, those read back).
+    bar. The callback takes a finished unit (any value); its
+    ``start(total, done)`` sets the total and the units already done once
+    the work knows them (a sweep's cases, those read back), and its
+    ``set(done, total)`` both at once (an encoding's frames).
     """
-    from tqdm import tqdm
+    stream = sys.stderr if stream is None else stream
+    if _sized_terminal(stream):
+        from tqdm import tqdm
 
-    bar = tqdm(desc=desc, unit=unit, total=total, leave=False, disable=None)
-
-    def update(row=None):
-        bar.update()
-
-    def start(count, done=0):
-        bar.reset(total=count)
-        bar.update(done)
-
-    update.start = start
+        bar = tqdm(desc=desc, unit=unit, total=total, leave=False, file=stream)
+    else:
+        terminal = _isatty(stream)
+        interval = LINE_INTERVAL_TERMINAL if terminal else LINE_INTERVAL_LOG
+        bar = ProgressLines(desc, unit, total, stream, interval=interval, at_once=terminal)
     try:
-        yield update
+        yield _ProgressCallback(bar)
     finally:
         bar.close()
+
+
+# How often progress is said as plain lines (s): on a terminal without a
+# size, and in a log.
+LINE_INTERVAL_TERMINAL = 2.0
+LINE_INTERVAL_LOG = 5.0
+
+
+def _sized_terminal(stream):
+    """Whether ``stream`` is a terminal with a width: where tqdm draws its bar."""
+    try:
+        return stream.isatty() and os.get_terminal_size(stream.fileno()).columns > 0
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _isatty(stream):
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+class _ProgressCallback:
+    """The callback ``progress`` yields, on a tqdm bar or ProgressLines (the same interface)."""
+
+    def __init__(self, bar):
+        self._bar = bar
+
+    def __call__(self, row=None):
+        self._bar.update()
+
+    def start(self, count, done=0):
+        self._bar.reset(total=count)
+        self._bar.update(done)
+
+    def set(self, done, total):
+        self._bar.total = total
+        self._bar.update(done - self._bar.n)
+
+
+class ProgressLines:
+    """Progress as a plain line every ``interval`` seconds, formatted as tqdm formats its meter.
+
+    The lines come from a thread of their own, so they keep coming while one
+    unit takes long; ``at_once`` says the first at the start, and then one
+    each time the total becomes known. ``close`` says a last line if any
+    was said. It has the interface of the tqdm bar it stands in for:
+    ``n``, ``total``, ``update``, ``reset``, ``close``.
+    """
+
+    FORMAT = "{desc}: {percentage:3.0f}% {n_fmt}/{total_fmt} {unit}s [{elapsed}<{remaining}]"
+    FORMAT_UNKNOWN = "{desc}: {n_fmt} {unit}s [{elapsed}]"
+
+    def __init__(self, desc, unit, total, stream, *, interval, at_once):
+        self.desc, self.unit, self.total, self.n = desc, unit, total, 0
+        self._stream, self._at_once = stream, at_once
+        self._started = time.monotonic()
+        self._said = False
+        self._closed = threading.Event()
+        if at_once:
+            self._say()
+        self._thread = threading.Thread(target=self._every, args=(interval,), daemon=True)
+        self._thread.start()
+
+    def update(self, n=1):
+        self.n += n
+
+    def reset(self, total=None):
+        self.total, self.n = total, 0
+        if self._at_once:
+            self._say()
+
+    def close(self):
+        self._closed.set()
+        self._thread.join()
+        if self._said:
+            self._say()
+
+    def line(self):
+        """The line said now."""
+        from tqdm import tqdm
+
+        return tqdm.format_meter(
+            self.n,
+            self.total,
+            time.monotonic() - self._started,
+            prefix=self.desc,
+            unit=self.unit,
+            bar_format=self.FORMAT if self.total else self.FORMAT_UNKNOWN,
+        )
+
+    def _every(self, interval):
+        while not self._closed.wait(interval):
+            self._say()
+
+    def _say(self):
+        self._said = True
+        print(self.line(), file=self._stream, flush=True)
 
 
 def add_markdown_option(parser, page):
