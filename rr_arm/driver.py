@@ -292,8 +292,8 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     """Adds the simulated arm's driver to ``builder``, on ``lcm`` (see the module docstring).
 
     Args:
-        builder: a DiagramBuilder, to which the caller adds an
-            LcmInterfaceSystem for ``lcm``.
+        builder: a DiagramBuilder, to which the caller adds a
+            PythonLcmInterface for ``lcm`` (its subscribers are Python).
         design: the scenario's Design: its simulated arm, plant and start.
         lcm: a DrakeLcmInterface.
         lcm_config: the LcmConfig: channels, status period, command timeout.

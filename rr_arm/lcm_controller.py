@@ -107,8 +107,8 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
     """Adds the controller's side of the contract to ``builder``, on ``lcm`` (module docstring).
 
     Args:
-        builder: a DiagramBuilder, to which the caller has added an
-            LcmInterfaceSystem for ``lcm``.
+        builder: a DiagramBuilder, to which the caller adds a
+            PythonLcmInterface for ``lcm`` (its subscribers are Python).
         design: the Design to run, planned from ``initial_joint_positions``;
             its controller must have a control period.
         lcm: a DrakeLcmInterface.

@@ -174,6 +174,28 @@ class WallClock(LeafSystem):
         output.SetAtIndex(0, anchor + context.get_time())
 
 
+class PythonLcmInterface(LeafSystem):
+    """Hands the messages on ``lcm`` to its Python subscribers every POLL_PERIOD.
+
+    Drake's LcmInterfaceSystem handles a bus's subscriptions inside
+    ``Simulator.AdvanceTo``, which pydrake runs with the GIL released: a
+    subscriber written in Python (``DrakeLcm.Subscribe``, as CheckedChannel
+    and the event log are) is then called without it, which Python 3.12 and
+    newer do not survive (a segmentation fault at the first message). This
+    system handles them from a Python event, holding the GIL. What a
+    CheckedChannel passes on to its own bus in that event reaches that
+    bus's LcmInterfaceSystem in the same step.
+    """
+
+    def __init__(self, lcm):
+        super().__init__()
+        self._lcm = lcm
+        self.DeclarePeriodicPublishEvent(POLL_PERIOD, 0.0, self._handle)
+
+    def _handle(self, context):
+        self._lcm.HandleSubscriptions(0)
+
+
 class StaleLink(LeafSystem):
     """Ends the simulation when a message's time stamp has not changed for ``timeout``.
 
@@ -265,9 +287,9 @@ class CheckedChannel:
     where the receivers' LcmSubscriberSystem (``subscriber()``) listens;
     any other message is refused, counted and named in ``refusal`` (and to
     ``say``: the first, and every thousandth); ``on_message`` hears each
-    message passed on, decoded (one decode for both). Add an
-    LcmInterfaceSystem for ``self.lcm`` after the one for ``lcm``, so that a
-    message is passed on in the same step it arrives.
+    message passed on, decoded (one decode for both). Its relay is Python:
+    hand ``lcm``'s messages on with a PythonLcmInterface, and ``self.lcm``'s
+    with Drake's LcmInterfaceSystem.
     """
 
     def __init__(self, lcm, channel, message_type, *, num_joints, say=None, on_message=None):
@@ -277,6 +299,7 @@ class CheckedChannel:
         self.channel, self.num_joints = channel, num_joints
         self._type, self._say, self._on_message = message_type, say, on_message
         self.refused, self.refusal = 0, None
+        self._last = None
         lcm.Subscribe(channel, self._relay)
 
     def subscriber(self):
@@ -294,9 +317,15 @@ class CheckedChannel:
         torques = getattr(message, "num_torques", 0)
         if message.num_joints != n or lengths != {n} or torques not in (0, n):
             return self._refuse(f"a message for {message.num_joints} joints; the arm has {n}")
+        self._last = data
         self.lcm.Publish(self.channel, data)
         if self._on_message is not None:
             self._on_message(message)
+
+    def pass_on_last(self):
+        """Passes the last message passed on once more, for subscribers made since (if any)."""
+        if self._last is not None:
+            self.lcm.Publish(self.channel, self._last)
 
     def _refuse(self, what):
         self.refused += 1

@@ -17,7 +17,6 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmInterfaceSystem
 
 from rr_arm.design import make_arm_kinematics, make_design
 from rr_arm.driver import AddArmDriver, check_fault_config, describe
@@ -26,6 +25,7 @@ from rr_arm.lcm_controller import AddLcmController
 from rr_arm.lcm_link import (
     POLL_PERIOD,
     PUBLISH_OFFSET,
+    PythonLcmInterface,
     check_lcm_config,
     checked_status,
     lcm_url,
@@ -44,7 +44,7 @@ class StatusArrivals:
     """Each distinct status that arrives: when, and the command it follows.
 
     The status channel's CheckedChannel hands it each status it passes on
-    (``add``), as LcmInterfaceSystem hands them on (wall clock).
+    (``add``), as PythonLcmInterface hands them on (wall clock).
     ``received`` maps each utime to its first arrival; ``followed`` lists
     (arrival, position commanded) in order.
     """
@@ -250,7 +250,7 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
         f"[{', '.join(f'{q:.4g}' for q in start)}]"
     )
     builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
     handles = AddLcmController(
         builder=builder,
         design=design,
@@ -261,13 +261,46 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
     )
     diagram = builder.Build()
     diagram.set_name("rr_arm_lcm_controller")
-    # The first status, checked, into the subscriber before the run starts.
+    # The newest status, checked, into the subscriber before the run starts:
+    # those passed on before it was made reached no one.
+    lcm.HandleSubscriptions(0)
+    status.pass_on_last()
     status.lcm.HandleSubscriptions(0)
     simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0)
-    simulator.Initialize()
-    ended_by, cpu_share = _advance(simulator, handles, scenario)
+    pace = RealTime(simulator)
+    ended_by, cpu_share = _advance(simulator, handles, scenario, pace=pace, say=say)
     return _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+
+
+class RealTime:
+    """Starts a simulator paced in real time, and says how far behind the wall clock it runs.
+
+    Drake paces a simulation from the start of ``Initialize``, before the
+    initialization events anchor the messages' clocks (WallClock) to the
+    wall: a slow initialization would make every stamp lead the wall by its
+    length. Paced from the end of ``Initialize`` instead, a stamp never
+    leads the wall by more than the step being taken.
+
+    Args:
+        simulator: a Simulator of the process's diagram, not yet initialized.
+        rate: its target real-time rate; 0 runs as fast as it can.
+    """
+
+    def __init__(self, simulator, *, rate=1.0):
+        self._simulator = simulator
+        simulator.set_target_realtime_rate(rate)
+        simulator.Initialize()
+        simulator.ResetStatistics()
+        self._started = time.monotonic()
+
+    def behind(self):
+        """How far the simulation's time is behind the wall clock's since the start (s)."""
+        return time.monotonic() - self._started - self._simulator.get_context().get_time()
+
+    def describe(self):
+        """``behind``, as the processes say it."""
+        behind = self.behind()
+        return f"{1e3 * abs(behind):.1f} ms {'behind' if behind >= 0 else 'ahead of'} real time"
 
 
 def _control_run(design, rows, arrivals, start, ended_by, cpu_share):
@@ -345,7 +378,7 @@ def run_in_process(scenario, *, say=print, realtime=False):
     design = make_design(planned_from(scenario, start))
     arrivals = StatusArrivals()
     builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
     AddArmDriver(
         builder=builder,
         design=driven,
@@ -369,14 +402,13 @@ def run_in_process(scenario, *, say=print, realtime=False):
     lcm.HandleSubscriptions(0)
     handles.status.lcm.HandleSubscriptions(0)
     simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0 if realtime else 0.0)
-    simulator.Initialize()
-    ended_by, cpu_share = _advance(simulator, handles, scenario)
+    pace = RealTime(simulator, rate=1.0 if realtime else 0.0)
+    ended_by, cpu_share = _advance(simulator, handles, scenario, pace=pace, say=say)
     return _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
 
 
-def _advance(simulator, handles, scenario):
-    """Advances to the scenario's duration in slices.
+def _advance(simulator, handles, scenario, *, pace, say):
+    """Advances to the scenario's duration in slices; says when and why it stopped early.
 
     Returns:
         (ended_by, cpu_share): why the status went stale, or None; and the
@@ -398,6 +430,7 @@ def _advance(simulator, handles, scenario):
                 f"(lcm.status_timeout {config.status_timeout:g} s); stopped commanding"
                 + (f"; {refused}" if refused else "")
             )
+            say(f"{ended_by}, {pace.describe()}")
             break
     return ended_by, (time.process_time() - cpu) / max(time.monotonic() - wall, 1e-9)
 
@@ -494,22 +527,26 @@ def run_driver(scenario, *, lcm=None, say=print, duration=None):
     design = make_design(scenario)
     lcm = lcm if lcm is not None else make_lcm(scenario.lcm)
     builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
+    paced = []  # the RealTime, once the simulator starts: its lines say how late they come
+
+    def say_when(text):
+        say(f"driver: {text}" + (f", {paced[0].describe()}" if paced else ""))
+
     driver = AddArmDriver(
         builder=builder,
         design=design,
         lcm=lcm,
         lcm_config=scenario.lcm,
         faults=scenario.faults,
-        say=lambda text: say(f"driver: {text}"),
+        say=say_when,
     )
     diagram = builder.Build()
     diagram.set_name("rr_arm_lcm_driver")
     say(describe(design, scenario.lcm, scenario.faults))
     simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0)
     context = simulator.get_mutable_context()
-    simulator.Initialize()
+    paced.append(RealTime(simulator))
     end = math.inf if duration is None else duration
     cpu, wall = time.process_time(), time.monotonic()
     while context.get_time() < end - 1e-9:
@@ -518,7 +555,7 @@ def run_driver(scenario, *, lcm=None, say=print, duration=None):
     return DriverRun(
         holds=driver.hold.holds,
         cpu_share=(time.process_time() - cpu) / max(wall, 1e-9),
-        lag=wall - context.get_time(),
+        lag=paced[0].behind(),
     )
 
 

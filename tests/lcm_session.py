@@ -5,8 +5,13 @@ this with `unshare -n`, loopback up and multicast routed on it), so that no
 packet leaves it, and a PID namespace of its own (`unshare -p --fork
 --kill-child`), so that every process it starts ends with it. Usage:
 ``python lcm_session.py CASE FOLDER``; it prints one JSON object. It kills
-every process it started before it exits, and every driver has a
-``--duration``.
+every process it started before it exits.
+
+Each driver runs until told to stop (SIGINT, as Ctrl-C), once its
+controllers are done: however late a loaded machine starts a controller,
+the driver is still there. Each process says how far behind real time it
+runs when it acts on a timeout ("… ms behind real time"), so the wall-clock
+bounds of the tests add what the machine delayed it by.
 """
 
 import json
@@ -88,11 +93,15 @@ class StatusListener:
         self._thread.join()
 
 
+def stop(process):
+    """Ctrl-C to a driver: its exit status (130)."""
+    process.send_signal(signal.SIGINT)
+    return process.wait(timeout=30)
+
+
 def report(session):
     """The report's run over LCM, with its CSV, LCM log and figure."""
-    driver = session.start(
-        "driver", "driver", "--scenario-name", "report_over_lcm", "--duration", "9"
-    )
+    driver = session.start("driver", "driver", "--scenario-name", "report_over_lcm")
     session.wait_for("driver", "driver: the")
     control = session.start(
         "control",
@@ -106,28 +115,26 @@ def report(session):
         "--figure",
         str(session.folder / "run.png"),
     )
-    control_exit = control.wait(timeout=30)
-    driver_exit = driver.wait(timeout=30)
-    return {"control_exit": control_exit, "driver_exit": driver_exit}
+    control_exit = control.wait(timeout=60)
+    return {"control_exit": control_exit, "driver_exit": stop(driver)}
 
 
 def driver_killed(session):
     """SIGTERM to the driver mid-run: the controller stops within its status timeout."""
-    driver = session.start(
-        "driver", "driver", "--scenario-name", "report_over_lcm", "--duration", "20"
-    )
+    driver = session.start("driver", "driver", "--scenario-name", "report_over_lcm")
     session.wait_for("driver", "driver: the")
     control = session.start("control", "control", "--scenario-name", "report_over_lcm")
     session.wait_for("control", "planned from")
     time.sleep(1.0)
     killed = time.monotonic()
     driver.send_signal(signal.SIGTERM)
-    driver_exit = driver.wait(timeout=10)
-    control_exit = control.wait(timeout=10)
+    driver_exit = driver.wait(timeout=30)
+    stopped = session.wait_for("control", "stopped commanding,", timeout=30)
+    control_exit = control.wait(timeout=60)
     return {
         "driver_exit": driver_exit,
         "control_exit": control_exit,
-        "control_stopped_after": time.monotonic() - killed,
+        "control_stopped_after": stopped - killed,
     }
 
 
@@ -141,8 +148,6 @@ def controller_killed(session):
         "report_over_lcm",
         "--scenario-text",
         SHORT,
-        "--duration",
-        "20",
     )
     session.wait_for("driver", "driver: the")
     control = session.start(
@@ -152,8 +157,8 @@ def controller_killed(session):
     time.sleep(0.8)
     killed = time.monotonic()
     control.send_signal(signal.SIGTERM)
-    control_exit = control.wait(timeout=10)
-    held_at = session.wait_for("driver", "holding the arm", timeout=5)
+    control_exit = control.wait(timeout=30)
+    held_at = session.wait_for("driver", "holding the arm", timeout=30)
     time.sleep(0.5)
     after = [q for t, _, q in listener.rows if t > held_at + 0.01]
     motion = float(np.ptp(np.array(after), axis=0).max()) if after else None
@@ -167,9 +172,8 @@ def controller_killed(session):
         "--output",
         str(session.folder / "restart.csv"),
     )
-    restart_exit = restart.wait(timeout=30)
-    driver.send_signal(signal.SIGINT)
-    driver_exit = driver.wait(timeout=10)
+    restart_exit = restart.wait(timeout=60)
+    driver_exit = stop(driver)
     listener.stop()
     return {
         "control_exit": control_exit,
@@ -191,8 +195,6 @@ def away_from_home(session):
         "report_over_lcm",
         "--scenario-text",
         f"{RESTART}\n{offset}",
-        "--duration",
-        "7",
     )
     session.wait_for("driver", "driver: the")
     control = session.start(
@@ -205,9 +207,8 @@ def away_from_home(session):
         "--output",
         str(session.folder / "run.csv"),
     )
-    control_exit = control.wait(timeout=30)
-    driver_exit = driver.wait(timeout=30)
-    return {"control_exit": control_exit, "driver_exit": driver_exit}
+    control_exit = control.wait(timeout=60)
+    return {"control_exit": control_exit, "driver_exit": stop(driver)}
 
 
 CASES = {case.__name__: case for case in (report, driver_killed, controller_killed, away_from_home)}

@@ -15,6 +15,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rr_arm import load_scenario, simulate
+from rr_arm import load_scenario, make_design, simulate
 from rr_arm.cli import main
 from rr_arm.driver import CommandHold, FaultConfig, FaultyLink
 from rr_arm.lcm_link import POLL_PERIOD
@@ -35,8 +36,9 @@ SESSION = Path(__file__).with_name("lcm_session.py")
 NAMESPACE_SETUP = (
     "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 )
-# A whole two-process session, from start to its last process killed (s).
-SESSION_TIMEOUT = 120
+# A whole two-process session, from start to its last process killed (s): a
+# few seconds of real time, and the starts, which a loaded machine makes slow.
+SESSION_TIMEOUT = 300
 
 
 def _namespace_refusal():
@@ -81,6 +83,18 @@ def _session(case, folder):
             process.wait()
     assert process.returncode == 0, err.decode()
     return json.loads(out.decode().strip().splitlines()[-1])
+
+
+# How long after a process writes a line the session may notice it (s): it
+# looks every 10 ms, when a loaded machine lets it.
+NOTICE = 0.5
+
+
+def _behind(line):
+    """How far behind real time a process says it ran when it said ``line`` (s; ≥ 0)."""
+    match = re.search(r"([\d.]+) ms (behind|ahead of) real time", line)
+    assert match, line
+    return float(match.group(1)) * 1e-3 if match.group(2) == "behind" else 0.0
 
 
 def _rows(path):
@@ -259,13 +273,13 @@ def test_a_status_for_another_arm_is_refused_not_handed_to_drake():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.lcm import LcmInterfaceSystem
 
-    from rr_arm.lcm_link import LcmConfig, checked_status, status_message
+    from rr_arm.lcm_link import LcmConfig, PythonLcmInterface, checked_status, status_message
 
     lcm, config = DrakeLcm("memq://"), LcmConfig()
     said = []
     status = checked_status(lcm, config, num_joints=2, say=said.append)
     builder = DiagramBuilder()
-    builder.AddSystem(LcmInterfaceSystem(lcm))
+    builder.AddSystem(PythonLcmInterface(lcm))
     builder.AddSystem(LcmInterfaceSystem(status.lcm))
     subscriber = builder.AddSystem(status.subscriber())
     receiver = builder.AddSystem(IiwaStatusReceiver(2))
@@ -318,7 +332,7 @@ def test_a_bad_link_is_one_line_naming_the_field(text, match, capsys):
     assert main(["driver", "--scenario-text", text, "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1
-    assert pytest.importorskip("re").search(match, err), err
+    assert re.search(match, err), err
 
 
 def test_the_first_status_is_waited_for_past_messages_that_are_not_statuses():
@@ -355,29 +369,47 @@ def test_control_needs_a_control_period_and_a_driver(capsys):
 @needs_namespace
 def test_two_processes_track_the_report_as_one_does(tmp_path):
     outcome = _session("report", tmp_path)
-    assert outcome == {"control_exit": 0, "driver_exit": 0}
+    assert outcome == {"control_exit": 0, "driver_exit": 130}
     rows = _rows(tmp_path / "run.csv")
     header = list(rows[0])
     assert header[:11] == "time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2".split(",")
     assert header[11:] == ["status_time", "receive_time", "send_time"]
+    column = {name: np.array([float(r[name]) for r in rows]) for name in header}
+    t, period = column["time"], 0.01
+    tool = np.column_stack([column["x"], column["y"]])
+    measured = np.column_stack([column["theta1"], column["theta2"]])
+    u = np.column_stack([column["u1"], column["u2"]])
     scenario = load_scenario(name="report_over_lcm")
-    start = [float(rows[0]["theta1"]), float(rows[0]["theta2"])]
-    alone = simulate(planned_from(scenario, start))
-    t = np.array([float(r["time"]) for r in rows])
-    tool = np.array([[float(r["x"]), float(r["y"])] for r in rows])
+    planned = planned_from(scenario, measured[0])
+    # Every command is the law at what the controller measured then, however
+    # late that measurement was: the law did its part.
+    law = make_design(planned).law.sampled()
+    np.testing.assert_allclose(u, law.command(t, tool), atol=1e-9)
+    # The arm (an ideal position servo) is where a command put it: the
+    # integral of the commands sent before the sample, or, where its status
+    # came late, of fewer of them.
+    commanded = measured[0] + period * np.vstack([np.zeros(2), np.cumsum(u, axis=0)])
+    followed = [
+        min(range(n + 1), key=lambda m: np.abs(commanded[m] - measured[n]).max())
+        for n in range(len(t))
+    ]
+    for n, m in enumerate(followed):
+        assert np.abs(commanded[m] - measured[n]).max() < 1e-9, n
+    # Until a status comes late, the loop over LCM is the sampled loop in one
+    # process, sample for sample; a loaded machine now and then delivers one
+    # late (the arm measured a command or more behind), after which the runs
+    # differ by what the law makes of it, and the goal makes them agree again.
+    late = [n for n, m in enumerate(followed) if m < n]
+    alone = simulate(planned)
     expected = np.array([np.interp(t, alone.time, c) for c in alone.ee_position.T]).T
-    # The one-process run, sample for sample (about 1e-12 m apart) while every
-    # status arrives before its sample; on a loaded machine one now and then
-    # comes a period late, which moves the tool by at most a period's travel
-    # (under 10 mm here) and is forgotten by the goal.
     apart = np.linalg.norm(tool - expected, axis=1)
-    assert apart.max() < 0.02
+    assert apart[: late[0] if late else None].max() < 1e-9
     assert apart[-1] < 1e-4
     for row in rows:
         # Received before its command went out (one clock); made before it was
-        # received, to within the driver's clock, which may lead the wall's by a step.
+        # received (the driver's clock never leads the wall's by more than a step).
         assert float(row["receive_time"]) <= float(row["send_time"])
-        assert float(row["status_time"]) <= float(row["receive_time"]) + 2e-3
+        assert float(row["status_time"]) <= float(row["receive_time"]) + 1e-3
     log = (tmp_path / "control.log").read_text()
     assert "statuses:" in log and "round trip" in log
     lcm = pytest.importorskip("lcm")
@@ -392,11 +424,13 @@ def test_a_killed_driver_stops_the_controller_within_its_timeout(tmp_path):
     assert outcome["driver_exit"] == 143
     assert outcome["control_exit"] == 3
     log = (tmp_path / "control.log").read_text()
-    line = [line for line in log.splitlines() if "no new status" in line][-1]
+    line = [line for line in log.splitlines() if "stopped commanding," in line][-1]
     stale = float(line.split("for ")[1].split(" s")[0])
     # The status timeout plus one control period (the watchdog looks every millisecond).
     assert 0.2 <= stale <= 0.2 + 0.01
-    assert outcome["control_stopped_after"] < 0.2 + 0.01 + 1.0
+    # On the wall: that, plus how far behind real time the controller ran then
+    # (a loaded machine delays it) and the time to notice its line.
+    assert outcome["control_stopped_after"] < 0.2 + 0.01 + _behind(line) + NOTICE
 
 
 @needs_namespace
@@ -408,7 +442,7 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_restart_reaches_the_goal(
     quiet = float(line.split("no command for ")[1].split(" s")[0])
     # The command timeout plus one status period, from the last command.
     assert 0.2 <= quiet <= 0.2 + 0.005
-    assert outcome["held_after_kill"] < 0.2 + 0.005 + 0.5
+    assert outcome["held_after_kill"] < 0.2 + 0.005 + _behind(line) + NOTICE
     assert outcome["statuses_after_hold"] > 50 and outcome["motion_after_hold"] == 0.0
     # The restarted controller plans from the held pose, not home, and gets there.
     restart = (tmp_path / "restart.log").read_text()
@@ -432,7 +466,7 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_restart_reaches_the_goal(
 @needs_namespace
 def test_a_controller_plans_from_an_arm_away_from_home(tmp_path):
     outcome = _session("away_from_home", tmp_path)
-    assert outcome == {"control_exit": 0, "driver_exit": 0}
+    assert outcome == {"control_exit": 0, "driver_exit": 130}
     log = (tmp_path / "control.log").read_text()
     assert "planned from the measured joints [0.4, 0.3]" in log
     rows = _rows(tmp_path / "run.csv")
