@@ -34,7 +34,7 @@ from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, moving_joints
 from rr_arm.limits import MAX_POINT_COORDINATE, shown, shown_text
-from rr_arm.model_files import check_packages, declared_efforts
+from rr_arm.model_files import check_packages, declared_efforts, show_model_warnings
 from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
@@ -146,6 +146,7 @@ class ArmModel:
         self.source = self._make_source()
         self._plant = None
         self._kinematics = None
+        self._model_warnings = []
 
     def _make_source(self):
         return file_source(self.config.model, packages=sorted(self.config.packages.items()))
@@ -212,11 +213,32 @@ class ArmModel:
         """The arm's finalized MultibodyPlant for kinematics, parsed once; read-only."""
         if self._plant is None:
             plant = MultibodyPlant(time_step=0.0)
-            self.add_to(plant)
+            self.add_to(plant, messages=self._model_warnings)
             finalize(plant, source=self.source)
             check_arm_plant(plant, source=self.source)
             self._plant = plant
         return self._plant
+
+    def show_warnings(self, *, needs_inertias=False):
+        """Prints Drake's warnings about the model once per process, or refuses its inertias.
+
+        The kinematic plant makes no use of inertias, so one that Drake finds
+        invalid is only a warning there; a dynamic plant cannot be made of it.
+        The plant keeps its warnings until this is called (make_design does
+        last), so that a refused input is one line with no warning before it.
+
+        Raises:
+            RrArmError: ``needs_inertias``, and Drake finds an inertia of the
+                model not physically valid.
+        """
+        self.plant()
+        invalid = [message for message in self._model_warnings if "inertia" in message.lower()]
+        if needs_inertias and invalid:
+            raise RrArmError(
+                f"plant: dynamic needs physically valid inertias, and Drake finds one of "
+                f"{shown_text(self.source.name)} is not: {invalid[0]}"
+            )
+        show_model_warnings(self._model_warnings, name=self.source.name)
 
     def dynamic_plant(self, *, gravity, initial_joint_positions=None):
         """A finalized continuous-time MultibodyPlant of the arm, with dynamics and actuators.
@@ -229,19 +251,14 @@ class ArmModel:
             initial_joint_positions: the plant's default θ, if given.
 
         Raises:
-            RrArmError: the model has a joint without an actuator, or a link
-                without mass that leaves its mass matrix singular.
+            RrArmError: the model has an inertia that is not physically valid,
+                a joint without an actuator, or a link without mass that
+                leaves its mass matrix singular.
         """
+        self.show_warnings(needs_inertias=True)
         source = self.source
         plant = MultibodyPlant(time_step=0.0)
-        messages = []
-        model = self.add_to(plant, messages=messages)
-        invalid = [message for message in messages if "inertia" in message.lower()]
-        if invalid:
-            raise RrArmError(
-                f"plant: dynamic needs physically valid inertias, and Drake finds one of "
-                f"{shown_text(source.name)} is not: {invalid[0]}"
-            )
+        model = self.add_to(plant)
         if plant.num_actuators() == 0:
             efforts = declared_efforts(source)
             # Before Finalize a joint's place in the positions is unknown; the

@@ -113,8 +113,10 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
             the model already welds it to the world, it is left as it is.
         model_name: the model instance's name, to add more than one arm;
             None keeps the model's own name.
-        messages: a list to which Drake's warnings about the model are
-            added (each is also printed once per process), or None.
+        messages: a list that takes Drake's warnings about the model, one
+            line each, for the caller to show or refuse
+            (rr_arm.arm.ArmModel.show_warnings); None prints each once per
+            process.
 
     Returns:
         The model instance.
@@ -135,8 +137,9 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
     except (Exception, SystemExit) as e:
         # SystemExit: an assertion inside Drake that the checks above missed.
         raise model_error(e, name=source.name) from None
-    show_model_warnings(warnings.messages, name=source.name)
-    if messages is not None:
+    if messages is None:
+        show_model_warnings(warnings.messages, name=source.name)
+    else:
         messages.extend(warnings.messages)
     if len(models) != 1:
         raise RrArmError(

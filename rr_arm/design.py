@@ -126,8 +126,10 @@ def make_design(scenario, *, where="single run"):
     Raises:
         RrArmError: naming the field at fault: anything load_scenario
             refuses, a model that does not load or does not fit the other
-            fields, a goal or path the arm cannot follow, or gains that
-            cannot be used.
+            fields, a goal or path the arm cannot follow, gains that
+            cannot be used, or, for ``plant: dynamic``, an inertia Drake
+            finds not physically valid. Drake's warnings about the models
+            are printed once the design is made (ArmModel.show_warnings).
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(
@@ -171,6 +173,9 @@ def make_design(scenario, *, where="single run"):
             design_path=geometry.design_path,
         ),
     )
+    # Last, so that a refused design is one line with no warning before it.
+    for model in (arm, simulated_arm):
+        model.show_warnings(needs_inertias=scenario.plant == "dynamic")
     return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key))
 
 

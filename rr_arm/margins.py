@@ -35,13 +35,23 @@ def critical_product(delay_samples):
     return 2.0 * math.sin(math.pi / (2.0 * (2 * delay_samples + 1)))
 
 
-def is_stable(product, delay_samples):
-    """Whether every root of z^{m+1} − z^m + product lies strictly inside the unit circle."""
+def growth_per_sample(product, delay_samples):
+    """The largest |z| over the roots of z^{m+1} − z^m + product, for product = T·λ.
+
+    The factor by which the frozen loop's error grows (above 1) or shrinks
+    (below 1) at each sample, once its slowest mode dominates: without delay
+    |1 − T λ|.
+    """
     m = delay_samples
     coefficients = np.zeros(m + 2, dtype=complex)
     coefficients[0], coefficients[1] = 1.0, -1.0
     coefficients[-1] += product
-    return bool(np.abs(np.roots(coefficients)).max() < 1.0)
+    return float(np.abs(np.roots(coefficients)).max())
+
+
+def is_stable(product, delay_samples):
+    """Whether every root of z^{m+1} − z^m + product lies strictly inside the unit circle."""
+    return growth_per_sample(product, delay_samples) < 1.0
 
 
 def largest_stable_delay_samples(product):

@@ -120,7 +120,7 @@ industrial_6r_pose:
   controller: {design_model: kinematic, reference: continuous, feedforward: true}
 
 # A redundant 7R arm in the shoulder-elbow-wrist layout tracking the pose of
-# its flange: a 0.39 m move while the tool tilts 45° about the world x axis.
+# its flange: a 0.37 m move while the tool tilts 45° about the world x axis.
 # Seven joints for six coordinates, resolved by the smallest joint motion.
 redundant_7r_pose:
   <<: *report

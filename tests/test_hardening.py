@@ -44,6 +44,7 @@ from rr_arm import (
     simulate,
     sweep,
 )
+from rr_arm.arm import models_directory
 from rr_arm.cli import COMMANDS, main
 from rr_arm.executors import InlineExecutor, default_executor
 from rr_arm.scenario import Scenario, scenario_names
@@ -515,6 +516,54 @@ def test_a_case_that_makes_drake_abort_is_recorded_and_the_cli_sweep_goes_on(tmp
     assert "case 1 failed: internal error: SystemExit: Failure at drake/foo.cc:1" in out
     _, rows = read_rows(results)
     assert sorted((int(row[0]), row[3]) for row in rows) == [(0, "ok"), (1, "failed"), (2, "ok")]
+
+
+# The shipped 2R's file, copied with one of its link inertias broken.
+RR_ARM_URDF = models_directory() / "rr_arm.urdf"
+ROD_INERTIA = 'iyy="0.0208333" iyz="0" izz="0.0208333"'
+
+
+def broken_inertia_arm(tmp_path, inertia):
+    model = tmp_path / "arm.urdf"
+    model.write_text(RR_ARM_URDF.read_text().replace(ROD_INERTIA, inertia, 1))
+    return model
+
+
+@pytest.mark.parametrize(
+    "inertia, cause",
+    [
+        ('iyy="0.0208333" iyz="0" izz="0.05"', "do not satisfy the triangle inequality"),
+        ('iyy="-0.0208333" iyz="0" izz="0.0208333"', "at least one is negative"),
+    ],
+    ids=["triangle inequality", "negative"],
+)
+def test_an_invalid_inertia_on_the_dynamic_plant_is_one_line_naming_the_file_and_cause(
+    tmp_path, inertia, cause
+):
+    model = broken_inertia_arm(tmp_path, inertia)
+    completed = run_cli(
+        "simulate",
+        "--scenario-text",
+        f"{{arm: {{model: {model}, home: [0.1, 0.1]}}, plant: dynamic}}",
+        "--output",
+        tmp_path / "run.csv",
+    )
+    assert completed.returncode == 2, completed.stderr
+    (line,) = completed.stderr.splitlines()
+    assert line.startswith("rr-arm: error: plant: dynamic needs physically valid inertias")
+    assert re.search(rf"{re.escape(str(model))} is not: line \d+: ", line), line
+    assert line.endswith(f"{cause}."), line
+    assert not (tmp_path / "run.csv").exists()
+
+
+def test_a_models_warnings_never_come_before_the_line_of_an_error(tmp_path):
+    # The file's default home (0, 0) is the stretched singularity: the design
+    # is refused after the model has been parsed, with its inertia warnings.
+    model = broken_inertia_arm(tmp_path, 'iyy="0.0208333" iyz="0" izz="0.05"')
+    completed = run_cli("simulate", "--scenario-text", f"arm: {{model: {model}}}")
+    assert completed.returncode == 2, completed.stderr
+    (line,) = completed.stderr.splitlines()
+    assert line.startswith("rr-arm: error: arm.home: "), line
 
 
 MILLIMETRE_ARM = (
