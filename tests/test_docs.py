@@ -2,8 +2,11 @@
 
 The tables of docs/ are generated (rr_arm.tables); these tests fail when a
 committed table differs from what the code gives, so a table cannot go stale.
+The numbers of their sentences are parsed out of the text and computed again.
 """
 
+import ast
+import graphlib
 import json
 import re
 import subprocess
@@ -12,8 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.common.yaml import yaml_dump_typed
 
+from rr_arm import MakeClosedLoop, load_scenario, make_design, simulate, simulate_design
 from rr_arm.compare import compare
+from rr_arm.margins import growth_per_sample
+from rr_arm.sweep import UniformRelative, Variations, expand_cases, load_case, matrix_sizes
 from rr_arm.tables import (
     PERFORMANCE_TABLE,
     RESULTS_LABELS,
@@ -27,6 +34,27 @@ from rr_arm.tables import (
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
+PACKAGE = ROOT / "rr_arm"
+# The report's law, over a scenario that names another.
+REPORTS_LAW = "controller: {design_model: report, reference: knots, feedforward: false}"
+
+
+def _words(page):
+    """A page's text with its line breaks and runs of spaces as single spaces."""
+    return " ".join(page.read_text(encoding="utf-8").split())
+
+
+def _assert_shown(value, shown):
+    """``value`` is what the text ``shown`` says, to the digits it shows."""
+    decimals = len(shown.partition(".")[2])
+    # Half a unit of the last digit, and a little more for another machine's rounding.
+    assert value == pytest.approx(float(shown), abs=0.51 * 10.0**-decimals), shown
+
+
+def _own_arm_scenario_text():
+    """The YAML of the README's own-arm example."""
+    block = README.read_text().split("<!-- own-arm -->\n```bash\n", 1)[1].split("```", 1)[0]
+    return block.split("--scenario-text '", 1)[1].rsplit("'", 1)[0]
 
 
 def _cells(table):
@@ -112,9 +140,6 @@ def test_the_margins_shown_in_the_results_are_what_the_command_prints(capsys):
 
 
 def test_the_readme_own_arm_example_tracks_the_pose_it_says(tmp_path):
-    text = README.read_text()
-    block = text.split("<!-- own-arm -->\n```bash\n", 1)[1].split("```", 1)[0]
-    scenario = block.split("--scenario-text '", 1)[1].rsplit("'", 1)[0]
     result = subprocess.run(
         [
             sys.executable,
@@ -122,7 +147,7 @@ def test_the_readme_own_arm_example_tracks_the_pose_it_says(tmp_path):
             "rr_arm",
             "simulate",
             "--scenario-text",
-            scenario,
+            _own_arm_scenario_text(),
             "--output",
             str(tmp_path / "run.csv"),
         ],
@@ -149,6 +174,208 @@ def test_the_readme_own_arm_example_tracks_the_pose_it_says(tmp_path):
     assert np.degrees(task.angle(goal, start)) == pytest.approx(45.0, abs=0.01)
     header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
     assert header[4:8] == ["qw", "qx", "qy", "qz"]
+
+
+def test_the_readme_says_how_far_the_reports_law_trails_a_pose():
+    match = re.search(
+        r"trails by design: (\d+)–(\d+) mm from the path at mid-path \(([\d.]+) s\) on this "
+        r"arm, `(\w+)` and `(\w+)`, never more than (\d+) mm",
+        _words(README),
+    )
+    assert match, "the README's sentence on how far the report's law trails"
+    low, high, mid, *names, most = match.groups()
+    own_arm = load_scenario(base=load_scenario(text=_own_arm_scenario_text()), text=REPORTS_LAW)
+    at_mid, largest = [], []
+    for scenario in [own_arm, *(load_scenario(name=name, text=REPORTS_LAW) for name in names)]:
+        result = simulate(scenario)
+        # Mid-path: half the path's duration, a sample time.
+        (i,) = np.flatnonzero(np.isclose(result.time, result.path_duration / 2, atol=1e-9))
+        assert result.time[i] == pytest.approx(float(mid))
+        at_mid.append(result.task.distance(result.ee_position[i], result.path[i]) * 1e3)
+        largest.append(result.metrics()["max_error_to_path"] * 1e3)
+    _assert_shown(min(at_mid), low)
+    _assert_shown(max(at_mid), high)
+    _assert_shown(max(largest), most)
+
+
+def test_the_readme_dynamic_plant_is_torque_driven_by_drakes_inverse_dynamics():
+    text = README.read_text(encoding="utf-8")
+    block = text.split("## On a real arm")[1].split("```yaml\n", 1)[1].split("```", 1)[0]
+    (comment,) = [line.split("#", 1)[1] for line in block.splitlines() if line.startswith("plant:")]
+    assert "torque-driven by Drake's inverse dynamics" in comment
+    closed_loop = MakeClosedLoop(make_design(load_scenario(text=block)))
+    plant = closed_loop.dynamic.plant
+    source = {
+        (system.get_name(), int(port)): (origin.get_name(), int(output))
+        for (system, port), (origin, output) in closed_loop.diagram.connection_map().items()
+    }
+    # The plant's torques come from the inverse dynamics, through the scenario's limits.
+    limited, _ = source[(plant.get_name(), int(plant.get_actuation_input_port().get_index()))]
+    assert limited == "torque_limit"
+    assert source[(limited, 0)][0] == "inverse_dynamics_controller"
+    np.testing.assert_array_equal(closed_loop.dynamic.torque_limits, [2.0, 2.0])
+
+
+def test_the_scenarios_moves_are_their_paths_lengths():
+    text = (PACKAGE / "scenarios.yaml").read_text(encoding="utf-8")
+    # Each comment block above a scenario's name, with the name.
+    moves = re.findall(r"((?:^#.*\n)+)^(\w+):", text, re.MULTILINE)
+    checked = []
+    for comment, name in moves:
+        said = re.search(r"a ([\d.]+) m move", " ".join(comment.replace("#", " ").split()))
+        if said is None:
+            continue
+        design = make_design(load_scenario(name=name))
+        times = np.linspace(design.path.start_time(), design.path.end_time(), 2001)
+        positions = np.array([design.path.value(t)[:3, 0] for t in times])
+        length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()
+        _assert_shown(length, said.group(1))
+        checked.append(name)
+    assert {"industrial_6r_pose", "redundant_7r_pose"} <= set(checked)
+
+
+def test_the_short_arm_of_the_design_notes_is_the_sweeps_case_and_ends_as_they_say():
+    text = _words(DOCS / "design.md")
+    fraction, samples, seed = re.search(
+        r"`rr-arm sweep --random plant_link_lengths=±(\d+)% --samples (\d+) --seed (\d+)`", text
+    ).groups()
+    (start,) = re.search(r"the path starts ([\d.]+) m from the base", text).groups()
+    case = re.search(
+        r"Case (\d+) of that sweep \(links of ([\d.]+)…/([\d.]+)… m\) reaches only ([\d.]+) m, "
+        r"short of the start: its elbow flips through θ2 = 0 at t = ([\d.]+) s and leaves the "
+        r"joint's limits at ([\d.]+) s \(the kinematic plant does not stop it\), and it ends "
+        r"(\d+) mm from the goal",
+        text,
+    )
+    rounded = re.search(
+        r"rounded to ([\d.]+)/([\d.]+) m it leaves the limits at ([\d.]+) s and ends (\d+) mm "
+        r"from the goal, and rounded to ([\d.]+)/([\d.]+) m it flips at ([\d.]+) s, leaves the "
+        r"limits at ([\d.]+) s and still tracks, on the other branch, to ([\d.]+) mm",
+        text,
+    )
+    assert case and rounded, "the design notes' sentences on the arms short of the start"
+    index, first, second, reach, flip, limits, final = case.groups()
+
+    base = load_scenario(name="report")
+    report = make_design(base)
+    _assert_shown(float(np.linalg.norm(report.path.value(0.0))), start)
+    base_text = yaml_dump_typed(base)
+    cases = expand_cases(
+        base_text,
+        Variations(
+            random={"plant_link_lengths": UniformRelative(int(fraction) / 100)},
+            samples=int(samples),
+        ),
+        seed=int(seed),
+        sizes=matrix_sizes(report),
+        null_values=report.arm.null_values(),
+    )
+    lengths = cases[int(index)]["plant_link_lengths"]
+    assert repr(lengths[0]).startswith(first) and repr(lengths[1]).startswith(second)
+    _assert_shown(sum(lengths), reach)
+
+    def run(scenario):
+        result = simulate_design(make_design(scenario, where="sweep"))
+        return result.singular_time, result.limits_time, result.metrics()["final_error"] * 1e3
+
+    flipped, left, ended = run(load_case(base_text, cases[int(index)]))
+    assert (flipped, left) == pytest.approx((float(flip), float(limits)))
+    _assert_shown(ended, final)
+    a, b, left_limits, ends, c, d, flips, leaves, tracks = rounded.groups()
+    _, left, ended = run(load_scenario(name="report", text=f"plant_link_lengths: [{a}, {b}]"))
+    assert left == pytest.approx(float(left_limits))
+    _assert_shown(ended, ends)
+    flipped, left, ended = run(load_scenario(name="report", text=f"plant_link_lengths: [{c}, {d}]"))
+    assert (flipped, left) == pytest.approx((float(flips), float(leaves)))
+    _assert_shown(ended, tracks)
+
+
+def _layers():
+    """The design notes' table of modules by layer: {module: its row, 0 at the top}."""
+    text = (DOCS / "design.md").read_text(encoding="utf-8")
+    table = text.split("## Modules by layer", 1)[1].split("\n\n| layer |", 1)[1].split("\n\n")[0]
+    rows = {}
+    for row, (_, cell) in enumerate(_cells("| layer |" + table)):
+        for module in re.findall(r"`(\w+)(?:\.py|/)`", cell):
+            assert module not in rows, f"{module} is in two rows"
+            rows[module] = row
+    return rows
+
+
+def _imports():
+    """Each module of rr_arm (commands/ as one) and the rr_arm modules it imports anywhere."""
+    imports = {}
+    for path in PACKAGE.rglob("*.py"):
+        relative = path.relative_to(PACKAGE)
+        module = relative.parts[0] if len(relative.parts) > 1 else path.stem
+        found = imports.setdefault(module, set())
+        # rr_arm imports its own modules by absolute names only.
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("rr_arm"):
+                parts = node.module.split(".")
+                found.update(parts[1:2] or [alias.name for alias in node.names])
+            elif isinstance(node, ast.Import):
+                found.update(
+                    alias.name.split(".")[1]
+                    for alias in node.names
+                    if alias.name.startswith("rr_arm.")
+                )
+        found.discard(module)
+    return imports
+
+
+def test_the_modules_import_down_the_layers_of_the_design_notes_and_in_no_cycle():
+    rows, imports = _layers(), _imports()
+    assert set(rows) == set(imports)
+    upward = [
+        f"{module} imports {other}"
+        for module, others in imports.items()
+        for other in others
+        if rows[other] > rows[module]
+    ]
+    assert not upward
+    # A cycle is a CycleError.
+    graphlib.TopologicalSorter(imports).prepare()
+    foundations = {module for module, row in rows.items() if row == 0}
+    assert all(imports[module] <= foundations for module in foundations)
+    assert imports["scipy_loop"] == set()
+
+
+def test_the_growth_past_the_goals_period_bound_is_the_margins():
+    text = _words(DOCS / "results.md")
+    match = re.search(
+        r"the goal's bound is T < 2/λ ≈ ([\d.]+) s\. Running the knot period and the control "
+        r"period together at 5/n s, T = ([\d.]+) s converges \(([\d.]+) mm left\), and "
+        r"T = ([\d.]+) s diverges slowly: an oscillation that grows by a factor of ([\d.]+) per "
+        r"sample, the \|1 − Tλ\| of the margins' analysis, to ([\d.]+) mm by 12 s\. "
+        r"T = ([\d.]+) s leaves (\d+) mm",
+        text,
+    )
+    assert match, "the results' sentence on the period past the goal's bound"
+    bound, converging, left, diverging, factor, grown, beyond, leaves = match.groups()
+    runs = {}
+    for shown in (converging, diverging, beyond):
+        period = 5.0 / round(5.0 / float(shown))
+        _assert_shown(period, shown)
+        runs[shown] = simulate(
+            load_scenario(
+                text=f"trajectory: {{knot_period: {period!r}}}\n"
+                f"controller: {{control_period: {period!r}, R: [[0.01, 0], [0, 0.01]]}}\n"
+                "simulation: {duration: 12.0}"
+            )
+        )
+    final = {shown: run.metrics()["final_error"] * 1e3 for shown, run in runs.items()}
+    _assert_shown(final[converging], left)
+    _assert_shown(final[diverging], grown)
+    _assert_shown(final[beyond], leaves)
+    result = runs[diverging]
+    margins = result.margins
+    _assert_shown(2.0 / margins.goal_rate, bound)
+    predicted = growth_per_sample(margins.control_period * margins.goal_rate, 0)
+    _assert_shown(predicted, factor)
+    # The run grows so: the measured distance from the goal, sample by sample.
+    distances = np.linalg.norm(result.measurements - result.goal, axis=1)
+    assert distances[-1] / distances[-2] == pytest.approx(predicted, rel=1e-4)
 
 
 def test_the_readme_delay_bounds_are_what_margins_prints(capsys):
@@ -185,13 +412,18 @@ def test_the_synthesis_times_in_the_results_are_the_committed_benchmarks():
 
 
 def test_the_readme_lcm_commands_are_commands_rr_arm_takes():
+    import shlex
+
     from rr_arm.cli import make_parser
 
     text = README.read_text(encoding="utf-8")
     block = text.split("## On a robot")[1].split("```bash\n")[1].split("```")[0]
-    lines = [line.split("#")[0].strip().rstrip("&").strip() for line in block.splitlines()]
-    commands = [line.split()[1:] for line in lines if line]
-    assert [args[0] for args in commands] == ["driver", "control"]
+    words = [shlex.split(line, comments=True) for line in block.splitlines()]
+    # The driver in the background, the controller, then the driver stopped
+    # (SIGTERM: a background job of a script ignores SIGINT): no driver is left running.
+    assert words[0][-2:] == ["&", "driver=$!"] and words[2] == ["kill", "$driver"]
+    commands = [words[0][:-2], words[1]]
+    assert [args[:2] for args in commands] == [["rr-arm", "driver"], ["rr-arm", "control"]]
     for args in commands:
-        parsed = make_parser().parse_args(args)
+        parsed = make_parser().parse_args(args[1:])
         assert parsed.scenario_name == "report_over_lcm"
