@@ -22,6 +22,9 @@ ANIMATION_STYLE = {**PLOT_STYLE, "axes.grid": False}
 # How far the arm's geometry reaches either side of its links' centre lines (m),
 # at least its joints' and base's radii: what the direction arrows keep clear of.
 ARM_HALF_WIDTH = 0.05
+# The border around a spatial task's drawn geometry and path, as a fraction
+# of their larger extent in the view, each side.
+SPATIAL_MARGIN = 0.06
 
 
 class _RunVisualizer(PlanarSceneGraphVisualizer):
@@ -50,15 +53,37 @@ class _RunVisualizer(PlanarSceneGraphVisualizer):
         self._held.set_data([self._reference[count - 1, 0]], [self._reference[count - 1, 1]])
 
 
-def _arm_at_frames(result, kinematics, view, frame_period):
-    """The arm's links (view coordinates, one k×2 polyline per frame) at every frame's time.
+def _frame_times(result, frame_period):
+    """The times of an animation's frames (s), one every ``frame_period`` up to the run's end."""
+    times = np.arange(0.0, result.time[-1] + 0.5 * frame_period, frame_period)
+    return np.minimum(times, result.time[-1])
+
+
+def _arm_at_frames(result, kinematics, times):
+    """The arm's links (world points, one k×3 polyline per frame) at each of ``times``.
 
     The joint positions are the replay's first-order hold of the logged ones.
     """
-    times = np.arange(0.0, result.time[-1] + 0.5 * frame_period, frame_period)
-    times = np.minimum(times, result.time[-1])
     joints = np.column_stack([np.interp(times, result.time, q) for q in result.joint_positions.T])
-    return [view.world(kinematics.link_points(q)) for q in joints]
+    return [kinematics.link_points(q) for q in joints]
+
+
+def _drawn_extent(diagram, visualizer, geometry, times):
+    """The view box (lower, upper corners) that ``geometry`` covers as drawn at ``times``.
+
+    Each frame is drawn as the recording will draw it, and the box holds
+    every vertex of every patch: the meshes' and shapes' projections, not
+    just the joints.
+    """
+    context = diagram.CreateDefaultContext()
+    own = visualizer.GetMyContextFromRoot(context)
+    vertices = []
+    for time in times:
+        context.SetTime(time)
+        visualizer.draw(own)
+        vertices += [patch.get_path().vertices.copy() for patch in geometry]
+    vertices = np.vstack(vertices)
+    return vertices.min(axis=0), vertices.max(axis=0)
 
 
 def record_animation(
@@ -68,15 +93,17 @@ def record_animation(
 
     The replay diagram is rr_arm.replay.AddJointReplay →
     PlanarSceneGraphVisualizer, with the arm's model geometry seen in its
-    task plane (or, for a spatial task, an oblique projection). The path and
-    the workspace are drawn underneath, the legend below the axes; an
-    oblique view's x, y, z arrows go in a corner that the arm reaches in no
-    frame.
+    task plane. A spatial task is seen square to its motion
+    (``TaskView.facing``: the path at its full extent) and framed on its
+    geometry as drawn in every frame, meshes and all, with a margin. The
+    path and the workspace are drawn underneath, the legend below the axes;
+    a spatial view's x, y, z arrows go in a corner that the arm reaches in
+    no frame.
 
     Args:
         result: a SimulationResult.
         arm_config: the simulated arm's ArmConfig, whose model is drawn.
-        kinematics: its ArmKinematics, to frame the view.
+        kinematics: its ArmKinematics, to choose and frame the view.
         workspace: the shipped 2R's Workspace ring to draw, or None.
         frame_period: time between frames (s).
 
@@ -92,17 +119,26 @@ def record_animation(
 def _record_animation(result, arm_config, kinematics, workspace, frame_period):
     builder = DiagramBuilder()
     scene_graph = AddJointReplay(builder=builder, result=result, arm_config=arm_config)
-    view = TaskView(result.task_coordinates)
-    arms = _arm_at_frames(result, kinematics, view, frame_period)
+    times = _frame_times(result, frame_period)
+    arms_in_world = _arm_at_frames(result, kinematics, times)
+    view = TaskView.facing(
+        result.task_coordinates, path=result.path, arm_points=np.vstack(arms_in_world)
+    )
+    arms = [view.world(points) for points in arms_in_world]
+    path = view.task(result.path)
     if workspace is not None:
         reach = 1.1 * workspace.outer_radius
         xlim, ylim = [-reach, reach], [-reach, reach]
-    else:
-        points = np.vstack([view.task(result.path), *arms])
+    elif view.planar:
+        points = np.vstack([path, *arms])
         low, high = points.min(axis=0), points.max(axis=0)
         half = 0.6 * (high - low).max() + 0.05
         centre = 0.5 * (low + high)
         xlim, ylim = [centre[0] - half, centre[0] + half], [centre[1] - half, centre[1] + half]
+    else:
+        # Square, as the limits framed on the drawn geometry below will be:
+        # the visualizer sizes its figure by their aspect.
+        xlim, ylim = [-1.0, 1.0], [-1.0, 1.0]
     visualizer = builder.AddNamedSystem(
         "visualizer",
         _RunVisualizer(
@@ -117,8 +153,15 @@ def _record_animation(result, arm_config, kinematics, workspace, frame_period):
         ),
     )
     builder.Connect(scene_graph.get_query_output_port(), visualizer.get_geometry_query_input_port())
+    diagram = builder.Build()
     fig, ax = visualizer.fig, visualizer.ax
-    geometry = list(ax.patches)  # Drake's, posed at the start; the arms above stand in for them
+    geometry = list(ax.patches)  # Drake's, posed at one time; the arms above stand in for them
+    if not view.planar:
+        points = np.vstack([*_drawn_extent(diagram, visualizer, geometry, times), path])
+        low, high = points.min(axis=0), points.max(axis=0)
+        half = 0.5 * (1.0 + 2 * SPATIAL_MARGIN) * (high - low).max()
+        centre = 0.5 * (low + high)
+        xlim, ylim = [centre[0] - half, centre[0] + half], [centre[1] - half, centre[1] + half]
     ax.axis("on")
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlim(*xlim)
@@ -127,7 +170,6 @@ def _record_animation(result, arm_config, kinematics, workspace, frame_period):
     ax.set_ylabel(view.labels[1])
     if workspace is not None:
         draw_workspace(ax, workspace)
-    path = view.task(result.path)
     ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOR, lw=2, zorder=-1, label="path")
     ax.plot(*path[0], "s", color=PATH_COLOR, mec="k", ms=8, zorder=-1)
     ax.plot(*view.task(result.goal)[0], "*", color=PATH_COLOR, mec="k", ms=14, zorder=-1)
@@ -147,7 +189,7 @@ def _record_animation(result, arm_config, kinematics, workspace, frame_period):
         bottom=(margins["bottom"] * height + band) / (height + band),
         top=1.0 - (1.0 - margins["top"]) * height / (height + band),
     )
-    # x, y, z arrows of an oblique view, in a corner clear of every frame's arm.
+    # x, y, z arrows of a spatial view, in a corner clear of every frame's arm.
     view.draw_axes(
         ax,
         ignore=geometry,
@@ -155,7 +197,7 @@ def _record_animation(result, arm_config, kinematics, workspace, frame_period):
         avoid_width=ARM_HALF_WIDTH,
     )
 
-    simulator = Simulator(builder.Build())
+    simulator = Simulator(diagram)
     visualizer.start_recording()
     simulator.AdvanceTo(result.time[-1])
     visualizer.stop_recording()

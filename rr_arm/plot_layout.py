@@ -3,10 +3,11 @@
 PLOT_STYLE (grid, font sizes, colours) is set once for every figure; each
 plot function of rr_arm.plotting and rr_arm.study_plots draws under it (``styled``) and puts its
 legends where they cover no data (``place_legend``: the first free spot
-inside the axes, or beside them) and its point labels where they cover no
-other (``label_points``). ``TaskView`` is how a task's coordinates are seen
-in a plane. matplotlib is imported inside functions only, so simulating does
-not pay for it.
+inside the axes, or beside them; ``legend_below``: under them) and its point
+labels where they cover no other (``label_points``); ``plain_log_ticks``
+labels a log axis with plain numbers that do not overlap. ``TaskView`` is
+how a task's coordinates are seen in a plane. matplotlib is imported inside
+functions only, so simulating does not pay for it.
 """
 
 import functools
@@ -252,6 +253,29 @@ def place_legend(
     return legend
 
 
+def legend_below(ax, **kwargs):
+    """Puts ``ax``'s legend under the axes, beneath its tick labels and x label: over nothing.
+
+    For a figure whose data leaves no spot free inside the axes, and beside
+    them a colour bar. The legend hangs a fixed distance (the height of the
+    x axis's labels) below the axes, so a constrained layout that makes
+    room for it keeps it clear of them.
+
+    Args:
+        kwargs: passed to ``ax.legend`` (e.g. ``ncols=``).
+
+    Returns:
+        The Legend.
+    """
+    from matplotlib.transforms import ScaledTranslation
+
+    root = root_figure(ax)
+    root.draw_without_rendering()
+    labels = ax.bbox.y0 - ax.xaxis.get_tightbbox().y0  # pixels under the axes
+    under = ax.transAxes + ScaledTranslation(0.0, -labels / root.dpi, root.dpi_scale_trans)
+    return ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=under, **kwargs)
+
+
 def legend_is_clear(ax):
     """Whether ``ax``'s legend is beside the axes or covers no data inside them."""
     legend = ax.get_legend()
@@ -278,22 +302,90 @@ def place_legends(fig, requests, *, passes=3):
             return
 
 
+# The ticks between powers of ten that a log axis may label, densest first,
+# by their leading digit: plain_log_ticks takes the first whose labels fit.
+LOG_LABEL_DIGITS = ((2, 3, 4, 5, 6, 7, 8, 9), (2, 3, 5), (2, 5), (3,))
+
+
+def plain_log_ticks(ax, *, gap=3.0):
+    """Labels ``ax``'s log axes in plain numbers (0.5, 20, not 5×10⁻¹), none overlapping.
+
+    Each power of ten in view is labelled, and of the ticks between them
+    those of the first of LOG_LABEL_DIGITS whose labels, with the powers',
+    keep ``gap`` points apart along the axis (where none does, the powers
+    alone). Call it once the figure is laid out: it draws the figure to
+    measure the labels.
+    """
+    from matplotlib.ticker import FuncFormatter
+
+    root = root_figure(ax)
+    for axis in (ax.xaxis, ax.yaxis):
+        if axis.get_scale() != "log":
+            continue
+        axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+        for digits in (*LOG_LABEL_DIGITS, ()):
+            axis.set_minor_formatter(FuncFormatter(_digits_label(digits)))
+            root.draw_without_rendering()
+            if not _labels_overlap(axis, gap * root.dpi / 72.0):
+                break
+
+
+def _digits_label(digits):
+    """A tick formatter: the plain number where its leading digit is one of ``digits``."""
+
+    def label(value, _):
+        leading = round(value / 10.0 ** np.floor(np.log10(value) + 1e-9))
+        return f"{value:g}" if leading in digits else ""
+
+    return label
+
+
+def _labels_overlap(axis, gap):
+    """Whether two of ``axis``'s drawn tick labels come within ``gap`` (pixels) along it."""
+    along = 0 if axis.axis_name == "x" else 1
+    # The axis keeps labels for ticks beyond its view too, where none is drawn.
+    low, high = axis.axes.bbox.get_points()[:, along]
+    spans = []
+    for label in axis.get_ticklabels(which="both"):
+        span = tuple(label.get_window_extent().get_points()[:, along])
+        if label.get_visible() and label.get_text() and low <= sum(span) / 2 <= high:
+            spans.append(span)
+    spans.sort()
+    return any(later[0] - earlier[1] < gap for earlier, later in itertools.pairwise(spans))
+
+
 class TaskView:
-    """How a figure looks at an arm: a plane of the world, or an oblique view of a spatial task.
+    """How a figure looks at an arm: a plane of the world, or a view of a spatial task.
 
     For two task coordinates (e.g. x and y), or a ``plane`` named, the view
-    is that plane, its first axis to the right; otherwise an oblique
-    projection seen from the front right and above, z up.
+    is that plane, its first axis to the right; otherwise an orthographic
+    projection seen from ``toward``, world z up where it can be (world y up
+    in a view from above or below). ``TaskView.facing`` picks ``toward``
+    from a run's motion.
 
     Args:
         task_coordinates: the arm's task coordinates, e.g. ("x", "y").
         plane: two world axes to look at, e.g. ("x", "z"), or None.
+        toward: for a spatial task with no plane, the direction from the
+            scene to the eye (world, any length); None: OBLIQUE, from the
+            front right and above.
     """
 
-    # The oblique view's camera: azimuth from +x and elevation (rad).
+    # The default camera of a spatial task: azimuth from +x and elevation (rad).
     AZIMUTH, ELEVATION = np.radians(-60.0), np.radians(22.0)
+    OBLIQUE = np.array(
+        [
+            np.cos(ELEVATION) * np.cos(AZIMUTH),
+            np.cos(ELEVATION) * np.sin(AZIMUTH),
+            np.sin(ELEVATION),
+        ]
+    )
+    # How near (rad) to the vertical a view counts as from above or below,
+    # where world z, seen end on, is too short to be up; and how near to the
+    # horizontal a view counts as from the side.
+    NEAR = np.radians(10.0)
 
-    def __init__(self, task_coordinates, *, plane=None):
+    def __init__(self, task_coordinates, *, plane=None, toward=None):
         # The positions of a pose task: what a figure of the arm shows.
         self.task_coordinates = tuple(a for a in task_coordinates if a in POSITION_AXES)
         self._rows = [POSITION_AXES.index(axis) for axis in self.task_coordinates]
@@ -305,12 +397,51 @@ class TaskView:
             for row, axis in enumerate(plane):
                 self.matrix[row, POSITION_AXES.index(axis)] = 1.0
             self.labels = tuple(f"{axis} (m)" for axis in plane)
+            return
+        toward = self.OBLIQUE if toward is None else np.asarray(toward, dtype=float)
+        toward = toward / np.linalg.norm(toward)
+        up = np.eye(3)[2 if abs(toward[2]) < np.cos(self.NEAR) else 1]
+        up = up - up.dot(toward) * toward
+        up /= np.linalg.norm(up)
+        self.matrix = np.vstack([np.cross(up, toward), up])
+        self.labels = ("view (m); world x, y, z as the arrows show", "")
+
+    @classmethod
+    def facing(cls, task_coordinates, *, path, arm_points):
+        """The view of a run that sees its path's extent and its arm's, or the task's plane.
+
+        A spatial task is seen square to a plane that holds the path's
+        principal direction (so that a straight path is drawn at its full
+        length, however it lies) and, of the directions square to that, the
+        one along which the path and the arm's joint points spread the most
+        (each set weighed by its own covariance). The eye is above the
+        plane, not under the floor, or, where the plane is all but vertical,
+        on OBLIQUE's side of it. A path with no extent (a tool that only
+        turns) is seen square to the plane that best fits the joint points.
+
+        Args:
+            task_coordinates: the arm's task coordinates.
+            path: the path's signals (k×m, m; a pose's quaternion ignored).
+            arm_points: the arm's joint points over the run (j×3, world, m).
+        """
+        view = cls(task_coordinates)
+        if view.planar:
+            return view
+        path = view.positions(path)
+        arm_points = np.atleast_2d(arm_points)
+        path_spread = np.cov(path.T, bias=True)
+        spread = path_spread + np.cov(arm_points.T, bias=True)
+        extents, directions = np.linalg.eigh(path_spread)
+        if extents[-1] > 1e-12:
+            # The two directions square to the path's principal one.
+            square = np.linalg.svd(directions[:, -1:].T)[2][1:].T
+            _, within = np.linalg.eigh(square.T @ spread @ square)
+            normal = square @ within[:, 0]
         else:
-            az, el = self.AZIMUTH, self.ELEVATION
-            right = np.array([-np.sin(az), np.cos(az), 0.0])
-            toward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-            self.matrix = np.vstack([right, np.cross(toward, right)])
-            self.labels = ("oblique view (m)", "")
+            normal = np.linalg.eigh(spread)[1][:, 0]
+        side = np.eye(3)[2] if abs(normal[2]) > np.sin(cls.NEAR) else cls.OBLIQUE
+        toward = normal if normal.dot(side) >= 0 else -normal
+        return cls(task_coordinates, toward=toward)
 
     @property
     def T_VW(self):
@@ -336,7 +467,7 @@ class TaskView:
         return self.world(self.positions(points))
 
     def draw_axes(self, ax, *, length=22.0, ignore=(), avoid=(), avoid_width=0.0):
-        """Draws the world's x, y and z directions in a free corner (oblique views only).
+        """Draws the world's x, y and z directions in a free corner (spatial views only).
 
         The arrows go in the corner of the axes with the most room to the
         data (as Obstacles finds it from ``ignore``, ``avoid`` and

@@ -174,15 +174,27 @@ def _errors_mm(result):
     )
 
 
-def _position_legend_handles(task_coordinates):
+def _holds_knots(result):
+    """Whether ``result``'s law held knots, the report's: a reference x̄ apart from the path.
+
+    Any other law's reference is the path p(t) itself (sampled with the
+    controller, when sampled), which a figure draws once, as the path. A
+    run of no controller of ours (Drake's differential IK, rr_arm.compare)
+    has the path as its reference too.
+    """
+    return result.controller is not None and result.controller.reference == "knots"
+
+
+def _position_legend_handles(task_coordinates, *, held_knot):
     """plot_tracking's position legend: the line styles, then a color per coordinate."""
     from matplotlib.lines import Line2D
 
     styles = [
         Line2D([], [], color="0.3", label="end effector"),
         Line2D([], [], color="0.3", ls="--", lw=1, label="path p(t)"),
-        Line2D([], [], color="0.3", lw=0.8, alpha=0.6, label="held knot x̄"),
     ]
+    if held_knot:
+        styles.append(Line2D([], [], color="0.3", lw=0.8, alpha=0.6, label="held knot x̄"))
     axes = [Line2D([], [], color=AXIS_COLORS[name], lw=3, label=name) for name in task_coordinates]
     return styles + axes
 
@@ -190,6 +202,9 @@ def _position_legend_handles(task_coordinates):
 @styled
 def plot_tracking(rows, *, fig=None):
     """The report's Fig. 3: error, end-effector position and joint angles, one row per run.
+
+    A run whose law held knots (the report's) also has its error to the
+    held knot and the knot drawn; any other's reference is its path.
 
     Args:
         rows: a list of (title, SimulationResult), e.g. R = I and R = 0.1 I.
@@ -205,8 +220,10 @@ def plot_tracking(rows, *, fig=None):
     for (title, result), row_axes in zip(rows, axes, strict=True):
         ax_error, ax_position, ax_joints = row_axes[:3]
         t = result.time
+        held_knot = _holds_knots(result)
         to_reference, to_path = _errors_mm(result)
-        ax_error.plot(t, to_reference, color=REFERENCE_COLOR, label="to the held knot |x − x̄|")
+        if held_knot:
+            ax_error.plot(t, to_reference, color=REFERENCE_COLOR, label="to the held knot |x − x̄|")
         ax_error.plot(t, to_path, color=PATH_COLOR, label="to the path |x − p(t)|")
         ax_error.set_ylabel("displacement error (mm)")
         ax_error.set_title(f"({next(letters)}) displacement error, {title}")
@@ -215,14 +232,15 @@ def plot_tracking(rows, *, fig=None):
             color = AXIS_COLORS[name]
             ax_position.plot(t, result.ee_position[:, axis], color=color)
             ax_position.plot(t, result.path[:, axis], "--", color=color, lw=1, alpha=0.8)
-            ax_position.plot(
-                t,
-                result.reference[:, axis],
-                color=color,
-                lw=0.8,
-                alpha=0.6,
-                drawstyle="steps-post",
-            )
+            if held_knot:
+                ax_position.plot(
+                    t,
+                    result.reference[:, axis],
+                    color=color,
+                    lw=0.8,
+                    alpha=0.6,
+                    drawstyle="steps-post",
+                )
         ax_position.set_ylabel("end-effector position (m)")
         ax_position.set_title(f"({next(letters)}) end-effector position, {title}")
 
@@ -230,7 +248,7 @@ def plot_tracking(rows, *, fig=None):
             ax_joints.plot(t, result.joint_positions[:, joint], label=f"θ{joint + 1}")
         ax_joints.set_ylabel("joint angle (rad)")
         ax_joints.set_title(f"({next(letters)}) joint angles, {title}")
-        handles = _position_legend_handles(result.task.positions)
+        handles = _position_legend_handles(result.task.positions, held_knot=held_knot)
         legends += [
             (ax_error, {}),
             (ax_position, {"handles": handles, "ncols": (2, 1, len(handles))}),
@@ -239,12 +257,13 @@ def plot_tracking(rows, *, fig=None):
         if pose:
             ax_angle = row_axes[3]
             if result.task.has_orientation:
-                ax_angle.plot(
-                    t,
-                    np.degrees(result.task.angle(result.ee_position, result.reference)),
-                    color=REFERENCE_COLOR,
-                    label="to the reference",
-                )
+                if held_knot:
+                    ax_angle.plot(
+                        t,
+                        np.degrees(result.task.angle(result.ee_position, result.reference)),
+                        color=REFERENCE_COLOR,
+                        label="to the reference",
+                    )
                 ax_angle.plot(
                     t,
                     np.degrees(result.task.angle(result.ee_position, result.path)),
@@ -282,9 +301,10 @@ def plot_uncertainty(nominal, mismatched, *, labels=("nominal arm", "mismatched 
         ax_error.plot(
             result.time, to_path, color=color, label=f"{label}: to the path (final {final:.1f} mm)"
         )
-        ax_error.plot(
-            result.time, to_reference, ":", color=color, label=f"{label}: to the held knot"
-        )
+        if _holds_knots(result):
+            ax_error.plot(
+                result.time, to_reference, ":", color=color, label=f"{label}: to the held knot"
+            )
         ee = view.task(result.ee_position)
         ax_plane.plot(ee[:, 0], ee[:, 1], color=color, label=label)
     ax_error.set_yscale("log")

@@ -13,6 +13,7 @@ import numpy as np
 from rr_arm.plot_layout import (
     REFERENCE_COLOR,
     label_points,
+    legend_below,
     new_axes,
     place_legend,
     place_legends,
@@ -186,7 +187,8 @@ def plot_delay_boundary(rows, *, predicted, ax=None):
     ax.set_xlabel("sensor delay d (s)")
     ax.set_ylabel("control period T (ms)")
     ax.set_title("Final error, and the predicted stability boundary")
-    place_legend(ax)
+    # The swept grid fills the axes, and the colour bar is beside them.
+    legend_below(ax, ncols=len(predicted))
     return fig
 
 

@@ -4,6 +4,7 @@ from PIL import Image
 
 from rr_arm.animation import ffmpeg_available
 from rr_arm.cli import main
+from rr_arm.plot_layout import TaskView
 
 
 def test_animate_writes_a_gif_of_at_least_50_frames(tmp_path, capsys):
@@ -77,3 +78,103 @@ def test_the_meshcat_path_is_a_tube_of_its_radius_around_the_path():
     normals = np.cross(b - a, c - a)
     centre_of_ring = points[:50][faces[:, 0] // sides]
     assert (np.einsum("fs,fs->f", normals, a - centre_of_ring) > 0).all()
+
+
+# Joint points spread square to the path, more than the path spreads along
+# it: the plane that best fits the points alone would hide the path.
+_ARM_ACROSS = {
+    "x": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.8], [0.0, 0.6, 0.8], [0.0, -0.6, 0.4]],
+    "y": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.8], [0.6, 0.0, 0.8], [-0.6, 0.0, 0.4]],
+    "z": [[0.0, 0.0, 0.3], [0.8, 0.0, 0.3], [0.8, 0.6, 0.3], [-0.4, -0.6, 0.3]],
+}
+
+
+@pytest.mark.parametrize("axis", "xyz")
+def test_a_spatial_view_draws_a_straight_path_at_its_full_length(axis):
+    direction = np.eye(3)["xyz".index(axis)]
+    path = np.array([0.3, 0.1, 0.4]) + np.linspace(0.0, 0.39, 50)[:, None] * direction
+    view = TaskView.facing(("x", "y", "z"), path=path, arm_points=_ARM_ACROSS[axis])
+    drawn = view.task(path)
+    assert np.linalg.norm(drawn[-1] - drawn[0]) >= 0.99 * 0.39
+    # Orthonormal rows: an orthographic view, which keeps lengths in its plane.
+    np.testing.assert_allclose(view.matrix @ view.matrix.T, np.eye(2), atol=1e-12)
+
+
+def _look_at_every_frame(animation, look):
+    """Draws each frame of ``animation`` as saving it would, and calls ``look(figure)`` on it."""
+    from matplotlib.animation import AbstractMovieWriter
+
+    class Probe(AbstractMovieWriter):
+        def setup(self, fig, outfile, dpi=None):  # abstract in the base class
+            super().setup(fig, outfile, dpi)
+
+        def grab_frame(self, **savefig_kwargs):
+            look(self.fig)
+
+        def finish(self):
+            pass
+
+    animation.save("unused.gif", writer=Probe())
+
+
+@pytest.mark.parametrize(
+    "direction",
+    [np.array([-1.0, 0.0, 0.0]), -TaskView.OBLIQUE],
+    ids=["along -x", "along the default camera's line of sight"],
+)
+def test_a_spatial_animation_shows_the_path_and_all_of_the_arm(tmp_path, direction):
+    # spatial_3r on a base plate 0.45 m in radius, far wider than its joints
+    # reach behind it, making a straight move of 0.39 m from its home tip.
+    # The default camera, which the animation once used, draws the second
+    # move as a point.
+    from importlib.resources import files
+
+    from rr_arm import load_scenario, make_design, simulate_design
+    from rr_arm.animation import record_animation
+    from rr_arm.arm_models import make_arm_model
+
+    urdf = (files("rr_arm") / "models" / "spatial_3r.urdf").read_text()
+    plate = '<cylinder radius="0.04" length="0.02"/>'
+    assert urdf.count(plate) == 1
+    model = tmp_path / "spatial_3r_on_a_plate.urdf"
+    model.write_text(urdf.replace(plate, '<cylinder radius="0.45" length="0.02"/>'))
+    arm = f"arm: {{model: '{model}'}}"
+    kinematics = make_arm_model(load_scenario(name="spatial_3r", text=arm).arm).kinematics()
+    goal = kinematics.forward(kinematics.home_joint_positions) + 0.39 * direction
+    scenario = load_scenario(
+        name="spatial_3r",
+        text=f"{arm}\ntrajectory: {{goal: {goal.tolist()}}}\nsimulation: {{duration: 5.0}}",
+    )
+    design = make_design(scenario)
+    result = simulate_design(design)
+    animation = record_animation(
+        result, arm_config=design.simulated_arm.config, kinematics=design.simulated_kinematics
+    )
+    frames = []
+
+    def look(fig):
+        (ax,) = fig.get_axes()
+        (path,) = [line for line in ax.get_lines() if line.get_label() == "path"]
+        frames.append(
+            {
+                "path": path.get_xydata(),
+                "limits": (ax.get_xlim(), ax.get_ylim()),
+                "patches": [patch.get_path().vertices.copy() for patch in ax.patches],
+            }
+        )
+
+    _look_at_every_frame(animation, look)
+    assert len(frames) >= 5.0 * 25
+    length = np.linalg.norm(result.path[-1, :3] - result.path[0, :3])
+    assert length == pytest.approx(0.39, rel=1e-6)
+    drawn = frames[0]["path"]
+    assert np.linalg.norm(drawn[-1] - drawn[0]) >= 0.99 * length
+    for frame in frames:
+        (x0, x1), (y0, y1) = frame["limits"]
+        # Every drawn patch of the arm, its plate's and links' shapes and all,
+        # inside the axes, clear of their edges.
+        border = 0.02 * (x1 - x0)
+        assert len(frame["patches"]) >= 4
+        for vertices in frame["patches"]:
+            assert (vertices[:, 0] >= x0 + border).all() and (vertices[:, 0] <= x1 - border).all()
+            assert (vertices[:, 1] >= y0 + border).all() and (vertices[:, 1] <= y1 - border).all()

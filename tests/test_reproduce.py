@@ -103,6 +103,23 @@ def test_figure3_has_six_axes_with_units():
     np.testing.assert_allclose(axes[0].get_ylim(), axes[3].get_ylim())
 
 
+@pytest.mark.parametrize(
+    "name, holds_knots",
+    [("report", True), ("feedforward", False), ("redundant_7r_pose", False)],
+)
+def test_figure3_names_a_held_knot_only_where_one_is_drawn(name, holds_knots):
+    result = simulate(load_scenario(name=name, text="simulation: {duration: 1.0}"))
+    fig = plot_tracking([(name, result)])
+    ax_error, ax_position = fig.get_axes()[:2]
+    texts = [text.get_text() for ax in fig.get_axes() for text in ax.get_legend().get_texts()]
+    assert any("held knot" in text or "reference" in text for text in texts) == holds_knots
+    # Beside the run's end effector and path, the held knots (a staircase
+    # per coordinate, and the error to them) and nothing else.
+    coordinates = len(result.task.positions)
+    assert len(ax_position.get_lines()) == (3 if holds_knots else 2) * coordinates
+    assert len(ax_error.get_lines()) == (2 if holds_knots else 1)
+
+
 def test_a_spatial_arm_is_drawn_in_two_world_views_in_metres():
     design = make_design(load_scenario(name="spatial_3r", text="simulation: {duration: 1.0}"))
     result = simulate_design(design)

@@ -1,8 +1,9 @@
 """Write a GIF (and an MP4 where ffmpeg is installed) of the arm following the path.
 
 Simulate one scenario and animate it with Drake's PlanarSceneGraphVisualizer
-in the task plane (an oblique view for a spatial task): the path, the tip's
-trail, the reference and the time. Writes an MP4 beside the GIF where ffmpeg
+in the task plane (for a spatial task, the plane its path and arm move in,
+framed on the arm's drawn geometry): the path, the tip's trail, the
+reference and the time. Writes an MP4 beside the GIF where ffmpeg
 is installed. An --output ending in .html is a Meshcat recording that plays
 offline in a browser.
 """
