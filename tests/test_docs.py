@@ -373,6 +373,12 @@ def test_the_growth_past_the_goals_period_bound_is_the_margins():
     _assert_shown(2.0 / margins.goal_rate, bound)
     predicted = growth_per_sample(margins.control_period * margins.goal_rate, 0)
     _assert_shown(predicted, factor)
+    # Notebook 07 says the same factor of the same run.
+    cells = json.loads((ROOT / "notebooks" / "07_sampling_delay_noise.ipynb").read_text())["cells"]
+    markdown = " ".join(
+        " ".join(cell["source"]) for cell in cells if cell["cell_type"] == "markdown"
+    )
+    assert f"at 0.208 s an error factor of {factor} per sample" in " ".join(markdown.split())
     # The run grows so: the measured distance from the goal, sample by sample.
     distances = np.linalg.norm(result.measurements - result.goal, axis=1)
     assert distances[-1] / distances[-2] == pytest.approx(predicted, rel=1e-4)
