@@ -90,6 +90,8 @@ class ControlRun:
         start_joint_positions: the measured joints it planned from.
         cpu_share: the controller's CPU time over the run's wall-clock time
             (1 is one core busy).
+        realtime: whether the run was paced in real time; if not, its
+            wall-clock times say nothing of latency.
     """
 
     result: object
@@ -103,6 +105,7 @@ class ControlRun:
     ended_by: str | None
     start_joint_positions: np.ndarray
     cpu_share: float = math.nan
+    realtime: bool = True
 
     @property
     def latency(self):
@@ -404,7 +407,8 @@ def run_in_process(scenario, *, say=print, realtime=False):
     simulator = Simulator(diagram)
     pace = RealTime(simulator, rate=1.0 if realtime else 0.0)
     ended_by, cpu_share = _advance(simulator, handles, scenario, pace=pace, say=say)
-    return _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+    run = _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+    return dataclasses.replace(run, realtime=realtime)
 
 
 def _advance(simulator, handles, scenario, *, pace, say):
@@ -472,17 +476,22 @@ def control_summary(run):
     ]
     if "max_orientation_error_to_path" in metrics:
         lines.append(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
-    lines += [
+    statuses = (
+        f"  statuses: {len(run.status_arrivals)} received, {run.statuses_lost} lost of "
+        f"{run.statuses_expected}"
+    )
+    if not run.realtime:
+        return [*lines, statuses, "  in one process, not in real time: no latency to measure"]
+    return [
+        *lines,
         f"  latency, status received → first command on it: {_quantiles(run.latency)}",
         f"  round trip, command sent → first status following it received: {_quantiles(trips)}",
-        f"  statuses: {len(run.status_arrivals)} received, {run.statuses_lost} lost of "
-        f"{run.statuses_expected}",
+        statuses,
         f"  real time: {run.missed_periods} of {len(run.send_time)} commands over half a "
         f"period late; the run ended {1e3 * abs(run.lag):.1f} ms "
         f"{'behind' if run.lag > 0 else 'ahead of'} its schedule; "
         f"CPU {100 * run.cpu_share:.0f}% of one core",
     ]
-    return lines
 
 
 def in_process_run(scenario, run):
@@ -514,6 +523,65 @@ def loop_delay(run, period):
     if not len(trips):
         return 0.0
     return max(math.ceil(float(np.median(trips)) / period - 1e-9) - 1, 0) * period
+
+
+# The faults of the fault study (``fault_study``): the YAML of each run's
+# faults section, none first.
+FAULT_STUDY = (
+    "{}",
+    "{drop: 0.05, seed: 1}",
+    "{drop: 0.2, seed: 1}",
+    "{latency: 0.01}",
+    "{latency: 0.05}",
+)
+
+
+def fault_study(scenario):
+    """The scenario over an in-process link with each of FAULT_STUDY's faults.
+
+    Each run is ``run_in_process`` (no real time, so it is the same on every
+    machine), compared with the fault-free run and, for a latency L each
+    way, with the one-process sampled loop at ``sensor.delay`` 2L, which it
+    should equal.
+
+    Returns:
+        A list of dicts, one per fault: ``faults`` (its YAML), ``max_error_to_path``,
+        ``final_error`` (m), ``more_than_fault_free`` (max, final; m),
+        ``statuses_lost``, ``statuses_expected`` and ``delayed_difference``
+        (m, or None for drops).
+    """
+    from rr_arm.scenario import load_scenario
+
+    rows, fault_free = [], None
+    for faults in FAULT_STUDY:
+        faulty = load_scenario(base=scenario, text=f"faults: {faults}")
+        run = run_in_process(faulty, say=lambda text: None)
+        metrics = run.result.metrics()
+        fault_free = fault_free or metrics
+        delayed = None
+        if faulty.faults.latency > 0:
+            sensor = dataclasses.replace(faulty.sensor, delay=2 * faulty.faults.latency)
+            alone = simulate(
+                dataclasses.replace(planned_from(faulty, run.start_joint_positions), sensor=sensor)
+            )
+            delayed = float(
+                np.abs(run.result.ee_position - alone.measurements[: len(run.result.time)]).max()
+            )
+        rows.append(
+            {
+                "faults": faults,
+                "max_error_to_path": metrics["max_error_to_path"],
+                "final_error": metrics["final_error"],
+                "more_than_fault_free": (
+                    metrics["max_error_to_path"] - fault_free["max_error_to_path"],
+                    metrics["final_error"] - fault_free["final_error"],
+                ),
+                "statuses_lost": run.statuses_lost,
+                "statuses_expected": run.statuses_expected,
+                "delayed_difference": delayed,
+            }
+        )
+    return rows
 
 
 def run_driver(scenario, *, lcm=None, say=print, duration=None):

@@ -21,9 +21,11 @@ from rr_arm.files import write_text_atomically
 
 RESULTS_TABLE = "results-table"
 PERFORMANCE_TABLE = "performance-table"
+LCM_FAULTS_TABLE = "lcm-faults-table"
 COMMANDS = {
     RESULTS_TABLE: "rr-arm compare --markdown docs/results.md",
     PERFORMANCE_TABLE: "rr-arm bench --json docs/benchmarks.json --markdown docs/performance.md",
+    LCM_FAULTS_TABLE: "rr-arm control --in-process --markdown docs/lcm.md",
 }
 # The comparison's numbers as the table shows them: (column, heading, scale, decimals).
 RESULTS_NUMBERS = (
@@ -72,8 +74,51 @@ def results_markdown(rows):
     return _markdown(headings, body, numeric_from=len(RESULTS_LABELS))
 
 
+def lcm_faults_markdown(rows):
+    """The fault study (rr_arm.lcm_runs.fault_study's rows) as a Markdown table, in mm."""
+    body = []
+    for row in rows:
+        more = "—"
+        if row["faults"] != "{}":
+            more_max, more_final = row["more_than_fault_free"]
+            more = f"{more_max * 1e3:+.1f} / {more_final * 1e3:+.2f}"
+        delayed = row["delayed_difference"]
+        body.append(
+            [
+                "none" if row["faults"] == "{}" else f"`{row['faults']}`",
+                f"{row['max_error_to_path'] * 1e3:.1f}",
+                f"{row['final_error'] * 1e3:.2f}",
+                more,
+                f"{row['statuses_lost']} of {row['statuses_expected']}",
+                "—" if delayed is None else _at_most(delayed * 1e3, 1e-9),
+            ]
+        )
+    headings = [
+        "faults",
+        "max error to path (mm)",
+        "final error (mm)",
+        "against no faults, max / final (mm)",
+        "statuses lost",
+        "against one process at sensor.delay 2 × latency (mm)",
+    ]
+    return _markdown(headings, body, numeric_from=1)
+
+
+def _at_most(value, floor):
+    """``value`` to two digits, or "below FLOOR" for what only rounding makes."""
+    return f"below {floor:g}" if abs(value) < floor else f"{value:.1e}"
+
+
 def _ms(stats):
     return f"{stats['median_s'] * 1e3:.1f}"
+
+
+def blas_setting(machine):
+    """The BLAS setting of a benchmark report's ``machine``, as the report prints it."""
+    blas = machine.get("blas")
+    if blas is None:
+        return "its default threads"
+    return f"{blas['threads']} thread(s): {', '.join(blas['libraries'])}"
 
 
 def performance_markdown(report):
@@ -163,7 +208,7 @@ def performance_markdown(report):
     table = _markdown(["what", "median (ms)", "× scipy loop", "notes"], rows, numeric_from=1)
     measured = (
         f"Measured on {machine['cpu_count']} cores, {machine['platform']}, "
-        f"Python {machine['python']}."
+        f"Python {machine['python']}; BLAS at {blas_setting(machine)}."
     )
     return f"{table}\n\n{measured}"
 

@@ -433,3 +433,23 @@ def test_the_readme_lcm_commands_are_commands_rr_arm_takes():
     for args in commands:
         parsed = make_parser().parse_args(args[1:])
         assert parsed.scenario_name == "report_over_lcm"
+
+
+def test_the_lcm_fault_table_is_what_the_fault_study_gives():
+    from rr_arm import load_scenario
+    from rr_arm.lcm_runs import fault_study
+    from rr_arm.tables import LCM_FAULTS_TABLE, lcm_faults_markdown
+
+    committed = _cells(generated_block((DOCS / "lcm.md").read_text("utf-8"), LCM_FAULTS_TABLE))
+    now = _cells(lcm_faults_markdown(fault_study(load_scenario(name="report_over_lcm"))))
+    assert len(committed) == len(now) == 5
+    for old, new in zip(committed, now, strict=True):
+        # The faults, the losses and the one-process agreement as they are;
+        # the distances to their printed precision (the last digit may round
+        # the other way on another machine).
+        assert (old[0], old[4], old[5]) == (new[0], new[4], new[5])
+        for a, b in zip(old[1:4], new[1:4], strict=True):
+            numbers = [re.findall(r"[-+]?[\d.]+", cell) for cell in (a, b)]
+            for x, y in zip(*numbers, strict=True):
+                decimals = len(x.split(".")[1]) if "." in x else 0
+                assert float(x) == pytest.approx(float(y), abs=1.01 * 10.0**-decimals), old[0]

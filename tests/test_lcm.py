@@ -473,3 +473,28 @@ def test_a_controller_plans_from_an_arm_away_from_home(tmp_path):
     assert float(rows[0]["theta1"]) == pytest.approx(0.4)
     final = np.array([float(rows[-1]["x"]), float(rows[-1]["y"])])
     assert np.linalg.norm(final - [-0.5, 0.6]) < 1e-3
+
+
+def test_control_in_process_runs_the_driver_beside_it(tmp_path, capsys):
+    text = "trajectory: {duration: 2.0}\nsimulation: {duration: 3.0}"
+    output = tmp_path / "run.csv"
+    args = ["--scenario-name", "report_over_lcm", "--scenario-text", text]
+    assert main(["control", "--in-process", *args, "--output", str(output)]) == 0
+    out = capsys.readouterr().out
+    assert "statuses: 600 received, 0 lost of 600" in out
+    # Not in real time: no latency is claimed.
+    assert "no latency to measure" in out and "round trip" not in out
+    assert len(output.read_text().splitlines()) == 1 + 300
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--markdown", "docs/lcm.md"], "--markdown: writes the in-process fault study: add"),
+        (["--in-process", "--lcm-log", "x.lcmlog"], "--lcm-log: logs a real link, not an"),
+    ],
+)
+def test_control_in_process_options_that_do_not_go_together(args, message, capsys):
+    assert main(["control", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rr-arm: error: {message}") and err.count("\n") == 1

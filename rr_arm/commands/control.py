@@ -9,14 +9,26 @@ status came for lcm.status_timeout. Writes the run as simulate's CSV plus status
 receive_time and send_time (wall clock, s from the run's start), optionally an LCM log
 of every message (needs the lcm package: pip install 'rr_arm[lcm]') and a
 figure of the run against the same scenario simulated in one process.
+With --in-process the driver runs in the same process, on an in-process
+memq:// bus and not in real time (no network needed); with --markdown too,
+it runs the fault study of docs/lcm.md and rewrites its table.
 """
 
 import contextlib
 from pathlib import Path
 
-from rr_arm.commands.common import Command, FlagError, Output, load
+from rr_arm.commands.common import (
+    Command,
+    FlagError,
+    Output,
+    add_markdown_option,
+    check_markdown,
+    load,
+    write_markdown,
+)
 from rr_arm.lcm_link import LinkLost
-from rr_arm.lcm_runs import control_summary, run_control
+from rr_arm.lcm_runs import control_summary, fault_study, run_control, run_in_process
+from rr_arm.tables import LCM_FAULTS_TABLE, lcm_faults_markdown
 
 
 def add_options(parser):
@@ -30,6 +42,12 @@ def add_options(parser):
         help="a figure of the run: its tracking against the in-process run, the latency "
         "and the statuses lost",
     )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run the scenario's driver in this process too, on memq:// and as fast as it can",
+    )
+    add_markdown_option(parser, "docs/lcm.md")
 
 
 @contextlib.contextmanager
@@ -51,10 +69,27 @@ def _event_log(path):
             log.close()
 
 
+def say(text):
+    print(text, flush=True)
+
+
 def run(args, outputs):
+    if args.markdown is not None and not args.in_process:
+        raise FlagError("--markdown", "writes the in-process fault study: add --in-process")
+    if args.lcm_log is not None and args.in_process:
+        raise FlagError("--lcm-log", "logs a real link, not an in-process one: drop --in-process")
+    check_markdown(args.markdown, LCM_FAULTS_TABLE)
     scenario = load(args, outputs)
-    with _event_log(args.lcm_log) as log:
-        run = run_control(scenario, say=lambda text: print(text, flush=True), lcm_log=log)
+    if args.markdown is not None:
+        table = lcm_faults_markdown(fault_study(scenario))
+        print(table)
+        write_markdown(args.markdown, LCM_FAULTS_TABLE, table)
+        return
+    if args.in_process:
+        run = run_in_process(scenario, say=say)
+    else:
+        with _event_log(args.lcm_log) as log:
+            run = run_control(scenario, say=say, lcm_log=log)
     for line in control_summary(run):
         print(line)
     if args.output is not None:
@@ -84,5 +119,6 @@ COMMAND = Command(
         Output("--output", "file", names=("run.csv",)),
         Output("--lcm-log", "file", names=("run.lcmlog",)),
         Output("--figure", "file", names=("run.png",), suffixes=(".png", ".svg")),
+        Output("--markdown", "file", names=("lcm.md",)),
     ),
 )
