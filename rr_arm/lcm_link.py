@@ -18,6 +18,7 @@ loader reads LcmConfig's field types at run time.
 import dataclasses
 import math
 import re
+import socket
 import time
 
 import numpy as np
@@ -118,6 +119,13 @@ def _check_url(url):
         raise RrArmError(bad)
 
 
+# What to check when messages over UDP multicast do not arrive.
+ROUTE_HINT = (
+    "is there a multicast route (ip route get 239.255.76.67; on the loopback: "
+    "ip route add 224.0.0.0/4 dev lo)"
+)
+
+
 def lcm_url(config):
     """The URL ``config`` names, or Drake's default."""
     return config.url or DEFAULT_LCM_URL
@@ -132,6 +140,7 @@ def make_lcm(config):
     """
     from pydrake.lcm import DrakeLcm
 
+    _check_route(lcm_url(config))
     try:
         return DrakeLcm(lcm_url(config))
     except RuntimeError as e:
@@ -140,6 +149,29 @@ def make_lcm(config):
             f"a udpm:// URL needs a multicast route, e.g. on the loopback: "
             f"ip route add 224.0.0.0/4 dev lo"
         ) from None
+
+
+def _check_route(url):
+    """Raises RrArmError when the kernel has no route for a udpm:// URL's multicast group.
+
+    Without one LCM opens the URL anyway, prints a warning, and no other
+    process hears what this one sends. Connecting a UDP socket looks the
+    route up and sends nothing.
+    """
+    match = re.fullmatch(r"udpm://([\d.]+):(\d+)(?:\?.*)?", url)
+    if match is None:
+        return
+    group, port = match.group(1), int(match.group(2))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect((group, port))
+        except OSError as e:
+            raise RrArmError(
+                f"lcm.url: no route to the multicast group {group} ({e.strerror}), so the "
+                f"driver and the controller would not hear each other; route multicast on the "
+                f"loopback: sudo ip link set lo multicast on && sudo ip route add 224.0.0.0/4 "
+                f"dev lo"
+            ) from None
 
 
 def wall_clock():
@@ -402,7 +434,8 @@ def wait_for_status(lcm, config, *, num_joints):
     if not received:
         raise LinkLost(
             f"no status on {config.status_channel} at {lcm_url(config)} within "
-            f"lcm.startup_timeout = {config.startup_timeout:g} s: is the driver running?"
+            f"lcm.startup_timeout = {config.startup_timeout:g} s: is the driver running"
+            + (f", and {ROUTE_HINT}?" if lcm_url(config).startswith("udpm://") else "?")
         )
     message = received[-1]
     check_num_joints(message, num_joints, channel=config.status_channel)

@@ -498,3 +498,20 @@ def test_control_in_process_options_that_do_not_go_together(args, message, capsy
     assert main(["control", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"rr-arm: error: {message}") and err.count("\n") == 1
+
+
+@needs_namespace
+@pytest.mark.parametrize("command", ["driver", "control"])
+def test_without_a_multicast_route_each_side_says_so_in_one_line(command):
+    # Loopback up, no route: LCM would open the URL, warn, and hear nothing.
+    completed = subprocess.run(
+        ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$0" "$@"']
+        + [sys.executable, "-m", "rr_arm", command, "--scenario-name", "report_over_lcm"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert completed.returncode == 2
+    assert completed.stderr.count("\n") == 1 and completed.stdout == ""
+    assert "lcm.url: no route to the multicast group 239.255.76.67" in completed.stderr
+    assert "ip route add 224.0.0.0/4 dev lo" in completed.stderr
