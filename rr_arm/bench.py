@@ -29,6 +29,7 @@ import numpy as np
 
 from rr_arm import caches
 from rr_arm.errors import RrArmError
+from rr_arm.tables import blas_setting
 
 IMPLEMENTATIONS = ("leaf_system", "compiled")
 # What a single timed run makes afresh: the law (its gains). The arm's model
@@ -321,18 +322,65 @@ STAGES = (
 )
 
 
-def run_benchmarks(*, repeats=9, cold_starts=7, quick=False, progress=None):
-    """Runs every measurement; returns a JSON-ready dict.
+# The environment variables that set a BLAS's threads when it loads: what
+# the fresh processes of the cold starts get.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
+
+def run_benchmarks(*, repeats=9, cold_starts=7, quick=False, progress=None, blas_threads=1):
+    """Runs every measurement with the BLAS libraries at ``blas_threads``; a JSON-ready dict.
+
+    numpy's and scipy's BLAS (each wheel brings its own OpenBLAS) are held
+    at ``blas_threads`` for both sides of every ratio, rr_arm's runs and the
+    scipy loop alike: a multi-threaded BLAS spinning on a loaded machine
+    takes milliseconds for a 4×4 solve, and the ratios would measure that.
     ``progress`` is called with the name of each of STAGES as it ends, or None.
     """
-    done = progress or (lambda stage: None)
     try:
-        from rr_arm.scipy_loop import run as scipy_loop
+        from threadpoolctl import threadpool_info, threadpool_limits
+    except ImportError:
+        raise RrArmError(
+            "rr-arm bench: holding the BLAS threads needs threadpoolctl: "
+            "pip install 'rr_arm[bench]'"
+        ) from None
+    # The limits hold the libraries loaded when they are set: scipy's
+    # OpenBLAS, beside numpy's, is loaded first.
+    _import_scipy_loop()
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        report = _run_benchmarks(
+            repeats=repeats,
+            cold_starts=cold_starts,
+            quick=quick,
+            progress=progress,
+            blas_threads=blas_threads,
+        )
+        report["machine"]["blas"] = {
+            "threads": blas_threads,
+            "libraries": sorted(
+                {
+                    f"{info['internal_api']} {info['version']} ({info['num_threads']} threads)"
+                    for info in threadpool_info()
+                    if info["user_api"] == "blas"
+                }
+            ),
+        }
+    return report
+
+
+def _import_scipy_loop():
+    """rr_arm.scipy_loop's run, the baseline, with scipy's modules loaded."""
+    try:
+        from rr_arm.scipy_loop import run
     except ImportError:
         raise RrArmError(
             "rr-arm bench: the scipy baseline needs scipy: pip install 'rr_arm[bench]'"
         ) from None
+    return run
+
+
+def _run_benchmarks(*, repeats, cold_starts, quick, progress, blas_threads):
+    done = progress or (lambda stage: None)
+    scipy_loop = _import_scipy_loop()
     from rr_arm.controller import ControllerConfig
     from rr_arm.design import make_design
     from rr_arm.executors import InlineExecutor, default_executor
@@ -451,7 +499,11 @@ def run_benchmarks(*, repeats=9, cold_starts=7, quick=False, progress=None):
     cold = []
     for _ in range(cold_starts):
         completed = subprocess.run(
-            [sys.executable, "-c", _COLD_START], capture_output=True, text=True, check=True
+            [sys.executable, "-c", _COLD_START],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, **dict.fromkeys(BLAS_THREAD_VARIABLES, str(blas_threads))},
         )
         cold.append(float(completed.stdout.strip().splitlines()[-1]))
     done(STAGES[6])
@@ -490,7 +542,8 @@ def format_benchmarks(report):
 
     machine = report["machine"]
     lines = [
-        f"machine: {machine['cpu_count']} cores, {machine['platform']}, Python {machine['python']}"
+        f"machine: {machine['cpu_count']} cores, {machine['platform']}, Python {machine['python']}",
+        f"BLAS: held at {blas_setting(machine)} for every run, rr_arm's and the scipy loop's",
     ]
     for name, stats in report["simulate_report"].items():
         c_ratio = stats["ratio_to_c_loop"]

@@ -38,12 +38,23 @@ def test_quick_bench_reports_every_field(tmp_path, capsys):
         assert set(by_implementation) == set(IMPLEMENTATIONS)
     assert STATS <= set(report["cold_start_import_to_first_simulate"])
     assert report["machine"]["cpu_count"] >= 1
+    # Every BLAS that numpy and scipy loaded ran on one thread, as the report says.
+    blas = report["machine"]["blas"]
+    assert blas["threads"] == 1 and blas["libraries"]
+    assert all(library.endswith("(1 threads)") for library in blas["libraries"])
     if shutil.which("cc") or shutil.which("gcc"):
         # The C loop runs the same closed loop: its tip ends where scipy's does.
         _, ee, _ = run()
         np.testing.assert_allclose(report["c_loop"]["final_tip"], ee[-1], atol=1e-6)
     out = capsys.readouterr().out
     assert "the scipy loop" in out and "Monte Carlo" in out
+    assert "BLAS: held at 1 thread(s): openblas" in out
+
+
+def test_the_blas_threads_are_a_count_in_range(capsys):
+    assert main(["bench", "--quick", "--blas-threads", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err == "rr-arm: error: --blas-threads: must lie in [1, 256], got 0\n"
 
 
 def test_the_scipy_loop_at_the_bench_tolerance_is_the_same_closed_loop():

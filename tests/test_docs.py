@@ -453,3 +453,14 @@ def test_the_lcm_fault_table_is_what_the_fault_study_gives():
             for x, y in zip(*numbers, strict=True):
                 decimals = len(x.split(".")[1]) if "." in x else 0
                 assert float(x) == pytest.approx(float(y), abs=1.01 * 10.0**-decimals), old[0]
+
+
+def test_the_cold_start_in_the_performance_notes_is_the_committed_benchmarks():
+    report = json.loads((DOCS / "benchmarks.json").read_text())
+    text = " ".join((DOCS / "performance.md").read_text("utf-8").split())
+    (shown,) = re.findall(r"the table's cold start, about ([\d.]+) s here", text)
+    cold = report["cold_start_import_to_first_simulate"]["median_s"]
+    assert float(shown) == round(cold, 1)
+    # Every ratio was measured on the BLAS threads the page says.
+    assert report["machine"]["blas"]["threads"] == 1
+    assert "holds both libraries at one thread for every run" in text

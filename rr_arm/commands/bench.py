@@ -28,6 +28,14 @@ def add_options(parser):
     )
     parser.add_argument("--cold-starts", type=int, default=7, help="fresh processes (default 7)")
     parser.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats, 1 cold start")
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        metavar="N",
+        help="the threads numpy's and scipy's BLAS may use, for every run (default 1: a "
+        "multi-threaded BLAS spins on a loaded machine)",
+    )
 
 
 def run(args, outputs):
@@ -38,13 +46,21 @@ def run(args, outputs):
         raise FlagError(
             "--markdown", "takes a full run's numbers, not a --quick smoke run's; drop --quick"
         )
-    for flag, value in (("--repeats", args.repeats), ("--cold-starts", args.cold_starts)):
-        if not 1 <= value <= 1000:
-            raise FlagError(flag, f"must lie in [1, 1000], got {value}")
+    for flag, value, most in (
+        ("--repeats", args.repeats, 1000),
+        ("--cold-starts", args.cold_starts, 1000),
+        ("--blas-threads", args.blas_threads, 256),
+    ):
+        if not 1 <= value <= most:
+            raise FlagError(flag, f"must lie in [1, {most}], got {value}")
     repeats, cold_starts = (2, 1) if args.quick else (args.repeats, args.cold_starts)
     with progress("bench", "measurement", total=len(STAGES)) as update:
         report = run_benchmarks(
-            repeats=repeats, cold_starts=cold_starts, quick=args.quick, progress=update
+            repeats=repeats,
+            cold_starts=cold_starts,
+            quick=args.quick,
+            progress=update,
+            blas_threads=args.blas_threads,
         )
     print(format_benchmarks(report))
     if args.json is not None:
