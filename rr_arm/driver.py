@@ -13,10 +13,15 @@ StateInterpolatorWithDiscreteDerivative of θ_c. The dynamic arm is the
 MultibodyPlant with mass of rr_arm.dynamic_arm, whose
 InverseDynamicsController tracks that interpolated state [θ_c, θ̇_c].
 
+The CheckedChannel passes on only commands for the arm's joints, finite,
+within its joint limits and from one controller (OneSender); what it
+refuses never reaches the arm, so that the arm's status stays finite.
 CommandHold holds the arm still (at its position then) when no new command
-has arrived for ``lcm.command_timeout``, and says so; the arm follows the
-commands again when they resume. Until the first command it holds the arm
-where it starts: its home pose plus ``initial_joint_offset``.
+has arrived for ``lcm.command_timeout``, or at once when a second
+controller is on the command channel, and says so; the arm follows the
+commands again when they resume (from one controller, once the channel has
+been quiet for ``lcm.command_timeout``). Until the first command it holds
+the arm where it starts: its home pose plus ``initial_joint_offset``.
 
 Faults, on purpose (FaultConfig, seeded; without any, the FaultyLinks are
 left out): a fraction of the commands the driver receives and of the
@@ -44,6 +49,7 @@ from rr_arm.lcm_link import (
     POLL_PERIOD,
     CheckedChannel,
     WallClock,
+    checked_commands,
     lcm_url,
     make_publisher,
 )
@@ -213,18 +219,23 @@ class CommandHold(LeafSystem):
     0 before any command), ``position_measured`` (n). Output
     ``position_target`` (n). Every POLL_PERIOD: a new stamp makes it follow
     the command; no new stamp for ``timeout`` holds the target at the
-    measured position then. It starts held, at ``initial_positions``.
-    ``say(text)`` hears of each change.
+    measured position then, and so does, at once, a second controller on
+    ``commands`` (a CheckedChannel, whose conflict lasts until the channel
+    goes quiet). It starts held, at ``initial_positions``. ``say(text)``
+    hears of each change; a hold for want of commands names what
+    ``commands`` refused, if anything.
     """
 
-    def __init__(self, *, num_joints, timeout, initial_positions, say):
+    def __init__(self, *, num_joints, timeout, initial_positions, say, commands=None):
         super().__init__()
         self._n, self._timeout, self._say = num_joints, timeout, say
+        self._commands = commands
         self._commanded = self.DeclareVectorInputPort("position_commanded", num_joints)
         self._stamp = self.DeclareVectorInputPort("stamp", 1)
         self._measured = self.DeclareVectorInputPort("position_measured", num_joints)
-        # [last stamp, context time it changed, held (0/1), held position (n)]
-        initial = np.r_[0.0, 0.0, 1.0, initial_positions]
+        # [last stamp, context time it changed, held (0/1), held for a second
+        # controller (0/1), held position (n)]
+        initial = np.r_[0.0, 0.0, 1.0, 0.0, initial_positions]
         self._state = self.DeclareDiscreteState(initial)
         # The target follows the command at once, the measured position only
         # at an update: no feedthrough from the arm, which it drives.
@@ -251,25 +262,38 @@ class CommandHold(LeafSystem):
     def _output(self, context, output):
         state = context.get_discrete_state(self._state).value()
         if state[2]:
-            output.SetFromVector(state[3:])
+            output.SetFromVector(state[4:])
         else:
             output.SetFromVector(self._commanded.Eval(context))
 
     def _update(self, context, discrete_state):
         state = context.get_discrete_state(self._state).value().copy()
         stamp, now = self._stamp.Eval(context)[0], context.get_time()
-        if stamp != state[0] and stamp > 0.0:
+        conflict = None if self._commands is None else self._commands.conflict
+        if conflict is not None:
+            if not state[3]:
+                state[2:4] = 1.0
+                state[4:] = self._measured.Eval(context)
+                self._say(
+                    f"t = {now:.3f} s: {conflict}; holding the arm and refusing commands until "
+                    f"none has come for {self._timeout:g} s"
+                )
+        elif stamp != state[0] and stamp > 0.0:
             if state[2]:
                 self._say(f"t = {now:.3f} s: commands arriving; following them")
-            state[:3] = [stamp, now, 0.0]
-        elif not state[2] and now - state[1] > self._timeout:
-            state[2] = 1.0
-            state[3:] = self._measured.Eval(context)
-            self.holds += 1
-            self._say(
-                f"t = {now:.3f} s: no command for {now - state[1]:.3f} s "
-                f"(lcm.command_timeout {self._timeout:g} s); holding the arm"
-            )
+            state[:4] = [stamp, now, 0.0, 0.0]
+        else:
+            state[3] = 0.0
+            if not state[2] and now - state[1] > self._timeout:
+                state[2] = 1.0
+                state[4:] = self._measured.Eval(context)
+                self.holds += 1
+                refusal = None if self._commands is None else self._commands.refusal
+                self._say(
+                    f"t = {now:.3f} s: no command for {now - state[1]:.3f} s "
+                    f"(lcm.command_timeout {self._timeout:g} s); holding the arm"
+                    + (f"; {refusal}" if refusal else "")
+                )
         discrete_state.set_value(self._state, state)
 
     def is_held(self, context):
@@ -303,7 +327,7 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     Returns:
         An ArmDriver.
     """
-    from drake import lcmt_iiwa_command, lcmt_iiwa_status
+    from drake import lcmt_iiwa_status
     from pydrake.manipulation import IiwaCommandReceiver, IiwaControlMode, IiwaStatusSender
     from pydrake.systems.lcm import LcmInterfaceSystem
     from pydrake.systems.primitives import (
@@ -320,8 +344,14 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     start = design.initial_joint_positions
     period = lcm_config.status_period
     command_period = design.controller.control_period or period
-    commands = CheckedChannel(
-        lcm, lcm_config.command_channel, lcmt_iiwa_command, num_joints=n, say=say
+    arm = design.simulated_kinematics
+    commands = checked_commands(
+        lcm,
+        lcm_config,
+        num_joints=n,
+        control_period=design.controller.control_period,
+        limits=(arm.lower_limits, arm.upper_limits),
+        say=say,
     )
     builder.AddNamedSystem("checked_command_lcm", LcmInterfaceSystem(commands.lcm))
     subscriber = builder.AddNamedSystem("command_subscriber", commands.subscriber())
@@ -343,7 +373,8 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
             num_joints=n,
             timeout=lcm_config.command_timeout,
             initial_positions=start,
-            say=lambda text: say(text + (f"; {commands.refusal}" if commands.refusal else "")),
+            say=say,
+            commands=commands,
         ),
     )
     builder.Connect(command.get_output_port(0), hold.GetInputPort("stamp"))

@@ -8,6 +8,12 @@ whatever driver publishes the status of rr_arm.lcm_link's contract
         → the law (sampled every control period) → u → Integrator
         → PeriodEnd → IiwaCommandSender → LcmPublisherSystem(command)
 
+It hears its own command channel too, behind a CheckedChannel of its own
+whose messages go nowhere: a second controller's commands there, or a
+second driver's statuses on the status channel, end the run as the next
+command goes out (OneSenderWatch), since the loop would close through
+whichever it heard.
+
 ``run_control`` waits for the first status and plans from the joints it
 measures: the path starts at the tool's pose there, wherever the arm is (a controller
 started away from home, or restarted mid-run, goes from where the arm is to
@@ -31,8 +37,10 @@ from pydrake.systems.framework import LeafSystem
 from rr_arm.lcm_link import (
     PUBLISH_OFFSET,
     CheckedChannel,
+    OneSenderWatch,
     StaleLink,
     WallClock,
+    checked_commands,
     checked_status,
     make_publisher,
     wall_clock,
@@ -101,9 +109,13 @@ class LcmController:
     recorder: LinkRecorder
     stale: StaleLink
     status: CheckedChannel
+    commands: CheckedChannel
+    watch: OneSenderWatch
 
 
-def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_positions, status=None):
+def AddLcmController(
+    *, builder, design, lcm, lcm_config, initial_joint_positions, status=None, commands=None
+):
     """Adds the controller's side of the contract to ``builder``, on ``lcm`` (module docstring).
 
     Args:
@@ -117,6 +129,9 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
         status: the status channel behind its check
             (rr_arm.lcm_link.checked_status), made before the first status
             arrived so that the run starts with it; None makes one.
+        commands: the command channel behind its check
+            (rr_arm.lcm_link.checked_commands), heard for a second
+            controller; None makes one.
 
     Returns:
         An LcmController.
@@ -132,6 +147,10 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
     period = design.controller.control_period
     n = design.kinematics.num_joints
     status = status or checked_status(lcm, lcm_config, num_joints=n)
+    commands = commands or checked_commands(lcm, lcm_config, num_joints=n, control_period=period)
+    watch = builder.AddNamedSystem(
+        "sender_watchdog", OneSenderWatch([status, commands], period=period)
+    )
     builder.AddNamedSystem("checked_status_lcm", LcmInterfaceSystem(status.lcm))
     subscriber = builder.AddNamedSystem("status_subscriber", status.subscriber())
     receiver = builder.AddNamedSystem("status_receiver", IiwaStatusReceiver(n))
@@ -187,4 +206,4 @@ def AddLcmController(*, builder, design, lcm, lcm_config, initial_joint_position
         ("position_sent", ahead.get_output_port()),
     ):
         builder.Connect(port, recorder.GetInputPort(name))
-    return LcmController(law, recorder, stale, status)
+    return LcmController(law, recorder, stale, status, commands, watch)

@@ -19,6 +19,7 @@ import dataclasses
 import math
 import re
 import socket
+import struct
 import time
 
 import numpy as np
@@ -41,6 +42,15 @@ PUBLISH_OFFSET = 1e-4
 # The bounds of the contract's periods and timeouts (s).
 MIN_STATUS_PERIOD = 1e-3
 MAX_TIMEOUT = 60.0
+# One sender stamps its messages a whole number of its periods apart; a
+# stamp further than this (in periods) from that grid is another sender's.
+# Any value below one half tells two senders apart whatever their phase; a
+# tenth leaves room for a driver whose clock jitters.
+STAMP_TOLERANCE = 0.1
+# The kernel receive buffer a udpm:// link asks for (bytes; Linux doubles
+# it, up to net.core.rmem_max). Below 256 KiB, LCM prints a warning of
+# seven lines when a message larger than the buffer arrives.
+RECEIVE_BUFFER_BYTES = 262144
 
 
 @dataclasses.dataclass
@@ -57,11 +67,14 @@ class LcmConfig:
     # publishes every 5 ms. Allowed range [0.001, 1].
     status_period: float = 0.005
     # The driver holds the arm still when no new command has arrived for
-    # this long (s). Allowed range (0, 60].
-    command_timeout: float = 0.2
+    # this long (s). Allowed range (0, 60], more than the control period.
+    # A machine busy with other work delayed a controller's commands by up
+    # to 0.15 s (docs/lcm.md): this is three times that, so that such a
+    # delay does not hold the arm mid-run.
+    command_timeout: float = 0.5
     # The controller stops commanding and exits when no new status (a new
     # utime) has come for this long (s). Allowed range (0, 60], more than
-    # status_period.
+    # status_period. Kept short: until then it commands on the last status.
     status_timeout: float = 0.2
     # How long the controller waits for the driver's first status when it
     # starts (s): a driver started at the same time takes a few seconds to
@@ -96,17 +109,25 @@ def check_lcm_config(config):
 
 
 def _check_url(url):
-    """Raises RrArmError unless ``url`` is memq:// or udpm://GROUP:PORT[?ttl=N], GROUP multicast."""
+    """Raises RrArmError unless ``url`` is memq:// or udpm://GROUP:PORT[?ttl=N], GROUP multicast.
+
+    Only plain decimal numbers: LCM reads the group with inet_aton and the
+    port and TTL with strtol, which take a leading 0 for octal and 0x for
+    hex, so that 0224.255.76.67 is the unicast address 148.255.76.67.
+    """
     bad = (
         f"lcm.url: must be null, memq:// or udpm://GROUP:PORT?ttl=N with GROUP a multicast "
-        f"address (224.0.0.0 to 239.255.255.255), PORT in [1, 65535] and N in [0, 255], "
-        f"got {shown(url)}"
+        f"address (224.0.0.0 to 239.255.255.255) in four decimal parts, PORT in [1, 65535] "
+        f"and N in [0, 255], without leading zeros, got {shown(url)}"
     )
     if not isinstance(url, str):
         raise RrArmError(bad)
     if url == "memq://":
         return
-    match = re.fullmatch(r"udpm://(\d+)\.(\d+)\.(\d+)\.(\d+):(\d+)(?:\?ttl=(\d+))?", url)
+    number = r"(0|[1-9]\d{0,4})"
+    match = re.fullmatch(
+        rf"udpm://{number}\.{number}\.{number}\.{number}:{number}(?:\?ttl={number})?", url
+    )
     if match is None:
         raise RrArmError(bad)
     *octets, port, ttl = match.groups()
@@ -140,9 +161,12 @@ def make_lcm(config):
     """
     from pydrake.lcm import DrakeLcm
 
-    _check_route(lcm_url(config))
+    url = lcm_url(config)
+    _check_route(url)
+    if url.startswith("udpm://"):
+        url += f"{'&' if '?' in url else '?'}recv_buf_size={RECEIVE_BUFFER_BYTES}"
     try:
-        return DrakeLcm(lcm_url(config))
+        return DrakeLcm(url)
     except RuntimeError as e:
         raise RrArmError(
             f"lcm.url: LCM cannot open {shown(lcm_url(config))} ({' '.join(str(e).split())}); "
@@ -275,16 +299,10 @@ def status_message(joint_positions, *, utime):
     n = len(joint_positions)
     message = lcmt_iiwa_status()
     message.utime, message.num_joints = int(utime), n
+    for field in _STATUS_FIELDS:
+        setattr(message, field, [0.0] * n)
     message.joint_position_measured = [float(q) for q in joint_positions]
     message.joint_position_commanded = list(message.joint_position_measured)
-    for field in (
-        "joint_velocity_estimated",
-        "joint_position_ipo",
-        "joint_torque_measured",
-        "joint_torque_commanded",
-        "joint_torque_external",
-    ):
-        setattr(message, field, [0.0] * n)
     return message
 
 
@@ -309,30 +327,135 @@ def make_publisher(channel, message_type, lcm, *, period):
     )
 
 
-class CheckedChannel:
-    """One channel's messages, passed on only when they fit the arm: its own bus behind a check.
+def command_message(joint_positions, *, utime):
+    """An lcmt_iiwa_command to ``joint_positions``, without torques, made at ``utime`` (µs)."""
+    from drake import lcmt_iiwa_command
 
-    Drake's IiwaStatusReceiver and IiwaCommandReceiver abort the process on
-    a message for another number of joints. This relay hears ``channel`` on
-    ``lcm`` and publishes each message that decodes as ``message_type`` and
-    is for ``num_joints`` joints on a bus of its own (``self.lcm``, memq://),
-    where the receivers' LcmSubscriberSystem (``subscriber()``) listens;
-    any other message is refused, counted and named in ``refusal`` (and to
-    ``say``: the first, and every thousandth); ``on_message`` hears each
-    message passed on, decoded (one decode for both). Its relay is Python:
-    hand ``lcm``'s messages on with a PythonLcmInterface, and ``self.lcm``'s
-    with Drake's LcmInterfaceSystem.
+    message = lcmt_iiwa_command()
+    message.utime, message.num_joints = int(utime), len(joint_positions)
+    message.joint_position = [float(q) for q in joint_positions]
+    message.num_torques, message.joint_torque = 0, []
+    return message
+
+
+class OneSender:
+    """Tells from the stamps on a channel when a second sender is on it.
+
+    One sender (a driver of its statuses, a controller of its commands)
+    stamps its messages a whole number of its periods apart, each later
+    than the one before (WallClock). A new stamp before the newest, or off
+    that grid by more than STAMP_TOLERANCE periods, is another sender's:
+    ``conflict`` says so from then on, until no message at all has come for
+    ``quiet`` seconds, after which the next one starts afresh. So does a
+    stamp more than ``quiet`` after the newest, where a receiver would have
+    timed out on the old stream (a driver's status frozen, or held before
+    its first delivery by a latency fault): a second sender's stamps still
+    go back then, or off the grid.
+
+    Args:
+        channel: the channel's name.
+        sender: who sends on it ("driver", "controller").
+        message: what one message is ("status", "command").
+        period: the sender's period (s), or None where it is not known:
+            then only a stamp going back tells.
+        period_name: the scenario field that gives ``period``.
+        quiet: how long the channel must stay quiet to start afresh (s).
     """
 
-    def __init__(self, lcm, channel, message_type, *, num_joints, say=None, on_message=None):
+    def __init__(self, *, channel, sender, message, period, period_name, quiet):
+        self.second = f"another {sender} is on {channel}"
+        self._message, self._period, self._period_name = message, period, period_name
+        self._quiet = quiet
+        self.conflict = None
+        self._newest, self._heard = None, -math.inf
+
+    def hear(self, utime, now):
+        """Takes a stamp (µs) heard at ``now`` (monotonic, s); whether it is the one sender's."""
+        if now - self._heard > self._quiet:
+            self.conflict, self._newest = None, None
+        self._heard = now
+        if self.conflict is not None:
+            return False
+        if self._newest is None or utime - self._newest > 1e6 * self._quiet:
+            self._newest = utime
+            return True
+        gap = 1e-6 * (utime - self._newest)
+        if gap == 0:
+            return True
+        if gap < 0:
+            self.conflict = (
+                f"{self.second}: a {self._message} stamped {-1e3 * gap:.3f} ms before the newest"
+            )
+            return False
+        if self._period is not None:
+            periods = gap / self._period
+            if round(periods) < 1 or abs(periods - round(periods)) > STAMP_TOLERANCE:
+                self.conflict = (
+                    f"{self.second} (or its period is not {self._period_name}, "
+                    f"{1e3 * self._period:g} ms): a {self._message} stamped {1e3 * gap:.3f} ms "
+                    f"after the newest, not a whole number of periods"
+                )
+                return False
+        self._newest = utime
+        return True
+
+
+class CheckedChannel:
+    """One channel's messages, passed on only when they fit the arm and come from one sender.
+
+    Drake's IiwaStatusReceiver and IiwaCommandReceiver abort the process on
+    a message for another number of joints, and the arm's plant on a
+    command that is not finite. This relay hears ``channel`` on ``lcm`` and
+    publishes a message on a bus of its own (``self.lcm``, memq://), where
+    the receivers' LcmSubscriberSystem (``subscriber()``) listens, only if
+    it is a ``message_type`` of the length one for ``num_joints`` joints
+    has (checked before it is decoded), every value in it is finite, its
+    positions lie within ``limits`` (if any) and its stamp is its sender's
+    (OneSender, if any). Any other message is refused, counted and named in
+    ``refusal`` (and to ``say``: the first, and every thousandth, but for
+    those refused while a second sender is on the channel, which its owner
+    says: ``conflict``); ``on_message`` hears each message passed on,
+    decoded (one decode for both). Its relay is Python: hand ``lcm``'s
+    messages on with a PythonLcmInterface, and ``self.lcm``'s with Drake's
+    LcmInterfaceSystem.
+
+    Args:
+        limits: (lower, upper) bounds of a command's joint positions, or None.
+        sender: the OneSender of the channel's stamps, or None.
+    """
+
+    def __init__(
+        self,
+        lcm,
+        channel,
+        message_type,
+        *,
+        num_joints,
+        limits=None,
+        sender=None,
+        say=None,
+        on_message=None,
+    ):
         from pydrake.lcm import DrakeLcm
 
         self.lcm = DrakeLcm("memq://")
         self.channel, self.num_joints = channel, num_joints
         self._type, self._say, self._on_message = message_type, say, on_message
+        self._limits, self._sender = limits, sender
+        self._sizes = _encoded_sizes(message_type, num_joints)
         self.refused, self.refusal = 0, None
         self._last = None
         lcm.Subscribe(channel, self._relay)
+
+    @property
+    def conflict(self):
+        """What told a second sender on the channel apart, while it is there; or None."""
+        return None if self._sender is None else self._sender.conflict
+
+    @property
+    def second(self):
+        """Who a second sender would be, as ``conflict`` begins ("another driver is on …")."""
+        return None if self._sender is None else self._sender.second
 
     def subscriber(self):
         """The LcmSubscriberSystem of the checked messages (C++ messages)."""
@@ -340,92 +463,183 @@ class CheckedChannel:
 
     def _relay(self, data):
         # Called from LCM's C code: it must not raise.
-        try:
-            message = self._type.decode(data)
-        except Exception:
-            return self._refuse(f"a message that is not an {self._type.__name__}")
-        n = self.num_joints
-        lengths = {len(getattr(message, name)) for name in _JOINT_FIELDS[self._type.__name__]}
-        torques = getattr(message, "num_torques", 0)
-        if message.num_joints != n or lengths != {n} or torques not in (0, n):
-            return self._refuse(f"a message for {message.num_joints} joints; the arm has {n}")
+        message, why = self._check(data)
+        if why is not None:
+            return self._refuse(why, said=self.conflict is None)
         self._last = data
         self.lcm.Publish(self.channel, data)
         if self._on_message is not None:
             self._on_message(message)
+
+    def _check(self, data):
+        """(the message, None) if ``data`` is passed on, else (None, why not)."""
+        message, why = _fitted(data, self._type, self.num_joints, self._sizes)
+        if why is not None:
+            return None, why
+        if self._limits is not None:
+            lower, upper = self._limits
+            for i, q in enumerate(message.joint_position):
+                if not lower[i] <= q <= upper[i]:
+                    return None, (
+                        f"a command of joint_position[{i}] = {q:.6g}, outside its limits "
+                        f"[{lower[i]:.6g}, {upper[i]:.6g}]"
+                    )
+        if self._sender is not None and not self._sender.hear(message.utime, time.monotonic()):
+            return None, f"one while {self._sender.second}"
+        return message, None
 
     def pass_on_last(self):
         """Passes the last message passed on once more, for subscribers made since (if any)."""
         if self._last is not None:
             self.lcm.Publish(self.channel, self._last)
 
-    def _refuse(self, what):
+    def _refuse(self, what, *, said):
         self.refused += 1
         self.refusal = f"{self.channel}: refused {self.refused} message(s), the last {what}"
         # The first, then every thousandth, said at once.
-        if self._say is not None and self.refused % 1000 == 1:
+        if said and self._say is not None and self.refused % 1000 == 1:
             self._say(self.refusal)
 
 
-# The per-joint fields of each message, which must all hold num_joints values.
-_JOINT_FIELDS = {
-    "lcmt_iiwa_status": (
-        "joint_position_measured",
-        "joint_velocity_estimated",
-        "joint_position_commanded",
-        "joint_position_ipo",
-        "joint_torque_measured",
-        "joint_torque_commanded",
-        "joint_torque_external",
-    ),
-    "lcmt_iiwa_command": ("joint_position",),
-}
+def _fitted(data, message_type, num_joints, sizes):
+    """(the message, None) if ``data`` is a ``message_type`` for the arm, else (None, why not).
+
+    The length is checked against ``sizes`` (_encoded_sizes) before anything
+    is decoded, and every value of the message decoded must be finite.
+    """
+    name, n = message_type.__name__, num_joints
+    if data[:8] != message_type._get_packed_fingerprint():
+        return None, f"a message that is not an {name}"
+    joints = struct.unpack_from(">i", data, 16)[0] if len(data) >= 20 else 0
+    if joints != n:
+        return None, f"a message for {joints} joints; the arm has {n}"
+    if len(data) not in sizes:
+        shown_sizes = " or ".join(str(size) for size in sorted(sizes))
+        return None, f"a message of {len(data)} bytes; one for {n} joints has {shown_sizes}"
+    try:
+        message = message_type.decode(data)
+    except Exception:
+        return None, f"a message that is not an {name}"
+    if getattr(message, "num_torques", 0) not in (0, n):
+        return None, f"a message for {message.num_torques} torques; the arm has {n} joints"
+    for field in message.__slots__:
+        values = getattr(message, field)
+        if isinstance(values, (list, tuple)) and not all(math.isfinite(v) for v in values):
+            return None, f"a message whose {field} is not finite"
+    return message, None
+
+
+def _encoded_sizes(message_type, num_joints):
+    """The lengths (bytes) an encoded ``message_type`` for ``num_joints`` joints can have."""
+    zeros = [0.0] * num_joints
+    if message_type.__name__ == "lcmt_iiwa_status":
+        return {len(status_message(zeros, utime=0).encode())}
+    with_torques = command_message(zeros, utime=0)
+    with_torques.num_torques, with_torques.joint_torque = num_joints, zeros
+    return {len(command_message(zeros, utime=0).encode()), len(with_torques.encode())}
+
+
+class OneSenderWatch(LeafSystem):
+    """Ends the simulation once a CheckedChannel of ``channels`` hears a second sender.
+
+    It looks when each command goes out, every ``period`` at PUBLISH_OFFSET
+    (EventStatus.ReachedTermination): no later, in commands, than looking
+    every POLL_PERIOD would stop it, since the command of the instant it
+    stops still goes out either way. ``conflict()`` then says what it heard.
+    """
+
+    def __init__(self, channels, *, period):
+        super().__init__()
+        self._channels = channels
+        self.DeclarePeriodicPublishEvent(period, PUBLISH_OFFSET, self._look)
+
+    def conflict(self):
+        """The first channel's conflict (CheckedChannel.conflict), or None."""
+        return next((c.conflict for c in self._channels if c.conflict is not None), None)
+
+    def second(self):
+        """Who the second sender of ``conflict()`` is ("another driver is on …"), or None."""
+        return next((c.second for c in self._channels if c.conflict is not None), None)
+
+    def _look(self, context):
+        if self.conflict() is None:
+            return EventStatus.Succeeded()
+        return EventStatus.ReachedTermination(self, "a second sender on the link")
 
 
 def checked_status(lcm, config, *, num_joints, say=None, on_message=None):
     """The status channel behind its check (CheckedChannel), for IiwaStatusReceiver."""
     from drake import lcmt_iiwa_status
 
+    sender = OneSender(
+        channel=config.status_channel,
+        sender="driver",
+        message="status",
+        period=config.status_period,
+        period_name="lcm.status_period",
+        quiet=config.status_timeout,
+    )
     return CheckedChannel(
         lcm,
         config.status_channel,
         lcmt_iiwa_status,
         num_joints=num_joints,
+        sender=sender,
         say=say,
         on_message=on_message,
     )
 
 
-def check_num_joints(message, num_joints, *, channel):
-    """Raises RrArmError when a status message's joint count is not the arm's."""
-    if message.num_joints != num_joints or len(message.joint_position_measured) != num_joints:
-        raise RrArmError(
-            f"lcm.status_channel: {channel} carries {message.num_joints} joints, "
-            f"the scenario's arm has {num_joints}"
-        )
+def checked_commands(lcm, config, *, num_joints, control_period, limits=None, say=None):
+    """The command channel behind its check (CheckedChannel), for IiwaCommandReceiver.
+
+    ``control_period``: the controller's (s), or None where it is not known.
+    """
+    from drake import lcmt_iiwa_command
+
+    sender = OneSender(
+        channel=config.command_channel,
+        sender="controller",
+        message="command",
+        period=control_period,
+        period_name="controller.control_period",
+        quiet=config.command_timeout,
+    )
+    return CheckedChannel(
+        lcm,
+        config.command_channel,
+        lcmt_iiwa_command,
+        num_joints=num_joints,
+        limits=limits,
+        sender=sender,
+        say=say,
+    )
 
 
-def wait_for_status(lcm, config, *, num_joints):
+def wait_for_status(lcm, config, *, kinematics):
     """Waits up to ``config.startup_timeout`` for a status; returns its measured joints.
 
-    Messages that are not statuses are skipped.
+    Messages that are not statuses are skipped. The status is checked as
+    the run will read it: for the arm's joints, every value finite, every
+    joint within its limits.
+
+    Args:
+        kinematics: the scenario's ArmKinematics: its joints and their limits.
 
     Raises:
         LinkLost: none arrived.
-        RrArmError: it is for another number of joints.
+        RrArmError: it does not fit the scenario's arm.
     """
     from drake import lcmt_iiwa_status
 
     received = []
+    fingerprint = lcmt_iiwa_status._get_packed_fingerprint()
 
     def on_status(data):
         # Called from LCM's C code: it must not raise. pydrake's subscriptions
         # last as long as the DrakeLcm: take the first only.
-        if not received:
-            try:
-                received.append(lcmt_iiwa_status.decode(data))
-            except Exception:
-                pass
+        if not received and data[:8] == fingerprint:
+            received.append(data)
 
     lcm.Subscribe(config.status_channel, on_status)
     deadline = time.monotonic() + config.startup_timeout
@@ -437,13 +651,47 @@ def wait_for_status(lcm, config, *, num_joints):
             f"lcm.startup_timeout = {config.startup_timeout:g} s: is the driver running"
             + (f", and {ROUTE_HINT}?" if lcm_url(config).startswith("udpm://") else "?")
         )
-    message = received[-1]
-    check_num_joints(message, num_joints, channel=config.status_channel)
-    return np.array(message.joint_position_measured, dtype=float)
+    return _first_joint_positions(received[0], kinematics, channel=config.status_channel)
+
+
+def _first_joint_positions(data, kinematics, *, channel):
+    """The measured joints of the first status, ``data``; raises RrArmError unless they fit."""
+    from drake import lcmt_iiwa_status
+
+    first = f"lcm.status_channel: the driver's first status on {channel}"
+    sizes = _encoded_sizes(lcmt_iiwa_status, kinematics.num_joints)
+    message, why = _fitted(data, lcmt_iiwa_status, kinematics.num_joints, sizes)
+    if why is not None:
+        raise RrArmError(f"{first} is {why}")
+    positions = np.array(message.joint_position_measured, dtype=float)
+    joint = kinematics.limits_violation(positions)
+    if joint is not None:
+        raise RrArmError(
+            f"{first} has {kinematics.joint_names[joint]} at {positions[joint]:.6g}, outside "
+            f"its limits [{kinematics.lower_limits[joint]:.6g}, "
+            f"{kinematics.upper_limits[joint]:.6g}]: is the driver's arm the scenario's?"
+        )
+    return positions
+
+
+# The per-joint fields of a status, each of num_joints values.
+_STATUS_FIELDS = (
+    "joint_position_measured",
+    "joint_velocity_estimated",
+    "joint_position_commanded",
+    "joint_position_ipo",
+    "joint_torque_measured",
+    "joint_torque_commanded",
+    "joint_torque_external",
+)
 
 
 class LinkLost(RrArmError):
     """The other side of the link went quiet: no status within its timeout."""
+
+
+class SharedLink(LinkLost):
+    """A second driver or controller is on one of the link's channels."""
 
 
 def quantile_ms(values, q):

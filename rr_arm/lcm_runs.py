@@ -12,6 +12,7 @@ what ``rr-arm control`` prints and plots of it.
 import dataclasses
 import math
 import time
+import typing
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
@@ -26,7 +27,9 @@ from rr_arm.lcm_link import (
     POLL_PERIOD,
     PUBLISH_OFFSET,
     PythonLcmInterface,
+    SharedLink,
     check_lcm_config,
+    checked_commands,
     checked_status,
     lcm_url,
     make_lcm,
@@ -36,6 +39,7 @@ from rr_arm.lcm_link import (
     wait_for_status,
     wall_clock,
 )
+from rr_arm.limits import MAX_PACED_SECONDS
 from rr_arm.results import SimulationResult
 from rr_arm.run import simulate
 
@@ -87,6 +91,9 @@ class ControlRun:
             time, at its status period.
         status_period: the driver's status period (s), as the scenario has it.
         ended_by: None, or the LinkLost message that ended the run.
+        stopped_for: None, or why in a few words ("the status went stale").
+        refusal: what the status channel's check refused
+            (CheckedChannel.refusal), or None.
         start_joint_positions: the measured joints it planned from.
         cpu_share: the controller's CPU time over the run's wall-clock time
             (1 is one core busy).
@@ -106,6 +113,8 @@ class ControlRun:
     start_joint_positions: np.ndarray
     cpu_share: float = math.nan
     realtime: bool = True
+    stopped_for: str | None = None
+    refusal: str | None = None
 
     @property
     def latency(self):
@@ -164,13 +173,25 @@ class ControlRun:
         )
 
 
-def check_control_scenario(scenario):
-    """Raises RrArmError for a scenario the controller cannot run over LCM."""
+def check_control_scenario(scenario, *, realtime=True):
+    """Raises RrArmError for a scenario the controller cannot run over LCM.
+
+    ``realtime``: whether the run is paced to the wall clock, as every run
+    against a driver in another process is; its duration is then bounded
+    as a paced simulation's is (MAX_PACED_SECONDS).
+    """
     check_link_periods(scenario)
     if scenario.controller.control_period is None:
         raise RrArmError(
             "controller.control_period: must be set to control over LCM (the commands go out "
             "every control period), e.g. controller: {control_period: 0.01}"
+        )
+    duration = scenario.simulation.duration
+    if realtime and duration > MAX_PACED_SECONDS:
+        raise RrArmError(
+            f"simulation.duration: the controller runs in real time over LCM, so "
+            f"{duration:g} s is {duration:g} s of wall-clock time; at most "
+            f"{MAX_PACED_SECONDS:g} s are allowed"
         )
 
 
@@ -221,18 +242,22 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
             channels, or None.
 
     Returns:
-        A ControlRun; ``ended_by`` says when the status went stale first.
+        A ControlRun; ``ended_by`` says why it stopped early: the status
+        went stale, or a second driver or controller came on the link.
 
     Raises:
-        LinkLost: no status arrived within ``lcm.status_timeout`` of the start.
-        RrArmError: the status does not fit the scenario's arm, or no path
-            from the measured pose.
+        LinkLost: no status arrived within ``lcm.startup_timeout`` of the start.
+        SharedLink: a second driver or controller was on the link before the
+            run started.
+        RrArmError: the first status does not fit the scenario's arm, or no
+            path from the measured pose.
     """
 
     check_control_scenario(scenario)
     config = scenario.lcm
     lcm = lcm if lcm is not None else make_lcm(config)
-    n = make_arm_kinematics(scenario.arm).num_joints
+    kinematics = make_arm_kinematics(scenario.arm)
+    n = kinematics.num_joints
     arrivals = StatusArrivals()
     if lcm_log is not None:
         for channel in (config.status_channel, config.command_channel):
@@ -242,9 +267,13 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
                     to_utime(wall_clock()), channel, data
                 ),
             )
-    # Made before the first status arrives, so that the run starts with it.
+    # Made before the first status arrives, so that the run starts with it,
+    # and both hear a second sender from the start.
     status = checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add)
-    start = wait_for_status(lcm, config, num_joints=n)
+    commands = checked_commands(
+        lcm, config, num_joints=n, control_period=scenario.controller.control_period
+    )
+    start = wait_for_status(lcm, config, kinematics=kinematics)
     design = make_design(planned_from(scenario, start))
     period = design.controller.control_period
     say(
@@ -261,18 +290,23 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
         lcm_config=config,
         initial_joint_positions=start,
         status=status,
+        commands=commands,
     )
     diagram = builder.Build()
     diagram.set_name("rr_arm_lcm_controller")
     # The newest status, checked, into the subscriber before the run starts:
-    # those passed on before it was made reached no one.
+    # those passed on before it was made reached no one. What came while it
+    # planned shows a second sender before it commands anything.
     lcm.HandleSubscriptions(0)
+    conflict = status.conflict or commands.conflict
+    if conflict is not None:
+        raise SharedLink(f"control: {conflict}; did not start commanding")
     status.pass_on_last()
     status.lcm.HandleSubscriptions(0)
     simulator = Simulator(diagram)
     pace = RealTime(simulator)
-    ended_by, cpu_share = _advance(simulator, handles, scenario, pace=pace, say=say)
-    return _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+    ending = _advance(simulator, handles, scenario, pace=pace, say=say)
+    return _control_run(design, handles, arrivals, start, ending)
 
 
 class RealTime:
@@ -306,8 +340,9 @@ class RealTime:
         return f"{1e3 * abs(behind):.1f} ms {'behind' if behind >= 0 else 'ahead of'} real time"
 
 
-def _control_run(design, rows, arrivals, start, ended_by, cpu_share):
-    received = arrivals.received
+def _control_run(design, handles, arrivals, start, ending):
+    """The ControlRun of a run: its recorder's rows, its arrivals, and how it ended (_advance)."""
+    rows, received = handles.recorder.rows, arrivals.received
 
     def column(name):
         return np.array([row[name] for row in rows], dtype=float)
@@ -353,9 +388,11 @@ def _control_run(design, rows, arrivals, start, ended_by, cpu_share):
         ).reshape(-1, 2),
         statuses_expected=expected,
         status_period=period,
-        ended_by=ended_by,
+        ended_by=ending.ended_by,
         start_joint_positions=start,
-        cpu_share=cpu_share,
+        cpu_share=ending.cpu_share,
+        stopped_for=ending.stopped_for,
+        refusal=handles.status.refusal,
     )
 
 
@@ -372,7 +409,7 @@ def run_in_process(scenario, *, say=print, realtime=False):
         A ControlRun.
     """
 
-    check_control_scenario(scenario)
+    check_control_scenario(scenario, realtime=realtime)
     check_fault_config(scenario.faults)
     config = scenario.lcm
     lcm = DrakeLcm("memq://")
@@ -400,43 +437,65 @@ def run_in_process(scenario, *, say=print, realtime=False):
         status=checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add),
     )
     diagram = builder.Build()
-    # The driver has been up a moment when the controller starts: its first status.
-    lcm.Publish(config.status_channel, status_message(start, utime=to_utime(wall_clock())).encode())
-    lcm.HandleSubscriptions(0)
+    # The driver has been up a moment when the controller starts: its first
+    # status, as the controller's receiver would have it. It goes on the
+    # checked bus itself, since the driver's clock, which will stamp the
+    # statuses that follow, does not start until the simulation does.
+    first = status_message(start, utime=to_utime(wall_clock()))
+    arrivals.add(first)
+    handles.status.lcm.Publish(config.status_channel, first.encode())
     handles.status.lcm.HandleSubscriptions(0)
     simulator = Simulator(diagram)
     pace = RealTime(simulator, rate=1.0 if realtime else 0.0)
-    ended_by, cpu_share = _advance(simulator, handles, scenario, pace=pace, say=say)
-    run = _control_run(design, handles.recorder.rows, arrivals, start, ended_by, cpu_share)
+    ending = _advance(simulator, handles, scenario, pace=pace, say=say)
+    run = _control_run(design, handles, arrivals, start, ending)
     return dataclasses.replace(run, realtime=realtime)
+
+
+class _Ending(typing.NamedTuple):
+    """How a controller's run ended (_advance)."""
+
+    # None, or the line that says why it stopped early.
+    ended_by: str | None
+    # None, or why in a few words.
+    stopped_for: str | None
+    # Its CPU time over the wall-clock time it took (1 is one core).
+    cpu_share: float
 
 
 def _advance(simulator, handles, scenario, *, pace, say):
     """Advances to the scenario's duration in slices; says when and why it stopped early.
 
     Returns:
-        (ended_by, cpu_share): why the status went stale, or None; and the
-        process's CPU time over the wall-clock time it took (1 is one core).
+        An _Ending.
     """
     context = simulator.get_mutable_context()
     duration, config = scenario.simulation.duration, scenario.lcm
     cpu, wall = time.process_time(), time.monotonic()
-    ended_by = None
+    ended_by = stopped_for = None
     while context.get_time() < duration - 1e-9:
         status = simulator.AdvanceTo(min(context.get_time() + SLICE, duration))
         if status.reason() == status.ReturnReason.kReachedTerminationCondition:
             now = context.get_time()
-            since = handles.stale.last_change(handles.stale.GetMyContextFromRoot(context))
-            refused = handles.status.refusal
-            ended_by = (
-                f"control: no new status on {config.status_channel} for "
-                f"{now - since:.3f} s at t = {now:.3f} s "
-                f"(lcm.status_timeout {config.status_timeout:g} s); stopped commanding"
-                + (f"; {refused}" if refused else "")
-            )
+            if handles.watch.conflict() is not None:
+                stopped_for = handles.watch.second()
+                ended_by = (
+                    f"control: t = {now:.3f} s: {handles.watch.conflict()}; stopped commanding"
+                )
+            else:
+                since = handles.stale.last_change(handles.stale.GetMyContextFromRoot(context))
+                refused = handles.status.refusal
+                stopped_for = "the status went stale"
+                ended_by = (
+                    f"control: no new status on {config.status_channel} for "
+                    f"{now - since:.3f} s at t = {now:.3f} s "
+                    f"(lcm.status_timeout {config.status_timeout:g} s); stopped commanding"
+                    + (f"; {refused}" if refused else "")
+                )
             say(f"{ended_by}, {pace.describe()}")
             break
-    return ended_by, (time.process_time() - cpu) / max(time.monotonic() - wall, 1e-9)
+    cpu_share = (time.process_time() - cpu) / max(time.monotonic() - wall, 1e-9)
+    return _Ending(ended_by, stopped_for, cpu_share)
 
 
 def _round_trips(sent, send_time, arrivals):
@@ -465,7 +524,7 @@ def control_summary(run):
     metrics = result.metrics()
     trips = run.round_trip[np.isfinite(run.round_trip)]
     stopped_error = result.task.distance(result.ee_position[-1:], result.path[-1:])[0]
-    outcome = "stopped: the status went stale" if run.ended_by else result.outcome()
+    outcome = f"stopped: {run.stopped_for}" if run.ended_by else result.outcome()
     lines = [
         f"control: {len(result.time)} control samples over {result.time[-1]:g} s; {outcome}",
         f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm",
@@ -478,7 +537,7 @@ def control_summary(run):
         lines.append(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
     statuses = (
         f"  statuses: {len(run.status_arrivals)} received, {run.statuses_lost} lost of "
-        f"{run.statuses_expected}"
+        f"{run.statuses_expected}" + (f"; {run.refusal}" if run.refusal else "")
     )
     if not run.realtime:
         return [*lines, statuses, "  in one process, not in real time: no latency to measure"]
@@ -624,6 +683,7 @@ def run_driver(scenario, *, lcm=None, say=print, duration=None):
         holds=driver.hold.holds,
         cpu_share=(time.process_time() - cpu) / max(wall, 1e-9),
         lag=paced[0].behind(),
+        refusal=driver.commands.refusal,
     )
 
 
@@ -635,8 +695,11 @@ class DriverRun:
         holds: how many times it held the arm for want of commands.
         cpu_share: its CPU time over the run's wall-clock time (1 is one core).
         lag: how far behind the wall clock its simulation ended (s).
+        refusal: what its command channel's check refused
+            (CheckedChannel.refusal), or None.
     """
 
     holds: int
     cpu_share: float
     lag: float
+    refusal: str | None = None

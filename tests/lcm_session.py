@@ -70,10 +70,13 @@ class StatusListener:
 
     def __init__(self, channel="IIWA_STATUS"):
         from drake import lcmt_iiwa_status
-        from pydrake.lcm import DrakeLcm
+
+        from rr_arm.lcm_link import LcmConfig, make_lcm
 
         self.rows = []
-        self._lcm = DrakeLcm()
+        # The link's own receive buffer, so that a large message is not
+        # dropped here before the driver sees it.
+        self._lcm = make_lcm(LcmConfig())
         self._lcm.Subscribe(channel, self._on_status)
         self._decode = lcmt_iiwa_status.decode
         self._stop = False
@@ -211,7 +214,83 @@ def away_from_home(session):
     return {"control_exit": control_exit, "driver_exit": stop(driver)}
 
 
-CASES = {case.__name__: case for case in (report, driver_killed, controller_killed, away_from_home)}
+def two_drivers(session):
+    """A second driver left running, its arm elsewhere: the controller stops, saying so."""
+    first = session.start("driver", "driver", "--scenario-name", "report_over_lcm")
+    session.wait_for("driver", "driver: the")
+    second = session.start(
+        "second",
+        "driver",
+        "--scenario-name",
+        "report_over_lcm",
+        "--scenario-text",
+        "initial_joint_offset: [0.3, 0.2]",
+    )
+    session.wait_for("second", "driver: the")
+    control = session.start(
+        "control",
+        "control",
+        "--scenario-name",
+        "report_over_lcm",
+        "--output",
+        str(session.folder / "run.csv"),
+    )
+    control_exit = control.wait(timeout=60)
+    return {"control_exit": control_exit, "driver_exits": [stop(first), stop(second)]}
+
+
+def rogue_commands(session):
+    """A rogue publisher on the command channel of a dynamic driver: NaN, huge, not a command.
+
+    NaN commands at 200 Hz for 0.5 s, then one for a million joints (8 MB)
+    and 60 kB that are no command at all; the driver runs 5 s and reports
+    what it refused.
+    """
+    from rr_arm.lcm_link import LcmConfig, command_message, make_lcm
+
+    listener = StatusListener()
+    driver = session.start(
+        "driver",
+        "driver",
+        "--scenario-name",
+        "report_over_lcm",
+        "--scenario-text",
+        "plant: dynamic",
+        "--duration",
+        "5",
+    )
+    session.wait_for("driver", "driver: the")
+    rogue = make_lcm(LcmConfig())
+    time.sleep(0.5)
+    for _ in range(100):
+        nan = command_message([float("nan")] * 2, utime=int(1e6 * time.time()))
+        rogue.Publish("IIWA_COMMAND", nan.encode())
+        time.sleep(0.005)
+    rogue.Publish("IIWA_COMMAND", command_message([0.0] * 10**6, utime=1).encode())
+    time.sleep(0.2)
+    rogue.Publish("IIWA_COMMAND", os.urandom(60_000))
+    driver_exit = driver.wait(timeout=60)
+    listener.stop()
+    positions = np.array([q for _, _, q in listener.rows])
+    return {
+        "driver_exit": driver_exit,
+        "statuses": len(positions),
+        "finite": bool(np.isfinite(positions).all()),
+        "motion": float(np.ptp(positions, axis=0).max()) if len(positions) else None,
+    }
+
+
+CASES = {
+    case.__name__: case
+    for case in (
+        report,
+        driver_killed,
+        controller_killed,
+        away_from_home,
+        two_drivers,
+        rogue_commands,
+    )
+}
 
 
 def main():

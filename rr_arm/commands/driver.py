@@ -4,7 +4,10 @@ Run the scenario's simulated arm (plant: kinematic or dynamic) in real time
 and speak Drake's arm-driver messages on the scenario's lcm section: it
 publishes lcmt_iiwa_status every lcm.status_period and follows the joint
 positions of lcmt_iiwa_command, and holds the arm when no command has
-arrived for lcm.command_timeout. The scenario's faults section drops, delays
+arrived for lcm.command_timeout. It refuses commands that do not fit the
+arm (another joint count, a value that is not finite, a position outside
+the joint limits), and holds the arm while a second controller is on the
+command channel. The scenario's faults section drops, delays
 and freezes messages on purpose. Runs until --duration, Ctrl-C or SIGTERM;
 pair it with `rr-arm control` in another shell.
 """
@@ -35,7 +38,7 @@ def run(args, outputs):
         f"driver: stopped after {args.duration:g} s; it held the arm {run.holds} time(s) for "
         f"want of commands; its clock ended {1e3 * abs(run.lag):.1f} ms "
         f"{'behind' if run.lag > 0 else 'ahead of'} the wall clock; CPU "
-        f"{100 * run.cpu_share:.0f}% of one core",
+        f"{100 * run.cpu_share:.0f}% of one core" + (f"; {run.refusal}" if run.refusal else ""),
         flush=True,
     )
 
