@@ -290,6 +290,10 @@ class TvlqrController(Diagram):
         config: the ControllerConfig, checked (check_controller_config): its
             implementation, control period and joint speed limit.
 
+    Raises:
+        TypeError: ``law`` is not a TrackingLaw or ``config`` not a
+            ControllerConfig.
+
     Attributes:
         law: the TrackingLaw.
         implementation: leaf_system or compiled.
@@ -297,6 +301,15 @@ class TvlqrController(Diagram):
     """
 
     def __init__(self, *, law, config):
+        for argument, value, expected, example in (
+            ("law", law, TrackingLaw, "design.law"),
+            ("config", config, ControllerConfig, "design.controller"),
+        ):
+            if not isinstance(value, expected):
+                raise TypeError(
+                    f"TvlqrController: {argument} must be a {expected.__name__} (e.g. "
+                    f"{example} of rr_arm.make_design), got {type(value).__name__}"
+                )
         super().__init__()
         builder = DiagramBuilder()
         ports = AddTrackingLaw(builder=builder, law=law, config=config, name="law")

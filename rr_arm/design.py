@@ -26,12 +26,14 @@ from rr_arm.arm import ArmModel
 from rr_arm.arm_models import NominalGeometry, make_arm_model, nominal_geometry
 from rr_arm.caches import Cache
 from rr_arm.controller import (
+    DEFAULT_IMPLEMENTATION,
     check_controller_config,
     check_max_joint_speed,
     resolved_implementation,
 )
 from rr_arm.errors import RrArmError
 from rr_arm.laws import TrackingLaw, synthesize
+from rr_arm.limits import shown
 from rr_arm.scenario import Scenario, check_scenario
 
 
@@ -128,13 +130,20 @@ def make_design(scenario, *, where="single run"):
             refuses, a model that does not load or does not fit the other
             fields, a goal or path the arm cannot follow, gains that
             cannot be used, or, for ``plant: dynamic``, an inertia Drake
-            finds not physically valid. Drake's warnings about the models
-            are printed once the design is made (ArmModel.show_warnings).
+            finds not physically valid; or ``where`` neither "single run"
+            nor "sweep". Drake's warnings about the models are printed once
+            the design is made (ArmModel.show_warnings).
+        TypeError: ``scenario`` is not a Scenario.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(
             f"make_design: scenario must be a Scenario (from load_scenario), "
             f"got {type(scenario).__name__}"
+        )
+    if where not in tuple(DEFAULT_IMPLEMENTATION):
+        raise RrArmError(
+            f"make_design: where must be one of {', '.join(map(repr, DEFAULT_IMPLEMENTATION))}, "
+            f"got {shown(where)}"
         )
     trajectory = scenario.trajectory
     # What needs no model first, each config by its own module; the rest as

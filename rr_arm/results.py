@@ -24,6 +24,10 @@ ORIENTATION_METRIC_NAMES = (
     "max_orientation_error_to_path",
     "final_orientation_error",
 )
+# How close to the goal a run must end to have converged: its tracked
+# position (m) and, for a pose task, its tracked rotation components (°).
+POSITION_TOLERANCE = 0.01
+ORIENTATION_TOLERANCE = 1.0
 
 
 def csv_columns(task_coordinates=("x", "y"), num_joints=2):
@@ -50,6 +54,33 @@ def csv_columns(task_coordinates=("x", "y"), num_joints=2):
 
 # The header of the shipped 2R's CSV.
 CSV_COLUMNS = csv_columns()
+
+
+@dataclasses.dataclass(frozen=True)
+class _Miss:
+    """A part of the goal a run ended outside its tolerance of.
+
+    Attributes:
+        what: position or orientation.
+        errors: the error to that part of the goal at each sample (m or °).
+        tolerance: its tolerance (m or °).
+        scale: what the error is multiplied by to be shown in ``unit``.
+        unit: the unit it is shown in, with the space before it if any.
+    """
+
+    what: str
+    errors: np.ndarray
+    tolerance: float
+    scale: float
+    unit: str
+
+    @property
+    def final(self):
+        return float(self.errors[-1])
+
+    def show(self, value, spec=".1f"):
+        """``value`` (m or °) in the miss's unit: "12.3 mm", "57.3°"."""
+        return f"{value * self.scale:{spec}}{self.unit}"
 
 
 @dataclasses.dataclass
@@ -166,41 +197,65 @@ class SimulationResult:
             "final_orientation_error": float(final),
         }
 
-    def outcome(self, *, tolerance=0.01):
+    def outcome(self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE):
         """What happened, in a few words that a sweep counts: converged or not, and why.
 
-        - ``converged``: within ``tolerance`` (m) of the goal at the end;
+        - ``converged``: within ``tolerance`` (m) of the goal's position at
+          the end and, for a pose task, within ``orientation_tolerance`` (°)
+          of its orientation (the angle of final_orientation_error);
         - ``converged after a singularity``: so, after the arm met or crossed
           a singularity on the way (an elbow that flipped);
         - ``not converged: joint limits`` / ``: singularity`` /
-          ``: predicted unstable`` / ``: too slow``: the first that applies.
+          ``: predicted unstable`` / ``: too slow``: the first that applies,
+          followed by `` (orientation)`` when the position converged and the
+          orientation did not.
         """
-        final = float(self.task.distance(self.ee_position[-1], self.goal))
-        if final <= tolerance:
+        miss = self._miss(tolerance, orientation_tolerance)
+        if miss is None:
             if self.singular_time is None:
                 return "converged"
             return "converged after a singularity"
         if self.limits_time is not None:
-            return "not converged: joint limits"
-        if self.singular_time is not None:
-            return "not converged: singularity"
-        if self.margins is not None and self.margins.goal_stable is False:
-            return "not converged: predicted unstable"
-        return "not converged: too slow"
+            reason = "joint limits"
+        elif self.singular_time is not None:
+            reason = "singularity"
+        elif self.margins is not None and self.margins.goal_stable is False:
+            reason = "predicted unstable"
+        else:
+            reason = "too slow"
+        return f"not converged: {reason}{' (orientation)' if miss.what == 'orientation' else ''}"
 
-    def event_note(self, *, tolerance=0.01):
+    def _miss(self, tolerance, orientation_tolerance):
+        """The first part of the goal the run ended outside its tolerance of, a _Miss; or None."""
+        misses = [
+            _Miss(
+                "position", self.task.distance(self.ee_position, self.goal), tolerance, 1e3, " mm"
+            )
+        ]
+        if self.task.has_orientation:
+            angles = np.degrees(self.task.angle(self.ee_position, self.goal))
+            misses.append(_Miss("orientation", angles, orientation_tolerance, 1.0, "°"))
+        return next((miss for miss in misses if miss.final > miss.tolerance), None)
+
+    def event_note(
+        self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
+    ):
         """None unless a run that converged met a singularity or a joint limit on the way."""
-        if self.outcome(tolerance=tolerance) != "converged after a singularity":
+        outcome = self.outcome(tolerance=tolerance, orientation_tolerance=orientation_tolerance)
+        if outcome != "converged after a singularity":
             return None
         limits = (
             ""
             if self.limits_time is None
             else f", and a joint left its limits at t = {self.limits_time:.3g} s"
         )
+        within = f"{tolerance * 1e3:g} mm"
+        if self.task.has_orientation:
+            within += f" and {orientation_tolerance:g}°"
         return (
             f"the arm met or crossed a singularity at t = {self.singular_time:.3g} s (an elbow "
             f"that flipped, or a start out of the simulated arm's reach){limits}, though it "
-            f"ended within {tolerance * 1e3:g} mm of the goal"
+            f"ended within {within} of the goal"
         )
 
     def speed_note(self):
@@ -220,24 +275,25 @@ class SimulationResult:
             f"controller.max_joint_speed: urdf saturates the command at them"
         )
 
-    def convergence_note(self, *, tolerance=0.01):
-        """None when the run ends within ``tolerance`` (m) of the goal, else one line on why not.
+    def convergence_note(
+        self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
+    ):
+        """None when the run converged (see ``outcome``), else one line on why not.
 
-        After the path ends the controller holds the goal with its last gain,
-        so the error left then shrinks by about exp(−λ T) over the T seconds
-        that remain, λ being ``goal_convergence_rate``.
+        The line is about the position, or the orientation when only that
+        missed. After the path ends the controller holds the goal with its
+        last gain, so the error left then shrinks by about exp(−λ T) over the
+        T seconds that remain, λ being ``goal_convergence_rate``.
         """
-        final = float(self.task.distance(self.ee_position[-1], self.goal))
-        if final <= tolerance:
+        miss = self._miss(tolerance, orientation_tolerance)
+        if miss is None:
             return None
+        final, show = miss.final, miss.show
         ended = self.time >= self.path_duration
         hold = float(self.time[-1] - self.path_duration) if ended.any() else 0.0
-        left = (
-            float(self.task.distance(self.ee_position[ended][0], self.goal))
-            if ended.any()
-            else final
-        )
-        why = f"final error {final * 1e3:.1f} mm > {tolerance * 1e3:g} mm"
+        left = float(miss.errors[ended][0]) if ended.any() else final
+        what = "final error" if miss.what == "position" else "final orientation error"
+        why = f"{what} {show(final)} > {show(miss.tolerance, 'g')}"
         if self.limits_time is not None:
             return (
                 f"{why}: a joint left its limits at t = {self.limits_time:.3g} s (the "
@@ -260,27 +316,30 @@ class SimulationResult:
         if self.goal_convergence_rate is None or hold <= 0.0:
             return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
         rate = self.goal_convergence_rate
+        weights = ("raise controller.Q's rotation weights",) if miss.what == "orientation" else ()
         if final > left:
             return (
-                f"{why}: the error grew from {left * 1e3:.1f} mm to {final * 1e3:.1f} mm while "
+                f"{why}: the error grew from {show(left)} to {show(final)} while "
                 f"the goal was held: the tip is too far from the goal for the last gain, designed "
                 f"at the goal's linearization, to bring it back; "
                 + self._remedies("lower controller.R", "report", "feedforward")
             )
         expected = left * np.exp(-rate * hold)
-        if final > 2.0 * expected + 1e-3:
+        if final > 2.0 * expected + 0.1 * miss.tolerance:
             return (
-                f"{why}: {left * 1e3:.1f} mm were left when the path ended, and at the goal's "
+                f"{why}: {show(left)} were left when the path ended, and at the goal's "
                 f"designed rate {rate:.3g} /s the {hold:g} s hold would leave "
-                f"{expected * 1e3:.2g} mm: the loop is slower than its design (a measurement "
+                f"{show(expected, '.2g')}: the loop is slower than its design (a measurement "
                 f"delay or noise, torque limits, the dynamic arm's joint loop or a mismatched "
                 f"arm; see rr-arm margins for a sampled controller)"
             )
         return (
-            f"{why}: {left * 1e3:.1f} mm were left when the path ended and the loop closes on "
+            f"{why}: {show(left)} were left when the path ended and the loop closes on "
             f"the goal at {rate:.3g} /s, so the {hold:g} s hold removes only a factor "
             f"exp(−{rate:.3g} · {hold:g}) = {np.exp(-rate * hold):.2g}; "
-            + self._remedies("lengthen simulation.duration", "lower controller.R", "feedforward")
+            + self._remedies(
+                "lengthen simulation.duration", *weights, "lower controller.R", "feedforward"
+            )
         )
 
     def _saturated(self):

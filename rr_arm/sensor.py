@@ -54,6 +54,9 @@ def has_effect(config):
 
 def check_sensor_config(config, *, control_period):
     """Raises RrArmError naming the sensor field that is out of range."""
+    for field_name, value in (("delay", config.delay), ("noise_std", config.noise_std)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise RrArmError(f"sensor.{field_name}: must be a number, got {shown(value)}")
     if isinstance(config.seed, bool) or not isinstance(config.seed, int) or config.seed < 0:
         raise RrArmError(f"sensor.seed: must be a non-negative integer, got {shown(config.seed)}")
     if config.seed >= 2**32:
@@ -118,13 +121,18 @@ class Sensor(Diagram):
         size: the size of the measured signal (the task's signal_size).
 
     Raises:
-        RrArmError: a field of ``config`` out of range for ``control_period``.
+        TypeError: ``config`` is not a SensorConfig, or ``control_period`` or
+            ``size`` not a number.
+        RrArmError: ``control_period`` not positive and finite, ``size``
+            below 1, or a field of ``config`` out of range for
+            ``control_period``.
     """
 
     def __init__(self, *, config, control_period, size):
-        super().__init__()
+        _check_arguments(config, control_period, size)
         # As a scenario's: a delay of whole periods, a noise and seed in range.
         check_sensor_config(config, control_period=control_period)
+        super().__init__()
         builder = DiagramBuilder()
         samples = delay_samples(config, control_period)
         self.delay = None
@@ -169,3 +177,27 @@ class Sensor(Diagram):
 
     def get_measurement_output_port(self):
         return self.GetOutputPort("measurement")
+
+
+def _check_arguments(config, control_period, size):
+    """Raises for Sensor arguments that Drake's systems would fail or abort on."""
+    if not isinstance(config, SensorConfig):
+        raise TypeError(f"Sensor: config must be a SensorConfig, got {type(config).__name__}")
+    if isinstance(control_period, bool) or not isinstance(control_period, (int, float)):
+        raise TypeError(
+            f"Sensor: control_period must be a number of seconds, "
+            f"got {type(control_period).__name__}"
+        )
+    if not (math.isfinite(control_period) and control_period > 0.0):
+        raise RrArmError(
+            f"Sensor: control_period must be positive and finite (s), got {control_period!r}"
+        )
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise TypeError(
+            f"Sensor: size must be a whole number (the measured signal's size), "
+            f"got {type(size).__name__}"
+        )
+    if size < 1:
+        raise RrArmError(
+            f"Sensor: size must be at least 1 (the measured signal's size), got {size}"
+        )

@@ -37,7 +37,7 @@ from pydrake.systems.analysis import (
 )
 from pydrake.systems.framework import EventStatus
 
-from rr_arm.closed_loop import MakeClosedLoop
+from rr_arm.closed_loop import ClosedLoop, MakeClosedLoop
 from rr_arm.controller import joint_speed_limits
 from rr_arm.dynamic_arm import inverse_dynamics_torques
 from rr_arm.errors import RrArmError, SimulationError
@@ -207,7 +207,19 @@ def make_simulator(diagram, config):
 
 
 def simulate_design(design):
-    """Builds a Design's closed loop (MakeClosedLoop), simulates it and returns its samples."""
+    """Builds a Design's closed loop (MakeClosedLoop), simulates it and returns its samples.
+
+    Raises:
+        TypeError: ``design`` is not a Design (rr_arm.make_design makes one).
+    """
+    # Here, not at the top: rr_arm.design imports the scenario, which imports this module.
+    from rr_arm.design import Design
+
+    if not isinstance(design, Design):
+        raise TypeError(
+            f"simulate_design: design must be a Design (from make_design), "
+            f"got {type(design).__name__}"
+        )
     return simulate_closed_loop(MakeClosedLoop(design))
 
 
@@ -217,7 +229,15 @@ def simulate_closed_loop(closed_loop):
     The Simulator uses the scenario's ``simulation.simulator`` (RK3 with
     error control by default) and runs to the end in one go: no sample stops
     it. See the module's docstring for how the samples are recorded.
+
+    Raises:
+        TypeError: ``closed_loop`` is not a ClosedLoop.
     """
+    if not isinstance(closed_loop, ClosedLoop):
+        raise TypeError(
+            f"simulate_closed_loop: closed_loop must be a ClosedLoop (from MakeClosedLoop), "
+            f"got {type(closed_loop).__name__}"
+        )
     design = closed_loop.design
     config = design.scenario.simulation
     law, period = design.law, design.controller.control_period

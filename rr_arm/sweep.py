@@ -20,6 +20,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import xml.etree.ElementTree as ElementTree
 import zlib
 from pathlib import Path
 
@@ -30,7 +31,8 @@ from rr_arm.design import make_design
 from rr_arm.errors import RrArmError
 from rr_arm.executors import default_executor, shut_down, stop_executor
 from rr_arm.files import OutputError
-from rr_arm.limits import MAX_CASES, shown
+from rr_arm.limits import MAX_CASES, MAX_MODEL_BYTES, shown
+from rr_arm.model_files import model_text, read_bounded, resolve_url
 from rr_arm.results import METRIC_NAMES as METRIC_COLUMNS
 from rr_arm.results import ORIENTATION_METRIC_NAMES
 from rr_arm.scenario import Scenario, check_field, field_type, load_scenario
@@ -331,7 +333,12 @@ def case_id(base_text, case, models=""):
 
 
 def model_digests(base_scenario, case, _digests=None):
-    """The content hashes of the model files a case reads (arm.model, plant_model), as text."""
+    """The content hashes of the models a case reads (arm.model, plant_model), as text.
+
+    Each is the hash of the model's content and of every file it includes
+    (included_files): a case whose model includes a changed file is another
+    case too.
+    """
     from rr_arm.arm_models import make_arm_model
 
     digests = {} if _digests is None else _digests
@@ -347,14 +354,93 @@ def model_digests(base_scenario, case, _digests=None):
             continue
         if model not in digests:
             try:
-                digests[model] = make_arm_model(
-                    dataclasses.replace(config, model=model)
-                ).source.digest
+                source = make_arm_model(dataclasses.replace(config, model=model)).source
+                digests[model] = _model_digest(source)
             except RrArmError:
                 # The case itself will fail and say why.
                 digests[model] = "unreadable"
         parts.append(digests[model])
     return ",".join(parts)
+
+
+def _model_digest(source):
+    """A hash of a ModelSource's content and of each file it includes, with the URI naming it."""
+    digest = hashlib.sha1(source.digest.encode())
+    for uri, content in included_files(source):
+        file_digest = "missing" if content is None else hashlib.sha1(content).hexdigest()
+        digest.update(f"\n{uri}\n{file_digest}".encode())
+    return digest.hexdigest()
+
+
+def included_files(source):
+    """The files a model includes, directly or through another: (URI, bytes), in a fixed order.
+
+    SDFormat's ``<include><uri>`` as Drake's parser finds it: package://,
+    model:// and file:// URIs through the model's package map, a path from
+    the working folder; for a model folder, its model.config and the files
+    its ``<sdf>`` entries name. The bytes are None for a file that cannot be
+    found or read: the case that needs it fails and says why. Meshes are
+    left out: the plants a sweep simulates register no geometry, so a mesh
+    changes no run.
+
+    Raises:
+        RrArmError: the model's own file cannot be read (model_text).
+    """
+    package_map = source.package_map()
+    pending = [(model_text(source), None)]
+    found, seen = [], set()
+    while pending:
+        text, folder = pending.pop()
+        for uri, base in _included_uris(text, folder):
+            path = _included_path(uri, package_map=package_map, base=base)
+            if path is None:
+                found.append((uri, None))
+                continue
+            if path.is_dir():
+                path = path / "model.config"
+            # Each file once: an include may come back to a file met before.
+            if path in seen:
+                continue
+            seen.add(path)
+            try:
+                content = read_bounded(
+                    path, bound=MAX_MODEL_BYTES, field_name="arm.model", what="an included file"
+                )
+            except RrArmError:
+                found.append((uri, None))
+                continue
+            found.append((uri, content))
+            pending.append((content, path.parent))
+    return found
+
+
+def _included_uris(text, folder):
+    """(URI, the folder a relative one is from) of what an SDFormat file or model.config names.
+
+    An SDFormat file's <include>s, from the working folder, as Drake looks
+    for them; a model.config's <sdf> entries, from its ``folder``.
+    """
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError:
+        # Drake refuses it when the case runs.
+        return []
+    if root.tag == "model":
+        entries, base = root.findall("sdf"), folder
+    else:
+        entries = [uri for include in root.iter("include") for uri in include.findall("uri")]
+        base = Path.cwd()
+    return [(entry.text.strip(), base) for entry in entries if entry.text and entry.text.strip()]
+
+
+def _included_path(uri, *, package_map, base):
+    """The file (or model folder) an include's URI names, or None where none can be found."""
+    if "://" in uri:
+        try:
+            return Path(resolve_url(package_map, uri))
+        except RrArmError:
+            return None
+    return base / uri
 
 
 _base_scenarios = {}

@@ -226,3 +226,17 @@ def test_semidefinite_q_is_refused_before_drake_is_called(design_model):
 def test_unknown_design_model_is_refused():
     with pytest.raises(RrArmError, match="controller.design_model: must be one of"):
         make_controller(design_model="continuous")
+
+
+@pytest.mark.parametrize(
+    "argument, match",
+    [
+        ("law", r"TvlqrController: law must be a TrackingLaw .*, got NoneType"),
+        ("config", r"TvlqrController: config must be a ControllerConfig .*, got NoneType"),
+    ],
+)
+def test_the_block_refuses_a_missing_law_or_config_naming_it(argument, match):
+    config = make_config()
+    arguments = {"law": make_law(config), "config": config, argument: None}
+    with pytest.raises(TypeError, match=match):
+        TvlqrController(**arguments)

@@ -495,6 +495,39 @@ def test_a_sweep_of_a_pose_task_records_its_orientation_errors_and_resumes(tmp_p
     assert again == rows
 
 
+# The 7R's flange turned 1 rad about its own axis at the start, with rotations
+# weighed a hundred millionth of positions: the position reaches the goal and
+# the orientation stays about 57° off it.
+OFF_ORIENTATION = (
+    "controller: {Q: [[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0], "
+    "[0, 0, 0, 1.0e-8, 0, 0], [0, 0, 0, 0, 1.0e-8, 0], [0, 0, 0, 0, 0, 1.0e-8]]}\n"
+    "initial_joint_offset: [0, 0, 0, 0, 0, 0, 1.0]\n"
+    "trajectory: {duration: 1.0}\nsimulation: {duration: 2.0}"
+)
+
+
+def test_a_pose_run_off_its_goal_orientation_has_not_converged_and_its_sweep_row_agrees():
+    from rr_arm.executors import InlineExecutor
+    from rr_arm.results import ORIENTATION_TOLERANCE, POSITION_TOLERANCE
+    from rr_arm.sweep import Variations, sweep
+
+    base = load_scenario(name="redundant_7r_pose", text=OFF_ORIENTATION)
+    result = simulate(base)
+    metrics = result.metrics()
+    assert metrics["final_error"] < 1e-3 * POSITION_TOLERANCE
+    assert metrics["final_orientation_error"] == pytest.approx(57.3, abs=0.5)
+    assert result.outcome() == "not converged: too slow (orientation)"
+    note = result.convergence_note()
+    assert note.startswith(f"final orientation error 57.3° > {ORIENTATION_TOLERANCE:g}°: ")
+    assert "raise controller.Q's rotation weights" in note
+    # Within a tolerance of 60°, it has.
+    assert result.outcome(orientation_tolerance=60.0) == "converged"
+    assert result.convergence_note(orientation_tolerance=60.0) is None
+    (row,) = sweep(base, Variations(grid={"simulation.duration": [2.0]}), executor=InlineExecutor())
+    assert row["outcome"] == result.outcome()
+    assert row["final_orientation_error"] == pytest.approx(metrics["final_orientation_error"])
+
+
 def test_drakes_differential_ik_in_compare_tracks_the_pose_with_its_rotation_flags():
     from rr_arm.compare import ORIENTATION_COLUMNS, _row, simulate_differential_ik
 

@@ -351,3 +351,42 @@ def test_a_predicted_unstable_scenario_still_runs_and_says_so(capsys):
     out = capsys.readouterr().out
     assert "UNSTABLE at the goal" in out
     assert "largest stable delay at control period 0.01 s: 0.62 s" in out
+
+
+@pytest.mark.parametrize(
+    "arguments, error, message",
+    [
+        ({"config": None}, TypeError, "Sensor: config must be a SensorConfig, got NoneType"),
+        ({"config": {"delay": 0.02}}, TypeError, "Sensor: config must be a SensorConfig"),
+        ({"size": 0}, RrArmError, "Sensor: size must be at least 1 .*, got 0"),
+        # Drake's DiscreteTimeDelay asserts on it, which ends the interpreter.
+        ({"size": -1}, RrArmError, "Sensor: size must be at least 1 .*, got -1"),
+        ({"size": 2.0}, TypeError, "Sensor: size must be a whole number"),
+        ({"size": True}, TypeError, "Sensor: size must be a whole number"),
+        ({"control_period": math.nan}, RrArmError, "Sensor: control_period must be positive"),
+        ({"control_period": math.inf}, RrArmError, "Sensor: control_period must be positive"),
+        ({"control_period": -0.01}, RrArmError, "Sensor: control_period must be positive"),
+        ({"control_period": None}, TypeError, "Sensor: control_period must be a number"),
+        ({"control_period": "0.01"}, TypeError, "Sensor: control_period must be a number"),
+    ],
+)
+def test_a_sensor_refuses_arguments_drake_would_fail_on_naming_them(arguments, error, message):
+    from rr_arm.sensor import Sensor, SensorConfig
+
+    given = {"config": SensorConfig(delay=0.02), "control_period": 0.01, "size": 2} | arguments
+    with pytest.raises(error, match=message):
+        Sensor(**given)
+
+
+@pytest.mark.parametrize(
+    "config, message",
+    [
+        ({"delay": "0.02"}, r"sensor\.delay: must be a number, got '0\.02'"),
+        ({"noise_std": None}, r"sensor\.noise_std: must be a number, got None"),
+    ],
+)
+def test_a_sensor_config_of_the_wrong_types_names_the_field(config, message):
+    from rr_arm.sensor import Sensor, SensorConfig
+
+    with pytest.raises(RrArmError, match=message):
+        Sensor(config=SensorConfig(**config), control_period=0.01, size=2)

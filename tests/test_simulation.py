@@ -153,3 +153,23 @@ def test_metrics_against_their_definitions(results):
     # ∫|u|² dt by the rectangle rule agrees with the trapezoid to O(dt).
     effort = np.sum(np.sum(result.joint_velocity_commands**2, axis=1)[:-1] * 0.01)
     assert metrics["control_effort"] == pytest.approx(effort, rel=0.01)
+
+
+def test_make_design_refuses_an_unknown_place_naming_the_argument():
+    from rr_arm import RrArmError, make_design
+
+    with pytest.raises(
+        RrArmError, match=r"make_design: where must be one of 'single run', 'sweep', got 'bogus'"
+    ):
+        make_design(load_scenario(), where="bogus")
+
+
+@pytest.mark.parametrize("design", [None, "report", load_scenario()])
+def test_simulate_design_refuses_what_is_not_a_design(design):
+    from rr_arm import simulate_design
+    from rr_arm.simulation import simulate_closed_loop
+
+    with pytest.raises(TypeError, match=r"simulate_design: design must be a Design \(from make"):
+        simulate_design(design)
+    with pytest.raises(TypeError, match=r"simulate_closed_loop: closed_loop must be a ClosedLoop"):
+        simulate_closed_loop(design)

@@ -278,3 +278,98 @@ def test_a_resumed_sweep_says_its_rows_were_read_back_and_starts_its_bar_with_th
     assert summarize(rows, variations, seconds=0.1, read_back=2)[0] == (
         "2 cases in 0.1 s (2 read back from the results file, not run): 2 ok, 0 failed"
     )
+
+
+# An SDF arm whose links and joints are an included URDF of a package of its own.
+INCLUDING_SDF = """<?xml version="1.0"?>
+<sdf version="1.9">
+  <model name="arm">
+    <include merge="true"><uri>package://included_arm/{name}</uri></include>
+  </model>
+</sdf>
+"""
+
+
+def _including_arm(folder):
+    """An arm.sdf in ``folder`` that includes the spatial 3R's URDF, copied there as parts.urdf."""
+    from rr_arm.arm import models_directory
+
+    (folder / "package.xml").write_text(
+        '<?xml version="1.0"?>\n<package format="2"><name>included_arm</name>'
+        "<version>0.0.0</version><description>test</description>"
+        '<maintainer email="a@example.invalid">a</maintainer><license>BSD</license></package>\n'
+    )
+    (folder / "parts.urdf").write_text((models_directory() / "spatial_3r.urdf").read_text())
+    model = folder / "arm.sdf"
+    model.write_text(INCLUDING_SDF.format(name="parts.urdf"))
+    return model
+
+
+def test_a_resumed_sweep_reruns_a_case_whose_model_includes_an_edited_file(tmp_path):
+    model = _including_arm(tmp_path)
+    base = load_scenario(
+        name="spatial_3r",
+        text=f"arm: {{model: {model}}}\n"
+        "trajectory: {duration: 2.0}\nsimulation: {duration: 2.0}",
+    )
+    variations = Variations(grid={"controller.R": [1.0]})
+    results = tmp_path / "sweep.csv"
+    # The default pool: fresh processes, which keep nothing of the first run.
+    (first,) = sweep(base, variations, results=results)
+    included = tmp_path / "parts.urdf"
+    # The forearm 2 cm longer, in the included file alone.
+    included.write_text(included.read_text().replace('xyz="0.35 0 0"', 'xyz="0.37 0 0"'))
+    ran = []
+    (second,) = sweep(base, variations, results=results, progress=ran.append)
+    assert [row["case"] for row in ran] == [0], "the case ran again"
+    assert second["case_id"] != first["case_id"]
+    assert second["status"] == first["status"] == "ok"
+    assert second["final_error"] != first["final_error"]
+    assert len(results.read_text().splitlines()) == 1 + 2
+    # Unchanged since, it is read back.
+    calls = []
+    sweep(
+        base,
+        variations,
+        executor=InlineExecutor(),
+        results=results,
+        started=lambda count, done: calls.append((count, done)),
+    )
+    assert calls == [(1, 1)]
+
+
+def test_the_files_a_model_includes_are_followed_as_drake_finds_them(tmp_path, monkeypatch):
+    from rr_arm.sweep import included_files
+
+    model = _including_arm(tmp_path)
+    folder = tmp_path / "parts_folder"
+    folder.mkdir()
+    (folder / "model.config").write_text(
+        '<?xml version="1.0"?>\n'
+        '<model><name>parts</name><sdf version="1.9">inner.sdf</sdf></model>\n'
+    )
+    # A model folder's files are from its folder; a relative <include>, from the working folder.
+    (folder / "inner.sdf").write_text(
+        INCLUDING_SDF.format(name="missing.sdf").replace(
+            "</model>", "  <include><uri>relative.sdf</uri></include>\n  </model>"
+        )
+    )
+    (tmp_path / "relative.sdf").write_text(INCLUDING_SDF.format(name="parts.urdf"))
+    monkeypatch.chdir(tmp_path)
+    model.write_text(
+        model.read_text().replace(
+            "</model>", f"  <include><uri>{folder.as_uri()}</uri></include>\n  </model>"
+        )
+    )
+    source = make_arm_model(
+        load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}").arm
+    ).source
+    found = included_files(source)
+    contents = dict(found)
+    assert contents["package://included_arm/parts.urdf"] == (tmp_path / "parts.urdf").read_bytes()
+    assert contents[folder.as_uri()] == (folder / "model.config").read_bytes()
+    assert contents["inner.sdf"] == (folder / "inner.sdf").read_bytes()
+    assert contents["relative.sdf"] == (tmp_path / "relative.sdf").read_bytes()
+    assert contents["package://included_arm/missing.sdf"] is None
+    # Each file once, though two files include parts.urdf.
+    assert len(found) == 5

@@ -9,8 +9,10 @@ times I. Cases run the compiled law unless the scenario names
 controller.implementation.
 """
 
+import concurrent.futures
 import math
 import re
+import threading
 import time
 
 from pydrake.common.yaml import yaml_load
@@ -129,6 +131,8 @@ def run(args, outputs):
             )
     except BaseException:
         # Ctrl-C or SIGTERM: end the workers now, not after their cases.
+        if client is not None:
+            _quiet_dask()
         stop_executor(executor)
         raise
     finally:
@@ -167,15 +171,51 @@ def _dask_client(address):
     except ImportError:
         raise FlagError("--scheduler", "needs Dask: pip install 'rr_arm[distributed]'") from None
     try:
-        return Client(address, timeout=SCHEDULER_TIMEOUT)
+        return _connected(Client, address)
     except (OSError, TimeoutError) as e:
         raise FlagError(
             "--scheduler",
-            f"cannot reach {address} within {SCHEDULER_TIMEOUT:g} s ({type(e).__name__})",
+            f"cannot reach {address} within {SCHEDULER_TIMEOUT:g} s: no Dask scheduler "
+            f"answered ({type(e).__name__})",
         ) from None
     except (ValueError, TypeError) as e:
         # Dask's own parsing of the address (UnicodeError for a bad host name is a ValueError).
         raise FlagError("--scheduler", f"{shown(address)} is not an address: {e}") from None
+
+
+def _connected(Client, address):
+    """``Client(address)``; TimeoutError once SCHEDULER_TIMEOUT has passed without one.
+
+    Dask's own timeout bounds the TCP connection, not the handshake after
+    it: a peer that accepts the connection and never answers would hold the
+    Client for ever. So the Client is made in a thread of its own and given
+    up on at the deadline; the thread is a daemon, which the exit ends.
+    """
+    made = concurrent.futures.Future()
+
+    def connect():
+        try:
+            made.set_result(Client(address, timeout=SCHEDULER_TIMEOUT))
+        except BaseException as e:
+            made.set_exception(e)
+
+    threading.Thread(target=connect, name="dask-client", daemon=True).start()
+    try:
+        return made.result(timeout=SCHEDULER_TIMEOUT)
+    except concurrent.futures.TimeoutError:
+        raise TimeoutError from None
+
+
+def _quiet_dask():
+    """Keeps Dask's and tornado's loggers from printing the shutdown of an interrupted client.
+
+    Cancelling its futures and closing it races its own callbacks, which
+    then log tracebacks that say nothing to a user who asked to stop.
+    """
+    import logging
+
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _shut_down(executor, client):
