@@ -52,7 +52,9 @@ class EndEffectorOffset:
 class ArmConfig:
     # The arm's model: a URDF, SDF or xacro file path, or a package:// URL
     # (package://rr_arm/models/... for the shipped arms, package://drake/...
-    # for Drake's own models). xacro needs the extra rr_arm[models].
+    # for Drake's own models). Expanding a xacro file runs the code it holds:
+    # it is expanded only if the user trusts it (--trust-xacro, or
+    # RR_ARM_TRUST_XACRO=1), with the extra rr_arm[models].
     model: str = RR_ARM_MODEL
     # Packages that package:// URLs and $(find …) in the model name, beyond
     # those found on their own ({name: folder}): the package.xml files in the

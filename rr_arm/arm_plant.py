@@ -4,9 +4,9 @@ A ``ModelSource`` is a model file (or a model's text) found and read once.
 ``AddArm`` parses it into a plant and welds its base; ``lock_joints`` and
 ``add_tool_frame`` apply the arm's config before the plant is finalized;
 ``finalize`` and ``check_arm_plant`` refuse what is not an arm. The files
-themselves (packages, xacro, bounded reads, drawings) are
-rr_arm.model_files'; what rr_arm knows of an arm beyond its plant is
-rr_arm.arm.ArmModel's.
+themselves (packages, includes, xacro, bounded reads, where a model may
+read, drawings) are rr_arm.model_files'; what rr_arm knows of an arm beyond
+its plant is rr_arm.arm.ArmModel's.
 """
 
 import dataclasses
@@ -31,6 +31,7 @@ from rr_arm.model_files import (
     read_bounded,
     resolve_url,
     show_model_warnings,
+    use_package_map,
 )
 
 SUPPORTED_JOINT_TYPES = ("revolute", "prismatic")
@@ -54,6 +55,8 @@ class ModelSource:
             expansion), whose folders are searched for package.xml files;
             None for none.
         text_format: ``text``'s format, urdf or sdf.
+        found_packages: the packages a xacro file's ``$(find …)`` named,
+            whose folders the model may read in (rr_arm.model_files).
     """
 
     name: str
@@ -63,6 +66,7 @@ class ModelSource:
     packages: tuple = ()
     origin: str | None = None
     text_format: str = "urdf"
+    found_packages: tuple = ()
 
     def package_map(self):
         """The PackageMap of the model's package:// URLs (rr_arm.model_files)."""
@@ -83,7 +87,8 @@ def file_source(name, *, packages=()):
 
     Raises:
         RrArmError: the file is missing or unreadable, a package is unknown
-            (or only downloadable), or a xacro file does not expand.
+            (or only downloadable), or a xacro file is not trusted or does
+            not expand (rr_arm.model_files.expand_xacro).
     """
     packages = tuple(packages)
     filename = name
@@ -97,9 +102,9 @@ def file_source(name, *, packages=()):
     )
     origin = str(path.resolve())
     if path.suffix.lower() == ".xacro":
-        text = expand_xacro(path, name=name, package_map=make_package_map(packages, origin))
+        text, found = expand_xacro(path, name=name, package_map=make_package_map(packages, origin))
         digest = hashlib.sha1(text.encode()).hexdigest()
-        return ModelSource(name, None, text, digest, packages, origin)
+        return ModelSource(name, None, text, digest, packages, origin, found_packages=found)
     return ModelSource(name, origin, None, hashlib.sha1(content).hexdigest(), packages, origin)
 
 
@@ -122,12 +127,13 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
         The model instance.
 
     Raises:
-        RrArmError: the model does not parse, holds other than one model, or
-            has no such base frame.
+        RrArmError: the model or a file it includes is refused
+            (rr_arm.model_files.check_model_xml) or does not parse, holds
+            other than one model, or has no such base frame.
     """
     check_model_xml(source)
     parser = Parser(plant, model_name) if model_name else Parser(plant)
-    parser.package_map().AddMap(source.package_map())
+    use_package_map(parser.package_map(), source.package_map())
     try:
         with DrakeWarnings() as warnings:
             if source.text is not None:

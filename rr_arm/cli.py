@@ -108,9 +108,12 @@ def make_parser():
 
 
 def _run(args, outputs):
+    from rr_arm.model_files import trusting_xacro
+
     command = args.command_spec
     outputs.check(command, args)
-    command.run(args, outputs)
+    with trusting_xacro(getattr(args, "trust_xacro", False)):
+        command.run(args, outputs)
 
 
 def _error(message):

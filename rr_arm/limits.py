@@ -15,6 +15,20 @@ MAX_SCENARIO_VALUES = 100_000
 # only if regular files, and no more than this.
 MAX_MODEL_BYTES = 20_000_000
 MAX_MESH_BYTES = 200_000_000
+# A package.xml (bytes), read only if a regular file.
+MAX_MANIFEST_BYTES = 1_000_000
+# The search of ROS_PACKAGE_PATH for package.xml files: how many folders deep
+# below each entry, and how many entries (files and folders) in all.
+MAX_PACKAGE_SEARCH_DEPTH = 8
+MAX_PACKAGE_SEARCH_ENTRIES = 100_000
+# An SDF model's <include>s: how deep, and how many in all (a file that
+# includes itself would recurse in Drake until its stack overflows).
+MAX_INCLUDE_DEPTH = 8
+MAX_INCLUDES = 100
+# A trusted xacro file's expansion, in a child process: its wall time (s) and
+# its address space (bytes).
+MAX_XACRO_SECONDS = 30.0
+MAX_XACRO_MEMORY = 1 << 30
 # Values shown in a message are cut to this many characters.
 MAX_SHOWN_CHARACTERS = 80
 

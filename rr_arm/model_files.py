@@ -1,37 +1,79 @@
-"""Model files as people have them: packages, xacro, and what Drake would download.
+"""Model files as people have them: packages, includes, xacro, meshes, and what they may read.
 
 ``package://NAME/...`` resolves through one Drake ``PackageMap`` per arm
-(``make_package_map``): the shipped ``rr_arm`` package, the packages on
-``ROS_PACKAGE_PATH``, every ``package.xml`` in the model's folder and the
-folders above it, and the scenario's own ``arm.packages`` (which win).
-A ``.xacro`` model is expanded with the ``xacro`` package (the optional
-extra ``rr_arm[models]``), its ``$(find NAME)`` resolved through the same
-map. A package Drake only knows how to download (``drake_models``) is
-refused in one line that says so.
+(``make_package_map``): Drake's own ``drake`` package, the shipped ``rr_arm``
+package, the packages on ``ROS_PACKAGE_PATH`` (searched within bounds), every
+``package.xml`` in the model's folder and the folders above it, and the
+scenario's own ``arm.packages`` (which win). A package that only Drake's
+downloader has (``drake_models``) is in no map: naming one is refused in one
+line that says what Drake would download, before Drake is asked.
+
+A model reads only in its own folder, the folder of the package it is in,
+and the folders of the packages it names (``files_of``): the SDF files
+it includes (checked for cycles and bounded in depth and number before Drake
+parses them), the meshes a drawing takes and the files those name (an OBJ's
+material library and textures, a glTF's buffers and images, which Drake's
+Meshcat embeds in its page). A symbolic link is followed, and its target must
+lie there too.
+
+A ``.xacro`` model runs the code it holds, so it is expanded only when the user
+trusts it (``--trust-xacro``, or ``RR_ARM_TRUST_XACRO=1``): with the ``xacro``
+package (the extra ``rr_arm[models]``), in a child process
+(rr_arm.xacro_child) without the environment, within MAX_XACRO_SECONDS and
+MAX_XACRO_MEMORY, reading only in the model's folders and the packages its
+``$(find NAME)`` names, resolved through the same map.
 """
 
 import atexit
+import contextlib
 import dataclasses
 import functools
 import hashlib
+import importlib.util
+import io
+import json
 import logging
 import os
+import re
+import selectors
 import shutil
+import signal
 import stat
+import subprocess
 import sys
 import tempfile
+import threading
+import time
 import warnings
 import xml.etree.ElementTree as ElementTree
 from importlib import resources
 from pathlib import Path
 
+from pydrake.common import FindResourceOrThrow
 from pydrake.multibody.parsing import PackageMap
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import MAX_MESH_BYTES, MAX_MODEL_BYTES, shown_text
+from rr_arm.limits import (
+    MAX_INCLUDE_DEPTH,
+    MAX_INCLUDES,
+    MAX_MANIFEST_BYTES,
+    MAX_MESH_BYTES,
+    MAX_MODEL_BYTES,
+    MAX_PACKAGE_SEARCH_DEPTH,
+    MAX_PACKAGE_SEARCH_ENTRIES,
+    MAX_XACRO_MEMORY,
+    MAX_XACRO_SECONDS,
+    shown,
+    shown_text,
+)
 
 # The model files rr_arm reads, by their extension.
 MODEL_SUFFIXES = (".urdf", ".sdf", ".xacro")
+# The environment variable that says xacro files may be expanded; the
+# command line's --trust-xacro sets it for the run and its worker processes.
+TRUST_XACRO_VARIABLE = "RR_ARM_TRUST_XACRO"
+# What a model may read in, for messages.
+_CONFINED = "outside the model's folder and the packages it names (rr_arm reads nowhere else)"
 
 
 def read_bounded(path, *, bound, field_name, what):
@@ -70,6 +112,16 @@ def read_bounded(path, *, bound, field_name, what):
     return content
 
 
+def _decoded(content, *, name):
+    try:
+        return content.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise RrArmError(
+            f"arm.model: {shown_text(name)} is not UTF-8 text (byte {e.start} is "
+            f"{content[e.start]:#x})"
+        ) from None
+
+
 def model_text(source):
     """A ModelSource's XML text: its text, or its file's, read within MAX_MODEL_BYTES.
 
@@ -81,40 +133,228 @@ def model_text(source):
     content = read_bounded(
         source.filename, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
     )
+    return _decoded(content, name=source.name)
+
+
+def _parsed(text, *, name):
     try:
-        return content.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise RrArmError(
-            f"arm.model: {shown_text(source.name)} is not UTF-8 text (byte {e.start} is "
-            f"{content[e.start]:#x})"
-        ) from None
+        return ElementTree.fromstring(text)
+    except ElementTree.ParseError as e:
+        raise RrArmError(f"arm.model: {shown_text(name)} does not parse: {e}") from None
+
+
+# ---------------------------------------------------------------------------
+# What a model is made of, and where it may read.
+
+
+def _within(path, folders):
+    """Whether ``path``, its links followed, lies in one of the resolved ``folders``."""
+    real = os.path.realpath(path)
+    return any(real == folder or real.startswith(folder.rstrip("/") + "/") for folder in folders)
+
+
+def model_folders(model_file):
+    """The resolved folders a model file reads in by itself: its own, and its package's.
+
+    Its package is the nearest folder at or above the file's that holds a
+    package.xml; () for a model given as text (None).
+    """
+    if model_file is None:
+        return ()
+    folder = Path(os.path.realpath(model_file)).parent
+    folders = [str(folder)]
+    for candidate in (folder, *folder.parents):
+        if (candidate / "package.xml").is_file():
+            folders.append(str(candidate))
+            break
+    return tuple(dict.fromkeys(folders))
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelFiles:
+    """The files a model is made of beyond its own, and the folders it may read in.
+
+    Attributes:
+        includes: the resolved files its SDF <include>s name, directly or
+            through another, in the order they are found.
+        included_meshes: (file, name) of every mesh those files name, by
+            the file that names it.
+        roots: the resolved folders the model may read in: its own, its
+            package's (model_folders), and those of every package it names
+            (package:// and model:// URLs, a xacro file's $(find …)).
+    """
+
+    includes: tuple
+    included_meshes: tuple
+    roots: tuple
+
+
+# A package named by a URL in a model's text.
+_NAMED_PACKAGE = re.compile(r"(?:package|model)://([^/\s\"'<>]+)")
+_files_of = {}
+
+
+def files_of(source):
+    """The ModelFiles of a ModelSource, its XML checked (check_model_xml).
+
+    Kept per process by content and place while the files it includes are
+    unchanged.
+
+    Raises:
+        RrArmError: the model or a file it includes does not parse, is not
+            UTF-8, lies outside the model's folders and packages, cannot be
+            read within MAX_MODEL_BYTES, includes itself, or includes more
+            than MAX_INCLUDES files or deeper than MAX_INCLUDE_DEPTH; an
+            include names a package that is unknown or only downloadable; or
+            a joint is refused (check_model_xml).
+    """
+    key = (source.digest, source.origin, source.packages, source.found_packages)
+    kept = _files_of.get(key)
+    if kept is not None and kept[0] == _stamps(kept[1].includes):
+        return kept[1]
+    files = _Includes(source).read()
+    if len(_files_of) >= 32:
+        _files_of.pop(next(iter(_files_of)))
+    _files_of[key] = (_stamps(files.includes), files)
+    return files
+
+
+def _stamps(files):
+    """What tells a changed file: its modification time and size, or None if it is gone."""
+    stamps = []
+    for file in files:
+        try:
+            status = os.stat(file)
+            stamps.append((status.st_mtime_ns, status.st_size))
+        except OSError:
+            stamps.append(None)
+    return tuple(stamps)
+
+
+class _Includes:
+    """Reads a model and, for an SDF model, every file its <include>s name, depth first."""
+
+    def __init__(self, source):
+        self.source = source
+        self.package_map = source.package_map()
+        self.roots = list(model_folders(source.origin))
+        self.includes, self.meshes = [], []
+        for package in source.found_packages:
+            self._name(package)
+
+    def read(self):
+        root = self._add(model_text(self.source), None)
+        self._visit(root, self.source.origin, chain=())
+        return ModelFiles(tuple(self.includes), tuple(self.meshes), tuple(self.roots))
+
+    def _name(self, package):
+        if self.package_map.Contains(package):
+            folder = os.path.realpath(self.package_map.GetPath(package))
+            if folder not in self.roots:
+                self.roots.append(folder)
+
+    def _add(self, text, file):
+        """Parses and checks the text of the model (``file`` None) or of a file it includes."""
+        root = _parsed(text, name=self.source.name if file is None else file)
+        _check_joints(root, name=self.source.name)
+        for package in sorted(set(_NAMED_PACKAGE.findall(text))):
+            self._name(package)
+        if file is not None:
+            self.includes.append(file)
+            for mesh in root.iter("mesh"):
+                name = (mesh.findtext("uri") or mesh.get("filename", "")).strip()
+                self.meshes.append((file, name))
+        return root
+
+    def _visit(self, root, file, *, chain):
+        if root.tag != "sdf":
+            return
+        name = self.source.name
+        for include in root.iter("include"):
+            uri = (include.findtext("uri") or "").strip()
+            if not uri:
+                continue
+            target = self._resolve(uri)
+            path = (*chain, file, target)
+            if target in (*chain, file):
+                names = " → ".join(Path(part).name for part in path if part)
+                raise RrArmError(f"arm.model: {shown_text(name)} includes itself: {names}")
+            if len(path) - 1 > MAX_INCLUDE_DEPTH:
+                raise RrArmError(
+                    f"arm.model: {shown_text(name)} includes files more than "
+                    f"{MAX_INCLUDE_DEPTH} deep (at {shown_text(target)}), the most rr_arm follows"
+                )
+            if len(self.includes) == MAX_INCLUDES:
+                raise RrArmError(
+                    f"arm.model: {shown_text(name)} includes more than {MAX_INCLUDES} files, "
+                    f"the most rr_arm follows"
+                )
+            content = read_bounded(
+                target, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the included file"
+            )
+            child = self._add(_decoded(content, name=target), target)
+            self._visit(child, target, chain=(*chain, file))
+
+    def _resolve(self, uri):
+        """The file an <include>'s URI names, as Drake finds it, where the model may read.
+
+        Drake looks for a relative path from the working folder.
+        """
+        if uri.startswith(("package://", "model://")):
+            self._name(uri.split("://", 1)[1].split("/", 1)[0])
+            path = Path(resolve_url(self.package_map, uri))
+        else:
+            path = Path(uri.removeprefix("file://"))
+        if not path.exists():
+            raise RrArmError(
+                f"arm.model: {shown_text(self.source.name)} includes {shown_text(uri)}, "
+                f"which is not there (Drake looks for a relative path from the working folder)"
+            )
+        if not _within(path, self.roots):
+            raise RrArmError(
+                f"arm.model: {shown_text(self.source.name)} includes "
+                f"{shown_text(os.path.realpath(path))}, {_CONFINED}"
+            )
+        if path.is_dir():
+            return self._resolve(str(path / _model_config_sdf(path)))
+        return os.path.realpath(path)
+
+
+def _model_config_sdf(folder):
+    """The SDF file a model folder's model.config names (model.sdf without one)."""
+    config = folder / "model.config"
+    if not config.exists():
+        return "model.sdf"
+    content = read_bounded(
+        config, bound=MAX_MANIFEST_BYTES, field_name="arm.model", what="the model.config"
+    )
+    try:
+        return (ElementTree.fromstring(content).findtext("sdf") or "model.sdf").strip()
+    except ElementTree.ParseError:
+        return "model.sdf"
 
 
 def check_model_xml(source):
     """Raises for what Drake would abort on or rr_arm would get wrong, read from the XML.
 
-    A file that is not UTF-8, a joint whose lower limit lies above its upper
-    one (Drake aborts the process), and a mimic joint (a coupling rr_arm's
-    kinematics do not model: the run would ignore it).
+    The model's files (files_of: what it includes, within bounds and
+    its folders), a joint whose lower limit lies above its upper one (Drake
+    aborts the process), and a mimic joint (a coupling rr_arm's kinematics do
+    not model: the run would ignore it), in the model and every file it
+    includes.
 
     Raises:
-        RrArmError: naming arm.model, the joint and what is wrong.
+        RrArmError: naming arm.model, the joint or file and what is wrong.
     """
+    files_of(source)
 
-    # A model's content is checked once per process: AddArm parses it for
-    # each plant (kinematic, dynamic, drawing, every sweep case's).
-    if source.digest in _checked_models:
-        return
-    text = model_text(source)
-    try:
-        root = ElementTree.fromstring(text)
-    except ElementTree.ParseError as e:
-        raise RrArmError(f"arm.model: {shown_text(source.name)} does not parse: {e}") from None
+
+def _check_joints(root, *, name):
     for joint in root.iter("joint"):
-        name = joint.get("name")
+        joint_name = joint.get("name")
         if joint.find("mimic") is not None or joint.find("axis/mimic") is not None:
             raise RrArmError(
-                f"arm.model: joint {name!r} of {shown_text(source.name)} mimics another joint, "
+                f"arm.model: joint {joint_name!r} of {shown_text(name)} mimics another joint, "
                 f"a coupling rr_arm's kinematics do not model; lock it (arm.locked_joints) or "
                 f"remove the <mimic>"
             )
@@ -130,13 +370,9 @@ def check_model_xml(source):
             continue
         if lower > upper:
             raise RrArmError(
-                f"arm.model: joint {name!r} of {shown_text(source.name)} has its lower limit "
+                f"arm.model: joint {joint_name!r} of {shown_text(name)} has its lower limit "
                 f"{lower:g} above its upper limit {upper:g}"
             )
-    _checked_models.add(source.digest)
-
-
-_checked_models = set()
 
 
 class DrakeWarnings(logging.Handler):
@@ -189,6 +425,10 @@ def show_model_warnings(messages, *, name):
             print(f"warning: arm.model: {shown_text(name)}: {message}", file=sys.stderr)
 
 
+# ---------------------------------------------------------------------------
+# Packages.
+
+
 def rr_arm_package_xml():
     """The package.xml of the package ``rr_arm``: the Python package's folder.
 
@@ -198,8 +438,13 @@ def rr_arm_package_xml():
 
 
 def check_packages(packages):
-    """Raises unless every ``arm.packages`` entry names an existing folder."""
+    """Raises unless every ``arm.packages`` entry has a name and names an existing folder."""
     for name, folder in packages.items():
+        if not name or "/" in name:
+            raise RrArmError(
+                f"arm.packages: {shown(name)} cannot name a package; a package's name is not "
+                f"empty and holds no '/'"
+            )
         if not Path(folder).is_dir():
             raise RrArmError(
                 f"arm.packages.{name}: must be a folder holding the package, "
@@ -207,22 +452,57 @@ def check_packages(packages):
             )
 
 
+@functools.cache
+def remote_packages():
+    """The packages only Drake's downloader has, by name: the URL it would fetch first, or "".
+
+    Drake's default PackageMap holds its own package, ``drake``, and these;
+    Drake ships each one's download parameters as a JSON file.
+    """
+    urls = {}
+    for name in sorted(set(PackageMap().GetPackageNames()) - {"drake"}):
+        try:
+            parameters = FindResourceOrThrow(f"drake/multibody/parsing/{name}.json")
+            urls[name] = json.loads(Path(parameters).read_text())["urls"][0]
+        except (RuntimeError, OSError, ValueError, KeyError, IndexError):
+            urls[name] = ""
+    return urls
+
+
+def download_refusal(package, *, name, field_name="arm.model"):
+    """The one-line RrArmError for a model that names a package only Drake's downloader has."""
+    url = remote_packages()[package]
+    return RrArmError(
+        f"{field_name}: {shown_text(name)} names the package {package!r}, which Drake would "
+        f"download{f' from {url}' if url else ''}; rr_arm downloads nothing: put the package "
+        f"on this machine and name its folder in arm.packages"
+    )
+
+
 def make_package_map(packages=(), model_file=None):
     """The PackageMap that resolves an arm's package:// URLs (see the module docstring).
+
+    It holds no package that Drake would download.
 
     Args:
         packages: (name, folder) pairs, the scenario's arm.packages.
         model_file: the model's file, whose folder and those above it are
             searched for package.xml files; None for none.
+
+    Raises:
+        RrArmError: a package.xml found is not a regular file of at most
+            MAX_MANIFEST_BYTES, or Drake cannot read it.
     """
     package_map = PackageMap()
+    for name in remote_packages():
+        package_map.Remove(name)
     package_map.AddPackageXml(rr_arm_package_xml())
     if os.environ.get("ROS_PACKAGE_PATH"):
         package_map.AddMap(_ros_packages())
     if model_file is not None:
         for folder in Path(model_file).resolve().parents:
             manifest = folder / "package.xml"
-            if manifest.is_file():
+            if os.path.lexists(manifest):
                 _add_package_xml(package_map, manifest, field_name="arm.model")
     for name, folder in packages:
         if package_map.Contains(name):
@@ -231,31 +511,110 @@ def make_package_map(packages=(), model_file=None):
     return package_map
 
 
+def use_package_map(target, package_map):
+    """Makes the PackageMap ``target`` (a Parser's) hold exactly ``package_map``'s packages.
+
+    A Parser's own map holds the packages Drake would download.
+    """
+    for name in target.GetPackageNames():
+        target.Remove(name)
+    target.AddMap(package_map)
+
+
 def _ros_packages():
     """The packages under ROS_PACKAGE_PATH's folders (those that do not exist are skipped).
 
     Raises:
-        RrArmError: a package.xml there does not parse or names no package.
+        RrArmError: a package.xml there is not a regular file of at most
+            MAX_MANIFEST_BYTES, does not parse or names no package.
     """
     package_map = PackageMap.MakeEmpty()
-    for manifest in _ros_manifests(os.environ["ROS_PACKAGE_PATH"]):
+    manifests, _ = _ros_manifests(os.environ["ROS_PACKAGE_PATH"])
+    for manifest in manifests:
         _add_package_xml(package_map, manifest, field_name="ROS_PACKAGE_PATH")
     return package_map
 
 
+# Folders that hold no packages, only the system's view of itself.
+_PSEUDO_FOLDERS = ("/proc", "/sys", "/dev")
+
+
 @functools.lru_cache(maxsize=4)
 def _ros_manifests(ros_package_path):
-    """The package.xml files under ROS_PACKAGE_PATH's folders, searched once per value."""
-    return tuple(
-        manifest
-        for entry in ros_package_path.split(os.pathsep)
-        if entry and Path(entry).is_dir()
-        for manifest in sorted(Path(entry).rglob("package.xml"))
-    )
+    """The package.xml files under ROS_PACKAGE_PATH's folders, searched once per value.
+
+    Each entry is searched depth first, in the order of names, at most
+    MAX_PACKAGE_SEARCH_DEPTH folders deep; a folder holding a package.xml
+    is a package, and holds no other. Folders seen before (through a link),
+    /proc, /sys and /dev, and folders that cannot be read are skipped; the
+    search stops after MAX_PACKAGE_SEARCH_ENTRIES entries in all.
+
+    Returns:
+        (manifests, skipped): the package.xml paths, and what the bounds
+        left out ("" for nothing), for a message about a package not found.
+    """
+    manifests, seen, entries, deeper = [], set(), 0, None
+    folders = [(Path(entry), 0) for entry in reversed(ros_package_path.split(os.pathsep)) if entry]
+    while folders:
+        folder, depth = folders.pop()
+        real = os.path.realpath(folder)
+        if real in seen or _within(real, _PSEUDO_FOLDERS):
+            continue
+        seen.add(real)
+        children = []
+        try:
+            with os.scandir(folder) as iterator:
+                for child in iterator:
+                    entries += 1
+                    if entries > MAX_PACKAGE_SEARCH_ENTRIES:
+                        skipped = (
+                            f"the search of ROS_PACKAGE_PATH stopped after "
+                            f"{MAX_PACKAGE_SEARCH_ENTRIES:,} entries, in {shown_text(folder)}"
+                        )
+                        return tuple(manifests), skipped
+                    children.append(child)
+        except OSError:
+            continue
+        if any(child.name == "package.xml" for child in children):
+            manifests.append(folder / "package.xml")
+            continue
+        subfolders = sorted((child for child in children if _is_folder(child)), key=_name)
+        if subfolders and depth == MAX_PACKAGE_SEARCH_DEPTH:
+            deeper = deeper or folder
+            continue
+        folders.extend((Path(child.path), depth + 1) for child in reversed(subfolders))
+    skipped = ""
+    if deeper is not None:
+        skipped = (
+            f"the search of ROS_PACKAGE_PATH goes {MAX_PACKAGE_SEARCH_DEPTH} folders deep, "
+            f"not below {shown_text(deeper)}"
+        )
+    return tuple(manifests), skipped
+
+
+def _is_folder(entry):
+    try:
+        return entry.is_dir()
+    except OSError:
+        return False
+
+
+def _name(entry):
+    return entry.name
+
+
+def _search_note():
+    """What the bounded search of ROS_PACKAGE_PATH left out, as "; …", or ""."""
+    value = os.environ.get("ROS_PACKAGE_PATH")
+    skipped = _ros_manifests(value)[1] if value else ""
+    return f"; {skipped}" if skipped else ""
 
 
 def _add_package_xml(package_map, manifest, *, field_name):
     """Adds the package of a package.xml, the first of its name kept; one line if it is bad."""
+    read_bounded(
+        manifest, bound=MAX_MANIFEST_BYTES, field_name=field_name, what="the package manifest"
+    )
     try:
         name = PackageMap.MakeEmpty()
         name.AddPackageXml(str(manifest))
@@ -269,87 +628,252 @@ def _add_package_xml(package_map, manifest, *, field_name):
         package_map.AddMap(name)
 
 
-def _quietly(make):
-    """``make()`` with Drake's info messages (a download starting, say) held back."""
-    logger = logging.getLogger("drake")
-    level = logger.level
-    logger.setLevel(logging.WARNING)
-    try:
-        return make()
-    finally:
-        logger.setLevel(level)
-
-
 def resolve_url(package_map, url, *, field_name="arm.model"):
-    """The file a package:// URL names.
+    """The file a package:// (or model://) URL names.
 
     Raises:
         RrArmError: the package is unknown, or only Drake's downloader has it.
     """
+    package = url.split("://", 1)[-1].split("/", 1)[0]
+    if not package_map.Contains(package) and package in remote_packages():
+        raise download_refusal(package, name=url, field_name=field_name)
     try:
-        return _quietly(lambda: package_map.ResolveUrl(url))
+        return package_map.ResolveUrl(url)
     except RuntimeError as e:
-        raise model_error(e, name=url, field_name=field_name, doing="cannot be found") from None
+        error = model_error(e, name=url, field_name=field_name, doing="cannot be found")
+        raise RrArmError(f"{error}{_search_note()}") from None
 
 
 def model_error(error, *, name, field_name="arm.model", doing="does not parse"):
-    """A one-line RrArmError for Drake's error about a model, naming a needed download."""
+    """A one-line RrArmError for Drake's error about a model."""
     text = str(error).strip()
-    if "when downloading" in text:
-        package = text.split("when downloading '", 1)[-1].split("'", 1)[0]
-        url, reason = "", ""
-        if "Candidate " in text:
-            url = text.split("Candidate ", 1)[1].split(" ", 1)[0]
-            reason = text.split("failed:", 2)[-1].strip().splitlines()[0]
-        return RrArmError(
-            f"{field_name}: {shown_text(name)} needs Drake to download the package {package!r}"
-            f"{f' from {url}' if url else ''}, which failed ({reason or 'no network'}); "
-            f"put the package on this machine and name its folder in arm.packages"
-        )
     first = text.splitlines()[0] if text else type(error).__name__
     return RrArmError(f"{field_name}: {shown_text(name)} {doing}: {first}")
 
 
+# ---------------------------------------------------------------------------
+# xacro, expanded in a child process when trusted.
+
+
+def xacro_trusted():
+    """Whether the user trusts xacro files to be expanded (RR_ARM_TRUST_XACRO=1)."""
+    return os.environ.get(TRUST_XACRO_VARIABLE) == "1"
+
+
+@contextlib.contextmanager
+def trusting_xacro(trusted):
+    """Sets RR_ARM_TRUST_XACRO=1 within the block if ``trusted`` (so worker processes see it)."""
+    if not trusted:
+        yield
+        return
+    saved = os.environ.get(TRUST_XACRO_VARIABLE)
+    os.environ[TRUST_XACRO_VARIABLE] = "1"
+    try:
+        yield
+    finally:
+        if saved is None:
+            del os.environ[TRUST_XACRO_VARIABLE]
+        else:
+            os.environ[TRUST_XACRO_VARIABLE] = saved
+
+
+_XACRO_CHILD = Path(__file__).with_name("xacro_child.py")
+# The most bytes of the child's first line, which holds the files it read.
+_HEADER_BYTES = 1_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class _Expansion:
+    """A xacro file's expansion, and the files and folders it read, by their content."""
+
+    text: str
+    found: tuple
+    reads: tuple
+    listed: tuple
+    fingerprint: str
+
+
+_expansions = {}
+_expansions_lock = threading.Lock()
+
+
 def expand_xacro(path, *, name, package_map):
-    """The URDF text of a .xacro file, ``$(find NAME)`` resolved through ``package_map``.
+    """The URDF text of a trusted .xacro file, and the packages its ``$(find …)`` named.
+
+    Expanded in a child process (rr_arm.xacro_child; see the module
+    docstring), and kept per process while the files it read are unchanged.
+    Threads may expand at once.
 
     Raises:
-        RrArmError: the xacro package is missing, or the file does not expand.
+        RrArmError: the file is not trusted (RR_ARM_TRUST_XACRO), the xacro
+            package is missing, or the file does not expand within the bounds
+            and its folders.
     """
-    try:
-        import xacro
-        from xacro import substitution_args
-    except ImportError:
+    path = Path(os.path.realpath(path))
+    if not xacro_trusted():
+        urdf = path.name.removesuffix(".xacro")
+        urdf = urdf if urdf.endswith((".urdf", ".sdf")) else f"{urdf}.urdf"
+        raise RrArmError(
+            f"arm.model: {shown_text(name)} is a xacro file, and expanding one runs the code "
+            f"it holds: if you trust it, pass --trust-xacro (or set {TRUST_XACRO_VARIABLE}=1), "
+            f"or expand it yourself (xacro {path.name} > {urdf}) and name the URDF"
+        )
+    if _module_folders() is None:
         raise RrArmError(
             f"arm.model: {shown_text(name)} is a xacro file; expanding it needs the xacro "
             f"package: pip install 'rr_arm[models]'"
-        ) from None
+        )
+    packages = {package: package_map.GetPath(package) for package in package_map.GetPackageNames()}
+    key = (str(path), tuple(sorted(packages.items())))
+    with _expansions_lock:
+        kept = _expansions.get(key)
+    if kept is not None and _fingerprint(kept.reads, kept.listed) == kept.fingerprint:
+        return kept.text, kept.found
+    header, text = _run_xacro_child(path, name=name, packages=packages)
+    reads, listed = tuple(header.get("reads", ())), tuple(header.get("listed", ()))
+    found = tuple(header.get("found", ()))
+    expansion = _Expansion(text, found, reads, listed, _fingerprint(reads, listed))
+    with _expansions_lock:
+        _expansions[key] = expansion
+        while len(_expansions) > 16:
+            _expansions.pop(next(iter(_expansions)))
+    return expansion.text, expansion.found
 
-    def find(package):
-        if not package_map.Contains(package):
-            raise RrArmError(
-                f"arm.model: {shown_text(name)} uses $(find {package}), a package that is "
-                f"not known; name its folder in arm.packages"
-            )
-        return package_map.GetPath(package)
 
-    original = substitution_args._eval_find
-    substitution_args._eval_find = find
+def _module_folders():
+    """The folders that hold the xacro and yaml packages, for the child's sys.path; None without.
+
+    The child starts isolated (``python -I``), and xacro may be on the
+    PYTHONPATH (a ROS installation's).
+    """
+    folders = []
+    for name in ("xacro", "yaml"):
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            return None
+        folders.append(str(Path(spec.origin).parent.parent))
+    return list(dict.fromkeys(folders))
+
+
+def _fingerprint(reads, listed):
+    """A hash of the files' contents and the folders' names; None if one cannot be read."""
+    digest = hashlib.sha1()
     try:
-        document = xacro.process_file(str(path))
-    except RrArmError:
-        raise
-    except Exception as e:
-        cause = getattr(e, "exc", None)
-        if isinstance(cause, RrArmError):
-            raise cause from None
-        raise RrArmError(
-            f"arm.model: {shown_text(name)} does not expand with xacro: "
-            f"{str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__}"
-        ) from None
+        for file in reads:
+            content = read_bounded(file, bound=MAX_MODEL_BYTES, field_name="", what="")
+            digest.update(hashlib.sha1(content).digest())
+        for folder in listed:
+            digest.update("\0".join(sorted(os.listdir(folder))).encode("utf-8", "surrogateescape"))
+    except (RrArmError, OSError):
+        return None
+    return digest.hexdigest()
+
+
+def _run_xacro_child(path, *, name, packages):
+    """Runs rr_arm.xacro_child on ``path``; returns its answer and the expanded text.
+
+    Raises:
+        RrArmError: the child refused, failed, took longer than
+            MAX_XACRO_SECONDS or answered more than MAX_MODEL_BYTES.
+    """
+    request = {
+        "file": str(path),
+        "roots": list(model_folders(path)),
+        "packages": packages,
+        "sys_path": _module_folders(),
+        "max_bytes": MAX_MODEL_BYTES,
+        "memory": MAX_XACRO_MEMORY,
+        "seconds": MAX_XACRO_SECONDS,
+    }
+    deadline = time.monotonic() + MAX_XACRO_SECONDS
+    # An empty environment: $(env …) reads nothing of the user's.
+    process = subprocess.Popen(
+        [sys.executable, "-I", "-B", "-X", "utf8", str(_XACRO_CHILD)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        env={},
+        cwd=path.parent,
+    )
+    try:
+        with contextlib.suppress(BrokenPipeError):
+            process.stdin.write(json.dumps(request).encode())
+        with contextlib.suppress(BrokenPipeError):
+            process.stdin.close()
+        output = _read_until(process.stdout, deadline, bound=MAX_MODEL_BYTES + _HEADER_BYTES)
+        if output is not None:
+            try:
+                process.wait(timeout=max(deadline - time.monotonic(), 0.0))
+            except subprocess.TimeoutExpired:
+                output = None
     finally:
-        substitution_args._eval_find = original
-    return document.toprettyxml(indent="  ")
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        process.stdout.close()
+    if output is None or process.returncode == -signal.SIGXCPU:
+        raise RrArmError(
+            f"arm.model: {shown_text(name)} does not expand within {MAX_XACRO_SECONDS:g} s, "
+            f"the longest rr_arm waits for xacro"
+        )
+    line, _, data = output.partition(b"\n")
+    try:
+        header = json.loads(line)
+    except ValueError:
+        header = None
+    if not isinstance(header, dict):
+        header = {}
+    if len(data) > MAX_MODEL_BYTES or header.get("too_large"):
+        raise RrArmError(
+            f"arm.model: {shown_text(name)} expands to more than {MAX_MODEL_BYTES:,} bytes, "
+            f"the most rr_arm reads"
+        )
+    if "size" in header and header["size"] == len(data):
+        return header, data.decode("utf-8")
+    raise _child_error(header, name=name, returncode=process.returncode)
+
+
+def _read_until(stream, deadline, *, bound):
+    """A pipe's bytes until its end, or None at ``deadline``; at most ``bound`` + 1 of them."""
+    chunks, size = [], 0
+    with selectors.DefaultSelector() as selector:
+        selector.register(stream, selectors.EVENT_READ)
+        while size <= bound:
+            if not selector.select(max(deadline - time.monotonic(), 0.0)):
+                return None
+            chunk = os.read(stream.fileno(), 1 << 16)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    return b"".join(chunks)
+
+
+def _child_error(header, *, name, returncode):
+    """The one-line RrArmError for the child's answer (rr_arm.xacro_child) other than a text."""
+    shown_name = shown_text(name)
+    if "refused" in header:
+        verb, subject, reason = header["refused"]
+        return RrArmError(f"arm.model: {shown_name} {verb} {shown_text(subject)}{reason}")
+    if "unknown_package" in header:
+        package = header["unknown_package"]
+        if package in remote_packages():
+            return download_refusal(package, name=name)
+        return RrArmError(
+            f"arm.model: {shown_name} uses $(find {package}), a package that is not known; "
+            f"name its folder in arm.packages{_search_note()}"
+        )
+    if header.get("memory"):
+        return RrArmError(
+            f"arm.model: {shown_name} needs more than {MAX_XACRO_MEMORY:,} bytes of memory to "
+            f"expand, the most rr_arm gives xacro"
+        )
+    if "failed" in header:
+        return RrArmError(f"arm.model: {shown_name} does not expand with xacro: {header['failed']}")
+    return RrArmError(
+        f"arm.model: {shown_name} does not expand: the process that expands it ended with "
+        f"status {returncode} and no answer"
+    )
 
 
 def declared_efforts(source):
@@ -382,6 +906,9 @@ def declared_efforts(source):
     return efforts
 
 
+# ---------------------------------------------------------------------------
+# Drawings: visual geometry, every mesh one that Drake draws, read only where the model may.
+
 # Mesh formats Drake's SceneGraph and visualizers take as they are.
 DRAWN_MESH_SUFFIXES = (".obj", ".gltf", ".glb", ".vtk")
 # The side of the box that stands in for a mesh that cannot be converted (m).
@@ -397,23 +924,29 @@ def drawing_source(source):
     SceneGraph refuses some meshes as collision shapes). A visual mesh in
     another format (STL, DAE) is converted to OBJ with trimesh (the extra
     ``rr_arm[models]``) into a folder of this process's; without trimesh it
-    is drawn as a box of STAND_IN_BOX, with a one-line warning. Made once
-    per model content and place.
+    is drawn as a box of STAND_IN_BOX, with a one-line warning. Every mesh,
+    of the model and of the files it includes, and every file Drake's
+    Meshcat reads beside one (check_mesh) must lie where the model may read
+    (files_of). Made once per model content and place; the meshes are
+    checked again each time, as Drake reads them again.
 
     Raises:
         RrArmError: the model's XML does not parse, or a mesh it names
-            cannot be found or read.
+            cannot be found or read, or it or a file beside it lies outside
+            the model's folders and packages, is not a regular file or is
+            larger than MAX_MESH_BYTES.
     """
 
+    files = files_of(source)
     # Relative and package paths resolve from where the model is.
-    key = (source.digest, source.origin, source.packages)
+    key = (source.digest, source.origin, source.packages, source.found_packages, files)
     if key in _drawings:
-        return _drawings[key]
-    text = model_text(source)
-    try:
-        root = ElementTree.fromstring(text)
-    except ElementTree.ParseError as e:
-        raise RrArmError(f"arm.model: {shown_text(source.name)} does not parse: {e}") from None
+        result, checked = _drawings[key]
+        for filename in checked:
+            check_mesh(filename, roots=files.roots, source=source)
+        return result
+    checked = []
+    root = _parsed(model_text(source), name=source.name)
     package_map = source.package_map()
     folder = Path(source.origin).parent if source.origin else Path.cwd()
     stand_ins = []
@@ -424,6 +957,8 @@ def drawing_source(source):
         uri = mesh.find("uri")
         name = uri.text.strip() if uri is not None else mesh.get("filename", "")
         filename = _mesh_file(name, package_map=package_map, folder=folder, source=source)
+        check_mesh(filename, roots=files.roots, source=source)
+        checked.append(filename)
         if Path(filename).stat().st_size == 0:
             raise RrArmError(
                 f"arm.model: {shown_text(source.name)} names an empty mesh file: {shown_text(name)}"
@@ -441,6 +976,16 @@ def drawing_source(source):
             uri.text = url
         else:
             mesh.set("filename", url)
+    for file, name in files.included_meshes:
+        # An included file is drawn as it is, its collision geometry too;
+        # a mesh file that is not there is Drake's to report.
+        if name.startswith(("package://", "model://")):
+            filename = resolve_url(package_map, name)
+        else:
+            filename = Path(file).parent / name.removeprefix("file://")
+        if os.path.lexists(filename):
+            check_mesh(filename, roots=files.roots, source=source)
+            checked.append(filename)
     if stand_ins:
         print(
             f"warning: {len(stand_ins)} meshes of {shown_text(source.name)} are drawn as boxes "
@@ -455,18 +1000,18 @@ def drawing_source(source):
         digest=hashlib.sha1(drawn.encode()).hexdigest(),
         text_format="sdf" if root.tag == "sdf" else "urdf",
     )
-    _drawings[key] = result
+    _drawings[key] = (result, tuple(checked))
     return result
 
 
 def _mesh_file(name, *, package_map, folder, source):
     """The file a mesh's filename or URI names."""
-    if name.startswith("package://"):
+    if name.startswith(("package://", "model://")):
         return resolve_url(package_map, name)
     if name.startswith("file://"):
         name = name[len("file://") :]
     path = Path(name) if Path(name).is_absolute() else folder / name
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise RrArmError(
             f"arm.model: {shown_text(source.name)} names a mesh that is not there: "
             f"{shown_text(name)}"
@@ -474,8 +1019,124 @@ def _mesh_file(name, *, package_map, folder, source):
     return str(path)
 
 
+def check_mesh(filename, *, roots, source):
+    """Raises unless a mesh, and every file Drake reads beside it, may be read.
+
+    Each must lie in ``roots`` (files_of) and be a regular file of
+    at most MAX_MESH_BYTES. Beside an OBJ, Drake's Meshcat reads the
+    material library of its first ``mtllib`` (and Drake's OBJ reader every
+    ``mtllib``'s) and each ``map_…`` texture in it, relative to the OBJ's
+    folder; beside a glTF, every ``uri`` of its ``images`` and ``buffers``
+    that is not a ``data:`` URI, relative to the glTF's folder. Files
+    beside a mesh that are not there are no concern: Drake goes on without.
+
+    Raises:
+        RrArmError: naming the mesh or the file beside it, and what is wrong.
+    """
+    _check_drawn_file(filename, roots=roots, source=source, named="names the mesh")
+    suffix = Path(filename).suffix.lower()
+    if suffix not in (".obj", ".gltf"):
+        return
+    content = read_bounded(
+        filename, bound=MAX_MESH_BYTES, field_name="arm.model", what="the mesh file"
+    )
+    mesh = f"names the mesh {shown_text(filename)}"
+    side = _obj_side_files(content) if suffix == ".obj" else _gltf_side_files(content)
+    # Drake reads them from the mesh's folder as it is named, or as it resolves.
+    for folder in dict.fromkeys([Path(filename).parent, Path(os.path.realpath(filename)).parent]):
+        for name, reads in side:
+            path = folder / name
+            if not os.path.lexists(path):
+                continue
+            _check_drawn_file(path, roots=roots, source=source, named=f"{mesh}, which names")
+            if not reads:
+                continue
+            library = read_bounded(
+                path, bound=MAX_MESH_BYTES, field_name="arm.model", what="the material library"
+            )
+            for texture in _mtl_textures(library):
+                if os.path.lexists(folder / texture):
+                    _check_drawn_file(
+                        folder / texture,
+                        roots=roots,
+                        source=source,
+                        named=f"{mesh}, whose material library {shown_text(name)} names",
+                    )
+
+
+def _check_drawn_file(path, *, roots, source, named):
+    """Raises unless ``path`` lies in ``roots`` and is a regular file within MAX_MESH_BYTES.
+
+    ``named`` says how the model names it, for the message ("names the mesh").
+    """
+    where = f"arm.model: {shown_text(source.name)} {named} {shown_text(os.path.abspath(path))}"
+    if os.path.realpath(path) != os.path.abspath(path):
+        where += f" (a link to {shown_text(os.path.realpath(path))})"
+    if not _within(path, roots):
+        raise RrArmError(f"{where}, {_CONFINED}")
+    try:
+        status = os.stat(path)
+    except OSError as e:
+        raise RrArmError(f"{where}, which cannot be read ({e.strerror})") from None
+    if not stat.S_ISREG(status.st_mode):
+        raise RrArmError(f"{where}, which is not a regular file (a device, a pipe or a folder)")
+    if status.st_size > MAX_MESH_BYTES:
+        raise RrArmError(
+            f"{where}, which is larger than {MAX_MESH_BYTES:,} bytes, the most rr_arm reads"
+        )
+
+
+# Drake's Meshcat takes the first word after the first "mtllib " of an OBJ,
+# and each map_ line's last word of that library (meshcat.cc); its OBJ
+# reader takes every word of every mtllib statement.
+_MTLLIB_STATEMENT = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]*)", re.MULTILINE)
+_MTL_MAP = re.compile(rb"map_[^\r\n]+\s(\S+)\s*(?:\Z|\r|\n)")
+
+
+def _obj_side_files(content):
+    """The material libraries an OBJ names, as (name, whether its textures are read)."""
+    names = {}
+    first = content.find(b"mtllib ")
+    if first >= 0:
+        start = first + len(b"mtllib ")
+        # Drake's window: as many bytes as the offset of the next newline.
+        newline = content.find(b"\n", start)
+        window = content[start:] if newline < 0 else content[start : start + newline]
+        word = re.search(rb"\S+", window)
+        if word is not None:
+            names[word.group()] = True
+    for statement in _MTLLIB_STATEMENT.findall(content):
+        for word in statement.split():
+            names.setdefault(word, False)
+    return [(os.fsdecode(name), reads) for name, reads in names.items()]
+
+
+def _mtl_textures(library):
+    return [os.fsdecode(match) for match in _MTL_MAP.findall(library)]
+
+
+def _gltf_side_files(content):
+    """The files a glTF names (images and buffers that are not data: URIs), as (name, False)."""
+    try:
+        gltf = json.loads(content)
+    except ValueError:
+        return []
+    names = []
+    for array in ("images", "buffers"):
+        items = gltf.get(array) if isinstance(gltf, dict) else None
+        for item in items if isinstance(items, list) else ():
+            uri = item.get("uri") if isinstance(item, dict) else None
+            if isinstance(uri, str) and not uri.startswith("data:"):
+                names.append((uri, False))
+    return names
+
+
 def _converted(filename, *, source):
-    """An OBJ copy of a mesh file, made with trimesh; None without trimesh."""
+    """An OBJ copy of a mesh file, made with trimesh; None without trimesh.
+
+    trimesh reads the mesh's bytes only: no file beside it (a DAE's
+    textures), which it would read from anywhere.
+    """
     global _converted_folder
     try:
         import trimesh
@@ -495,7 +1156,9 @@ def _converted(filename, *, source):
                 # pycollada sets array shapes, which NumPy 2.5 deprecates:
                 # its warning is no news to a user.
                 warnings.simplefilter("ignore", DeprecationWarning)
-                mesh = trimesh.load(filename, force="mesh")
+                mesh = trimesh.load(
+                    io.BytesIO(content), file_type=Path(filename).suffix[1:].lower(), force="mesh"
+                )
         except Exception as e:
             raise RrArmError(
                 f"arm.model: {shown_text(source.name)} has a mesh trimesh cannot read: "
@@ -506,7 +1169,8 @@ def _converted(filename, *, source):
                 f"arm.model: {shown_text(source.name)} has a mesh with no faces to draw: "
                 f"{shown_text(filename)}"
             )
-        mesh.export(target)
+        # Its material library named for it: another mesh's is another file.
+        mesh.export(target, mtl_name=f"{key}.mtl")
     return str(target)
 
 

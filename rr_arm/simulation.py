@@ -212,10 +212,8 @@ def simulate_design(design):
     Raises:
         TypeError: ``design`` is not a Design (rr_arm.make_design makes one).
     """
-    # Here, not at the top: rr_arm.design imports the scenario, which imports this module.
-    from rr_arm.design import Design
-
-    if not isinstance(design, Design):
+    # By what it has: rr_arm.design, a layer above, makes it.
+    if not all(hasattr(design, name) for name in ("scenario", "law", "kinematics", "path")):
         raise TypeError(
             f"simulate_design: design must be a Design (from make_design), "
             f"got {type(design).__name__}"

@@ -1696,6 +1696,14 @@ def test_every_bound_in_limits_is_exercised_here():
         # Sparse files past them, in tests/test_models.py.
         "MAX_MODEL_BYTES",
         "MAX_MESH_BYTES",
+        "MAX_MANIFEST_BYTES",
+        # Past each, in tests/test_models.py's section on model files from someone else.
+        "MAX_PACKAGE_SEARCH_DEPTH",
+        "MAX_PACKAGE_SEARCH_ENTRIES",
+        "MAX_INCLUDE_DEPTH",
+        "MAX_INCLUDES",
+        "MAX_XACRO_SECONDS",
+        "MAX_XACRO_MEMORY",
         # test_the_driver_runs_at_most_a_day, below.
         "MAX_DRIVER_SECONDS",
     }
@@ -1915,3 +1923,100 @@ def test_the_driver_runs_at_most_a_day(capsys):
     text = f"faults: {{freeze_at: {day * 1.0001!r}}}"
     assert main(["driver", "--scenario-text", text, "--duration", "1"]) == 2
     assert f"faults.freeze_at: must be null or lie in [0, {day:g}] s" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# 7. A Dask scheduler's address where something accepts and never answers.
+
+
+@pytest.fixture
+def silent_server():
+    """A TCP server on 127.0.0.1 that accepts every connection and never answers.
+
+    Yields its port and the connections it accepted.
+    """
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.1)
+    accepted, stop = [], threading.Event()
+
+    def accept():
+        while not stop.is_set():
+            try:
+                accepted.append(server.accept()[0])
+            except TimeoutError:
+                continue
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    yield server.getsockname()[1], accepted
+    stop.set()
+    thread.join()
+    for connection in accepted:
+        connection.close()
+    server.close()
+
+
+def test_a_scheduler_that_accepts_and_never_answers_is_given_up_on_within_its_timeout(
+    silent_server,
+):
+    pytest.importorskip("dask.distributed")
+    port, accepted = silent_server
+    start = time.monotonic()
+    # A process of its own: the thread left waiting on the handshake ends with it.
+    result = run_cli(
+        "sweep",
+        "--scheduler",
+        f"tcp://127.0.0.1:{port}",
+        "--grid",
+        "controller.R=1",
+        "--scenario-text",
+        SHORT,
+        timeout=60,
+    )
+    took = time.monotonic() - start
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.splitlines() == [
+        f"rr-arm: error: --scheduler: cannot reach tcp://127.0.0.1:{port} within "
+        f"{limits.SCHEDULER_TIMEOUT:g} s: no Dask scheduler answered (TimeoutError)"
+    ]
+    assert accepted, "the connection was accepted"
+    # The timeout, and the process's start-up: its imports and the base scenario's design.
+    assert took < limits.SCHEDULER_TIMEOUT + 10, f"took {took:.1f} s"
+
+
+# ---------------------------------------------------------------------------
+# 8. Trusting a xacro model: on the command line only, for the run only.
+
+
+def test_every_command_that_takes_a_scenario_takes_trust_xacro():
+    from rr_arm.cli import make_parser
+
+    parser = make_parser()
+    for command in COMMANDS:
+        if command.takes_scenario:
+            args = parser.parse_args([command.name, "--trust-xacro"])
+            assert args.trust_xacro, command.name
+
+
+def test_trust_xacro_holds_for_the_run_and_no_longer(monkeypatch):
+    from rr_arm.model_files import TRUST_XACRO_VARIABLE
+
+    monkeypatch.delenv(TRUST_XACRO_VARIABLE, raising=False)
+    seen = []
+    real = sweep_module.make_design
+
+    def design(*args, **kwargs):
+        seen.append(os.environ.get(TRUST_XACRO_VARIABLE))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sweep_module, "make_design", design)
+    status, _, err = cli(
+        "sweep", "--trust-xacro", "--grid", "controller.R=1", "--scenario-text", SHORT
+    )
+    assert status == 0, err
+    assert seen and set(seen) == {"1"}
+    assert TRUST_XACRO_VARIABLE not in os.environ

@@ -6,10 +6,14 @@ by package:// URIs and relative paths, and whose xacro file hangs the same
 arm from a link named world and finds its meshes with $(find …).
 """
 
+import concurrent.futures
+import json
 import os
+import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +22,7 @@ from helpers import run_cli
 
 from rr_arm import RrArmError, load_scenario, make_design, model_files, simulate
 from rr_arm.arm_models import make_arm_model
+from rr_arm.arm_plant import file_source
 from rr_arm.limits import MAX_SHOWN_CHARACTERS, shown_text
 
 PACKAGE = Path(__file__).parent / "data" / "mesh_arm"
@@ -50,7 +55,8 @@ def test_a_model_with_meshes_of_another_package_simulates_and_its_tip_is_the_clo
     np.testing.assert_allclose(result.ee_position[-1], expected, atol=1e-12)
 
 
-def test_the_xacro_of_the_same_arm_hung_from_world_gives_the_same_run():
+def test_the_xacro_of_the_same_arm_hung_from_world_gives_the_same_run(monkeypatch):
+    monkeypatch.setenv("RR_ARM_TRUST_XACRO", "1")
     from_urdf = simulate(load_scenario(text=scenario_text(URDF)))
     from_xacro = simulate(load_scenario(text=scenario_text(XACRO, base_frame="world")))
     np.testing.assert_allclose(from_xacro.joint_positions, from_urdf.joint_positions, atol=1e-12)
@@ -80,9 +86,10 @@ def test_without_trimesh_a_mesh_is_drawn_as_a_box_with_one_warning(monkeypatch, 
 )
 def test_animate_draws_a_model_with_stl_and_dae_meshes(tmp_path, model, output):
     extra = {"base_frame": "world"} if model == XACRO else {}
+    trust = ["--trust-xacro"] if model == XACRO else []
     text = scenario_text(model, **extra).replace("duration: 2.0}", "duration: 1.0}")
     result = run_cli(
-        "animate", "--scenario-text", text, "--output", str(tmp_path / output), timeout=300
+        "animate", *trust, "--scenario-text", text, "--output", str(tmp_path / output), timeout=300
     )
     assert result.returncode == 0, result.stderr
     written = (tmp_path / output).read_bytes()
@@ -138,7 +145,8 @@ def test_bad_model_keys_are_one_line_each(arm, message):
     assert message in result.stderr
 
 
-def test_a_xacro_that_finds_an_unknown_package_is_one_line(tmp_path):
+def test_a_xacro_that_finds_an_unknown_package_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("RR_ARM_TRUST_XACRO", "1")
     model = tmp_path / "arm.urdf.xacro"
     model.write_text(XACRO.read_text().replace("$(find mesh_arm_description)", "$(find elsewhere)"))
     with pytest.raises(RrArmError) as info:
@@ -150,23 +158,33 @@ def test_a_xacro_that_finds_an_unknown_package_is_one_line(tmp_path):
     assert "uses $(find elsewhere), a package that is not known" in message
 
 
-def test_a_package_drake_would_download_says_so_in_one_line():
-    # Drake's own message when its downloader cannot reach the network.
-    drake_message = (
-        "PackageMap: when downloading 'drake_models', the downloader experienced an error: "
-        "All downloads failed:\n\nCandidate https://github.com/RobotLocomotion/models/archive/"
-        "deee02d.tar.gz failed:\n<urlopen error [Errno -2] Name or service not known>\n\n"
-        "Candidate https://drake-mirror.csail.mit.edu/x.tar.gz failed:\n<urlopen error>"
+def test_a_package_drake_would_download_is_refused_before_drake_is_asked(tmp_path):
+    home = tmp_path / "home"
+    home.mkdir()
+    # Matplotlib's cache is not Drake's: it goes elsewhere.
+    env = {**os.environ, "HOME": str(home), "MPLCONFIGDIR": str(tmp_path / "matplotlib")}
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rr_arm",
+            "simulate",
+            "--scenario-text",
+            "arm: {model: package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf}",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
     )
-    error = model_files.model_error(
-        RuntimeError(drake_message), name="package://drake_models/iiwa.urdf"
-    )
-    assert str(error) == (
-        "arm.model: package://drake_models/iiwa.urdf needs Drake to download the package "
-        "'drake_models' from https://github.com/RobotLocomotion/models/archive/deee02d.tar.gz, "
-        "which failed (<urlopen error [Errno -2] Name or service not known>); put the package "
-        "on this machine and name its folder in arm.packages"
-    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    url = model_files.remote_packages()["drake_models"]
+    assert url.startswith("https://") and url.endswith(".tar.gz")
+    assert (
+        "names the package 'drake_models', which Drake would download from " + url
+    ) in result.stderr
+    assert "name its folder in arm.packages" in result.stderr
+    assert list(home.iterdir()) == []
 
 
 def test_a_long_path_is_shortened_in_the_middle_keeping_its_file_name():
@@ -203,6 +221,10 @@ def test_a_bad_package_xml_on_ros_package_path_is_one_line(tmp_path):
 def test_ros_package_path_names_the_meshes_package(tmp_path, monkeypatch):
     shutil.copytree(PACKAGE / "urdf", tmp_path / "urdf")
     shutil.copytree(PACKAGE / "meshes", tmp_path / "meshes")
+    # A package of its own, so that the model may read its ../meshes.
+    (tmp_path / "package.xml").write_text(
+        (PACKAGE / "package.xml").read_text().replace("mesh_arm_description", "copied_arm")
+    )
     model = tmp_path / "urdf" / "mesh_arm.urdf"
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(PACKAGE.parent))
     arm = make_arm_model(load_scenario(text=scenario_text(model)).arm)
@@ -451,3 +473,398 @@ def test_a_mesh_past_the_bound_is_refused_before_it_is_read(tmp_path):
     arm = make_arm_model(load_scenario(text=scenario_text(model)).arm)
     with pytest.raises(RrArmError, match=r"is larger than 200,000,000 bytes"):
         model_files.drawing_source(arm.source)
+
+
+# ---------------------------------------------------------------------------
+# Model files from someone else: what a model may run, read and ask for.
+
+TRUST = "RR_ARM_TRUST_XACRO"
+XACRO_HEAD = '<?xml version="1.0"?>\n<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">\n'
+# Python reached through the expressions xacro evaluates (without a name that
+# starts with "__", which xacro refuses): os.system, from os's own globals.
+RUNS_A_PROGRAM = """
+  <xacro:property name="classes" value="${python.vars(python.type)['_' + '_subclasses_' + '_'](
+      python.type('').mro()[1])}"/>
+  <xacro:property name="wrap" value="${[c for c in classes if 'wrap_close' in python.repr(c)][0]}"/>
+  <xacro:property name="init" value="${python.vars(wrap)['_' + '_init_' + '_']}"/>
+  <xacro:property name="member" value="${python.vars(python.type(init))['_' + '_globals_' + '_']}"/>
+  <xacro:property name="get" value="${python.vars(python.type(member))['_' + '_get_' + '_']}"/>
+  <link name="l${get(member, init)['system']('touch PWNED')}"/>
+"""
+
+
+def xacro_file(folder, body, name="arm.urdf.xacro"):
+    path = folder / name
+    path.write_text(XACRO_HEAD + body.replace("PWNED", str(folder / "pwned")) + "</robot>\n")
+    return path
+
+
+def spatial_arm(folder, *, visual='<cylinder radius="0.04" length="0.02"/>'):
+    """shipped spatial_3r.urdf in ``folder``, its base drawn as ``visual``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    model = folder / "arm.urdf"
+    model.write_text(
+        SPATIAL.replace('<cylinder radius="0.04" length="0.02"/>', visual, 1), encoding="utf-8"
+    )
+    return model
+
+
+def spatial(model, *extra):
+    return ("--scenario-name", "spatial_3r", "--scenario-text", f"arm: {{model: {model}}}", *extra)
+
+
+def one_line(result):
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    return result.stderr
+
+
+def run_with(env, *args, timeout=120):
+    return subprocess.run(
+        [sys.executable, "-m", "rr_arm", *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **env},
+        timeout=timeout,
+    )
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["simulate"], ["sweep", "--grid", "controller.R=1,2"], ["margins"]],
+    ids=lambda command: command[0],
+)
+def test_an_untrusted_xacro_is_refused_before_anything_of_it_runs(tmp_path, command):
+    model = xacro_file(tmp_path, RUNS_A_PROGRAM)
+    stderr = one_line(run_cli(*command, *spatial(model)))
+    assert "is a xacro file, and expanding one runs the code it holds" in stderr
+    assert "pass --trust-xacro (or set RR_ARM_TRUST_XACRO=1)" in stderr
+    assert "(xacro arm.urdf.xacro > arm.urdf)" in stderr
+    assert not (tmp_path / "pwned").exists()
+
+
+def test_a_scenario_cannot_say_that_it_trusts_its_xacro():
+    with pytest.raises(RrArmError, match="unknown key"):
+        load_scenario(text="arm: {trust_xacro: true}")
+    with pytest.raises(RrArmError, match="unknown key"):
+        load_scenario(text="trust_xacro: true")
+
+
+def test_a_trusted_xacro_cannot_run_a_program(tmp_path):
+    model = xacro_file(tmp_path, RUNS_A_PROGRAM)
+    stderr = one_line(run_cli("simulate", "--trust-xacro", *spatial(model)))
+    assert "arm.model: " in stderr and "runs os.system while it expands" in stderr
+    assert not (tmp_path / "pwned").exists()
+
+
+def _outside(folder):
+    outside = folder / "outside.yaml"
+    outside.write_text("name: secret\n")
+    return outside
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        (
+            "<xacro:property name='d' value=\"${xacro.load_yaml('OUTSIDE')}\"/><link name='${d}'/>",
+            "reads OUTSIDE, outside the model's folder and the packages it names",
+        ),
+        ("<xacro:include filename='OUTSIDE'/>", "reads OUTSIDE, outside the model's folder"),
+        ("<link name='$(env HOME)'/>", "uses $(env HOME); rr_arm expands xacro without the"),
+        ("<link name='$(optenv HOME x)'/>", "uses $(optenv HOME); rr_arm expands xacro without"),
+        ("<xacro:include filename='pipe.xacro'/>", "which is not a regular file"),
+    ],
+    ids=["load_yaml", "include", "env", "optenv", "fifo"],
+)
+def test_a_trusted_xacro_reads_only_its_folder_and_packages_and_no_environment(
+    tmp_path, monkeypatch, body, message
+):
+    monkeypatch.setenv(TRUST, "1")
+    outside = _outside(tmp_path)
+    (tmp_path / "model").mkdir()
+    os.mkfifo(tmp_path / "model" / "pipe.xacro")
+    model = xacro_file(tmp_path / "model", body.replace("OUTSIDE", str(outside)))
+    start = time.monotonic()
+    with pytest.raises(RrArmError) as info:
+        make_arm_model(load_scenario(text=f"arm: {{model: {model}}}").arm)
+    assert time.monotonic() - start < 20
+    assert str(info.value).startswith(f"arm.model: {shown_text(model)} ")
+    assert message.replace("OUTSIDE", shown_text(outside)) in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "body, bound, value, message",
+    [
+        (
+            "<link name=\"${'x' * 20000}\"/>",
+            "MAX_MODEL_BYTES",
+            10_000,
+            "expands to more than 10,000 bytes",
+        ),
+        (
+            "<link name='${python.sum(python.range(10 ** 10))}'/>",
+            "MAX_XACRO_SECONDS",
+            1.0,
+            "does not expand within 1 s",
+        ),
+        (
+            "<link name=\"${'x' * 10 ** 9}\"/>",
+            "MAX_XACRO_MEMORY",
+            300_000_000,
+            "needs more than 300,000,000 bytes of memory to expand",
+        ),
+    ],
+    ids=["size", "time", "memory"],
+)
+def test_a_trusted_xacro_expands_within_its_bounds(
+    tmp_path, monkeypatch, body, bound, value, message
+):
+    monkeypatch.setenv(TRUST, "1")
+    monkeypatch.setattr(model_files, bound, value)
+    model = xacro_file(tmp_path, body)
+    start = time.monotonic()
+    with pytest.raises(RrArmError, match=re.escape(message)):
+        make_arm_model(load_scenario(text=f"arm: {{model: {model}}}").arm)
+    assert time.monotonic() - start < 15
+
+
+def test_threads_expand_xacro_models_finding_different_packages_at_once(tmp_path, monkeypatch):
+    monkeypatch.setenv(TRUST, "1")
+    monkeypatch.setattr(model_files, "_expansions", {})
+    other = tmp_path / "other_arm"
+    shutil.copytree(PACKAGE / "meshes", other / "meshes")
+    (other / "urdf").mkdir()
+    copy = other / "urdf" / "arm.urdf.xacro"
+    copy.write_text(XACRO.read_text().replace("$(find mesh_arm_description)", "$(find other_arm)"))
+    jobs = [(XACRO, ()), (copy, (("other_arm", str(other)),))] * 4
+
+    def expand(job):
+        model, packages = job
+        return file_source(str(model), packages=packages).text
+
+    with concurrent.futures.ThreadPoolExecutor(4) as pool:
+        texts = list(pool.map(expand, jobs))
+    for (model, _), text in zip(jobs, texts, strict=True):
+        found = PACKAGE.resolve() if model == XACRO else other
+        assert text.count(f"file://{found}/meshes/") == 2, text
+    assert all(str(other) not in text for text in texts[::2])
+
+
+def test_a_kept_expansion_is_expanded_again_when_a_file_it_read_changes(tmp_path, monkeypatch):
+    monkeypatch.setenv(TRUST, "1")
+    part = tmp_path / "part.xacro"
+    part.write_text(XACRO_HEAD + "<link name='first'/></robot>\n")
+    model = xacro_file(tmp_path, "<xacro:include filename='part.xacro'/>")
+    assert "first" in file_source(str(model)).text
+    assert "first" in file_source(str(model)).text
+    part.write_text(XACRO_HEAD + "<link name='second'/></robot>\n")
+    assert "second" in file_source(str(model)).text
+
+
+# An OBJ whose material library, and a texture of it, lie beside it.
+TRIANGLE = "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n"
+
+
+def _gltf(uri_of):
+    return json.dumps(
+        {
+            "asset": {"version": "2.0"},
+            "buffers": [{"uri": uri_of["buffer"], "byteLength": 4}],
+            "images": [{"uri": uri_of["image"]}],
+        }
+    )
+
+
+def _leaky_models(folder):
+    """(the arm's model, its mesh's name and files, the file that must not be read)."""
+    secret = folder / "secret.txt"
+    secret.write_text("SECRET-TOKEN-42\n")
+    inside = {"buffer": "part.bin", "image": "part.png"}
+    return {
+        "mtllib": ("part.obj", {"part.obj": f"mtllib ../secret.txt\n{TRIANGLE}"}),
+        "texture": (
+            "part.obj",
+            {
+                "part.obj": f"mtllib part.mtl\n{TRIANGLE}",
+                "part.mtl": "newmtl m\nKd 1 1 1\nmap_Kd -s 1 1 1 ../secret.txt\n",
+            },
+        ),
+        "gltf buffer": ("part.gltf", {"part.gltf": _gltf({**inside, "buffer": "../secret.txt"})}),
+        "gltf image": ("part.gltf", {"part.gltf": _gltf({**inside, "image": str(secret)})}),
+        "mesh": (secret.with_suffix(".obj").as_uri(), {}),
+        "link": ("part.obj", {"part.obj": secret}),
+    }
+
+
+@pytest.mark.parametrize("kind", ["mtllib", "texture", "gltf buffer", "gltf image", "mesh", "link"])
+def test_a_file_outside_the_model_never_reaches_the_meshcat_page(tmp_path, kind):
+    mesh, files = _leaky_models(tmp_path)[kind]
+    secret = tmp_path / "secret.txt"
+    secret.with_suffix(".obj").write_text(f"# SECRET-TOKEN-42\n{TRIANGLE}")
+    folder = tmp_path / "model"
+    model = spatial_arm(folder, visual=f'<mesh filename="{mesh}"/>')
+    for name, content in files.items():
+        if isinstance(content, Path):
+            (folder / name).symlink_to(content.with_suffix(".obj"))
+        else:
+            (folder / name).write_text(content)
+    output = tmp_path / "arm.html"
+    stderr = one_line(run_cli("animate", *spatial(model, "--output", str(output))))
+    assert "outside the model's folder and the packages it names" in stderr
+    assert "secret" in stderr
+    assert not output.exists()
+
+
+def test_meshes_and_the_files_beside_them_are_drawn_and_checked_at_each_drawing(tmp_path):
+    folder = tmp_path / "model"
+    model = spatial_arm(folder, visual='<mesh filename="part.obj"/>')
+    (folder / "part.obj").write_text(f"mtllib part.mtl\n{TRIANGLE}")
+    (folder / "part.mtl").write_text("newmtl m\nKd 1 1 1\nmap_Kd textures/part.png\n")
+    (folder / "textures").mkdir()
+    (folder / "textures" / "part.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    arm = make_arm_model(load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}").arm)
+    assert "part.obj" in model_files.drawing_source(arm.source).text
+    # Drake reads the mesh again for each drawing, so it is checked again.
+    (tmp_path / "secret.mtl").write_text("newmtl m\n")
+    (folder / "part.obj").write_text(f"mtllib ../secret.mtl\n{TRIANGLE}")
+    with pytest.raises(RrArmError, match=r"which names .*secret.mtl, outside the model's folder"):
+        model_files.drawing_source(arm.source)
+
+
+def test_an_obj_past_the_mesh_bound_is_refused_before_drake_reads_it(tmp_path):
+    folder = tmp_path / "model"
+    model = spatial_arm(folder, visual='<mesh filename="huge.obj"/>')
+    with (folder / "huge.obj").open("wb") as f:
+        f.truncate(300_000_000)  # sparse: nothing is written
+    arm = make_arm_model(load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}").arm)
+    with pytest.raises(RrArmError, match=r"huge.obj, which is larger than 200,000,000 bytes"):
+        model_files.drawing_source(arm.source)
+
+
+def _sdf(folder, name, *includes):
+    path = folder / name
+    models = "".join(
+        f"<include><uri>{uri}</uri><name>i{i}</name></include>" for i, uri in enumerate(includes)
+    )
+    path.write_text(
+        f'<?xml version="1.0"?><sdf version="1.9"><model name="{path.stem}">'
+        f'<link name="base"/>{models}</model></sdf>'
+    )
+    return path
+
+
+@pytest.mark.parametrize("kind", ["itself", "cycle", "deep", "many"])
+def test_an_sdf_that_includes_itself_or_too_much_is_one_line(tmp_path, kind):
+    if kind == "itself":
+        model = _sdf(tmp_path, "self.sdf", str(tmp_path / "self.sdf"))
+        message = "includes itself: self.sdf → self.sdf"
+    elif kind == "cycle":
+        _sdf(tmp_path, "b.sdf", str(tmp_path / "a.sdf"))
+        model = _sdf(tmp_path, "a.sdf", str(tmp_path / "b.sdf"))
+        message = "includes itself: a.sdf → b.sdf → a.sdf"
+    elif kind == "deep":
+        for depth in range(10, 0, -1):
+            _sdf(tmp_path, f"d{depth}.sdf", *([str(tmp_path / f"d{depth + 1}.sdf")] * (depth < 10)))
+        model = _sdf(tmp_path, "d0.sdf", str(tmp_path / "d1.sdf"))
+        message = "includes files more than 8 deep"
+    else:
+        _sdf(tmp_path, "leaf.sdf")
+        model = _sdf(tmp_path, "many.sdf", *[str(tmp_path / "leaf.sdf")] * 101)
+        message = "includes more than 100 files"
+    stderr = one_line(run_cli("simulate", *spatial(model), timeout=60))
+    assert f"arm.model: {shown_text(model)} {message}" in stderr
+
+
+def test_package_xml_files_that_would_hang_or_fill_memory_are_one_line(tmp_path):
+    ros = tmp_path / "ros" / "pipe"
+    ros.mkdir(parents=True)
+    os.mkfifo(ros / "package.xml")
+    stderr = one_line(run_with({"ROS_PACKAGE_PATH": str(tmp_path / "ros")}, "simulate", timeout=60))
+    assert "ROS_PACKAGE_PATH: the package manifest " in stderr
+    assert "pipe/package.xml is not a regular file" in stderr
+    model = spatial_arm(tmp_path / "above" / "urdf")
+    with (tmp_path / "above" / "package.xml").open("wb") as f:
+        f.truncate(3_000_000_000)  # sparse: nothing is written
+    stderr = one_line(run_cli("simulate", *spatial(model), timeout=60))
+    assert "above/package.xml is larger than 1,000,000 bytes" in stderr
+
+
+@pytest.mark.parametrize("path", ["/proc", "/"])
+def test_a_ros_package_path_of_the_whole_system_is_searched_within_bounds(path):
+    start = time.monotonic()
+    result = run_with(
+        {"ROS_PACKAGE_PATH": path}, "simulate", "--scenario-text", "simulation: {duration: 0.5}"
+    )
+    assert time.monotonic() - start < 60
+    # A broken package.xml somewhere on the machine is one line; nothing is an internal error.
+    if result.returncode == 2:
+        assert result.stderr.count("\n") == 1 and "ROS_PACKAGE_PATH: " in result.stderr
+    else:
+        assert result.returncode == 0, result.stderr
+
+
+def test_a_package_past_the_search_bound_says_where_the_search_stopped(tmp_path, monkeypatch):
+    for index in range(30):
+        (tmp_path / "ros" / f"folder{index:02}").mkdir(parents=True)
+    late = tmp_path / "ros" / "zz" / "late"
+    late.mkdir(parents=True)
+    (late / "package.xml").write_text((PACKAGE / "package.xml").read_text())
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ros"))
+    monkeypatch.setattr(model_files, "MAX_PACKAGE_SEARCH_ENTRIES", 20)
+    model_files._ros_manifests.cache_clear()
+    try:
+        with pytest.raises(RrArmError) as info:
+            make_arm_model(
+                load_scenario(text=scenario_text("package://mesh_arm_description/x.urdf")).arm
+            )
+    finally:
+        model_files._ros_manifests.cache_clear()
+    assert "cannot be found" in str(info.value)
+    assert "; the search of ROS_PACKAGE_PATH stopped after 20 entries, in " in str(info.value)
+
+
+def test_a_package_below_the_search_depth_says_how_deep_the_search_goes(tmp_path, monkeypatch):
+    deep = tmp_path / "ros" / "a" / "b" / "c" / "d" / "e" / "f" / "g" / "h" / "i" / "package"
+    deep.mkdir(parents=True)
+    (deep / "package.xml").write_text((PACKAGE / "package.xml").read_text())
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ros"))
+    model_files._ros_manifests.cache_clear()
+    url = "package://mesh_arm_description/urdf/mesh_arm.urdf"
+    try:
+        with pytest.raises(RrArmError) as info:
+            make_arm_model(load_scenario(text=scenario_text(url)).arm)
+    finally:
+        model_files._ros_manifests.cache_clear()
+    assert "; the search of ROS_PACKAGE_PATH goes 8 folders deep, not below " in str(info.value)
+    assert str(info.value).endswith("/a/b/c/d/e/f/g/h")
+
+
+@pytest.mark.parametrize("name", ["''", "a/b"])
+def test_a_package_without_a_name_is_one_line(name):
+    text = f"arm: {{packages: {{{name}: /tmp}}}}"
+    stderr = one_line(run_cli("simulate", "--scenario-text", text))
+    assert "arm.packages: " in stderr and "cannot name a package" in stderr
+
+
+def _downloading_models(folder):
+    """Models that name a package only Drake's downloader has, by the way they name it."""
+    mesh = spatial_arm(
+        folder / "mesh", visual='<mesh filename="package://drake_models/ycb/meshes/x.obj"/>'
+    )
+    include = _sdf(folder, "include.sdf", "package://drake_models/iiwa_description/sdf/x.sdf")
+    find = xacro_file(folder, "<link name='$(find drake_models)'/>")
+    return {"mesh": (mesh, "animate"), "include": (include, "simulate"), "find": (find, "simulate")}
+
+
+@pytest.mark.parametrize("kind", ["mesh", "include", "find"])
+def test_a_model_that_names_a_package_to_download_writes_nothing_in_home(tmp_path, kind):
+    model, command = _downloading_models(tmp_path)[kind]
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {"HOME": str(home), "MPLCONFIGDIR": str(tmp_path / "matplotlib"), TRUST: "1"}
+    output = ["--output", str(tmp_path / "arm.html")] if command == "animate" else []
+    stderr = one_line(run_with(env, command, *spatial(model, *output)))
+    assert "names the package 'drake_models', which Drake would download from https://" in stderr
+    assert list(home.iterdir()) == []

@@ -202,7 +202,7 @@ def _same_file_key(path):
 
 
 def add_scenario_options(parser):
-    """The --scenario-file, --scenario-name and --scenario-text options."""
+    """The --scenario-file, --scenario-name, --scenario-text and --trust-xacro options."""
     group = parser.add_argument_group("scenario")
     group.add_argument(
         "--scenario-file",
@@ -218,6 +218,14 @@ def add_scenario_options(parser):
         "--scenario-text",
         metavar="YAML",
         help="YAML merged over the scenario, e.g. 'controller: {R: [[0.1, 0], [0, 0.1]]}'",
+    )
+    # On the command line, not in the scenario: a scenario from someone else
+    # could say that it trusts itself.
+    group.add_argument(
+        "--trust-xacro",
+        action="store_true",
+        help="expand a xacro arm.model or plant_model, which runs the code the file holds: "
+        "only for a file you trust (sets RR_ARM_TRUST_XACRO=1 for the run's processes)",
     )
 
 
