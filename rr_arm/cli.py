@@ -60,7 +60,8 @@ exit status:
   2  bad input: the message names the field and the allowed range, or a
      simulation that cannot go on (it names the simulated time and the cause)
   3  the link was lost: `control` had no status within lcm.startup_timeout,
-     or no new one within lcm.status_timeout
+     or no new one within lcm.status_timeout, or another driver or
+     controller is on its channels
   130  interrupted (Ctrl-C); no partial file is left
   141  the reader of the output went away (e.g. `| head`)
   143  terminated (SIGTERM); no partial file is left

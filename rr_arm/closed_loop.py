@@ -74,7 +74,16 @@ def MakeClosedLoop(design):
 
     Args:
         design: a Design (rr_arm.design.make_design).
+
+    Raises:
+        TypeError: ``design`` is not a Design.
     """
+    # By what it has: rr_arm.design, a layer above, makes it.
+    if not all(hasattr(design, name) for name in ("scenario", "law", "kinematics", "path")):
+        raise TypeError(
+            f"MakeClosedLoop: design must be a Design (from make_design), "
+            f"got {type(design).__name__}"
+        )
     builder = DiagramBuilder()
     closed_loop = AddClosedLoop(builder, design)
     diagram = builder.Build()

@@ -42,6 +42,7 @@ from rr_arm.lcm_link import (
 from rr_arm.limits import MAX_PACED_SECONDS
 from rr_arm.results import SimulationResult
 from rr_arm.run import simulate
+from rr_arm.scenario import Scenario
 
 
 class StatusArrivals:
@@ -179,7 +180,15 @@ def check_control_scenario(scenario, *, realtime=True):
     ``realtime``: whether the run is paced to the wall clock, as every run
     against a driver in another process is; its duration is then bounded
     as a paced simulation's is (MAX_PACED_SECONDS).
+
+    Raises:
+        TypeError: ``scenario`` is not a Scenario (rr_arm.load_scenario).
     """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"the controller over LCM runs a Scenario (from load_scenario), "
+            f"got {type(scenario).__name__} {scenario!r:.40}"
+        )
     check_link_periods(scenario)
     if scenario.controller.control_period is None:
         raise RrArmError(

@@ -968,3 +968,9 @@ def test_without_a_multicast_route_each_side_says_so_in_one_line(command):
     assert completed.stderr.count("\n") == 1 and completed.stdout == ""
     assert "lcm.url: no route to the multicast group 239.255.76.67" in completed.stderr
     assert "ip route add 224.0.0.0/4 dev lo" in completed.stderr
+
+
+@pytest.mark.parametrize("wrong", ["report", None])
+def test_the_link_runs_refuse_what_is_not_a_scenario(wrong):
+    with pytest.raises(TypeError, match=r"runs a Scenario \(from load_scenario\), got"):
+        run_in_process(wrong)

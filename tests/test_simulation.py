@@ -173,3 +173,12 @@ def test_simulate_design_refuses_what_is_not_a_design(design):
         simulate_design(design)
     with pytest.raises(TypeError, match=r"simulate_closed_loop: closed_loop must be a ClosedLoop"):
         simulate_closed_loop(design)
+
+
+def test_make_closed_loop_refuses_what_is_not_a_design():
+    # rr_arm's own MakeClosedLoop still takes a Scenario, with a DeprecationWarning.
+    from rr_arm.closed_loop import MakeClosedLoop
+
+    for wrong in (load_scenario(name="report"), "report", None):
+        with pytest.raises(TypeError, match=r"MakeClosedLoop: design must be a Design"):
+            MakeClosedLoop(wrong)
