@@ -143,9 +143,33 @@ def _load_named(*, name, filename, has_text):
     if not _is_single_scenario(raw):
         child_name = _pick_name(raw, name=name, source=source)
         raw = raw[child_name]
-    return _load_typed(
+    scenario = _load_typed(
         raw=raw, text=base_text, child_name=child_name, defaults=Scenario(), source=source
     )
+    if filename is not None:
+        _paths_from(scenario, Path(filename).absolute().parent)
+    return scenario
+
+
+def _paths_from(scenario, folder):
+    """Makes the scenario's relative file paths absolute from ``folder``, in place.
+
+    A scenario file's relative paths (arm.model, plant_model, arm.packages'
+    folders) are from the file's folder, as Drake and ROS resolve a path
+    from the file that names it; a path in scenario text is from the
+    working folder.
+    """
+
+    def absolute(path):
+        if path is None or "://" in path or not path or Path(path).is_absolute():
+            return path
+        return os.path.normpath(folder / path)
+
+    scenario.arm.model = absolute(scenario.arm.model)
+    scenario.plant_model = absolute(scenario.plant_model)
+    scenario.arm.packages = {
+        package: absolute(path) for package, path in scenario.arm.packages.items()
+    }
 
 
 def check_scenario(scenario):
