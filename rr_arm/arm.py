@@ -15,6 +15,7 @@ loader reads ArmConfig's field types at run time.
 """
 
 import dataclasses
+import re
 from importlib import resources
 
 import numpy as np
@@ -34,7 +35,7 @@ from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, moving_joints
 from rr_arm.limits import MAX_POINT_COORDINATE, shown, shown_text
-from rr_arm.model_files import check_packages, declared_efforts, show_model_warnings
+from rr_arm.model_files import check_packages, declared_efforts, element_at, show_model_warnings
 from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
@@ -173,11 +174,12 @@ class ArmModel:
                     f"{RR_ARM_MODEL}) only; with arm.model {config.model} leave it null{hint}"
                 )
 
-    def add_to(self, plant, *, source=None, messages=None):
+    def add_to(self, plant, *, source=None, messages=None, actuators=True):
         """Adds the arm to ``plant`` (not finalized): its model, welded base, locks and tool frame.
 
         ``source`` is the ModelSource to parse (rr_arm.model_files.drawing_source
-        for a drawing); None for the model's own.
+        for a drawing); None for the model's own. ``actuators``: whether the
+        model's transmissions are added (AddArm).
 
         Returns:
             The model instance.
@@ -192,6 +194,7 @@ class ArmModel:
             source=source or self.source,
             base_frame=config.base_frame,
             messages=messages,
+            actuators=actuators,
         )
         lock_joints(plant, model, config.locked_joints, source=self.source)
         if config.end_effector_offset is not None:
@@ -215,7 +218,7 @@ class ArmModel:
         """The arm's finalized MultibodyPlant for kinematics, parsed once; read-only."""
         if self._plant is None:
             plant = MultibodyPlant(time_step=0.0)
-            self.add_to(plant, messages=self._model_warnings)
+            self.add_to(plant, messages=self._model_warnings, actuators=False)
             finalize(plant, source=self.source)
             check_arm_plant(plant, source=self.source)
             self._plant = plant
@@ -225,20 +228,27 @@ class ArmModel:
         """Prints Drake's warnings about the model once per process, or refuses its inertias.
 
         The kinematic plant makes no use of inertias, so one that Drake finds
-        invalid is only a warning there; a dynamic plant cannot be made of it.
-        The plant keeps its warnings until this is called (make_design does
-        last), so that a refused input is one line with no warning before it.
+        invalid is only a warning there; a dynamic plant cannot be made of it,
+        unless it is a link's that cannot move (welded to the world, directly
+        or through welds and locked joints), which makes no dynamics. The
+        plant keeps its warnings until this is called (make_design does last),
+        so that a refused input is one line with no warning before it.
 
         Raises:
-            RrArmError: ``needs_inertias``, and Drake finds an inertia of the
-                model not physically valid.
+            RrArmError: ``needs_inertias``, and Drake finds an inertia of a
+                link that can move not physically valid.
         """
-        self.plant()
-        invalid = [message for message in self._model_warnings if "inertia" in message.lower()]
-        if needs_inertias and invalid:
+        plant = self.plant()
+        for warning in self._model_warnings if needs_inertias else ():
+            if "inertia" not in warning.text.lower():
+                continue
+            link = element_at(self.source, warning.line, "link") if warning.in_model else None
+            if link is not None and _welded_to_world(plant, link):
+                continue
+            whose = f"that of link {link!r}" if link is not None else "one"
             raise RrArmError(
-                f"plant: dynamic needs physically valid inertias, and Drake finds one of "
-                f"{shown_text(self.source.name)} is not: {invalid[0]}"
+                f"plant: dynamic needs physically valid inertias, and Drake finds {whose} of "
+                f"{shown_text(self.source.name)} is not: {warning}"
             )
         show_model_warnings(self._model_warnings, name=self.source.name)
 
@@ -254,8 +264,8 @@ class ArmModel:
 
         Raises:
             RrArmError: the model has an inertia that is not physically valid,
-                a joint without an actuator, or a link without mass that
-                leaves its mass matrix singular.
+                a joint without an actuator, or a joint that moves no mass
+                or inertia (a singular mass matrix), naming it and its link.
         """
         self.show_warnings(needs_inertias=True)
         source = self.source
@@ -289,11 +299,9 @@ class ArmModel:
         if initial_joint_positions is not None:
             plant.SetDefaultPositions(np.asarray(initial_joint_positions, dtype=float))
             plant.SetPositions(context, np.asarray(initial_joint_positions, dtype=float))
-        if np.linalg.eigvalsh(plant.CalcMassMatrix(context)).min() <= 1e-12:
-            raise RrArmError(
-                f"plant: dynamic needs inertias: the mass matrix of {source.name} is singular "
-                f"(a moving link without mass or inertia)"
-            )
+        values, vectors = np.linalg.eigh(plant.CalcMassMatrix(context))
+        if values[0] <= 1e-12:
+            raise _massless_error(plant, vectors[:, 0], name=source.name)
         return plant
 
     def torque_limits(self, limits, plant):
@@ -429,8 +437,20 @@ class ArmModel:
         self.check_config(self.config, plant_link_lengths=plant_link_lengths)
         if plant_model is None:
             return self
-        simulated = ArmModel(dataclasses.replace(self.config, model=plant_model, link_lengths=None))
-        names, expected = simulated.kinematics().joint_names, self.kinematics().joint_names
+        # The simulated arm starts where this one's home is (the shipped
+        # 2R's comes from arm.home_bend, which another model does not take).
+        home = list(self.kinematics().home_joint_positions)
+        try:
+            simulated = ArmModel(
+                dataclasses.replace(
+                    self.config, model=plant_model, link_lengths=None, home_bend=None, home=home
+                )
+            )
+            names = tuple(joint.name() for joint in moving_joints(simulated.plant()))
+        except RrArmError as e:
+            # What is wrong with the simulated arm's file is plant_model's.
+            raise RrArmError(re.sub(r"^arm\.model:", "plant_model:", str(e))) from None
+        expected = self.kinematics().joint_names
         if names != expected:
             raise RrArmError(
                 f"plant_model: must have the joints of arm.model {list(expected)}, "
@@ -450,3 +470,31 @@ class ArmModel:
     def null_values(self):
         """What each of this arm's config keys left null means, for keys that a sweep varies."""
         return {}
+
+
+def _welded_to_world(plant, link):
+    """Whether the finalized ``plant``'s body named ``link`` cannot move (welded to the world)."""
+    if not plant.HasBodyNamed(link):
+        return False
+    index = plant.GetBodyByName(link).index()
+    return any(body.index() == index for body in plant.GetBodiesWeldedTo(plant.world_body()))
+
+
+def _massless_error(plant, direction, *, name):
+    """The RrArmError for a dynamic plant whose mass matrix is singular along ``direction``.
+
+    The joint that moves most along the singular direction moves no mass
+    or inertia: a link of mass 0 on a joint of its own (its inertia left
+    out: rr_arm.model_files.plant_source), carrying nothing that has any.
+    """
+    joint = moving_joints(plant)[int(np.argmax(np.abs(direction)))]
+    moved = plant.GetBodiesKinematicallyAffectedBy([joint.index()])
+    if sum(plant.get_body(index).default_mass() for index in moved) == 0.0:
+        cause = "which has no mass, nor has anything it carries"
+    else:
+        cause = "which, with what it carries, has no inertia about the joint's axis"
+    return RrArmError(
+        f"plant: dynamic needs inertia in what each joint moves, and joint {joint.name()!r} of "
+        f"{shown_text(name)} moves link {joint.child_body().name()!r}, {cause} (the mass "
+        f"matrix is singular); give the link an <inertial>, or lock the joint (arm.locked_joints)"
+    )

@@ -11,6 +11,7 @@ its plant is rr_arm.arm.ArmModel's.
 
 import dataclasses
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +26,12 @@ from rr_arm.model_files import (
     MODEL_SUFFIXES,
     DrakeWarnings,
     check_model_xml,
+    duplicate_actuator,
     expand_xacro,
+    files_of,
     make_package_map,
     model_error,
+    plant_source,
     read_bounded,
     resolve_url,
     show_model_warnings,
@@ -72,6 +76,11 @@ class ModelSource:
         """The PackageMap of the model's package:// URLs (rr_arm.model_files)."""
         return make_package_map(self.packages, self.origin)
 
+    @property
+    def expanded(self):
+        """Whether the text is a xacro file's expansion, whose lines are not the file's."""
+        return self.text is not None and Path(self.origin or "").suffix.lower() == ".xacro"
+
 
 def text_source(name, text):
     """The ModelSource of a URDF given as text."""
@@ -97,6 +106,11 @@ def file_source(name, *, packages=()):
     path = Path(filename)
     if path.suffix.lower() not in MODEL_SUFFIXES:
         raise RrArmError(f"arm.model: must be a .urdf, .sdf or .xacro file, got {shown_text(name)}")
+    if not os.path.lexists(path):
+        raise RrArmError(
+            f"arm.model: the model file {shown_text(name)} cannot be read (No such file or "
+            f"directory): {where_missing(path)}"
+        )
     content = read_bounded(
         path, bound=MAX_MODEL_BYTES, field_name="arm.model", what="the model file"
     )
@@ -108,8 +122,26 @@ def file_source(name, *, packages=()):
     return ModelSource(name, origin, None, hashlib.sha1(content).hexdigest(), packages, origin)
 
 
-def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
+def where_missing(path):
+    """Where a missing file was looked for, for a message: "the working folder /w holds no f".
+
+    A scenario file's relative paths are made absolute from its folder
+    (rr_arm.scenario); any other relative path is from the working folder.
+    """
+    path = Path(path)
+    folder = shown_text(os.path.normpath(Path.cwd() / path.parent))
+    missing = f"{folder} holds no {shown_text(path.name)}"
+    if path.is_absolute():
+        return missing
+    return f"{missing} (a relative path is from the working folder)"
+
+
+def AddArm(*, plant, source, base_frame, model_name=None, messages=None, actuators=True):
     """Adds the arm's model to ``plant`` (not yet finalized), welds its base, and returns it.
+
+    Drake parses rr_arm.model_files.plant_source: the model, its links of
+    mass 0 without inertia, and without its transmissions unless
+    ``actuators``.
 
     Args:
         plant: a MultibodyPlant that is not finalized.
@@ -118,10 +150,12 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
             the model already welds it to the world, it is left as it is.
         model_name: the model instance's name, to add more than one arm;
             None keeps the model's own name.
-        messages: a list that takes Drake's warnings about the model, one
-            line each, for the caller to show or refuse
-            (rr_arm.arm.ArmModel.show_warnings); None prints each once per
-            process.
+        messages: a list that takes Drake's warnings about the model
+            (rr_arm.model_files.ModelWarning), for the caller to show or
+            refuse (rr_arm.arm.ArmModel.show_warnings); None prints each
+            once per process.
+        actuators: whether the model's actuators (a URDF's transmissions)
+            are added; a plant for kinematics or a drawing needs none.
 
     Returns:
         The model instance.
@@ -132,17 +166,27 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None):
             other than one model, or has no such base frame.
     """
     check_model_xml(source)
+    duplicate = duplicate_actuator(source) if actuators else None
+    if duplicate is not None:
+        name, first, second = duplicate
+        raise RrArmError(
+            f"arm.model: {shown_text(source.name)} names the actuator {name!r} in two "
+            f"transmissions (lines {first} and {second}), and Drake's actuators need a name "
+            f"each; name each once, or remove the transmissions (a kinematic plant and a "
+            f"drawing take none, and plant: dynamic gives each joint one)"
+        )
+    parsed = plant_source(source, actuators=actuators)
     parser = Parser(plant, model_name) if model_name else Parser(plant)
     use_package_map(parser.package_map(), source.package_map())
     try:
-        with DrakeWarnings() as warnings:
-            if source.text is not None:
-                models = parser.AddModelsFromString(source.text, source.text_format)
+        with DrakeWarnings(parsed) as warnings:
+            if parsed.text is not None:
+                models = parser.AddModelsFromString(parsed.text, parsed.text_format)
             else:
-                models = parser.AddModels(file_name=source.filename)
+                models = parser.AddModels(file_name=parsed.filename)
     except (Exception, SystemExit) as e:
         # SystemExit: an assertion inside Drake that the checks above missed.
-        raise model_error(e, name=source.name) from None
+        raise model_error(e, name=source.name, source=parsed) from None
     if messages is None:
         show_model_warnings(warnings.messages, name=source.name)
     else:
@@ -184,10 +228,12 @@ def lock_joints(plant, model, locked, *, source):
     """Welds each joint ``name`` of ``model`` at its ``position`` in ``locked`` (rad or m).
 
     In place of the joints, before the plant is finalized (arm.locked_joints).
+    Then the joints that a ``<mimic>`` couples (check_mimics).
 
     Raises:
         RrArmError: a joint unknown, of an unsupported type, or locked outside
-            its limits, or every moving joint locked.
+            its limits, every moving joint locked, or a coupling left moving
+            or locked where the mimic does not put it.
     """
     for name, position in locked.items():
         _lock_joint(plant, model, name, position, source=source)
@@ -198,6 +244,56 @@ def lock_joints(plant, model, locked, *, source):
             f"arm.locked_joints: locks every moving joint of {shown_text(source.name)}; "
             f"at least one must move"
         )
+    check_mimics(plant, model, locked, source=source)
+
+
+def check_mimics(plant, model, locked, *, source):
+    """Raises unless every ``<mimic>`` of the model couples two locked joints, as it says.
+
+    rr_arm's kinematics do not model the coupling, so a joint that mimics
+    another (a gripper's second finger) must be locked, and so must the one
+    it follows if that is a joint of the arm, at positions the coupling
+    allows (Mimic.follower_position, within 1e-9).
+
+    Raises:
+        RrArmError: naming the joints and the position the mimic gives.
+    """
+    name = shown_text(source.name)
+    for mimic in files_of(source).mimics:
+        follower = _locked_name(mimic.joint, locked)
+        leader = _locked_name(mimic.leader, locked)
+        if follower is None:
+            raise RrArmError(
+                f"arm.model: joint {mimic.joint!r} of {name} mimics joint {mimic.leader!r}, a "
+                f"coupling rr_arm's kinematics do not model; lock both (arm.locked_joints) or "
+                f"remove the <mimic>"
+            )
+        if leader is None:
+            if plant.HasJointNamed(mimic.leader, model):
+                raise RrArmError(
+                    f"arm.locked_joints: locks joint {mimic.joint!r} of {name}, which mimics "
+                    f"joint {mimic.leader!r}, and leaves {mimic.leader!r} moving, a coupling "
+                    f"rr_arm's kinematics do not model; lock {mimic.leader!r} too"
+                )
+            continue
+        expected = mimic.follower_position(locked[leader])
+        if not abs(locked[follower] - expected) <= 1e-9 * max(1.0, abs(expected)):
+            raise RrArmError(
+                f"arm.locked_joints.{follower}: must be {expected:.9g}, where joint "
+                f"{mimic.joint!r} of {name} mimics {mimic.leader!r} locked at "
+                f"{locked[leader]:.9g}, got {locked[follower]!r}"
+            )
+
+
+def _locked_name(joint, locked):
+    """The arm.locked_joints key that locks ``joint`` (a name of the file), or None.
+
+    A joint of a model an SDF file nests in another has its scope before its name.
+    """
+    for name in locked:
+        if name == joint or name.endswith(f"::{joint}"):
+            return name
+    return None
 
 
 def add_tool_frame(plant, model, *, parent, offset, source):
@@ -265,7 +361,7 @@ def finalize(plant, *, source):
     try:
         plant.Finalize()
     except (RuntimeError, SystemExit) as e:
-        raise model_error(e, name=source.name, doing="cannot be an arm") from None
+        raise model_error(e, name=source.name, doing="cannot be an arm", source=source) from None
 
 
 def check_arm_plant(plant, *, source):

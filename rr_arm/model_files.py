@@ -48,6 +48,7 @@ import warnings
 import xml.etree.ElementTree as ElementTree
 from importlib import resources
 from pathlib import Path
+from xml.parsers import expat
 
 from pydrake.common import FindResourceOrThrow
 from pydrake.multibody.parsing import PackageMap
@@ -182,11 +183,36 @@ class ModelFiles:
         roots: the resolved folders the model may read in: its own, its
             package's (model_folders), and those of every package it names
             (package:// and model:// URLs, a xacro file's $(find …)).
+        mimics: the Mimic of every joint that mimics another, in the model
+            and the files it includes.
     """
 
     includes: tuple
     included_meshes: tuple
     roots: tuple
+    mimics: tuple = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class Mimic:
+    """A joint that a ``<mimic>`` couples to another: multiplier × (leader − reference) + offset.
+
+    Attributes:
+        joint: the name of the joint that follows.
+        leader: the name of the joint it follows.
+        multiplier, offset, reference: the coupling's terms (an SDF
+            ``<mimic>`` has a reference; a URDF one does not).
+    """
+
+    joint: str
+    leader: str
+    multiplier: float = 1.0
+    offset: float = 0.0
+    reference: float = 0.0
+
+    def follower_position(self, leader_position):
+        """Where the coupling puts the joint (rad or m) with the leader at ``leader_position``."""
+        return self.multiplier * (leader_position - self.reference) + self.offset
 
 
 # A package named by a URL in a model's text.
@@ -238,14 +264,16 @@ class _Includes:
         self.source = source
         self.package_map = source.package_map()
         self.roots = list(model_folders(source.origin))
-        self.includes, self.meshes = [], []
+        self.includes, self.meshes, self.mimics = [], [], []
         for package in source.found_packages:
             self._name(package)
 
     def read(self):
         root = self._add(model_text(self.source), None)
         self._visit(root, self.source.origin, chain=())
-        return ModelFiles(tuple(self.includes), tuple(self.meshes), tuple(self.roots))
+        return ModelFiles(
+            tuple(self.includes), tuple(self.meshes), tuple(self.roots), tuple(self.mimics)
+        )
 
     def _name(self, package):
         if self.package_map.Contains(package):
@@ -256,7 +284,8 @@ class _Includes:
     def _add(self, text, file):
         """Parses and checks the text of the model (``file`` None) or of a file it includes."""
         root = _parsed(text, name=self.source.name if file is None else file)
-        _check_joints(root, name=self.source.name)
+        _check_limits(root, name=self.source.name)
+        self.mimics.extend(_mimics(root, name=self.source.name))
         for package in sorted(set(_NAMED_PACKAGE.findall(text))):
             self._name(package)
         if file is not None:
@@ -335,13 +364,13 @@ def _model_config_sdf(folder):
 
 
 def check_model_xml(source):
-    """Raises for what Drake would abort on or rr_arm would get wrong, read from the XML.
+    """Raises for what Drake would abort on, read from the XML.
 
     The model's files (files_of: what it includes, within bounds and
-    its folders), a joint whose lower limit lies above its upper one (Drake
-    aborts the process), and a mimic joint (a coupling rr_arm's kinematics do
-    not model: the run would ignore it), in the model and every file it
-    includes.
+    its folders), and a joint whose lower limit lies above its upper one
+    (Drake aborts the process), in the model and every file it includes. A
+    mimic joint is the arm's to refuse once its joints are locked
+    (rr_arm.arm_plant.lock_joints).
 
     Raises:
         RrArmError: naming arm.model, the joint or file and what is wrong.
@@ -349,15 +378,39 @@ def check_model_xml(source):
     files_of(source)
 
 
-def _check_joints(root, *, name):
+def _mimics(root, *, name):
+    """The Mimic of each joint of a URDF or SDF root that has a ``<mimic>``."""
+    mimics = []
+    for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is None:
+            mimic = joint.find("axis/mimic")
+        if mimic is None:
+            continue
+        terms = {}
+        for term in ("multiplier", "offset", "reference"):
+            # URDF gives the terms as attributes, SDF as elements.
+            value = mimic.get(term, mimic.findtext(term))
+            try:
+                terms[term] = float(value) if value is not None else None
+            except ValueError:
+                raise RrArmError(
+                    f"arm.model: joint {joint.get('name')!r} of {shown_text(name)} has a <mimic> "
+                    f"whose {term} is not a number: {shown(value)}"
+                ) from None
+        mimics.append(
+            Mimic(
+                joint.get("name"),
+                mimic.get("joint", ""),
+                **{term: value for term, value in terms.items() if value is not None},
+            )
+        )
+    return mimics
+
+
+def _check_limits(root, *, name):
     for joint in root.iter("joint"):
         joint_name = joint.get("name")
-        if joint.find("mimic") is not None or joint.find("axis/mimic") is not None:
-            raise RrArmError(
-                f"arm.model: joint {joint_name!r} of {shown_text(name)} mimics another joint, "
-                f"a coupling rr_arm's kinematics do not model; lock it (arm.locked_joints) or "
-                f"remove the <mimic>"
-            )
         limit = joint.find("limit")
         lower, upper = (None, None) if limit is None else (limit.get("lower"), limit.get("upper"))
         if limit is None:
@@ -375,27 +428,105 @@ def _check_joints(root, *, name):
             )
 
 
+@dataclasses.dataclass(frozen=True)
+class ModelWarning:
+    """One of Drake's messages about a model, in one line.
+
+    Attributes:
+        text: what Drake says, its build paths cut (drake_message).
+        line: the line it cites, or None.
+        place: where that line is, when not in the model's own file: " of
+            its xacro expansion", " of FILE" (a file it includes); "".
+    """
+
+    text: str
+    line: int | None = None
+    place: str = ""
+
+    @property
+    def in_model(self):
+        """Whether ``line`` is a line of the model's own text (its file's or its expansion's)."""
+        return self.line is not None and self.place in ("", _EXPANSION)
+
+    def __str__(self):
+        if self.line is None:
+            return self.text
+        return f"{_lines([self.line])}{self.place}: {self.text}"
+
+
+# Where Drake says its message is: "/arm.urdf:25: warning: …", "<literal-string>.urdf:25:
+# error: …" for a model given as text.
+_DRAKE_PLACE = re.compile(r"(?P<file>.+?):(?P<line>\d+): (?:warning|error): ")
+# A path of Drake's own build ("bazel-out/k8-opt/bin/external/drake+/…/unit_inertia.h"),
+# all but its file's name.
+_BUILD_PATH = re.compile(r"\S*(?:bazel-out|_virtual_includes|external/drake)\S*/")
+# Where a line of a xacro file's expansion is, for messages.
+_EXPANSION = " of its xacro expansion"
+# How many line numbers a grouped warning lists.
+_LISTED_LINES = 8
+
+
+def drake_message(text, *, source=None):
+    """One of Drake's messages about ``source`` (a ModelSource, or None) as a ModelWarning.
+
+    Drake says why on the lines after the first (an inertia's "do not
+    satisfy the triangle inequality"), between the rows of a matrix, which
+    are left out. A line of the text Drake parsed is the same line of the
+    model's file (plant_source and drawing_source keep every line where it
+    is), or of its xacro expansion.
+    """
+    first, *rest = text.strip().splitlines() or [""]
+    kept = [first, *(part for part in rest if not part.strip().startswith("["))]
+    line = _BUILD_PATH.sub("", " ".join(" ".join(kept).split()))
+    match = _DRAKE_PLACE.match(line)
+    if match is None:
+        return ModelWarning(line)
+    file, number, what = match["file"], int(match["line"]), line[match.end() :]
+    if source is not None and _is_model_text(file, source):
+        return ModelWarning(what, number, _EXPANSION if source.expanded else "")
+    return ModelWarning(what, number, f" of {shown_text(_drake_path(file))}")
+
+
+def _drake_path(file):
+    # Drake writes an SDF file's absolute path with two or three slashes.
+    return "/" + file.lstrip("/") if file.startswith("/") else file
+
+
+def _is_model_text(file, source):
+    if file.startswith("<"):
+        return True
+    own = source.filename or source.origin
+    return own is not None and os.path.realpath(_drake_path(file)) == os.path.realpath(own)
+
+
+def _lines(numbers):
+    """ "line 25", or "lines 25, 31 and 40" (the first _LISTED_LINES, then how many more)."""
+    numbers = sorted(set(numbers))
+    if len(numbers) == 1:
+        return f"line {numbers[0]}"
+    listed = [str(number) for number in numbers[:_LISTED_LINES]]
+    if len(numbers) > _LISTED_LINES:
+        return f"lines {', '.join(listed)} and {len(numbers) - _LISTED_LINES} more"
+    return f"lines {', '.join(listed[:-1])} and {listed[-1]}"
+
+
 class DrakeWarnings(logging.Handler):
     """Drake's warnings while a model is parsed, kept instead of printed.
 
-    Use as a context manager; ``messages`` holds each warning in one line.
+    Use as a context manager; ``messages`` holds each warning as a
+    ModelWarning (drake_message).
+
+    Args:
+        source: the ModelSource Drake parses, whose lines the warnings cite.
     """
 
-    def __init__(self):
+    def __init__(self, source=None):
         super().__init__(level=logging.WARNING)
+        self.source = source
         self.messages = []
 
     def emit(self, record):
-        # Drake says why on the lines after the first (an inertia's "do not
-        # satisfy the triangle inequality"), between the rows of a matrix.
-        first, *rest = record.getMessage().strip().splitlines()
-        kept = [first, *(part for part in rest if not part.strip().startswith("["))]
-        line = " ".join(" ".join(kept).split())
-        # "file.urdf:25: warning: While parsing …" → "line 25: While parsing …".
-        where, _, what = line.partition(": warning: ")
-        if what and where.rsplit(":", 1)[-1].isdigit():
-            line = f"line {where.rsplit(':', 1)[-1]}: {what}"
-        self.messages.append(line)
+        self.messages.append(drake_message(record.getMessage(), source=self.source))
 
     def __enter__(self):
         logger = logging.getLogger("drake")
@@ -417,12 +548,23 @@ _shown_warnings = set()
 
 
 def show_model_warnings(messages, *, name):
-    """Prints each of Drake's warnings about a model once per process, one line each."""
+    """Prints each of Drake's warnings about a model once per process, in one line.
 
+    ``messages`` are ModelWarnings. One that Drake gives at several lines
+    (a friction attribute on every joint) is one line that lists them;
+    printed once, it is not printed again for the model, from whichever of
+    its plants (kinematic, dynamic, drawn) it comes.
+    """
+    grouped = {}
     for message in messages:
-        if (name, message) not in _shown_warnings:
-            _shown_warnings.add((name, message))
-            print(f"warning: arm.model: {shown_text(name)}: {message}", file=sys.stderr)
+        grouped.setdefault((message.text, message.place), []).append(message.line)
+    for (text, place), lines in grouped.items():
+        if (name, text) in _shown_warnings:
+            continue
+        _shown_warnings.add((name, text))
+        numbers = [line for line in lines if line is not None]
+        where = f"{_lines(numbers)}{place}: " if numbers else ""
+        print(f"warning: arm.model: {shown_text(name)}: {where}{text}", file=sys.stderr)
 
 
 # ---------------------------------------------------------------------------
@@ -644,11 +786,15 @@ def resolve_url(package_map, url, *, field_name="arm.model"):
         raise RrArmError(f"{error}{_search_note()}") from None
 
 
-def model_error(error, *, name, field_name="arm.model", doing="does not parse"):
-    """A one-line RrArmError for Drake's error about a model."""
-    text = str(error).strip()
-    first = text.splitlines()[0] if text else type(error).__name__
-    return RrArmError(f"{field_name}: {shown_text(name)} {doing}: {first}")
+def model_error(error, *, name, field_name="arm.model", doing="does not parse", source=None):
+    """A one-line RrArmError for Drake's error about a model: its whole cause (drake_message).
+
+    ``source`` is the ModelSource Drake parsed, whose lines the error cites.
+    """
+    text = str(error).strip() or type(error).__name__
+    return RrArmError(
+        f"{field_name}: {shown_text(name)} {doing}: {drake_message(text, source=source)}"
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -907,6 +1053,226 @@ def declared_efforts(source):
 
 
 # ---------------------------------------------------------------------------
+# What Drake parses: the model's text, each of its lines where it is in the file.
+
+
+def _line_tree(text, *, name):
+    """The XML's root element, and each element's (first, last) line in ``text``.
+
+    The names are read as written, a namespace's prefix in them
+    (``drake:…``), so that the text written back (_written) is read by
+    Drake as the model's own.
+
+    Raises:
+        RrArmError: the text does not parse.
+    """
+    builder = ElementTree.TreeBuilder()
+    parser = expat.ParserCreate()
+    parser.buffer_text = True
+    lines = {}
+
+    def start(tag, attributes):
+        lines[builder.start(tag, attributes)] = parser.CurrentLineNumber
+
+    def end(tag):
+        element = builder.end(tag)
+        lines[element] = (lines[element], parser.CurrentLineNumber)
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    parser.CharacterDataHandler = builder.data
+    try:
+        parser.Parse(text, True)
+    except expat.ExpatError as e:
+        raise RrArmError(f"arm.model: {shown_text(name)} does not parse: {e}") from None
+    return builder.close(), lines
+
+
+def _written(root, lines):
+    """``root`` as XML text in which every element of the model starts on its line of the model.
+
+    ElementTree writes no comment, no XML declaration and an element's
+    attributes on one line, and an element removed takes its lines with it:
+    newlines put back before an element make up for them (the whitespace
+    between elements means nothing to URDF or SDF). So a line that Drake
+    cites in the text is the line of the model's file.
+    """
+    parents = {child: parent for parent in root.iter() for child in parent}
+    _, written = _line_tree(ElementTree.tostring(root, encoding="unicode"), name="")
+    lead, shift = 0, 0
+    for element, (start, _) in zip(root.iter(), written.values(), strict=True):
+        missing = lines[element][0] - (start + shift) if element in lines else 0
+        if missing <= 0:
+            continue
+        shift += missing
+        parent = parents.get(element)
+        if parent is None:
+            lead = missing
+        elif parent[0] is element:
+            parent.text = (parent.text or "") + "\n" * missing
+        else:
+            before = parent[list(parent).index(element) - 1]
+            before.tail = (before.tail or "") + "\n" * missing
+    return "\n" * lead + ElementTree.tostring(root, encoding="unicode")
+
+
+def element_at(source, line, tag):
+    """The name of the innermost ``tag`` element of the model's text holding ``line``, or None."""
+    root, lines = _line_tree(model_text(source), name=source.name)
+    name = None
+    for element in root.iter(tag):
+        first, last = lines[element]
+        if first <= line <= last:
+            name = element.get("name")
+    return name
+
+
+def _without_massless_inertias(root):
+    """Gives every link of mass 0 no inertia either; whether one had some.
+
+    Drake takes a link of mass 0 with an inertia for 1 kg, with a warning
+    (pybullet's iiwa base and Panda flange are such links); of mass 0 it has
+    none to turn.
+    """
+    changed = False
+    for link in root.iter("link"):
+        mass, inertia = link.find("inertial/mass"), link.find("inertial/inertia")
+        if mass is None or inertia is None:
+            continue
+        # URDF: <mass value="…"/> and <inertia ixx="…" …/>; SDF: <mass>…</mass> and <ixx>…</ixx>.
+        if not _is_zero(mass.get("value", mass.text)):
+            continue
+        for moment in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            if inertia.get(moment) is not None and not _is_zero(inertia.get(moment)):
+                inertia.set(moment, "0")
+                changed = True
+        for moment in inertia:
+            if not _is_zero(moment.text):
+                moment.text = "0"
+                changed = True
+    return changed
+
+
+def _is_zero(value):
+    try:
+        return float(value) == 0.0
+    except (TypeError, ValueError):
+        return False
+
+
+def _without_mimics(root):
+    """Removes every joint's ``<mimic>``; whether there was one.
+
+    Drake makes a mimic a coupler constraint, and a joint with one cannot be
+    locked; rr_arm locks both joints of every mimic (check_mimics, from the
+    file's own XML), so the coupling has nothing left to couple.
+    """
+    removed = False
+    for parent in [*root.iter("joint"), *root.iter("axis")]:
+        for mimic in parent.findall("mimic"):
+            parent.remove(mimic)
+            removed = True
+    return removed
+
+
+def _without_transmissions(root):
+    """Removes a URDF's <transmission> elements; whether it had any.
+
+    A plant for kinematics or a drawing has no actuators, and Drake refuses
+    transmissions it cannot make actuators of (two named alike, as in
+    pybullet's xArm 6).
+    """
+    transmissions = root.findall("transmission")
+    for transmission in transmissions:
+        root.remove(transmission)
+    return bool(transmissions)
+
+
+def _absolute_meshes(root, folder):
+    """Names each mesh of a relative path by its file:// URI in ``folder``, as its file does."""
+    for mesh in root.iter("mesh"):
+        uri = mesh.find("uri")
+        name = (uri.text or "").strip() if uri is not None else mesh.get("filename", "")
+        if not name or "://" in name or Path(name).is_absolute():
+            continue
+        url = (Path(folder) / name).absolute().as_uri()
+        if uri is not None:
+            uri.text = url
+        else:
+            mesh.set("filename", url)
+
+
+def _edited(source, root, lines):
+    """The ModelSource of an edited model root: its text (_written), parsed as text."""
+    text = _written(root, lines)
+    return dataclasses.replace(
+        source,
+        filename=None,
+        text=text,
+        digest=hashlib.sha1(text.encode()).hexdigest(),
+        text_format="sdf" if root.tag == "sdf" else "urdf",
+    )
+
+
+def _model_folder(source):
+    return Path(source.origin).parent if source.origin else Path.cwd()
+
+
+_plant_sources = {}
+
+
+def plant_source(source, *, actuators=True):
+    """The ModelSource that Drake parses into a plant: the model, but for what no plant uses.
+
+    A link of mass 0 has no inertia (_without_massless_inertias), a joint no
+    ``<mimic>`` (_without_mimics: rr_arm locks both of its joints); without
+    ``actuators`` (a plant for kinematics or a drawing) the model has no
+    <transmission>. ``source`` itself when neither changes it; otherwise its
+    text, each element on its line of the model's file (_written) and each
+    relative mesh path made absolute, so that Drake reads it as the file.
+    Kept per process by content and place.
+
+    Raises:
+        RrArmError: the model's text does not parse.
+    """
+    key = (source.digest, source.origin, source.text is None, actuators)
+    kept = _plant_sources.get(key)
+    if kept is not None:
+        return kept
+    root, lines = _line_tree(model_text(source), name=source.name)
+    changed = _without_massless_inertias(root)
+    changed |= _without_mimics(root)
+    if not actuators:
+        changed |= _without_transmissions(root)
+    if changed:
+        _absolute_meshes(root, _model_folder(source))
+    result = _edited(source, root, lines) if changed else source
+    if len(_plant_sources) >= 32:
+        _plant_sources.pop(next(iter(_plant_sources)))
+    _plant_sources[key] = result
+    return result
+
+
+def duplicate_actuator(source):
+    """A URDF actuator name that two transmissions of the model give, and their lines; or None.
+
+    Drake refuses such a model's actuators (pybullet's xArm 6 names two
+    ``motor3``), without saying where.
+
+    Returns:
+        (name, first line, second line), or None.
+    """
+    root, lines = _line_tree(model_text(source), name=source.name)
+    seen = {}
+    for actuator in root.findall("transmission/actuator"):
+        name = actuator.get("name")
+        if name in seen:
+            return name, seen[name], lines[actuator][0]
+        seen[name] = lines[actuator][0]
+    return None
+
+
+# ---------------------------------------------------------------------------
 # Drawings: visual geometry, every mesh one that Drake draws, read only where the model may.
 
 # Mesh formats Drake's SceneGraph and visualizers take as they are.
@@ -920,11 +1286,15 @@ _converted_folder = None
 def drawing_source(source):
     """The ModelSource to draw: its visual geometry only, every mesh one Drake draws.
 
-    Collision geometry is dropped (a drawing never needs it, and Drake's
-    SceneGraph refuses some meshes as collision shapes). A visual mesh in
-    another format (STL, DAE) is converted to OBJ with trimesh (the extra
-    ``rr_arm[models]``) into a folder of this process's; without trimesh it
-    is drawn as a box of STAND_IN_BOX, with a one-line warning. Every mesh,
+    The plant's model without actuators (plant_source), each element on
+    its line of the model's file. Collision geometry is dropped (a drawing
+    never needs it, and Drake's SceneGraph refuses some meshes as collision
+    shapes), and a material defined again with another colour is renamed
+    (_materials_named_once). A visual mesh in another format (STL, DAE) is
+    converted to OBJ with trimesh (the extra ``rr_arm[models]``) into a
+    folder of this process's; without trimesh it is drawn as a box of
+    STAND_IN_BOX, with a one-line warning; an OBJ whose parts Meshcat's page
+    would not draw is copied there so that it does (_obj_meshcat_draws). Every mesh,
     of the model and of the files it includes, and every file Drake's
     Meshcat reads beside one (check_mesh) must lie where the model may read
     (files_of). Made once per model content and place; the meshes are
@@ -946,9 +1316,13 @@ def drawing_source(source):
             check_mesh(filename, roots=files.roots, source=source)
         return result
     checked = []
-    root = _parsed(model_text(source), name=source.name)
+    root, lines = _line_tree(model_text(source), name=source.name)
+    _without_massless_inertias(root)
+    _without_mimics(root)
+    _without_transmissions(root)
+    _materials_named_once(root, lines)
     package_map = source.package_map()
-    folder = Path(source.origin).parent if source.origin else Path.cwd()
+    folder = _model_folder(source)
     stand_ins = []
     for parent in root.iter():
         for collision in parent.findall("collision"):
@@ -970,6 +1344,8 @@ def drawing_source(source):
                 _make_box(mesh, uri)
                 continue
             filename = converted
+        elif Path(filename).suffix.lower() == ".obj":
+            filename = _obj_meshcat_draws(filename)
         # A model given as text names its files by absolute file:// URIs.
         url = Path(filename).resolve().as_uri()
         if uri is not None:
@@ -992,16 +1368,34 @@ def drawing_source(source):
             f"(e.g. {shown_text(stand_ins[0])}); pip install 'rr_arm[models]' to draw them",
             file=sys.stderr,
         )
-    drawn = ElementTree.tostring(root, encoding="unicode")
-    result = dataclasses.replace(
-        source,
-        filename=None,
-        text=drawn,
-        digest=hashlib.sha1(drawn.encode()).hexdigest(),
-        text_format="sdf" if root.tag == "sdf" else "urdf",
-    )
+    result = _edited(source, root, lines)
     _drawings[key] = (result, tuple(checked))
     return result
+
+
+def _materials_named_once(root, lines):
+    """Renames, in place, each URDF material that the model defines again another way.
+
+    Drake refuses a material name defined twice with different colours or
+    textures (the Kinova's carbon_fiber); renamed after its line, each
+    visual is drawn as it says. A material that only names one is the
+    first definition of that name.
+    """
+    first, names = {}, {}
+    for material in root.iter("material") if root.tag == "robot" else ():
+        name = material.get("name")
+        color, texture = material.find("color"), material.find("texture")
+        if name is None or (color is None and texture is None):
+            continue
+        try:
+            rgba = tuple(float(value) for value in (color.get("rgba") or "").split())
+        except (AttributeError, ValueError):
+            rgba = color.get("rgba") if color is not None else None
+        definition = (rgba, texture.get("filename") if texture is not None else None)
+        first.setdefault(name, definition)
+        if definition != first[name]:
+            renamed = names.setdefault((name, definition), f"{name}_{lines[material][0]}")
+            material.set("name", renamed)
 
 
 def _mesh_file(name, *, package_map, folder, source):
@@ -1137,19 +1531,15 @@ def _converted(filename, *, source):
     trimesh reads the mesh's bytes only: no file beside it (a DAE's
     textures), which it would read from anywhere.
     """
-    global _converted_folder
     try:
         import trimesh
     except ImportError:
         return None
-    if _converted_folder is None:
-        _converted_folder = Path(tempfile.mkdtemp(prefix="rr_arm_meshes_"))
-        atexit.register(shutil.rmtree, _converted_folder, ignore_errors=True)
     content = read_bounded(
         filename, bound=MAX_MESH_BYTES, field_name="arm.model", what="the mesh file"
     )
     key = hashlib.sha1(content).hexdigest()
-    target = _converted_folder / f"{key}.obj"
+    target = _converted_in() / f"{key}.obj"
     if not target.exists():
         try:
             with warnings.catch_warnings():
@@ -1172,6 +1562,90 @@ def _converted(filename, *, source):
         # Its material library named for it: another mesh's is another file.
         mesh.export(target, mtl_name=f"{key}.mtl")
     return str(target)
+
+
+_FACE = re.compile(rb"^([ \t]*f[ \t]+)([^\r\n]*)", re.MULTILINE)
+_TEXTURE_COORDINATES = re.compile(rb"^[ \t]*vt[ \t]", re.MULTILINE)
+
+
+def _obj_meshcat_draws(filename):
+    """An OBJ that Meshcat's page draws whole: ``filename``, or a copy in this process's folder.
+
+    The page merges an OBJ's parts into one geometry, and draws none of it
+    when some parts have texture coordinates and others not (three.js's
+    mergeGeometries refuses them): pybullet's Panda forearm, wrist and hand
+    are such files. The copy gives each face without texture coordinates the
+    coordinate (0, 0), one of its own, and names its material library by a
+    copy of it whose textures are named by their paths, so that it is drawn
+    in its colours and textures still.
+    """
+    content = read_bounded(
+        filename, bound=MAX_MESH_BYTES, field_name="arm.model", what="the mesh file"
+    )
+    faces = [match.group(2).split() for match in _FACE.finditer(content)]
+    mixed = _TEXTURE_COORDINATES.search(content) and any(
+        not _has_texture_coordinate(vertex) for face in faces for vertex in face
+    )
+    if not mixed:
+        return filename
+    folder = Path(filename).parent
+    libraries = _obj_side_files(content)
+    library = folder / libraries[0][0] if libraries and libraries[0][1] else None
+    library_text = b""
+    if library is not None and library.is_file():
+        library_text = read_bounded(
+            library, bound=MAX_MESH_BYTES, field_name="arm.model", what="the material library"
+        )
+    key = hashlib.sha1(content + b"\0" + library_text + os.fsencode(folder)).hexdigest()
+    target = _converted_in() / f"{key}.obj"
+    if not target.exists():
+        if library_text:
+            (target.parent / f"{key}.mtl").write_bytes(_textures_by_path(library_text, folder))
+        body = _FACE.sub(lambda match: match.group(1) + _with_coordinates(match.group(2)), content)
+        mtllib = f"mtllib {key}.mtl\n".encode() if library_text else b""
+        # The coordinate of its own comes first: the file's own move up by one.
+        body = re.sub(rb"^[ \t]*mtllib[^\r\n]*", b"", body, flags=re.MULTILINE)
+        target.write_bytes(mtllib + b"vt 0 0\n" + body)
+    return str(target)
+
+
+def _has_texture_coordinate(vertex):
+    parts = vertex.split(b"/")
+    return len(parts) > 1 and parts[1] != b""
+
+
+def _with_coordinates(face):
+    """A face's vertices, each with a texture coordinate: its own one up, or the first."""
+    vertices = []
+    for vertex in face.split():
+        position, *rest = vertex.split(b"/")
+        coordinate = rest[0] if rest else b""
+        if not coordinate:
+            coordinate = b"1"
+        elif not coordinate.startswith(b"-"):
+            coordinate = str(int(coordinate) + 1).encode()
+        vertices.append(b"/".join([position, coordinate, *rest[1:]]))
+    return b" ".join(vertices)
+
+
+def _textures_by_path(library, folder):
+    """A material library's text with each map_ file named by its path in ``folder``."""
+
+    def by_path(match):
+        start, end = match.start(1) - match.start(), match.end(1) - match.start()
+        path = os.fsencode(folder / os.fsdecode(match.group(1)))
+        return match.group(0)[:start] + path + match.group(0)[end:]
+
+    return _MTL_MAP.sub(by_path, library)
+
+
+def _converted_in():
+    """This process's folder of converted meshes, made once and removed at exit."""
+    global _converted_folder
+    if _converted_folder is None:
+        _converted_folder = Path(tempfile.mkdtemp(prefix="rr_arm_meshes_"))
+        atexit.register(shutil.rmtree, _converted_folder, ignore_errors=True)
+    return _converted_folder
 
 
 def _make_box(mesh, uri):
