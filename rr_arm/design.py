@@ -34,7 +34,7 @@ from rr_arm.controller import (
 from rr_arm.errors import RrArmError
 from rr_arm.laws import TrackingLaw, synthesize
 from rr_arm.limits import shown
-from rr_arm.scenario import Scenario, check_scenario
+from rr_arm.scenario import Scenario, check_scenario, is_checked
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,9 +148,10 @@ def make_design(scenario, *, where="single run"):
     trajectory = scenario.trajectory
     # What needs no model first, each config by its own module; the rest as
     # each part is made from it.
-    # A Scenario changed after load_scenario is checked as a loaded one is
-    # (types, shapes and ranges: under a millisecond); the design checks the rest.
-    check_scenario(scenario)
+    # A Scenario made by hand, or changed after load_scenario, is checked as
+    # a loaded one is (types, shapes and ranges); the design checks the rest.
+    if not is_checked(scenario):
+        check_scenario(scenario)
     controller = dataclasses.replace(
         scenario.controller,
         implementation=resolved_implementation(scenario.controller, where=where),

@@ -122,7 +122,14 @@ def load_scenario(*, name=None, filename=None, text=None, base=None):
             raw=raw, text=text, child_name=None, defaults=scenario, source="scenario text"
         )
     check_scenario(scenario)
+    # What make_design would check again, unless the scenario is changed.
+    scenario.__dict__["_checked"] = repr(scenario)
     return scenario
+
+
+def is_checked(scenario):
+    """Whether ``scenario`` is as load_scenario checked it (a copy of it, or changed, is not)."""
+    return scenario.__dict__.get("_checked") == repr(scenario)
 
 
 def _load_named(*, name, filename, has_text):
@@ -177,9 +184,9 @@ def check_scenario(scenario):
 
     Only what needs no model: the arm's model file is not read, the path not
     built. Each component checks its own config (its module's ``check_…``),
-    here at once and again when it is built from it (rr_arm.design.make_design
-    and what it calls), which also checks what needs the model: the shapes
-    that follow its joints, and the path's geometry.
+    once: load_scenario checks a scenario it loads, make_design one it did
+    not (or that was changed since: is_checked), and then checks what needs
+    the model: the shapes that follow its joints, and the path's geometry.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(
