@@ -196,8 +196,9 @@ def check_scenario(scenario):
     check_scenario_fields(scenario)
     # Then each component's config, by its own module.
     arm, trajectory, controller = scenario.arm, scenario.trajectory, scenario.controller
-    # The control period first: the simulation's step bound depends on it.
+    # The controller first: the simulation's step bound depends on its period.
     check_controller_config(controller, knot_period=trajectory.knot_period)
+    check_law_config(controller, num_task_coordinates=len(arm.task_coordinates))
     check_simulation_config(
         scenario.simulation,
         knot_period=trajectory.knot_period,
@@ -206,12 +207,11 @@ def check_scenario(scenario):
     # Any arm's ranges first, then what the arm's model takes of them.
     check_arm_config(arm)
     arm_model_class(arm).check_config(arm, plant_link_lengths=scenario.plant_link_lengths)
-    check_law_config(controller, num_task_coordinates=len(arm.task_coordinates))
     check_trajectory_config(trajectory, task=TaskSpace(arm.task_coordinates))
+    check_fault_config(scenario.faults)
     check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
     check_sensor_config(scenario.sensor, control_period=controller.control_period)
     check_lcm_config(scenario.lcm)
-    check_fault_config(scenario.faults)
 
 
 def check_scenario_fields(scenario, *, num_joints=None):
