@@ -259,7 +259,7 @@ def write_animation(scenario, paths, *, fps=DEFAULT_FPS, progress=None):
     """
     from rr_arm.design import make_design
     from rr_arm.files import atomic_output, write_text_atomically
-    from rr_arm.model_files import drawing_source
+    from rr_arm.model_drawing import drawing_source
     from rr_arm.simulation import simulate_design
 
     design = make_design(scenario)

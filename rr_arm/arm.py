@@ -35,7 +35,9 @@ from rr_arm.errors import RrArmError
 from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import ArmKinematics, moving_joints
 from rr_arm.limits import MAX_POINT_COORDINATE, shown, shown_text
-from rr_arm.model_files import check_packages, declared_efforts, element_at, show_model_warnings
+from rr_arm.model_messages import show_model_warnings
+from rr_arm.model_packages import check_packages
+from rr_arm.plant_source import declared_efforts, element_at
 from rr_arm.task import TaskSpace
 
 RR_ARM_MODEL = "package://rr_arm/models/rr_arm.urdf"
@@ -59,7 +61,7 @@ class ArmConfig:
     model: str = RR_ARM_MODEL
     # Packages that package:// URLs and $(find …) in the model name, beyond
     # those found on their own ({name: folder}): the package.xml files in the
-    # model's folder and above it, and ROS_PACKAGE_PATH (rr_arm.model_files).
+    # model's folder and above it, and ROS_PACKAGE_PATH (rr_arm.model_packages).
     packages: dict[str, str] = dataclasses.field(default_factory=dict)
     # The model's frame that is welded to the world (unless the model welds it
     # already); `world` for a model whose joints hang from a link named world.
@@ -177,7 +179,7 @@ class ArmModel:
     def add_to(self, plant, *, source=None, messages=None, actuators=True):
         """Adds the arm to ``plant`` (not finalized): its model, welded base, locks and tool frame.
 
-        ``source`` is the ModelSource to parse (rr_arm.model_files.drawing_source
+        ``source`` is the ModelSource to parse (rr_arm.model_drawing.drawing_source
         for a drawing); None for the model's own. ``actuators``: whether the
         model's transmissions are added (AddArm).
 
@@ -485,7 +487,7 @@ def _massless_error(plant, direction, *, name):
 
     The joint that moves most along the singular direction moves no mass
     or inertia: a link of mass 0 on a joint of its own (its inertia left
-    out: rr_arm.model_files.plant_source), carrying nothing that has any.
+    out: rr_arm.plant_source.plant_source), carrying nothing that has any.
     """
     joint = moving_joints(plant)[int(np.argmax(np.abs(direction)))]
     moved = plant.GetBodiesKinematicallyAffectedBy([joint.index()])

@@ -4,9 +4,12 @@ A ``ModelSource`` is a model file (or a model's text) found and read once.
 ``AddArm`` parses it into a plant and welds its base; ``lock_joints`` and
 ``add_tool_frame`` apply the arm's config before the plant is finalized;
 ``finalize`` and ``check_arm_plant`` refuse what is not an arm. The files
-themselves (packages, includes, xacro, bounded reads, where a model may
-read, drawings) are rr_arm.model_files'; what rr_arm knows of an arm beyond
-its plant is rr_arm.arm.ArmModel's.
+themselves are the model modules': bounded reads and where a model may read
+(rr_arm.model_reading), packages (rr_arm.model_packages), includes
+(rr_arm.model_includes), xacro (rr_arm.model_xacro), Drake's messages
+(rr_arm.model_messages), what Drake parses (rr_arm.plant_source) and
+drawings (rr_arm.model_drawing); what rr_arm knows of an arm beyond its plant
+is rr_arm.arm.ArmModel's.
 """
 
 import dataclasses
@@ -22,21 +25,12 @@ from pydrake.multibody.tree import FixedOffsetFrame
 
 from rr_arm.errors import RrArmError
 from rr_arm.limits import MAX_MODEL_BYTES, shown, shown_text
-from rr_arm.model_files import (
-    MODEL_SUFFIXES,
-    DrakeWarnings,
-    check_model_xml,
-    duplicate_actuator,
-    expand_xacro,
-    files_of,
-    make_package_map,
-    model_error,
-    plant_source,
-    read_bounded,
-    resolve_url,
-    show_model_warnings,
-    use_package_map,
-)
+from rr_arm.model_includes import check_model_xml, files_of
+from rr_arm.model_messages import DrakeWarnings, model_error, show_model_warnings
+from rr_arm.model_packages import make_package_map, resolve_url, use_package_map
+from rr_arm.model_reading import MODEL_SUFFIXES, read_bounded
+from rr_arm.model_xacro import expand_xacro
+from rr_arm.plant_source import duplicate_actuator, plant_source
 
 SUPPORTED_JOINT_TYPES = ("revolute", "prismatic")
 # The name of the tool frame that arm.end_effector_offset adds to the model.
@@ -60,7 +54,7 @@ class ModelSource:
             None for none.
         text_format: ``text``'s format, urdf or sdf.
         found_packages: the packages a xacro file's ``$(find …)`` named,
-            whose folders the model may read in (rr_arm.model_files).
+            whose folders the model may read in (rr_arm.model_includes).
     """
 
     name: str
@@ -73,7 +67,7 @@ class ModelSource:
     found_packages: tuple = ()
 
     def package_map(self):
-        """The PackageMap of the model's package:// URLs (rr_arm.model_files)."""
+        """The PackageMap of the model's package:// URLs (rr_arm.model_packages)."""
         return make_package_map(self.packages, self.origin)
 
     @property
@@ -97,7 +91,7 @@ def file_source(name, *, packages=()):
     Raises:
         RrArmError: the file is missing or unreadable, a package is unknown
             (or only downloadable), or a xacro file is not trusted or does
-            not expand (rr_arm.model_files.expand_xacro).
+            not expand (rr_arm.model_xacro.expand_xacro).
     """
     packages = tuple(packages)
     filename = name
@@ -139,7 +133,7 @@ def where_missing(path):
 def AddArm(*, plant, source, base_frame, model_name=None, messages=None, actuators=True):
     """Adds the arm's model to ``plant`` (not yet finalized), welds its base, and returns it.
 
-    Drake parses rr_arm.model_files.plant_source: the model, its links of
+    Drake parses rr_arm.plant_source.plant_source: the model, its links of
     mass 0 without inertia, and without its transmissions unless
     ``actuators``.
 
@@ -151,7 +145,7 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None, actuato
         model_name: the model instance's name, to add more than one arm;
             None keeps the model's own name.
         messages: a list that takes Drake's warnings about the model
-            (rr_arm.model_files.ModelWarning), for the caller to show or
+            (rr_arm.model_messages.ModelWarning), for the caller to show or
             refuse (rr_arm.arm.ArmModel.show_warnings); None prints each
             once per process.
         actuators: whether the model's actuators (a URDF's transmissions)
@@ -162,7 +156,7 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None, actuato
 
     Raises:
         RrArmError: the model or a file it includes is refused
-            (rr_arm.model_files.check_model_xml) or does not parse, holds
+            (rr_arm.model_includes.check_model_xml) or does not parse, holds
             other than one model, or has no such base frame.
     """
     check_model_xml(source)

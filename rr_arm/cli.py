@@ -109,7 +109,7 @@ def make_parser():
 
 
 def _run(args, outputs):
-    from rr_arm.model_files import trusting_xacro
+    from rr_arm.model_xacro import trusting_xacro
 
     command = args.command_spec
     outputs.check(command, args)

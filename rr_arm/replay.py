@@ -8,7 +8,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.arm_models import make_arm_model
-from rr_arm.model_files import drawing_source
+from rr_arm.model_drawing import drawing_source
 
 
 def AddJointReplay(*, builder, result, arm_config):

@@ -1,6 +1,6 @@
-"""Expands one xacro file in a process of its own, confined: rr_arm.model_files runs it.
+"""Expands one xacro file in a process of its own, confined: rr_arm.model_xacro runs it.
 
-rr_arm.model_files runs this file as a script (``python -I -B xacro_child.py``)
+rr_arm.model_xacro runs this file as a script (``python -I -B xacro_child.py``)
 with an empty environment, and writes the request to its stdin as JSON: the
 file, the folders it may read in, the packages ``$(find NAME)`` may name
 ({name: folder}), the folders that hold the xacro and yaml packages, and its

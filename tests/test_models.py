@@ -20,7 +20,17 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
-from rr_arm import RrArmError, load_scenario, make_design, model_files, simulate
+from rr_arm import (
+    RrArmError,
+    caches,
+    load_scenario,
+    make_design,
+    model_drawing,
+    model_includes,
+    model_packages,
+    model_xacro,
+    simulate,
+)
 from rr_arm.arm_models import make_arm_model
 from rr_arm.arm_plant import file_source
 from rr_arm.limits import MAX_SHOWN_CHARACTERS, shown_text
@@ -64,7 +74,7 @@ def test_the_xacro_of_the_same_arm_hung_from_world_gives_the_same_run(monkeypatc
 
 def test_the_drawing_has_no_collision_geometry_and_only_meshes_drake_draws():
     arm = make_arm_model(load_scenario(text=scenario_text(URDF)).arm)
-    drawing = model_files.drawing_source(arm.source)
+    drawing = model_drawing.drawing_source(arm.source)
     assert "<collision" not in drawing.text
     meshes = [part.split('"')[0] for part in drawing.text.split('filename="')[1:]]
     assert len(meshes) == 3 and all(name.endswith(".obj") for name in meshes)
@@ -74,8 +84,12 @@ def test_the_drawing_has_no_collision_geometry_and_only_meshes_drake_draws():
 def test_without_trimesh_a_mesh_is_drawn_as_a_box_with_one_warning(monkeypatch, capsys):
     arm = make_arm_model(load_scenario(text=scenario_text(URDF)).arm)
     monkeypatch.setitem(sys.modules, "trimesh", None)
-    monkeypatch.setattr(model_files, "_drawings", {})
-    drawing = model_files.drawing_source(arm.source)
+    caches.clear("drawings")
+    try:
+        drawing = model_drawing.drawing_source(arm.source)
+    finally:
+        # The next drawing of the model has trimesh again.
+        caches.clear("drawings")
     assert drawing.text.count("<box") == 3 and "<mesh" not in drawing.text
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 1 and "3 meshes" in lines[0] and "rr_arm[models]" in lines[0]
@@ -114,7 +128,7 @@ def test_arm_packages_names_a_package_no_package_xml_finds(tmp_path):
     assert "package://mesh_arm_description/meshes/column.dae cannot be found" in result.stderr
     assert not (tmp_path / "a.gif").exists()
     arm = load_scenario(text=scenario_text(model, packages=f"{{mesh_arm_description: {copy}}}")).arm
-    drawing = model_files.drawing_source(make_arm_model(arm).source)
+    drawing = model_drawing.drawing_source(make_arm_model(arm).source)
     assert drawing.text.count(".obj") == 3
 
 
@@ -178,7 +192,7 @@ def test_a_package_drake_would_download_is_refused_before_drake_is_asked(tmp_pat
         timeout=120,
     )
     assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
-    url = model_files.remote_packages()["drake_models"]
+    url = model_packages.remote_packages()["drake_models"]
     assert url.startswith("https://") and url.endswith(".tar.gz")
     assert (
         "names the package 'drake_models', which Drake would download from " + url
@@ -228,7 +242,7 @@ def test_ros_package_path_names_the_meshes_package(tmp_path, monkeypatch):
     model = tmp_path / "urdf" / "mesh_arm.urdf"
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(PACKAGE.parent))
     arm = make_arm_model(load_scenario(text=scenario_text(model)).arm)
-    assert model_files.drawing_source(arm.source).text.count(".obj") == 3
+    assert model_drawing.drawing_source(arm.source).text.count(".obj") == 3
 
 
 def test_an_empty_mesh_is_refused_before_the_run(tmp_path):
@@ -472,7 +486,7 @@ def test_a_mesh_past_the_bound_is_refused_before_it_is_read(tmp_path):
     model = tmp_path / "mesh_arm" / "urdf" / "mesh_arm.urdf"
     arm = make_arm_model(load_scenario(text=scenario_text(model)).arm)
     with pytest.raises(RrArmError, match=r"is larger than 200,000,000 bytes"):
-        model_files.drawing_source(arm.source)
+        model_drawing.drawing_source(arm.source)
 
 
 # ---------------------------------------------------------------------------
@@ -622,7 +636,7 @@ def test_a_trusted_xacro_expands_within_its_bounds(
     tmp_path, monkeypatch, body, bound, value, message
 ):
     monkeypatch.setenv(TRUST, "1")
-    monkeypatch.setattr(model_files, bound, value)
+    monkeypatch.setattr(model_xacro, bound, value)
     model = xacro_file(tmp_path, body)
     start = time.monotonic()
     with pytest.raises(RrArmError, match=re.escape(message)):
@@ -632,7 +646,7 @@ def test_a_trusted_xacro_expands_within_its_bounds(
 
 def test_threads_expand_xacro_models_finding_different_packages_at_once(tmp_path, monkeypatch):
     monkeypatch.setenv(TRUST, "1")
-    monkeypatch.setattr(model_files, "_expansions", {})
+    caches.clear("xacro_expansions")
     other = tmp_path / "other_arm"
     shutil.copytree(PACKAGE / "meshes", other / "meshes")
     (other / "urdf").mkdir()
@@ -725,12 +739,12 @@ def test_meshes_and_the_files_beside_them_are_drawn_and_checked_at_each_drawing(
     (folder / "textures").mkdir()
     (folder / "textures" / "part.png").write_bytes(b"\x89PNG\r\n\x1a\n")
     arm = make_arm_model(load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}").arm)
-    assert "part.obj" in model_files.drawing_source(arm.source).text
+    assert "part.obj" in model_drawing.drawing_source(arm.source).text
     # Drake reads the mesh again for each drawing, so it is checked again.
     (tmp_path / "secret.mtl").write_text("newmtl m\n")
     (folder / "part.obj").write_text(f"mtllib ../secret.mtl\n{TRIANGLE}")
     with pytest.raises(RrArmError, match=r"which names .*secret.mtl, outside the model's folder"):
-        model_files.drawing_source(arm.source)
+        model_drawing.drawing_source(arm.source)
 
 
 def test_an_obj_past_the_mesh_bound_is_refused_before_drake_reads_it(tmp_path):
@@ -740,7 +754,7 @@ def test_an_obj_past_the_mesh_bound_is_refused_before_drake_reads_it(tmp_path):
         f.truncate(300_000_000)  # sparse: nothing is written
     arm = make_arm_model(load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}").arm)
     with pytest.raises(RrArmError, match=r"huge.obj, which is larger than 200,000,000 bytes"):
-        model_files.drawing_source(arm.source)
+        model_drawing.drawing_source(arm.source)
 
 
 def _sdf(folder, name, *includes):
@@ -775,6 +789,44 @@ def test_an_sdf_that_includes_itself_or_too_much_is_one_line(tmp_path, kind):
         message = "includes more than 100 files"
     stderr = one_line(run_cli("simulate", *spatial(model), timeout=60))
     assert f"arm.model: {shown_text(model)} {message}" in stderr
+
+
+def test_files_read_lists_each_included_file_and_model_config_and_follows_their_changes(tmp_path):
+    part = tmp_path / "part"
+    part.mkdir()
+    (part / "model.config").write_text("<model><sdf version='1.9'>first.sdf</sdf></model>")
+    _sdf(part, "first.sdf")
+    _sdf(part, "second.sdf")
+    leaf = _sdf(tmp_path, "leaf.sdf")
+    middle = _sdf(tmp_path, "middle.sdf", str(leaf))
+    model = _sdf(tmp_path, "arm.sdf", str(middle), str(part))
+    source = file_source(str(model))
+    assert model_includes.files_read(source) == (
+        str(middle),
+        str(leaf),
+        str(part / "model.config"),
+        str(part / "first.sdf"),
+    )
+    # A model.config that names another file is another model.
+    (part / "model.config").write_text("<model><sdf version='1.9'>second.sdf</sdf></model>  ")
+    assert model_includes.files_read(source)[-1] == str(part / "second.sdf")
+
+
+def test_the_ros_search_skips_ignored_and_hidden_folders_as_ros_and_drake_do(tmp_path, monkeypatch):
+    workspace = tmp_path / "ws"
+    shutil.copytree(PACKAGE, workspace / "src" / "mesh_arm")
+    for stale in ("build", "install", ".hidden"):
+        (workspace / stale / "mesh_arm").mkdir(parents=True)
+        (workspace / stale / "mesh_arm" / "package.xml").write_text("not a package.xml")
+    for stale in ("build", "install"):
+        (workspace / stale / "COLCON_IGNORE").write_text("")
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(workspace))
+    model_packages._ros_manifests.cache_clear()
+    try:
+        package_map = model_packages.make_package_map()
+    finally:
+        model_packages._ros_manifests.cache_clear()
+    assert package_map.GetPath("mesh_arm_description") == str(workspace / "src" / "mesh_arm")
 
 
 def test_package_xml_files_that_would_hang_or_fill_memory_are_one_line(tmp_path):
@@ -812,15 +864,15 @@ def test_a_package_past_the_search_bound_says_where_the_search_stopped(tmp_path,
     late.mkdir(parents=True)
     (late / "package.xml").write_text((PACKAGE / "package.xml").read_text())
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ros"))
-    monkeypatch.setattr(model_files, "MAX_PACKAGE_SEARCH_ENTRIES", 20)
-    model_files._ros_manifests.cache_clear()
+    monkeypatch.setattr(model_packages, "MAX_PACKAGE_SEARCH_ENTRIES", 20)
+    model_packages._ros_manifests.cache_clear()
     try:
         with pytest.raises(RrArmError) as info:
             make_arm_model(
                 load_scenario(text=scenario_text("package://mesh_arm_description/x.urdf")).arm
             )
     finally:
-        model_files._ros_manifests.cache_clear()
+        model_packages._ros_manifests.cache_clear()
     assert "cannot be found" in str(info.value)
     assert "; the search of ROS_PACKAGE_PATH stopped after 20 entries, in " in str(info.value)
 
@@ -830,13 +882,13 @@ def test_a_package_below_the_search_depth_says_how_deep_the_search_goes(tmp_path
     deep.mkdir(parents=True)
     (deep / "package.xml").write_text((PACKAGE / "package.xml").read_text())
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ros"))
-    model_files._ros_manifests.cache_clear()
+    model_packages._ros_manifests.cache_clear()
     url = "package://mesh_arm_description/urdf/mesh_arm.urdf"
     try:
         with pytest.raises(RrArmError) as info:
             make_arm_model(load_scenario(text=scenario_text(url)).arm)
     finally:
-        model_files._ros_manifests.cache_clear()
+        model_packages._ros_manifests.cache_clear()
     assert "; the search of ROS_PACKAGE_PATH goes 8 folders deep, not below " in str(info.value)
     assert str(info.value).endswith("/a/b/c/d/e/f/g/h")
 
