@@ -157,7 +157,8 @@ def check_control_period(period, *, knot_period):
     if count < 1.0 - 1e-9 or abs(count - round(count)) > 1e-9 * count:
         raise RrArmError(
             f"controller.control_period: must divide trajectory.knot_period ({knot_period:g} s) "
-            f"a whole number of times, got {float(period)!r} s ({count:.12g} per knot period)"
+            f"a whole number of times, got {float(period)!r} s ({count:.12g} per knot period)",
+            field=("controller.control_period", "trajectory.knot_period"),
         )
 
 
@@ -409,7 +410,7 @@ def AddTvlqrController(
     _check_arguments(builder, plant, end_effector_frame, path, config, knot_period, home)
     _check_bounds(path, knot_period, home, min_singular_value)
     name = _free_name(builder, name or DEFAULT_CONTROLLER_NAME)
-    if TaskSpace(task_coordinates).has_orientation:
+    if not TaskSpace(task_coordinates).tracks_point_only:
         raise RrArmError(
             f"task_coordinates: AddTvlqrController tracks positions, got "
             f"{shown(list(task_coordinates))}; for a pose task make a Design "

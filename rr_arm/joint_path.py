@@ -23,13 +23,12 @@ Jacobian's smallest singular value at or above ``arm.min_singular_value``.
 """
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
+from rr_arm.joint_checks import outside_limits, smallest_singular_values
 from rr_arm.trajectory import check_times, format_point, knot_times
 
 # An IK solution must put the tracked point this close to the path (m).
@@ -128,24 +127,11 @@ class _InverseKinematics:
     def _drake_ik(self, p, guess):
         """Drake's InverseKinematics nearest ``guess`` for the positions (and full orientation)."""
         kinematics = self._kinematics
-        task = kinematics.task
-        plant = kinematics.plant
-        ik = InverseKinematics(plant, with_joint_limits=self._with_joint_limits)
-        lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
-        lower[task.rows] = upper[task.rows] = task.position(p)
-        ik.AddPositionConstraint(
-            kinematics.end_effector_frame, np.zeros(3), plant.world_frame(), lower, upper
-        )
-        if len(task.rotations) == 3:
-            q = task.quaternion(p)
-            ik.AddOrientationConstraint(
-                plant.world_frame(),
-                RotationMatrix(Quaternion(q / np.linalg.norm(q))),
-                kinematics.end_effector_frame,
-                RotationMatrix(),
-                0.0,
-            )
+        ik = InverseKinematics(kinematics.plant, with_joint_limits=self._with_joint_limits)
         # A subset of the rotations is left to the Gauss–Newton steps that follow.
+        kinematics.task.add_ik_constraints(
+            ik, plant=kinematics.plant, frame=kinematics.end_effector_frame, signal=p
+        )
         prog = ik.get_mutable_prog()
         prog.AddQuadraticErrorCost(np.eye(len(guess)), guess, ik.q())
         result = self._solver.Solve(prog, guess, self._options)
@@ -224,9 +210,7 @@ def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singu
     Raises:
         RrArmError: naming the time, the point and what is wrong.
     """
-    outside = (positions < kinematics.lower_limits - 1e-9) | (
-        positions > kinematics.upper_limits + 1e-9
-    )
+    outside = outside_limits(kinematics, positions)
     if outside.any():
         i = int(np.argmax(outside.any(axis=1)))
         joint = int(np.argmax(outside[i]))
@@ -237,9 +221,7 @@ def check_joint_path(*, kinematics, times, positions, jacobians, path, min_singu
             f"{format_point(kinematics.task.position(path.value(times[i])[:, 0]), 4)}, where it is "
             f"{positions[i, joint]:.6g}; move the goal or waypoints"
         )
-    # σ_min(J)² is the smallest eigenvalue of the m×m J Jᵀ (m ≤ n).
-    gram = jacobians @ np.swapaxes(jacobians, 1, 2)
-    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, 0], 0.0))
+    smallest = smallest_singular_values(jacobians)
     if smallest.min() < min_singular_value:
         i = int(np.argmax(smallest < min_singular_value))
         raise RrArmError(

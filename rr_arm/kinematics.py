@@ -15,7 +15,7 @@ import operator
 
 import numpy as np
 from pydrake.math import RigidTransform_
-from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
+from pydrake.multibody.tree import BodyIndex
 from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import SymbolicVectorSystem
@@ -34,14 +34,12 @@ class ArmKinematics:
 
     The tool is ``end_effector_frame``, its origin the tracked point; the
     task is the TaskSpace of ``task_coordinates``. The plant's positions are
-    the n joint positions θ (rad or m). ``forward`` is the tool's signal
-    (``CalcPointsPositions`` of the point, and the quaternion of
-    ``CalcRelativeTransform`` for a pose task) and ``jacobian`` the task's
-    rows of ``CalcJacobianTranslationalVelocity`` (with respect to q̇), or
-    of ``CalcJacobianSpatialVelocity`` [ω; v] for a pose task.
+    the n joint positions θ (rad or m). ``forward`` is the tool's signal and
+    ``jacobian`` the task's rows of the tool's Jacobian, as the task reads
+    them from the plant (TaskSpace.signal and TaskSpace.jacobian).
 
     Evaluated for many joint positions at once (``forwards``,
-    ``jacobians``), a small arm's position task uses its
+    ``jacobians``), a small arm's task that tracks the point only uses its
     SymbolicKinematics, vectorized in numpy; any other (more than
     SYMBOLIC_MAX_JOINTS joints, or a pose task) evaluates the plant point by
     point, which costs less than expressions that grow with every joint.
@@ -50,8 +48,8 @@ class ArmKinematics:
         plant: a finalized MultibodyPlant of the arm alone (only its joints
             have positions). It is not changed; this object keeps a context.
         end_effector_frame: a Frame of ``plant``.
-        task_coordinates: a subset of ``("x", "y", "z")``, in that order, or
-            a TaskSpace.
+        task_coordinates: a subset of rr_arm.task.TASK_AXES, in that order,
+            or a TaskSpace.
         home: the joint positions where the arm starts; None for the plant's
             default positions.
         symbolic: its SymbolicKinematics, if already made (bound to this
@@ -66,7 +64,6 @@ class ArmKinematics:
             else TaskSpace(task_coordinates)
         )
         self.task_coordinates = self.task.coordinates
-        self._rows = self.task.rows
         self._context = plant.CreateDefaultContext()
         self._ee_frame = end_effector_frame
         self._world_frame = plant.world_frame()
@@ -83,7 +80,7 @@ class ArmKinematics:
             plant.GetDefaultPositions() if home is None else np.asarray(home, dtype=float)
         )
         self._symbolic = symbolic
-        self.uses_symbolic = not self.task.has_orientation and self.num_joints <= (
+        self.uses_symbolic = self.task.tracks_point_only and self.num_joints <= (
             SYMBOLIC_MAX_JOINTS
         )
 
@@ -125,11 +122,7 @@ class ArmKinematics:
 
     def _signal(self):
         # At the context's positions.
-        if not self.task.has_orientation:
-            return self._point()[self._rows]
-        X_WT = self.plant.CalcRelativeTransform(self._context, self._world_frame, self._ee_frame)
-        q = X_WT.rotation().ToQuaternion()
-        return self.task.from_pose(X_WT.translation(), [q.w(), q.x(), q.y(), q.z()])
+        return self.task.signal(self.plant, self._context, self._ee_frame)
 
     def _point(self):
         return self.plant.CalcPointsPositions(
@@ -137,17 +130,7 @@ class ArmKinematics:
         )[:, 0]
 
     def _jacobian(self):
-        arguments = (
-            self._context,
-            JacobianWrtVariable.kQDot,
-            self._ee_frame,
-            self._origin,
-            self._world_frame,
-            self._world_frame,
-        )
-        if not self.task.has_orientation:
-            return self.task.jacobian(self.plant.CalcJacobianTranslationalVelocity(*arguments))
-        return self.plant.CalcJacobianSpatialVelocity(*arguments)[self.task.spatial_rows]
+        return self.task.jacobian(self.plant, self._context, self._ee_frame)
 
     def forwards(self, joint_positions):
         """``forward`` at each row of ``joint_positions`` (N×n): N×(signal size)."""

@@ -22,15 +22,7 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.symbolic import (
-    Expression,
-    MakeVectorVariable,
-    Variable,
-    abs,
-    atan2,
-    if_then_else,
-    sqrt,
-)
+from pydrake.symbolic import Expression, MakeVectorVariable, Variable
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import (
     Adder,
@@ -212,7 +204,7 @@ class _CompiledTerms:
 
 def _compiled_terms(law):
     offsets, signals = [], []
-    if law.task.has_orientation:
+    if not law.task.tracks_point_only:
         # The gain acts on the error system's e; x0 is that system's input.
         pass
     elif is_held(law.K) and is_held(law.x0) and _held_product(law.K, law.x0) is not None:
@@ -230,12 +222,13 @@ def _compiled_terms(law):
 def AddCompiledLaw(*, builder, law, name="law", sampled=False):
     """Adds a TrackingLaw as Drake's C++ systems to ``builder``, evaluated by time.
 
-    u = −K(t) x + K(t) x0(t) + u0(t) − k0(t) for a position task: −K(t) is a
+    u = −K(t) x + K(t) x0(t) + u0(t) − k0(t) for a task that tracks the
+    point only (TaskSpace.tracks_point_only), whose error subtracts: −K(t) is a
     time-varying gain (a TrajectoryAffineSystem with no state) on the
     measured x whose offset is the first of the other terms; K(t) x0(t) is
     one held trajectory where both are held on the same knots, else a gain
     on a TrajectorySource of x0; the rest are TrajectorySources, all summed
-    by an Adder. For a pose task, whose error does not subtract, −K(t) acts
+    by an Adder. For any other task, −K(t) acts
     on e(x, x0(t)) from the TaskError system instead, fed by the measured x
     and a TrajectorySource of x0. They go
     straight into ``builder``, not into a diagram of their own: Drake spends
@@ -285,7 +278,7 @@ def AddCompiledLaw(*, builder, law, name="law", sampled=False):
             builder.Connect(port, adder.get_input_port(i))
         command = adder.get_output_port()
     reference = builder.AddNamedSystem(f"{name}_reference", TrajectorySource(law.x0))
-    if not law.task.has_orientation:
+    if law.task.tracks_point_only:
         return feedback_gain.get_input_port(), command, reference.get_output_port()
     size = law.task.signal_size
     inputs = builder.AddNamedSystem(f"{name}_error_inputs", Multiplexer([size, size]))
@@ -300,30 +293,14 @@ def TaskError(*, task):
     """A task's error e(x, x0) (rr_arm.task.TaskSpace.error) as a SymbolicVectorSystem, in C++.
 
     Its input is [x; x0], two signals; its output e, m task coordinates:
-    the positions' differences, then the tracked components of the rotation
-    vector of q ⊗ q0* (the log map, 2 atan2(|v|, |w|) v / |v| with the sign
-    of w, and its limit 2 v / |w| for |v| ≤ 1e-9 |w|). It carries one
+    TaskSpace.error_expressions, the same arithmetic as TaskSpace.error (for
+    a pose task the positions' differences, then the tracked components of
+    the rotation vector of q ⊗ q0*, the log map). It carries one
     continuous state with zero dynamics: Drake 1.51 aborts on a stateless
     SymbolicVectorSystem in a continuous-time diagram.
     """
-    size, p = task.signal_size, len(task.positions)
-    x, x0 = MakeVectorVariable(size, "x"), MakeVectorVariable(size, "x0")
-    w1, (a1, b1, c1) = x[p], x[p + 1 :]
-    w2, (a2, b2, c2) = x0[p], x0[p + 1 :]
-    # q ⊗ q0*: w = w1 w2 + v1·v2, v = w2 v1 − w1 v2 − v1 × v2.
-    w = w1 * w2 + a1 * a2 + b1 * b2 + c1 * c2
-    v = [
-        w2 * a1 - w1 * a2 - (b1 * c2 - c1 * b2),
-        w2 * b1 - w1 * b2 - (c1 * a2 - a1 * c2),
-        w2 * c1 - w1 * c2 - (a1 * b2 - b1 * a2),
-    ]
-    norm = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    magnitude = abs(w)
-    factor = if_then_else(
-        norm <= 1e-9 * magnitude, 2.0 / magnitude, 2.0 * atan2(norm, magnitude) / norm
-    )
-    signed = if_then_else(w < 0.0, -factor, factor)
-    output = [x[i] - x0[i] for i in range(p)] + [signed * v[i] for i in task.rotation_rows]
+    x, x0 = MakeVectorVariable(task.signal_size, "x"), MakeVectorVariable(task.signal_size, "x0")
+    output = task.error_expressions(x, x0)
     return SymbolicVectorSystem(
         state=[Variable("zero_dynamics")],
         input=np.concatenate([x, x0]),

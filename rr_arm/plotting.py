@@ -210,8 +210,9 @@ def plot_tracking(rows, *, fig=None):
         rows: a list of (title, SimulationResult), e.g. R = I and R = 0.1 I.
         fig: figure to draw on; a new one when None.
     """
-    pose = any(result.task.has_orientation for _, result in rows)
-    columns = 4 if pose else 3
+    # A panel per angle that any run reports (TaskSpace.angle_names), after the three.
+    angle_names = tuple(dict.fromkeys(name for _, r in rows for name in r.task.angle_names))
+    columns = 3 + len(angle_names)
     if fig is None:
         fig = pyplot().figure(figsize=(5 * columns, 4 * len(rows)), layout="constrained")
     axes = fig.subplots(len(rows), columns, sharex=True, sharey="col", squeeze=False)
@@ -254,26 +255,26 @@ def plot_tracking(rows, *, fig=None):
             (ax_position, {"handles": handles, "ncols": (2, 1, len(handles))}),
             (ax_joints, {"ncols": (1, result.joint_positions.shape[1])}),
         ]
-        if pose:
-            ax_angle = row_axes[3]
-            if result.task.has_orientation:
+        angles_to_path = result.task.angles(result.ee_position, result.path)
+        for ax_angle, name in zip(row_axes[3:], angle_names, strict=True):
+            if name in angles_to_path:
                 if held_knot:
                     ax_angle.plot(
                         t,
-                        np.degrees(result.task.angle(result.ee_position, result.reference)),
+                        np.degrees(result.task.angles(result.ee_position, result.reference)[name]),
                         color=REFERENCE_COLOR,
                         label="to the reference",
                     )
                 ax_angle.plot(
                     t,
-                    np.degrees(result.task.angle(result.ee_position, result.path)),
+                    np.degrees(angles_to_path[name]),
                     color=PATH_COLOR,
                     ls="--",
                     label="to the path",
                 )
                 legends.append((ax_angle, {}))
-            ax_angle.set_ylabel("orientation error |r| (°)")
-            ax_angle.set_title(f"({next(letters)}) orientation error, {title}")
+            ax_angle.set_ylabel(f"{name} error |r| (°)")
+            ax_angle.set_title(f"({next(letters)}) {name} error, {title}")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     place_legends(fig, legends)

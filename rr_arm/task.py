@@ -21,6 +21,10 @@ import functools
 import math
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.symbolic import atan2, if_then_else, sqrt
 
 from rr_arm.errors import RrArmError
 from rr_arm.limits import MAX_POINT_COORDINATE, shown
@@ -32,6 +36,8 @@ ROTATION_AXES = ("rx", "ry", "rz")
 TASK_AXES = POSITION_AXES + ROTATION_AXES
 # The signal's quaternion components, as CSV columns name them.
 QUATERNION_COMPONENTS = ("qw", "qx", "qy", "qz")
+# The tool frame's origin, the tracked point (m, in the tool frame).
+_ORIGIN = np.zeros(3)
 
 
 def check_task_coordinates(task_coordinates):
@@ -50,40 +56,78 @@ def check_task_coordinates(task_coordinates):
         )
 
 
-def quaternion_product(a, b):
-    """a ⊗ b of quaternions (…×4, w first), vectorized."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    aw, ax, ay, az = (a[..., i] for i in range(4))
-    bw, bx, by, bz = (b[..., i] for i in range(4))
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
+@dataclasses.dataclass(frozen=True)
+class _Arithmetic:
+    """The functions the log map needs, for one kind of number.
+
+    Attributes:
+        sqrt: the square root.
+        atan2: the two-argument arc tangent.
+        where: ``where(condition, a, b)``: a where the condition holds, else b.
+    """
+
+    sqrt: object
+    atan2: object
+    where: object
+
+
+# Plain floats, what a law evaluates at every derivative evaluation; numpy
+# arrays, elementwise; and Drake symbolic expressions, which a
+# SymbolicVectorSystem evaluates in C++.
+_FLOATS = _Arithmetic(sqrt=math.sqrt, atan2=math.atan2, where=lambda c, a, b: a if c else b)
+_ARRAYS = _Arithmetic(sqrt=np.sqrt, atan2=np.arctan2, where=np.where)
+_EXPRESSIONS = _Arithmetic(sqrt=sqrt, atan2=atan2, where=if_then_else)
+
+
+def _product(a, b):
+    """a ⊗ b of quaternions given as their components (w, x, y, z), of any kind of number."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
     )
 
 
-def _rotation_error(q, r):
-    """The rotation vector of q ⊗ r* for two quaternions (w first), in plain floats: 3 floats.
+def _conjugate(q):
+    """q* of a quaternion given as its components (w, x, y, z)."""
+    w, x, y, z = q
+    return (w, -x, -y, -z)
 
-    rotation_vector(quaternion_product(q, conjugate(r))) for one pair, at a
-    tenth of the cost: what a law evaluates at every derivative evaluation.
+
+def _log(q, arithmetic):
+    """The rotation vector (x, y, z; rad, angle in [0, π]) of a quaternion's components.
+
+    The log map: angle θ = 2 atan2(|v|, |w|), about v/|v|, with q and −q the
+    same rotation. q need not be unit: the angle and axis do not change with
+    its length. Each branch divides by a number that is not zero where the
+    other is taken, as arrays and expressions evaluate both.
     """
-    qw, qx, qy, qz = q
-    rw, rx, ry, rz = r
-    w = qw * rw + qx * rx + qy * ry + qz * rz
-    x = -qw * rx + qx * rw - qy * rz + qz * ry
-    y = -qw * ry + qx * rz + qy * rw - qz * rx
-    z = -qw * rz - qx * ry + qy * rx + qz * rw
-    s = math.sqrt(x * x + y * y + z * z)
+    w, x, y, z = q
+    s = arithmetic.sqrt(x * x + y * y + z * z)
     aw = abs(w)
-    factor = 2.0 / aw if s <= 1e-9 * aw else 2.0 * math.atan2(s, aw) / s
-    if w < 0.0:
-        factor = -factor
-    return (factor * x, factor * y, factor * z)
+    # 2 atan2(s, |w|) / s, which is 2 / |w| to rounding below s = 1e-9 |w|.
+    small = s <= 1e-9 * aw
+    factor = arithmetic.where(
+        small,
+        2.0 / arithmetic.where(small, aw, 1.0),
+        2.0 * arithmetic.atan2(s, aw) / arithmetic.where(small, 1.0, s),
+    )
+    signed = arithmetic.where(w < 0.0, -factor, factor)
+    return (signed * x, signed * y, signed * z)
+
+
+def _components(q):
+    """The components (w, x, y, z) of quaternions (…×4, w first), each of shape …."""
+    q = np.asarray(q, dtype=float)
+    return tuple(q[..., i] for i in range(4))
+
+
+def quaternion_product(a, b):
+    """a ⊗ b of quaternions (…×4, w first), vectorized."""
+    return np.stack(_product(_components(a), _components(b)), axis=-1)
 
 
 def conjugate(q):
@@ -99,18 +143,7 @@ def rotation_vector(q):
     same rotation. q need not be unit: the angle and axis do not change with
     its length.
     """
-    q = np.asarray(q, dtype=float)
-    w, v = q[..., :1], q[..., 1:]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    aw = np.abs(w)
-    # 2 atan2(s, |w|) / s, which is 2 / |w| to rounding below s = 1e-9 |w|.
-    small = s <= 1e-9 * aw
-    factor = np.where(
-        small,
-        2.0 / np.where(small, aw, 1.0),
-        2.0 * np.arctan2(s, aw) / np.where(small, 1.0, s),
-    )
-    return np.where(w < 0.0, -factor, factor) * v
+    return np.stack(_log(_components(q), _ARRAYS), axis=-1)
 
 
 def exponential(rotation):
@@ -123,9 +156,24 @@ def exponential(rotation):
     return np.concatenate([np.cos(half), sinc * rotation], axis=-1)
 
 
+def _rotation_error(q, r, arithmetic):
+    """The rotation vector of q ⊗ r* (x, y, z; rad) of two quaternions' components (w first)."""
+    return _log(_product(q, _conjugate(r)), arithmetic)
+
+
+def _angle_metric_names(angle):
+    """The metrics of a run's ``angle`` error (degrees), in the order tables show them."""
+    return (f"rms_{angle}_error_to_path", f"max_{angle}_error_to_path", f"final_{angle}_error")
+
+
 @dataclasses.dataclass(frozen=True)
 class TaskSpace:
     """The tracked coordinates of the tool: m task coordinates, positions (m) and rotations (rad).
+
+    Everything that depends on which coordinates are tracked is a member:
+    the signal and its Jacobian rows read from the plant, the error and its
+    C++ form, the pose and the IK constraints of a signal, the angles and
+    metrics a run reports, the CSV columns.
 
     Attributes:
         coordinates: their names, a subset of TASK_AXES in that order with at
@@ -154,9 +202,14 @@ class TaskSpace:
         return tuple(axis for axis in self.coordinates if axis in ROTATION_AXES)
 
     @functools.cached_property
-    def has_orientation(self):
-        """Whether any rotation is tracked: the task is a pose task."""
-        return bool(self.rotations)
+    def tracks_point_only(self):
+        """Whether only the tool point p_WT is tracked.
+
+        Then the signal is coordinates of p_WT alone (``from_world``, which
+        symbolic kinematics evaluate too), the error is their difference
+        x − x0, and a path of the signal is its own design path.
+        """
+        return not self.rotations
 
     @functools.cached_property
     def rows(self):
@@ -171,7 +224,7 @@ class TaskSpace:
     @functools.cached_property
     def signal_size(self):
         """The size of the measured signal: the positions, and 4 for the quaternion if any."""
-        return len(self.positions) + (4 if self.has_orientation else 0)
+        return len(self.positions) + (4 if self.rotations else 0)
 
     @property
     def units(self):
@@ -192,9 +245,36 @@ class TaskSpace:
     def from_pose(self, positions, quaternions=None):
         """The signal of world positions (…×3, m) and quaternions of R_WT (…×4, w first)."""
         position = self.from_world(positions)
-        if not self.has_orientation:
+        if not self.rotations:
             return position
         return np.concatenate([position, np.asarray(quaternions, dtype=float)], axis=-1)
+
+    def signal(self, plant, context, frame):
+        """The signal of ``frame`` (the tool) of ``plant`` at the positions in ``context``.
+
+        ``CalcPointsPositions`` of the frame's origin for a task that tracks
+        the point only; the translation and the quaternion of
+        ``CalcRelativeTransform`` otherwise.
+        """
+        if self.tracks_point_only:
+            point = plant.CalcPointsPositions(context, frame, _ORIGIN, plant.world_frame())
+            return point[self.rows, 0]
+        X_WT = plant.CalcRelativeTransform(context, plant.world_frame(), frame)
+        return self.from_pose(X_WT.translation(), X_WT.rotation().ToQuaternion().wxyz())
+
+    def jacobian(self, plant, context, frame):
+        """The m×n task Jacobian of ``frame`` (the tool) of ``plant`` at ``context``'s positions.
+
+        The task's rows of ``CalcJacobianTranslationalVelocity`` (with respect
+        to q̇, world frame) for a task that tracks the point only, of
+        ``CalcJacobianSpatialVelocity`` [ω; v] otherwise: ė = J θ̇ for a fixed
+        reference (to first order in the rotation error).
+        """
+        world = plant.world_frame()
+        arguments = (context, JacobianWrtVariable.kQDot, frame, _ORIGIN, world, world)
+        if self.tracks_point_only:
+            return plant.CalcJacobianTranslationalVelocity(*arguments)[self.rows, :]
+        return plant.CalcJacobianSpatialVelocity(*arguments)[self.spatial_rows]
 
     def position(self, signals):
         """The tracked position coordinates (…×p, m) of signals."""
@@ -211,16 +291,46 @@ class TaskSpace:
         world[..., self.rows] = values
         return world
 
+    def pose(self, signal):
+        """The RigidTransform X_WT of one signal.
+
+        The translation's untracked coordinates are zero, and the rotation
+        the identity for a task that tracks the point only.
+        """
+        translation = self.to_world(signal)
+        if self.tracks_point_only:
+            return RigidTransform(translation)
+        q = self.quaternion(signal)
+        return RigidTransform(RotationMatrix(Quaternion(q / np.linalg.norm(q))), translation)
+
+    def add_ik_constraints(self, ik, *, plant, frame, signal):
+        """Constrains Drake's InverseKinematics ``ik`` to put ``frame`` of ``plant`` at ``signal``.
+
+        The tracked position coordinates exactly, and the orientation when
+        all three rotations are tracked; a subset of the rotations is left
+        to the caller (rr_arm.joint_path's Gauss–Newton steps).
+        """
+        lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
+        lower[self.rows] = upper[self.rows] = self.position(signal)
+        ik.AddPositionConstraint(frame, _ORIGIN, plant.world_frame(), lower, upper)
+        if len(self.rotations) == 3:
+            ik.AddOrientationConstraint(
+                plant.world_frame(), self.pose(signal).rotation(), frame, RotationMatrix(), 0.0
+            )
+
     @functools.cached_property
     def spatial_rows(self):
         """The rows of a spatial velocity [ω; v] (world frame) that are the task's, in its order."""
         return np.array([3 + row for row in self.rows] + self.rotation_rows)
 
-    def jacobian(self, translational_jacobian, angular_jacobian=None):
-        """The task's rows of the tool's Jacobians (3×n each, v and ω in the world): m×n."""
-        if not self.has_orientation:
-            return translational_jacobian[self.rows, :]
-        return np.vstack([angular_jacobian, translational_jacobian])[self.spatial_rows]
+    @functools.cached_property
+    def velocity_flags(self):
+        """Which of a spatial velocity [ω; v] (world frame) the task tracks: 6 booleans.
+
+        What Drake's DifferentialInverseKinematicsParameters'
+        ``set_end_effector_velocity_flag`` takes.
+        """
+        return [i in self.rotation_rows for i in range(3)] + [i in self.rows for i in range(3)]
 
     def error(self, measured, reference):
         """e, the task coordinates of measured signals against reference ones (…×m).
@@ -230,27 +340,46 @@ class TaskSpace:
         """
         measured, reference = np.asarray(measured), np.asarray(reference)
         difference = self.position(measured) - self.position(reference)
-        if not self.has_orientation:
+        if self.tracks_point_only:
             return difference
         if measured.ndim == 1 and reference.ndim == 1:
+            # In plain floats: a tenth of numpy's cost on one pair.
             rotation = np.array(
                 _rotation_error(
-                    self.quaternion(measured).tolist(), self.quaternion(reference).tolist()
+                    self.quaternion(measured).tolist(), self.quaternion(reference).tolist(), _FLOATS
                 )
             )
             return np.concatenate([difference, rotation[self.rotation_rows]])
-        rotation = rotation_vector(
-            quaternion_product(self.quaternion(measured), conjugate(self.quaternion(reference)))
+        rotation = np.stack(
+            _rotation_error(
+                _components(self.quaternion(measured)),
+                _components(self.quaternion(reference)),
+                _ARRAYS,
+            ),
+            axis=-1,
         )
         return np.concatenate([difference, rotation[..., self.rotation_rows]], axis=-1)
 
     def error_function(self):
         """``error`` as a function of (measured, reference), the fastest there is for the task.
 
-        For a position task, numpy's subtract: what a law's evaluation at
-        every derivative evaluation calls.
+        For a task that tracks the point only, numpy's subtract: what a law's
+        evaluation at every derivative evaluation calls.
         """
-        return self.error if self.has_orientation else np.subtract
+        return np.subtract if self.tracks_point_only else self.error
+
+    def error_expressions(self, measured, reference):
+        """``error`` as Drake symbolic expressions of two symbolic signals: m expressions.
+
+        The same arithmetic as ``error``, for a SymbolicVectorSystem to
+        evaluate in C++ (rr_arm.law_systems.TaskError).
+        """
+        p = len(self.positions)
+        difference = [measured[i] - reference[i] for i in range(p)]
+        if self.tracks_point_only:
+            return difference
+        rotation = _rotation_error(measured[p:], reference[p:], _EXPRESSIONS)
+        return difference + [rotation[i] for i in self.rotation_rows]
 
     def aligned(self, signals, references):
         """``signals`` with each quaternion on the hemisphere of its reference's (…×signal).
@@ -259,7 +388,7 @@ class TaskSpace:
         signal's quaternion does not jump where the reference's does not.
         """
         signals = np.array(signals, dtype=float)
-        if not self.has_orientation:
+        if not self.rotations:
             return signals
         q = self.quaternion(signals)
         flip = np.sum(q * self.quaternion(references), axis=-1) < 0.0
@@ -274,7 +403,7 @@ class TaskSpace:
         """
         signals, signal_rates = np.asarray(signals), np.asarray(signal_rates)
         velocity = self.position(signal_rates)
-        if not self.has_orientation:
+        if not self.rotations:
             return velocity
         q, q_dot = self.quaternion(signals), self.quaternion(signal_rates)
         omega = 2.0 * quaternion_product(q_dot, conjugate(q))[..., 1:]
@@ -290,6 +419,39 @@ class TaskSpace:
         error = self.error(measured, reference)
         return np.linalg.norm(error[..., len(self.positions) :], axis=-1)
 
+    @functools.cached_property
+    def angle_names(self):
+        """The angles a run of the task reports besides its distance: ("orientation",) or ()."""
+        return ("orientation",) if self.rotations else ()
+
+    def angles(self, measured, reference):
+        """Each of ``angle_names`` of measured signals against reference ones: rad, per row."""
+        return {name: self.angle(measured, reference) for name in self.angle_names}
+
+    @functools.cached_property
+    def angle_metric_names(self):
+        """The metrics ``angle_metrics`` gives, in the order tables show them."""
+        return tuple(name for angle in self.angle_names for name in _angle_metric_names(angle))
+
+    def angle_metrics(self, measured, path, goal):
+        """A run's metrics of each of ``angle_names`` (degrees), a dict of floats.
+
+        ``rms_orientation_error_to_path`` and ``max_orientation_error_to_path``
+        over the samples, ``final_orientation_error`` to the goal at the last
+        sample; nothing for a task that tracks the point only.
+        """
+        to_path = self.angles(measured, path)
+        final = self.angles(np.asarray(measured)[-1], goal)
+        metrics = {}
+        for angle in self.angle_names:
+            degrees = np.degrees(to_path[angle])
+            values = (np.sqrt(np.mean(degrees**2)), degrees.max(), np.degrees(final[angle]))
+            metrics |= {
+                name: float(value)
+                for name, value in zip(_angle_metric_names(angle), values, strict=True)
+            }
+        return metrics
+
     def check_point(self, field_name, point):
         """Raises unless ``point`` is one value per position coordinate, within the bound."""
         if len(point) != len(self.positions):
@@ -303,7 +465,20 @@ class TaskSpace:
                     f"{field_name}[{i}]: must lie within ±{MAX_POINT_COORDINATE:g} m, got {value!r}"
                 )
 
+    def check_orientation(self, field_name, value):
+        """Raises unless the task tracks a rotation and ``value`` is a roll-pitch-yaw (rad)."""
+        if not self.rotations:
+            raise RrArmError(
+                f"{field_name}: needs a task that tracks the orientation (rx, ry or rz in "
+                f"arm.task_coordinates); leave it null or empty"
+            )
+        if len(value) != 3 or not all(abs(angle) <= 2.0 * math.pi for angle in value):
+            raise RrArmError(
+                f"{field_name}: must be [roll, pitch, yaw] in rad, each within ±2π, "
+                f"got {shown(value)}"
+            )
+
     def columns(self, suffix=""):
         """CSV column names of the signal, each followed by ``suffix``: "x_ref", "qw_ref"."""
-        names = self.positions + (QUATERNION_COMPONENTS if self.has_orientation else ())
+        names = self.positions + (QUATERNION_COMPONENTS if self.rotations else ())
         return tuple(f"{name}{suffix}" for name in names)

@@ -24,7 +24,7 @@ from pydrake.polynomial import Polynomial
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD, shown
+from rr_arm.limits import MAX_KNOTS, MAX_PATH_DURATION, MIN_KNOT_PERIOD
 from rr_arm.task import conjugate, exponential, quaternion_product, rotation_vector
 
 # s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, ascending coefficients: rest to rest, zero velocity
@@ -102,18 +102,8 @@ def check_trajectory_config(config, *, task):
         for i, value in enumerate(config.waypoint_orientations)
     ]
     for field_name, value in orientations:
-        if value is None:
-            continue
-        if not task.has_orientation:
-            raise RrArmError(
-                f"{field_name}: needs a task that tracks the orientation (rx, ry or rz in "
-                f"arm.task_coordinates); leave it null or empty"
-            )
-        if len(value) != 3 or not all(abs(angle) <= 2.0 * math.pi for angle in value):
-            raise RrArmError(
-                f"{field_name}: must be [roll, pitch, yaw] in rad, each within ±2π, "
-                f"got {shown(value)}"
-            )
+        if value is not None:
+            task.check_orientation(field_name, value)
     if config.waypoint_orientations and len(config.waypoint_orientations) != len(config.waypoints):
         raise RrArmError(
             f"trajectory.waypoint_orientations: must hold one orientation per waypoint "
@@ -207,10 +197,10 @@ def make_task_path(config, *, task, start):
 
     Returns:
         (path, design_path): PiecewisePolynomials of the signal (rows
-        ``task.signal_size``) and of ξ (m rows). For a position task both are
-        p(t), the same object.
+        ``task.signal_size``) and of ξ (m rows). For a task that tracks the
+        point only both are p(t), the same object.
     """
-    if not task.has_orientation:
+    if task.tracks_point_only:
         path = make_path(config, start=start)
         return path, path
     start = np.asarray(start, dtype=float)
@@ -293,12 +283,14 @@ def knot_times(*, duration, knot_period):
     if count < 1.0 - 1e-9:
         raise RrArmError(
             f"trajectory.duration: must be at least trajectory.knot_period ({knot_period} s), "
-            f"got {duration}"
+            f"got {duration}",
+            field=("trajectory.duration", "trajectory.knot_period"),
         )
     if abs(count - round(count)) > 1e-9 * max(1.0, count):
         raise RrArmError(
             f"trajectory.knot_period: {knot_period} s does not divide "
-            f"trajectory.duration {duration} s into whole knots"
+            f"trajectory.duration {duration} s into whole knots",
+            field=("trajectory.duration", "trajectory.knot_period"),
         )
     # k · h, computed as Drake computes its periodic event times, so that the
     # controller's knot switches and these times are the same floats.

@@ -77,6 +77,72 @@ def test_a_subset_of_rotations_tracks_those_world_components():
     np.testing.assert_allclose(error, [0.0, 0.0, 0.3 * 0.8], atol=1e-12)
 
 
+def test_one_pair_and_a_batch_give_the_same_error_to_the_last_bit():
+    # Floats for one pair, numpy for many: one log map, so the same numbers.
+    task = TaskSpace(("x", "y", "rx", "rz"))
+    rng = np.random.default_rng(3)
+    references = np.hstack([rng.normal(size=(50, 2)), exponential(rng.normal(size=(50, 3)))])
+    turns = exponential(np.geomspace(1e-14, 3.1, 50)[:, None] * [0.6, 0.0, -0.8])
+    measured = references.copy()
+    measured[:, 2:] = [
+        quaternion(rotation(turn) @ rotation(reference[2:]))
+        for turn, reference in zip(turns, references, strict=True)
+    ]
+    measured[::2, 2:] *= -1.0
+    batch = task.error(measured, references)
+    for i in range(len(measured)):
+        np.testing.assert_array_equal(task.error(measured[i], references[i]), batch[i])
+
+
+@pytest.mark.parametrize("coordinates", [("x", "z"), POSE])
+def test_the_pose_of_a_signal_is_drakes(coordinates):
+    task = TaskSpace(coordinates)
+    R = RotationMatrix(RollPitchYaw([0.3, -0.2, 1.1]))
+    signal = task.from_pose([0.1, 0.2, 0.3], 2.0 * quaternion(R))  # need not be unit
+    X = task.pose(signal)
+    np.testing.assert_array_equal(X.translation(), task.to_world(signal))
+    expected = R if task.rotations else RotationMatrix()
+    np.testing.assert_allclose(X.rotation().matrix(), expected.matrix(), rtol=0, atol=1e-15)
+
+
+def test_the_velocity_flags_are_the_tasks_rows_of_omega_and_v():
+    assert TaskSpace(("x", "z", "ry")).velocity_flags == [False, True, False] + [True, False, True]
+    assert TaskSpace(POSE).velocity_flags == [True] * 6
+
+
+def test_the_angle_metrics_are_the_results_orientation_metrics():
+    from rr_arm.results import METRIC_NAMES, ORIENTATION_METRIC_NAMES
+
+    assert TaskSpace(("x", "y")).angle_metric_names == ()
+    assert TaskSpace(("x", "y")).angle_metrics(np.zeros((3, 2)), np.ones((3, 2)), [0, 0]) == {}
+    task = TaskSpace(("x", "y", "z", "rz"))
+    assert task.angle_metric_names == ORIENTATION_METRIC_NAMES
+    assert not set(task.angle_metric_names) & set(METRIC_NAMES)
+    turned = np.array([[0, 0, 0, np.cos(a / 2), 0, 0, np.sin(a / 2)] for a in (0.1, 0.3, 0.2)])
+    metrics = task.angle_metrics(turned, np.array([[0, 0, 0, 1, 0, 0, 0.0]] * 3), turned[-1])
+    assert list(metrics) == list(ORIENTATION_METRIC_NAMES)
+    expected = np.degrees([np.sqrt((0.01 + 0.09 + 0.04) / 3), 0.3, 0.0])
+    np.testing.assert_allclose(list(metrics.values()), expected, rtol=0, atol=1e-12)
+
+
+def test_the_ik_constraints_put_the_tool_at_a_pose_signal():
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+    from pydrake.solvers import Solve
+
+    kinematics = designed(name="industrial_6r_pose").kinematics
+    task, plant = kinematics.task, kinematics.plant
+    home = kinematics.home_joint_positions
+    signal = kinematics.forward(home + 0.2)
+    ik = InverseKinematics(plant)
+    task.add_ik_constraints(ik, plant=plant, frame=kinematics.end_effector_frame, signal=signal)
+    result = Solve(ik.prog(), home)
+    assert result.is_success()
+    error = task.error(kinematics.forward(result.GetSolution(ik.q())), signal)
+    # To the solver's tolerances: rr_arm.joint_path refines with Gauss–Newton steps.
+    np.testing.assert_allclose(error[:3], np.zeros(3), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(error[3:], np.zeros(3), rtol=0, atol=1e-3)
+
+
 def test_the_exponential_inverts_the_log_map_and_matches_drakes_angle_axis():
     rng = np.random.default_rng(3)
     for rotation_vector_in in [np.zeros(3), 1e-10 * np.ones(3), *rng.normal(size=(5, 3))]:
