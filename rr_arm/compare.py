@@ -5,10 +5,9 @@ import math
 import time
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import Value
 from pydrake.common.yaml import yaml_dump
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsIntegrator,
     DifferentialInverseKinematicsParameters,
@@ -22,6 +21,7 @@ from rr_arm.files import write_csv
 from rr_arm.gains import DESIGN_MODELS
 from rr_arm.kinematics import EndEffectorPosition
 from rr_arm.laws import LAWS
+from rr_arm.metric_format import Column, text_table
 from rr_arm.reproduce import describe_matrix
 from rr_arm.results import SimulationResult
 from rr_arm.scenario import load_scenario
@@ -86,14 +86,7 @@ class _SignalToPose(LeafSystem):
         self.DeclareAbstractOutputPort("X_WE", lambda: Value(RigidTransform()), self._CalcPose)
 
     def _CalcPose(self, context, output):
-        signal = self._signal_input.Eval(context)
-        translation = self._task.to_world(signal)
-        if not self._task.has_orientation:
-            output.set_value(RigidTransform(translation))
-            return
-        q = self._task.quaternion(signal)
-        rotation = RotationMatrix(Quaternion(q / np.linalg.norm(q)))
-        output.set_value(RigidTransform(rotation, translation))
+        output.set_value(self._task.pose(self._signal_input.Eval(context)))
 
 
 def simulate_differential_ik(design):
@@ -158,23 +151,18 @@ def simulate_differential_ik(design):
 
     log_times = joints_logger.FindLog(context).sample_times()
     joints = joints_logger.FindLog(context).data().T
-    ee = tip_logger.FindLog(context).data().T
-    path_samples = path.vector_values(log_times).T
     commands = np.vstack([np.diff(joints, axis=0) / np.diff(log_times)[:, None], np.zeros((1, n))])
-    return SimulationResult(
+    return SimulationResult.from_design(
+        design,
         time=log_times.copy(),
-        ee_position=ee.copy(),
-        reference=path_samples,
-        path=path_samples.copy(),
+        ee_position=tip_logger.FindLog(context).data().T.copy(),
+        reference=path.vector_values(log_times).T,
         joint_positions=joints.copy(),
         joint_velocity_commands=commands,
-        goal=np.asarray(path.value(path.end_time())).ravel(),
-        path_duration=path.end_time(),
         num_steps=simulator.get_num_steps_taken(),
-        num_derivative_evaluations=0,
         synthesis_wall_time=synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
-        task=design.task,
+        by_law=False,
     )
 
 
@@ -279,39 +267,33 @@ def write_comparison(rows, path):
     write_csv(path, COLUMNS + extra, rows)
 
 
+# The comparison's text columns, (key, heading, width), and its numbers.
+TABLE_LABELS = (
+    ("plant", "plant", 9),
+    ("arm", "arm", 10),
+    ("R", "R", 6),
+    ("design_model", "design", 9),
+    ("reference", "reference", 10),
+    ("feedforward", "ff", 5),
+    ("synthesis", "synthesis", 21),
+)
+TABLE_NUMBERS = (
+    Column("rms_error_to_path", "RMS path", "(mm)", 1e3, 3, 9),
+    Column("max_error_to_path_after_0.5s", "max>0.5s", "(mm)", 1e3, 3, 9),
+    Column("final_error", "final", "(mm)", 1e3, 3, 8),
+    Column("control_effort", "effort", "rad²/s", 1.0, 3, 7),
+    Column("peak_joint_speed", "peak", "rad/s", 1.0, 3, 6),
+    Column("synthesis_wall_time", "synth", "(ms)", 1e3, 1, 7),
+    Column("simulation_wall_time", "sim", "(ms)", 1e3, 1, 7),
+)
+# A pose task's, after those (degrees).
+ORIENTATION_NUMBERS = (
+    Column("max_orientation_error_to_path", "max ang", "(°)", 1.0, 3, 8),
+    Column("final_orientation_error", "final ang", "(°)", 1.0, 3, 9),
+)
+
+
 def format_comparison(rows):
     """The comparison as a fixed-width table: errors in mm, times in ms."""
-    header = (
-        f"{'plant':<9} {'arm':<10} {'R':<6} {'design':<9} {'reference':<10} {'ff':<5} "
-        f"{'synthesis':<21} "
-        f"{'RMS path':>9} {'max>0.5s':>9} {'final':>8} {'effort':>7} {'peak':>6} "
-        f"{'synth':>7} {'sim':>7}"
-    )
-    units = (
-        f"{'':<76}{'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'rad²/s':>7} {'rad/s':>6} "
-        f"{'(ms)':>7} {'(ms)':>7}"
-    )
     pose = bool(rows) and ORIENTATION_COLUMNS[0] in rows[0]
-    if pose:
-        header += f" {'max ang':>8} {'final ang':>9}"
-        units += f" {'(°)':>8} {'(°)':>9}"
-    lines = [header, units]
-    for row in rows:
-        ff = {True: "on", False: "off"}.get(row["feedforward"], row["feedforward"])
-        lines.append(
-            f"{row['plant']:<9} {row['arm']:<10} {row['R']:<6} {row['design_model']:<9} "
-            f"{row['reference']:<10} "
-            f"{ff:<5} {row['synthesis']:<21} "
-            f"{row['rms_error_to_path'] * 1e3:9.3f} "
-            f"{row['max_error_to_path_after_0.5s'] * 1e3:9.3f} "
-            f"{row['final_error'] * 1e3:8.3f} {row['control_effort']:7.3f} "
-            f"{row['peak_joint_speed']:6.3f} {row['synthesis_wall_time'] * 1e3:7.1f} "
-            f"{row['simulation_wall_time'] * 1e3:7.1f}"
-            + (
-                f" {row['max_orientation_error_to_path']:8.3f} "
-                f"{row['final_orientation_error']:9.3f}"
-                if pose
-                else ""
-            )
-        )
-    return "\n".join(lines)
+    return text_table(rows, TABLE_LABELS, TABLE_NUMBERS + (ORIENTATION_NUMBERS if pose else ()))

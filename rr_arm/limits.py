@@ -7,6 +7,8 @@ field and the bound; the README lists them all.
 import os
 import reprlib
 
+from rr_arm.errors import RrArmError
+
 # A scenario file or text (bytes), and its values once YAML aliases are
 # expanded (an alias "bomb" of a few hundred bytes can stand for billions).
 MAX_SCENARIO_BYTES = 1_000_000
@@ -122,3 +124,19 @@ def shown_text(text):
         head = MAX_SHOWN_CHARACTERS - tail - 1
         return text[:head] + "…" + text[-tail:]
     return text
+
+
+def check_range(field_name, value, low, high, *, unit="", low_open=False):
+    """Raises unless ``value`` lies in [low, high] ((low, high] if ``low_open``).
+
+    Raises:
+        RrArmError: "FIELD: must lie in [LOW, HIGH] UNIT, got VALUE", naming
+            the field; a NaN lies in no range.
+    """
+    inside = (low < value if low_open else low <= value) and value <= high
+    if not inside:
+        bounds = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise RrArmError(
+            f"{field_name}: must lie in {bounds}{' ' + unit if unit else ''}, got {value!r}",
+            field=field_name,
+        )

@@ -6,6 +6,7 @@ import numpy as np
 
 from rr_arm.design import make_design
 from rr_arm.files import OutputError, atomic_output, write_csv
+from rr_arm.metric_format import Column, text_table
 from rr_arm.results import METRIC_NAMES
 from rr_arm.scenario import load_scenario
 from rr_arm.simulation import simulate_design
@@ -61,24 +62,26 @@ def metrics_rows(runs):
     return rows
 
 
+# The metrics table's text columns, (key, heading, width), and its numbers.
+TABLE_LABELS = (
+    ("run", "run", 21),
+    ("plant", "plant", 9),
+    ("R", "R", 6),
+    ("design_model", "design", 9),
+)
+TABLE_NUMBERS = (
+    Column("rms_error_to_reference", "RMS knot", "(mm)", 1e3, 2, 9),
+    Column("rms_error_to_path", "RMS path", "(mm)", 1e3, 2, 9),
+    Column("max_error_to_path", "max path", "(mm)", 1e3, 2, 9),
+    Column("final_error", "final", "(mm)", 1e3, 3, 8),
+    Column("peak_command_norm", "peak |u|", "(rad/s)", 1.0, 3, 9),
+    Column("control_effort", "effort", "(rad²/s)", 1.0, 3, 8),
+)
+
+
 def format_metrics_table(rows):
     """The metrics as a fixed-width text table, errors in mm."""
-    header = (
-        f"{'run':<21} {'plant':<9} {'R':<6} {'design':<9} {'RMS knot':>9} {'RMS path':>9} "
-        f"{'max path':>9} {'final':>8} {'peak |u|':>9} {'effort':>8}"
-    )
-    units = (
-        f"{'':<47} {'(mm)':>9} {'(mm)':>9} {'(mm)':>9} {'(mm)':>8} {'(rad/s)':>9} {'(rad²/s)':>8}"
-    )
-    lines = [header, units]
-    for row in rows:
-        lines.append(
-            f"{row['run']:<21} {row['plant']:<9} {row['R']:<6} {row['design_model']:<9} "
-            f"{row['rms_error_to_reference'] * 1e3:9.2f} {row['rms_error_to_path'] * 1e3:9.2f} "
-            f"{row['max_error_to_path'] * 1e3:9.2f} {row['final_error'] * 1e3:8.3f} "
-            f"{row['peak_command_norm']:9.3f} {row['control_effort']:8.3f}"
-        )
-    return "\n".join(lines)
+    return text_table(rows, TABLE_LABELS, TABLE_NUMBERS)
 
 
 def save_figure(fig, path_stem):

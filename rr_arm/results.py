@@ -5,7 +5,11 @@ import io
 
 import numpy as np
 
+from rr_arm import outcomes
 from rr_arm.files import write_text_atomically
+from rr_arm.joint_checks import outside_limits, smallest_singular_values
+from rr_arm.margins import sampling_margins
+from rr_arm.outcomes import ORIENTATION_TOLERANCE, POSITION_TOLERANCE
 from rr_arm.task import TaskSpace
 
 # The keys of SimulationResult.metrics(), in the order tables show them.
@@ -24,10 +28,6 @@ ORIENTATION_METRIC_NAMES = (
     "max_orientation_error_to_path",
     "final_orientation_error",
 )
-# How close to the goal a run must end to have converged: its tracked
-# position (m) and, for a pose task, its tracked rotation components (°).
-POSITION_TOLERANCE = 0.01
-ORIENTATION_TOLERANCE = 1.0
 
 
 def csv_columns(task_coordinates=("x", "y"), num_joints=2):
@@ -54,33 +54,6 @@ def csv_columns(task_coordinates=("x", "y"), num_joints=2):
 
 # The header of the shipped 2R's CSV.
 CSV_COLUMNS = csv_columns()
-
-
-@dataclasses.dataclass(frozen=True)
-class _Miss:
-    """A part of the goal a run ended outside its tolerance of.
-
-    Attributes:
-        what: position or orientation.
-        errors: the error to that part of the goal at each sample (m or °).
-        tolerance: its tolerance (m or °).
-        scale: what the error is multiplied by to be shown in ``unit``.
-        unit: the unit it is shown in, with the space before it if any.
-    """
-
-    what: str
-    errors: np.ndarray
-    tolerance: float
-    scale: float
-    unit: str
-
-    @property
-    def final(self):
-        return float(self.errors[-1])
-
-    def show(self, value, spec=".1f"):
-        """``value`` (m or °) in the miss's unit: "12.3 mm", "57.3°"."""
-        return f"{value * self.scale:{spec}}{self.unit}"
 
 
 @dataclasses.dataclass
@@ -151,6 +124,93 @@ class SimulationResult:
     singular_time: float | None = None
     limits_time: float | None = None
 
+    @classmethod
+    def from_design(
+        cls,
+        design,
+        *,
+        time,
+        ee_position,
+        reference,
+        joint_positions,
+        joint_velocity_commands,
+        num_steps,
+        simulation_wall_time,
+        num_derivative_evaluations=0,
+        synthesis_wall_time=None,
+        measurement_times=None,
+        measurements=None,
+        joint_torques=None,
+        by_law=True,
+    ):
+        """The record of a run of ``design``, from the signals it logged.
+
+        The design gives the rest: p(t) at the sample times, the goal and
+        the path's duration, the task, the simulated arm's joint names and
+        speed limits, and when its joints first met a singularity or left
+        their limits (``singular_time``, ``limits_time``); and, when its law
+        made the commands, the law's goal rate, the controller and a sampled
+        controller's margins.
+
+        Args:
+            design: the rr_arm.design.Design that ran.
+            time: the sample times (s).
+            ee_position: the tool signal x at them, one row per sample.
+            reference: what the controller drove x towards, one row per sample.
+            joint_positions: the simulated arm's θ, N×n.
+            joint_velocity_commands: the commands u, N×n.
+            num_steps: integrator steps taken.
+            simulation_wall_time: seconds the run took.
+            num_derivative_evaluations: derivative evaluations of the integrator.
+            synthesis_wall_time: seconds spent making what made the commands;
+                None for the design's own.
+            measurement_times: a sampled controller's sample times t_n (s), or None.
+            measurements: the measurements y_n read then, or None.
+            joint_torques: the dynamic arm's joint torques, or None.
+            by_law: whether the design's law made the commands; False for an
+                open-loop run (Drake's differential IK), whose record has no
+                goal rate, controller or margins.
+        """
+        path, law, controller = design.path, design.law, design.controller
+        kinematics = design.simulated_kinematics
+        margins = (
+            sampling_margins(
+                law.schedule,
+                control_period=controller.control_period,
+                delay=design.scenario.sensor.delay,
+            )
+            if by_law and controller.control_period is not None
+            else None
+        )
+        singular_time, limits_time = _first_events(design, time, joint_positions)
+        return cls(
+            time=time,
+            ee_position=ee_position,
+            reference=reference,
+            path=path.vector_values(time).T,
+            joint_positions=joint_positions,
+            joint_velocity_commands=joint_velocity_commands,
+            goal=np.asarray(path.value(path.end_time())).ravel(),
+            path_duration=path.end_time(),
+            num_steps=num_steps,
+            num_derivative_evaluations=num_derivative_evaluations,
+            synthesis_wall_time=design.synthesis_wall_time
+            if synthesis_wall_time is None
+            else synthesis_wall_time,
+            simulation_wall_time=simulation_wall_time,
+            goal_convergence_rate=law.schedule.goal_rate() if by_law else None,
+            task=design.task,
+            measurement_times=measurement_times,
+            measurements=measurements,
+            joint_torques=joint_torques,
+            joint_names=kinematics.joint_names,
+            velocity_limits=kinematics.velocity_limits,
+            margins=margins,
+            controller=controller if by_law else None,
+            singular_time=singular_time,
+            limits_time=limits_time,
+        )
+
     @property
     def task_coordinates(self):
         """The names of x's coordinates, e.g. ("x", "y")."""
@@ -184,191 +244,37 @@ class SimulationResult:
             "peak_command_norm": float(np.sqrt(u_squared.max())),
             "peak_joint_speed": float(np.abs(self.joint_velocity_commands).max()),
             "control_effort": float(np.trapezoid(u_squared, self.time)),
-        } | self._orientation_metrics()
-
-    def _orientation_metrics(self):
-        if not self.task.has_orientation:
-            return {}
-        to_path = np.degrees(self.task.angle(self.ee_position, self.path))
-        final = np.degrees(self.task.angle(self.ee_position[-1], self.goal))
-        return {
-            "rms_orientation_error_to_path": float(np.sqrt(np.mean(to_path**2))),
-            "max_orientation_error_to_path": float(to_path.max()),
-            "final_orientation_error": float(final),
-        }
+        } | self.task.angle_metrics(self.ee_position, self.path, self.goal)
 
     def outcome(self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE):
-        """What happened, in a few words that a sweep counts: converged or not, and why.
-
-        - ``converged``: within ``tolerance`` (m) of the goal's position at
-          the end and, for a pose task, within ``orientation_tolerance`` (°)
-          of its orientation (the angle of final_orientation_error);
-        - ``converged after a singularity``: so, after the arm met or crossed
-          a singularity on the way (an elbow that flipped);
-        - ``not converged: joint limits`` / ``: singularity`` /
-          ``: predicted unstable`` / ``: too slow``: the first that applies,
-          followed by `` (orientation)`` when the position converged and the
-          orientation did not.
-        """
-        miss = self._miss(tolerance, orientation_tolerance)
-        if miss is None:
-            if self.singular_time is None:
-                return "converged"
-            return "converged after a singularity"
-        if self.limits_time is not None:
-            reason = "joint limits"
-        elif self.singular_time is not None:
-            reason = "singularity"
-        elif self.margins is not None and self.margins.goal_stable is False:
-            reason = "predicted unstable"
-        else:
-            reason = "too slow"
-        return f"not converged: {reason}{' (orientation)' if miss.what == 'orientation' else ''}"
-
-    def _miss(self, tolerance, orientation_tolerance):
-        """The first part of the goal the run ended outside its tolerance of, a _Miss; or None."""
-        misses = [
-            _Miss(
-                "position", self.task.distance(self.ee_position, self.goal), tolerance, 1e3, " mm"
-            )
-        ]
-        if self.task.has_orientation:
-            angles = np.degrees(self.task.angle(self.ee_position, self.goal))
-            misses.append(_Miss("orientation", angles, orientation_tolerance, 1.0, "°"))
-        return next((miss for miss in misses if miss.final > miss.tolerance), None)
+        """What happened, in a few words that a sweep counts: rr_arm.outcomes.outcome."""
+        return outcomes.outcome(
+            self, tolerance=tolerance, orientation_tolerance=orientation_tolerance
+        )
 
     def event_note(
         self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
     ):
         """None unless a run that converged met a singularity or a joint limit on the way."""
-        outcome = self.outcome(tolerance=tolerance, orientation_tolerance=orientation_tolerance)
-        if outcome != "converged after a singularity":
-            return None
-        limits = (
-            ""
-            if self.limits_time is None
-            else f", and a joint left its limits at t = {self.limits_time:.3g} s"
-        )
-        within = f"{tolerance * 1e3:g} mm"
-        if self.task.has_orientation:
-            within += f" and {orientation_tolerance:g}°"
-        return (
-            f"the arm met or crossed a singularity at t = {self.singular_time:.3g} s (an elbow "
-            f"that flipped, or a start out of the simulated arm's reach){limits}, though it "
-            f"ended within {within} of the goal"
+        return outcomes.event_note(
+            self, tolerance=tolerance, orientation_tolerance=orientation_tolerance
         )
 
     def speed_note(self):
         """None unless a command exceeds a joint speed limit the model declares: one line then."""
-        if self.velocity_limits is None:
-            return None
-        peaks = np.abs(self.joint_velocity_commands).max(axis=0)
-        over = np.flatnonzero(peaks > np.asarray(self.velocity_limits) * (1 + 1e-9))
-        if not over.size:
-            return None
-        worst = over[np.argmax(peaks[over] / np.asarray(self.velocity_limits)[over])]
-        name = self.joint_names[worst] if self.joint_names else f"joint {worst + 1}"
-        joints = "1 joint was" if over.size == 1 else f"{over.size} joints were"
-        return (
-            f"{joints} commanded faster than the model's velocity limits, "
-            f"{name} at {peaks[worst]:.3g} against {self.velocity_limits[worst]:.3g}; "
-            f"controller.max_joint_speed: urdf saturates the command at them"
-        )
+        return outcomes.speed_note(self)
 
     def convergence_note(
         self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
     ):
-        """None when the run converged (see ``outcome``), else one line on why not.
-
-        The line is about the position, or the orientation when only that
-        missed. After the path ends the controller holds the goal with its
-        last gain, so the error left then shrinks by about exp(−λ T) over the
-        T seconds that remain, λ being ``goal_convergence_rate``.
-        """
-        miss = self._miss(tolerance, orientation_tolerance)
-        if miss is None:
-            return None
-        final, show = miss.final, miss.show
-        ended = self.time >= self.path_duration
-        hold = float(self.time[-1] - self.path_duration) if ended.any() else 0.0
-        left = float(miss.errors[ended][0]) if ended.any() else final
-        what = "final error" if miss.what == "position" else "final orientation error"
-        why = f"{what} {show(final)} > {show(miss.tolerance, 'g')}"
-        if self.limits_time is not None:
-            return (
-                f"{why}: a joint left its limits at t = {self.limits_time:.3g} s (the "
-                f"kinematic plant does not stop it), where the designed gains no longer hold"
-            )
-        if self.singular_time is not None:
-            return (
-                f"{why}: the arm met or crossed a singularity at t = {self.singular_time:.3g} s "
-                f"(a goal or start out of the simulated arm's reach, or an elbow that flipped), "
-                f"where the designed gains no longer hold"
-            )
-        if self.margins is not None and self.margins.goal_stable is False:
-            return f"{why}: {self.margins.note()}"
-        if self._saturated():
-            return (
-                f"{why}: the joint speed limit (controller.max_joint_speed) held the "
-                f"command back, so the tip could not keep up; raise the limit or lengthen "
-                f"trajectory.duration"
-            )
-        if self.goal_convergence_rate is None or hold <= 0.0:
-            return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
-        rate = self.goal_convergence_rate
-        weights = ("raise controller.Q's rotation weights",) if miss.what == "orientation" else ()
-        if final > left:
-            return (
-                f"{why}: the error grew from {show(left)} to {show(final)} while "
-                f"the goal was held: the tip is too far from the goal for the last gain, designed "
-                f"at the goal's linearization, to bring it back; "
-                + self._remedies("lower controller.R", "report", "feedforward")
-            )
-        expected = left * np.exp(-rate * hold)
-        if final > 2.0 * expected + 0.1 * miss.tolerance:
-            return (
-                f"{why}: {show(left)} were left when the path ended, and at the goal's "
-                f"designed rate {rate:.3g} /s the {hold:g} s hold would leave "
-                f"{show(expected, '.2g')}: the loop is slower than its design (a measurement "
-                f"delay or noise, torque limits, the dynamic arm's joint loop or a mismatched "
-                f"arm; see rr-arm margins for a sampled controller)"
-            )
-        return (
-            f"{why}: {show(left)} were left when the path ended and the loop closes on "
-            f"the goal at {rate:.3g} /s, so the {hold:g} s hold removes only a factor "
-            f"exp(−{rate:.3g} · {hold:g}) = {np.exp(-rate * hold):.2g}; "
-            + self._remedies(
-                "lengthen simulation.duration", *weights, "lower controller.R", "feedforward"
-            )
+        """None when the run converged, else one line on why not: rr_arm.outcomes."""
+        return outcomes.convergence_note(
+            self, tolerance=tolerance, orientation_tolerance=orientation_tolerance
         )
 
-    def _saturated(self):
-        """Whether a joint speed limit the controller applies held some command at its bound."""
-        limit = getattr(self.controller, "max_joint_speed", None)
-        if limit is None or isinstance(limit, str):
-            return False
-        limits = np.broadcast_to(np.asarray(limit, dtype=float), self.joint_positions.shape[1:])
-        return bool((np.abs(self.joint_velocity_commands) >= limits * (1 - 1e-9)).any())
-
-    def _remedies(self, *remedies):
-        """The remedies that would change something, as "a, b or c"."""
-        controller = self.controller
-        words = {
-            "report": "use the report design model",
-            "feedforward": "use feedforward so the tip keeps up with the path",
-        }
-        kept = [
-            words.get(remedy, remedy)
-            for remedy in remedies
-            if not (
-                controller is not None
-                and (
-                    (remedy == "report" and controller.design_model == "report")
-                    or (remedy == "feedforward" and controller.feedforward)
-                )
-            )
-        ]
-        return ", ".join(kept[:-1]) + (" or " if len(kept) > 1 else "") + kept[-1]
+    def notes(self):
+        """Every note on the run, each one line (rr_arm.outcomes.notes)."""
+        return outcomes.notes(self)
 
     def to_csv(self, path, *, extra=None):
         """Writes the samples as CSV (header ``csv_columns``), atomically.
@@ -391,3 +297,25 @@ class SimulationResult:
         header = [*csv_columns(self.task, self.joint_positions.shape[1]), *extra]
         np.savetxt(buffer, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
         write_text_atomically(path, buffer.getvalue())
+
+
+def _first_events(design, times, joint_positions):
+    """When the simulated arm first met or crossed a singularity, and first left a joint limit.
+
+    A singularity: the task Jacobian's smallest singular value below a tenth
+    of arm.min_singular_value, or a square Jacobian's determinant of the
+    other sign than at the start (an elbow that flipped between samples).
+    Each is a sample time (s), or None.
+    """
+    kinematics = design.simulated_kinematics
+    jacobians = kinematics.jacobians(joint_positions)
+    singular = (
+        smallest_singular_values(jacobians) < 0.1 * design.simulated_arm.config.min_singular_value
+    )
+    if jacobians.shape[1] == jacobians.shape[2]:
+        determinants = np.linalg.det(jacobians)
+        singular |= np.sign(determinants) != np.sign(determinants[0])
+    outside = outside_limits(kinematics, joint_positions).any(axis=1)
+    return tuple(
+        float(times[np.argmax(flags)]) if flags.any() else None for flags in (singular, outside)
+    )

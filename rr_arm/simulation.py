@@ -47,9 +47,9 @@ from rr_arm.limits import (
     MAX_STEPS,
     MIN_ACCURACY,
     MIN_LOG_PERIOD,
+    check_range,
     shown,
 )
-from rr_arm.margins import sampling_margins
 from rr_arm.results import SimulationResult
 
 # The smallest step the integrator may take (s). Normal runs step at 1–10 ms; a
@@ -128,11 +128,7 @@ def check_simulation_config(config, *, knot_period=None, control_period=None):
             f"simulation.simulator.max_step_size: must be positive (> 0), "
             f"got {simulator.max_step_size}"
         )
-    if not MIN_ACCURACY <= simulator.accuracy <= 1.0:
-        raise RrArmError(
-            f"simulation.simulator.accuracy: must lie in [{MIN_ACCURACY:g}, 1], "
-            f"got {simulator.accuracy!r}"
-        )
+    check_range("simulation.simulator.accuracy", simulator.accuracy, MIN_ACCURACY, 1.0)
     if simulator.start_time != 0.0:
         raise RrArmError(
             f"simulation.simulator.start_time: must be 0 (the path starts at t = 0), "
@@ -294,7 +290,6 @@ def simulate_closed_loop(closed_loop):
         reference = held.reference(measurements.times)[sample_index]
         commands = held.command(measurements.times, measurements.values)[sample_index]
     ee_position = design.task.aligned(ee_position, reference)
-    singular_time, limits_time = _events(design, times, joint_positions)
     if design.controller.max_joint_speed is not None:
         limit = joint_speed_limits(design.controller.max_joint_speed, commands.shape[1])
         commands = np.clip(commands, -limit, limit)
@@ -308,61 +303,20 @@ def simulate_closed_loop(closed_loop):
             limits=closed_loop.dynamic.torque_limits,
         )
     simulation_wall_time = time.perf_counter() - start
-    path = design.path
-    return SimulationResult(
+    return SimulationResult.from_design(
+        design,
         time=times,
         ee_position=ee_position,
         reference=reference,
-        path=path.vector_values(times).T,
         joint_positions=joint_positions,
         joint_velocity_commands=commands,
-        goal=np.asarray(path.value(path.end_time())).ravel(),
-        path_duration=path.end_time(),
         num_steps=simulator.get_num_steps_taken(),
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
-        synthesis_wall_time=design.synthesis_wall_time,
         simulation_wall_time=simulation_wall_time,
-        goal_convergence_rate=law.schedule.goal_rate(),
-        task=design.task,
         measurement_times=None if measurements is None else measurements.times,
         measurements=None if measurements is None else measurements.values,
         joint_torques=joint_torques,
-        joint_names=design.simulated_kinematics.joint_names,
-        controller=design.controller,
-        singular_time=singular_time,
-        limits_time=limits_time,
-        velocity_limits=design.simulated_kinematics.velocity_limits,
-        margins=None
-        if period is None
-        else sampling_margins(
-            law.schedule, control_period=period, delay=design.scenario.sensor.delay
-        ),
     )
-
-
-def _events(design, times, joint_positions):
-    """When the simulated arm first met or crossed a singularity, and first left a joint limit.
-
-    A singularity: the task Jacobian's smallest singular value below a tenth
-    of arm.min_singular_value, or a square Jacobian's determinant of the
-    other sign than at the start (an elbow that flipped between samples).
-    """
-    kinematics = design.simulated_kinematics
-    jacobians = kinematics.jacobians(joint_positions)
-    gram = jacobians @ np.swapaxes(jacobians, 1, 2)
-    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, 0], 0.0))
-    singular = smallest < 0.1 * design.simulated_arm.config.min_singular_value
-    if jacobians.shape[1] == jacobians.shape[2]:
-        determinants = np.linalg.det(jacobians)
-        singular |= np.sign(determinants) != np.sign(determinants[0])
-    outside = (joint_positions < kinematics.lower_limits - 1e-9) | (
-        joint_positions > kinematics.upper_limits + 1e-9
-    )
-    first = [
-        times[np.argmax(flags)] if flags.any() else None
-        for flags in (singular, outside.any(axis=1))
-    ]
-    return tuple(None if t is None else float(t) for t in first)
 
 
 def _control_samples(period, end_time):

@@ -12,7 +12,6 @@ import numpy as np
 
 from rr_arm.plot_layout import (
     REFERENCE_COLOR,
-    label_points,
     legend_below,
     new_axes,
     place_legend,
@@ -20,6 +19,7 @@ from rr_arm.plot_layout import (
     pyplot,
     styled,
 )
+from rr_arm.point_labels import label_points
 
 
 @styled

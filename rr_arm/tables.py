@@ -18,6 +18,7 @@ from pathlib import Path
 
 from rr_arm.errors import RrArmError
 from rr_arm.files import write_text_atomically
+from rr_arm.metric_format import Column, cell, shown
 
 RESULTS_TABLE = "results-table"
 PERFORMANCE_TABLE = "performance-table"
@@ -35,6 +36,9 @@ RESULTS_NUMBERS = (
     ("control_effort", "effort (rad²/s)", 1.0, 3),
     ("peak_joint_speed", "peak (rad/s)", 1.0, 3),
 )
+# The fault study's errors as its table shows them (mm).
+FAULT_MAX_ERROR = Column("max_error_to_path", "max error to path", "mm", 1e3, 1)
+FAULT_FINAL_ERROR = Column("final_error", "final error", "mm", 1e3, 2)
 RESULTS_LABELS = (
     ("plant", "plant"),
     ("arm", "arm"),
@@ -55,10 +59,6 @@ def _markdown(headings, rows, *, numeric_from):
     return "\n".join(lines)
 
 
-def _label(value):
-    return {True: "on", False: "off"}.get(value, str(value))
-
-
 def results_markdown(rows):
     """The comparison (rr_arm.compare.compare's rows) as a Markdown table, without timings.
 
@@ -66,9 +66,12 @@ def results_markdown(rows):
     own output and in docs/performance.md.
     """
     headings = [heading for _, heading in RESULTS_LABELS] + [h for _, h, _, _ in RESULTS_NUMBERS]
+    numbers = [
+        Column(key, heading, scale=scale, decimals=decimals)
+        for key, heading, scale, decimals in RESULTS_NUMBERS
+    ]
     body = [
-        [_label(row[key]) for key, _ in RESULTS_LABELS]
-        + [f"{row[key] * scale:.{decimals}f}" for key, _, scale, decimals in RESULTS_NUMBERS]
+        [shown(row[key]) for key, _ in RESULTS_LABELS] + [cell(column, row) for column in numbers]
         for row in rows
     ]
     return _markdown(headings, body, numeric_from=len(RESULTS_LABELS))
@@ -86,8 +89,8 @@ def lcm_faults_markdown(rows):
         body.append(
             [
                 "none" if row["faults"] == "{}" else f"`{row['faults']}`",
-                f"{row['max_error_to_path'] * 1e3:.1f}",
-                f"{row['final_error'] * 1e3:.2f}",
+                cell(FAULT_MAX_ERROR, row),
+                cell(FAULT_FINAL_ERROR, row),
                 more,
                 f"{row['statuses_lost']} of {row['statuses_expected']}",
                 "—" if delayed is None else _at_most(delayed * 1e3, 1e-9),

@@ -10,7 +10,19 @@ The joints' names, in the CSV's order, are printed with the metrics.
 from rr_arm.arm import RR_ARM_MODEL
 from rr_arm.commands.common import Command, Output, load
 from rr_arm.limits import shown_text
+from rr_arm.metric_format import metric_lines
 from rr_arm.run import simulate
+
+# The metrics it prints, in order; a pose task's run adds its orientation's.
+SHOWN_METRICS = (
+    "rms_error_to_reference",
+    "rms_error_to_path",
+    "final_error",
+    "rms_orientation_error_to_path",
+    "max_orientation_error_to_path",
+    "final_orientation_error",
+    "peak_joint_speed",
+)
 
 
 def add_options(parser):
@@ -35,19 +47,9 @@ def run(args, outputs):
     joints = result.joint_names or ()
     count = len(joints)
     print(f"joints, as the CSV's theta1…theta{count} and u1…u{count}: {', '.join(joints)}")
-    print(f"  RMS error to reference  {metrics['rms_error_to_reference'] * 1e3:9.3f} mm")
-    print(f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm")
-    print(f"  final error             {metrics['final_error'] * 1e3:9.3f} mm")
-    if "max_orientation_error_to_path" in metrics:
-        print(f"  RMS orientation error   {metrics['rms_orientation_error_to_path']:9.3f} °")
-        print(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
-        print(f"  final orientation error {metrics['final_orientation_error']:9.3f} °")
-    print(f"  peak joint speed        {metrics['peak_joint_speed']:9.3f} rad/s")
-    notes = [result.convergence_note(), result.margins and result.margins.note()]
-    if notes[0] and notes[1] and notes[1] in notes[0]:
-        notes.pop()
-    notes += [result.event_note(), result.speed_note()]
-    for note in filter(None, notes):
+    for line in metric_lines(metrics, SHOWN_METRICS):
+        print(line)
+    for note in result.notes():
         print(f"note: {note}")
     if args.output is not None:
         result.to_csv(args.output)
