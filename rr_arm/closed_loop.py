@@ -4,12 +4,13 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, System
-from pydrake.systems.primitives import Integrator, Multiplexer
+from pydrake.systems.primitives import Integrator
 
 from rr_arm.controller import AddTrackingLaw, TrackingLawPorts
-from rr_arm.dynamic_arm import AddDynamicArm, DynamicArm, check_dynamics_config
+from rr_arm.dynamic_arm import DynamicArm
 from rr_arm.kinematics import AddEndEffectorPosition
 from rr_arm.sensor import Sensor, check_sensor_config, has_effect
+from rr_arm.simulated_arm import AddSimulatedArm
 
 # The signals a run logs, as ClosedLoop.signals names them.
 LOGGED_SIGNALS = ("ee_position", "reference", "joint_positions", "joint_velocity_command")
@@ -142,23 +143,14 @@ def AddClosedLoop(builder, design):
     command = controller.joint_velocity_command
     builder.Connect(command, integrator.get_input_port())
 
-    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
-    dynamic = None
-    if scenario.plant == "kinematic":
-        joint_positions = integrator.get_output_port()
-    else:
-        desired_state = builder.AddNamedSystem("desired_joint_state", Multiplexer([n, n]))
-        builder.Connect(integrator.get_output_port(), desired_state.get_input_port(0))
-        builder.Connect(command, desired_state.get_input_port(1))
-        dynamic = AddDynamicArm(
-            builder=builder,
-            arm=design.arm,
-            simulated_arm=design.simulated_arm,
-            config=scenario.dynamics,
-            initial_joint_positions=design.initial_joint_positions,
-            desired=desired_state.get_output_port(),
-        )
-        joint_positions = dynamic.joint_positions
+    # θ_d = ∫u and θ̇_d = u: the arm itself on the kinematic plant.
+    arm = AddSimulatedArm(
+        builder=builder,
+        design=design,
+        joint_positions_desired=integrator.get_output_port(),
+        joint_velocities_desired=command,
+    )
+    joint_positions, dynamic = arm.joint_positions, arm.dynamic
     builder.Connect(joint_positions, ee_kinematics.get_input_port())
     measured = ee_kinematics.get_output_port()
     sensor = None
@@ -180,8 +172,8 @@ def AddClosedLoop(builder, design):
         "joint_positions": joint_positions,
         "joint_velocity_command": command,
     }
-    if dynamic is not None:
-        signals["joint_torques"] = dynamic.torques
+    if arm.joint_torques is not None:
+        signals["joint_torques"] = arm.joint_torques
 
     return ClosedLoop(
         diagram=None,

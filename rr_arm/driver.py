@@ -1,19 +1,21 @@
-"""The simulated arm as a driver process: joint status out, joint position commands in, over LCM.
+"""The simulated arm as a driver: joint position commands in, joint status out.
 
 ``rr-arm driver`` runs the scenario's simulated arm (kinematic or dynamic)
 in real time and speaks the contract of rr_arm.lcm_link, as a
-position-controlled arm's driver does:
+position-controlled arm's driver does. Its behaviour, AddRemoteArm, knows
+no transport: its input is the newest command's time and joint positions,
+its output the status's fields, and AddArmDriver puts it between LCM's
+command input and status output (rr_arm.lcm_link):
 
-    [CheckedChannel] → LcmSubscriberSystem(command) → IiwaCommandReceiver → [faults] → CommandHold
-        → the arm → [faults] → IiwaStatusSender → LcmPublisherSystem(status)
+    [LCM command input] → [faults] → CommandHold → the simulated arm
+        → [faults] → [LCM status output]
 
-The kinematic arm is an ideal position servo: its joints are at the last
-commanded position θ_c, and their rates come from Drake's
-StateInterpolatorWithDiscreteDerivative of θ_c. The dynamic arm is the
-MultibodyPlant with mass of rr_arm.dynamic_arm, whose
-InverseDynamicsController tracks that interpolated state [θ_c, θ̇_c].
+The arm is rr_arm.simulated_arm's, driven to the held command θ_c and its
+rate from Drake's StateInterpolatorWithDiscreteDerivative: the kinematic
+arm is an ideal position servo, its joints at θ_c; the dynamic arm's
+InverseDynamicsController tracks [θ_c, θ̇_c].
 
-The CheckedChannel passes on only commands for the arm's joints, finite,
+The command input passes on only commands for the arm's joints, finite,
 within its joint limits and from one controller (OneSender); what it
 refuses never reaches the arm, so that the arm's status stays finite.
 CommandHold holds the arm still (at its position then) when no new command
@@ -42,18 +44,19 @@ import typing
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, OutputPort
 
 from rr_arm.errors import RrArmError
 from rr_arm.lcm_link import (
-    POLL_PERIOD,
+    AddLcmCommandInput,
+    AddLcmStatusOutput,
     CheckedChannel,
-    WallClock,
     checked_commands,
     lcm_url,
-    make_publisher,
 )
 from rr_arm.limits import MAX_DRIVER_SECONDS, shown
+from rr_arm.link import POLL_PERIOD, WallClock
+from rr_arm.simulated_arm import AddSimulatedArm, SimulatedArm
 
 # The bounds of the faults' times (s).
 MAX_FAULT_SECONDS = 10.0
@@ -119,6 +122,9 @@ def has_faults(config):
 class _Link(typing.NamedTuple):
     """A FaultyLink's state: the last stamp taken in, the messages in flight, the one delivered.
 
+    ``random`` is the state of its random generator (a PCG64's, as
+    ``numpy.random.default_rng`` makes it), drawn from as messages come.
+
     Immutable, tuples throughout: Drake copies abstract state at every
     update, and an immutable value is its own copy.
     """
@@ -126,6 +132,7 @@ class _Link(typing.NamedTuple):
     stamp: float
     in_flight: tuple  # ((delivery time, message), ...)
     delivered: tuple
+    random: dict
     taken: int = 0
     dropped: int = 0
 
@@ -136,6 +143,14 @@ class _Link(typing.NamedTuple):
 class FaultyLink(LeafSystem):
     """Passes a stream of stamped messages (vectors) on, dropping, delaying and freezing some.
 
+    .. pydrake_system::
+
+        name: FaultyLink
+        input_ports:
+        - message
+        output_ports:
+        - message
+
     Every ``period`` it looks at its ``message`` input: one whose stamp
     (entry 0) differs from the last is new. A new message is dropped with
     probability ``faults.drop``, else delivered ``faults.latency`` plus
@@ -144,6 +159,8 @@ class FaultyLink(LeafSystem):
     newest message delivered so far (by stamp), starting with the input at
     initialization as it is; from ``faults.freeze_at`` for
     ``faults.freeze_duration`` (when ``freezes``) nothing new is delivered.
+    Its abstract state holds the messages in flight and its random
+    generator's state, seeded at every initialization.
 
     Args:
         size: the message's size, its stamp included.
@@ -156,10 +173,9 @@ class FaultyLink(LeafSystem):
     def __init__(self, *, size, period, faults, seed, freezes=False):
         super().__init__()
         self._faults, self._freezes, self._seed = faults, freezes, seed
-        self._random = np.random.default_rng(seed)
         self._input = self.DeclareVectorInputPort("message", size)
         self._link = self.DeclareAbstractState(
-            AbstractValue.Make(_Link(math.nan, (), (0.0,) * size))
+            AbstractValue.Make(_Link(math.nan, (), (0.0,) * size, _seeded(seed)))
         )
         self.DeclareVectorOutputPort(
             "message",
@@ -175,22 +191,26 @@ class FaultyLink(LeafSystem):
 
     def _initialize(self, context, state):
         # The same seed, the same faults: from every initialization on.
-        self._random = np.random.default_rng(self._seed)
         message = tuple(self._input.Eval(context).tolist())
-        state.get_mutable_abstract_state(0).set_value(_Link(message[0], (), message))
+        state.get_mutable_abstract_state(0).set_value(
+            _Link(message[0], (), message, _seeded(self._seed))
+        )
 
     def _update(self, context, state):
         link = context.get_abstract_state(0).get_value()
-        stamp, in_flight, delivered, taken, dropped = link
+        stamp, in_flight, delivered, random, taken, dropped = link
         now = context.get_time()
         message = tuple(self._input.Eval(context).tolist())
         if message[0] != stamp:
             stamp, taken = message[0], taken + 1
-            if self._random.random() < self._faults.drop:
+            generator = np.random.Generator(np.random.PCG64())
+            generator.bit_generator.state = random
+            if generator.random() < self._faults.drop:
                 dropped += 1
             else:
-                delay = self._faults.latency + self._random.uniform(0.0, self._faults.jitter)
+                delay = self._faults.latency + generator.uniform(0.0, self._faults.jitter)
                 in_flight = (*in_flight, (now + delay, message))
+            random = generator.bit_generator.state
         faults = self._faults
         frozen = (
             self._freezes
@@ -203,7 +223,7 @@ class FaultyLink(LeafSystem):
                     delivered = sent
             in_flight = tuple((due, sent) for due, sent in in_flight if due > now + 1e-9)
         state.get_mutable_abstract_state(0).set_value(
-            _Link(stamp, in_flight, delivered, taken, dropped)
+            _Link(stamp, in_flight, delivered, random, taken, dropped)
         )
 
     def counts(self, context):
@@ -212,18 +232,39 @@ class FaultyLink(LeafSystem):
         return link.taken, link.dropped
 
 
+def _seeded(seed):
+    """The state of ``numpy.random.default_rng(seed)``'s generator."""
+    return np.random.default_rng(seed).bit_generator.state
+
+
 class CommandHold(LeafSystem):
     """The arm's joint position target: the commanded position, or held while commands are stale.
+
+    .. pydrake_system::
+
+        name: CommandHold
+        input_ports:
+        - position_commanded
+        - stamp
+        - position_measured
+        output_ports:
+        - position_target
 
     Inputs ``position_commanded`` (n) and ``stamp`` (the command's time, 1;
     0 before any command), ``position_measured`` (n). Output
     ``position_target`` (n). Every POLL_PERIOD: a new stamp makes it follow
     the command; no new stamp for ``timeout`` holds the target at the
     measured position then, and so does, at once, a second controller on
-    ``commands`` (a CheckedChannel, whose conflict lasts until the channel
-    goes quiet). It starts held, at ``initial_positions``. ``say(text)``
-    hears of each change; a hold for want of commands names what
-    ``commands`` refused, if anything.
+    ``commands``, whose conflict lasts until the channel goes quiet. It
+    starts held, at ``initial_positions``. ``say(text)`` hears of each
+    change; a hold for want of commands names what ``commands`` refused, if
+    anything. Its discrete state counts those holds (``holds``).
+
+    Args:
+        commands: what hears the command channel, with a ``conflict`` (None
+            while one controller is on it) and a ``refusal`` (what it
+            refused last, or None), as rr_arm.lcm_link.CheckedChannel has;
+            or None.
     """
 
     def __init__(self, *, num_joints, timeout, initial_positions, say, commands=None):
@@ -234,8 +275,8 @@ class CommandHold(LeafSystem):
         self._stamp = self.DeclareVectorInputPort("stamp", 1)
         self._measured = self.DeclareVectorInputPort("position_measured", num_joints)
         # [last stamp, context time it changed, held (0/1), held for a second
-        # controller (0/1), held position (n)]
-        initial = np.r_[0.0, 0.0, 1.0, 0.0, initial_positions]
+        # controller (0/1), holds for want of commands, held position (n)]
+        initial = np.r_[0.0, 0.0, 1.0, 0.0, 0.0, initial_positions]
         self._state = self.DeclareDiscreteState(initial)
         # The target follows the command at once, the measured position only
         # at an update: no feedthrough from the arm, which it drives.
@@ -249,20 +290,20 @@ class CommandHold(LeafSystem):
             },
         )
         self.DeclarePeriodicDiscreteUpdateEvent(POLL_PERIOD, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.holds = 0
+
+    def get_position_commanded_input_port(self):
+        return self._commanded
+
+    def get_stamp_input_port(self):
+        return self._stamp
 
     def get_position_measured_input_port(self):
         return self._measured
 
-    def _initialize(self, context, discrete_state):
-        self.holds = 0
-        discrete_state.set_value(self._state, context.get_discrete_state(self._state).value())
-
     def _output(self, context, output):
         state = context.get_discrete_state(self._state).value()
         if state[2]:
-            output.SetFromVector(state[4:])
+            output.SetFromVector(state[5:])
         else:
             output.SetFromVector(self._commanded.Eval(context))
 
@@ -273,7 +314,7 @@ class CommandHold(LeafSystem):
         if conflict is not None:
             if not state[3]:
                 state[2:4] = 1.0
-                state[4:] = self._measured.Eval(context)
+                state[5:] = self._measured.Eval(context)
                 self._say(
                     f"t = {now:.3f} s: {conflict}; holding the arm and refusing commands until "
                     f"none has come for {self._timeout:g} s"
@@ -286,8 +327,8 @@ class CommandHold(LeafSystem):
             state[3] = 0.0
             if not state[2] and now - state[1] > self._timeout:
                 state[2] = 1.0
-                state[4:] = self._measured.Eval(context)
-                self.holds += 1
+                state[4] += 1.0
+                state[5:] = self._measured.Eval(context)
                 refusal = None if self._commands is None else self._commands.refusal
                 self._say(
                     f"t = {now:.3f} s: no command for {now - state[1]:.3f} s "
@@ -299,37 +340,74 @@ class CommandHold(LeafSystem):
     def is_held(self, context):
         return bool(context.get_discrete_state(self._state).value()[2])
 
+    def holds(self, context):
+        """How many times it has held the arm for want of commands."""
+        return int(context.get_discrete_state(self._state).value()[4])
+
 
 @dataclasses.dataclass
-class ArmDriver:
-    """The handles of AddArmDriver's systems."""
+class RemoteArm:
+    """The handles of AddRemoteArm's systems: its parts, and its status's ports.
+
+    Attributes:
+        hold: the CommandHold.
+        command_link: the FaultyLink of the commands, or None without faults.
+        status_link: the FaultyLink of the status, or None without faults.
+        arm: the SimulatedArm.
+        status_time, joint_position_commanded, joint_position_measured,
+        joint_velocity_estimated, joint_torque: the output ports of the
+            status as it is sent, one per field of a status message: its
+            time (s, the driver's clock on the wall), the command it
+            follows, the arm's θ and θ̇, the torques the arm receives (zero
+            on the kinematic plant).
+    """
 
     hold: CommandHold
-    commands: CheckedChannel
     command_link: FaultyLink | None
     status_link: FaultyLink | None
-    joint_positions: object
-    plant: object = None
+    arm: SimulatedArm
+    status_time: OutputPort
+    joint_position_commanded: OutputPort
+    joint_position_measured: OutputPort
+    joint_velocity_estimated: OutputPort
+    joint_torque: OutputPort
 
 
-def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
-    """Adds the simulated arm's driver to ``builder``, on ``lcm`` (see the module docstring).
+def AddRemoteArm(
+    *,
+    builder,
+    design,
+    command_time,
+    joint_position_commanded,
+    command_timeout,
+    status_period,
+    faults,
+    say,
+    commands=None,
+):
+    """Adds the simulated arm as a driver runs it to ``builder``: commands in, status out.
+
+    Whatever carries the messages, the commands (their time and joint
+    positions) go through the command faults to a CommandHold, whose target
+    drives the design's simulated arm (AddSimulatedArm) through Drake's
+    StateInterpolatorWithDiscreteDerivative, and the arm's status, stamped
+    with a WallClock, goes out through the status faults (module docstring).
 
     Args:
-        builder: a DiagramBuilder, to which the caller adds a
-            PythonLcmInterface for ``lcm`` (its subscribers are Python).
+        builder: a DiagramBuilder.
         design: the scenario's Design: its simulated arm, plant and start.
-        lcm: a DrakeLcmInterface.
-        lcm_config: the LcmConfig: channels, status period, command timeout.
+        command_time: the output port of the newest command's time (s; 0
+            before any).
+        joint_position_commanded: the output port of its joint positions (n).
+        command_timeout: how long without a new command holds the arm (s).
+        status_period: how often the status goes out (s).
         faults: the FaultConfig.
         say: called with each line the driver has to say.
+        commands: what hears the command channel, for CommandHold, or None.
 
     Returns:
-        An ArmDriver.
+        A RemoteArm.
     """
-    from drake import lcmt_iiwa_status
-    from pydrake.manipulation import IiwaCommandReceiver, IiwaControlMode, IiwaStatusSender
-    from pydrake.systems.lcm import LcmInterfaceSystem
     from pydrake.systems.primitives import (
         ConstantVectorSource,
         Demultiplexer,
@@ -337,31 +415,11 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
         StateInterpolatorWithDiscreteDerivative,
     )
 
-    from rr_arm.dynamic_arm import AddDynamicArm, check_dynamics_config
-
-    scenario = design.scenario
     n = design.simulated_kinematics.num_joints
-    start = design.initial_joint_positions
-    period = lcm_config.status_period
-    command_period = design.controller.control_period or period
-    arm = design.simulated_kinematics
-    commands = checked_commands(
-        lcm,
-        lcm_config,
-        num_joints=n,
-        control_period=design.controller.control_period,
-        limits=(arm.lower_limits, arm.upper_limits),
-        say=say,
-    )
-    builder.AddNamedSystem("checked_command_lcm", LcmInterfaceSystem(commands.lcm))
-    subscriber = builder.AddNamedSystem("command_subscriber", commands.subscriber())
-    receiver = builder.AddNamedSystem(
-        "command_receiver", IiwaCommandReceiver(n, IiwaControlMode.kPositionOnly)
-    )
-    builder.Connect(subscriber.get_output_port(), receiver.get_message_input_port())
+    command_period = design.controller.control_period or status_period
     received = builder.AddNamedSystem("received_command", Multiplexer([1, n]))
-    builder.Connect(receiver.get_time_output_port(), received.get_input_port(0))
-    builder.Connect(receiver.get_commanded_position_output_port(), received.get_input_port(1))
+    builder.Connect(command_time, received.get_input_port(0))
+    builder.Connect(joint_position_commanded, received.get_input_port(1))
     command_link, delivered = _through_faults(
         builder, "command_link", received.get_output_port(), POLL_PERIOD, faults, faults.seed
     )
@@ -371,14 +429,14 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
         "command_hold",
         CommandHold(
             num_joints=n,
-            timeout=lcm_config.command_timeout,
-            initial_positions=start,
+            timeout=command_timeout,
+            initial_positions=design.initial_joint_positions,
             say=say,
             commands=commands,
         ),
     )
-    builder.Connect(command.get_output_port(0), hold.GetInputPort("stamp"))
-    builder.Connect(command.get_output_port(1), hold.GetInputPort("position_commanded"))
+    builder.Connect(command.get_output_port(0), hold.get_stamp_input_port())
+    builder.Connect(command.get_output_port(1), hold.get_position_commanded_input_port())
     interpolator = builder.AddNamedSystem(
         "commanded_state",
         StateInterpolatorWithDiscreteDerivative(n, command_period, suppress_initial_transient=True),
@@ -386,60 +444,36 @@ def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
     builder.Connect(hold.get_output_port(), interpolator.get_input_port())
     desired = builder.AddNamedSystem("commanded_state_split", Demultiplexer([n, n]))
     builder.Connect(interpolator.get_output_port(), desired.get_input_port())
-
-    check_dynamics_config(scenario.dynamics, plant_name=scenario.plant)
-    zeros = builder.AddNamedSystem("no_torque", ConstantVectorSource(np.zeros(n)))
-    torques = zeros.get_output_port()
-    plant = None
-    if scenario.plant == "kinematic":
-        joint_positions, joint_velocities = hold.get_output_port(), desired.get_output_port(1)
-    else:
-        dynamic = AddDynamicArm(
-            builder=builder,
-            arm=design.arm,
-            simulated_arm=design.simulated_arm,
-            config=scenario.dynamics,
-            initial_joint_positions=start,
-            desired=interpolator.get_output_port(),
-        )
-        plant = dynamic.plant
-        state = builder.AddNamedSystem("arm_state", Demultiplexer([n, n]))
-        builder.Connect(dynamic.plant.get_state_output_port(), state.get_input_port())
-        joint_positions, joint_velocities = dynamic.joint_positions, state.get_output_port(1)
-        torques = dynamic.torques
-    builder.Connect(joint_positions, hold.get_position_measured_input_port())
+    arm = AddSimulatedArm(
+        builder=builder,
+        design=design,
+        joint_positions_desired=hold.get_output_port(),
+        joint_velocities_desired=desired.get_output_port(1),
+    )
+    torques = arm.joint_torques
+    if torques is None:
+        torques = builder.AddNamedSystem("no_torque", ConstantVectorSource(np.zeros(n)))
+        torques = torques.get_output_port()
+    builder.Connect(arm.joint_positions, hold.get_position_measured_input_port())
 
     clock = builder.AddNamedSystem("status_clock", WallClock())
+    fields = (clock.get_output_port(), hold.get_output_port(), arm.joint_positions)
+    fields += (arm.joint_velocities, torques)
     status = builder.AddNamedSystem("status", Multiplexer([1, n, n, n, n]))
-    for index, port in enumerate(
-        (
-            clock.get_output_port(),
-            hold.get_output_port(),
-            joint_positions,
-            joint_velocities,
-            torques,
-        )
-    ):
+    for index, port in enumerate(fields):
         builder.Connect(port, status.get_input_port(index))
     status_link, delivered = _through_faults(
-        builder, "status_link", status.get_output_port(), period, faults, faults.seed + 1, True
+        builder,
+        "status_link",
+        status.get_output_port(),
+        status_period,
+        faults,
+        faults.seed + 1,
+        True,
     )
     sent = builder.AddNamedSystem("sent_status", Demultiplexer([1, n, n, n, n]))
     builder.Connect(delivered, sent.get_input_port())
-    sender = builder.AddNamedSystem("status_sender", IiwaStatusSender(n))
-    builder.Connect(sent.get_output_port(0), sender.get_time_measured_input_port())
-    builder.Connect(sent.get_output_port(1), sender.get_position_commanded_input_port())
-    builder.Connect(sent.get_output_port(2), sender.get_position_measured_input_port())
-    builder.Connect(sent.get_output_port(3), sender.get_velocity_estimated_input_port())
-    builder.Connect(sent.get_output_port(4), sender.get_torque_commanded_input_port())
-    builder.Connect(sent.get_output_port(4), sender.get_torque_measured_input_port())
-    builder.Connect(zeros.get_output_port(), sender.get_torque_external_input_port())
-    publisher = builder.AddNamedSystem(
-        "status_publisher",
-        make_publisher(lcm_config.status_channel, lcmt_iiwa_status, lcm, period=period),
-    )
-    builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return ArmDriver(hold, commands, command_link, status_link, joint_positions, plant)
+    return RemoteArm(hold, command_link, status_link, arm, *map(sent.get_output_port, range(5)))
 
 
 def _through_faults(builder, name, port, period, faults, seed, freezes=False):
@@ -456,6 +490,57 @@ def _through_faults(builder, name, port, period, faults, seed, freezes=False):
     )
     builder.Connect(port, link.get_input_port())
     return link, link.get_output_port()
+
+
+@dataclasses.dataclass
+class ArmDriver:
+    """The handles of AddArmDriver's systems: the RemoteArm and the command channel's check."""
+
+    remote: RemoteArm
+    commands: CheckedChannel
+
+
+def AddArmDriver(*, builder, design, lcm, lcm_config, faults, say=print):
+    """Adds the simulated arm's driver to ``builder``, on ``lcm`` (see the module docstring).
+
+    The RemoteArm (AddRemoteArm) between LCM's command input and status
+    output (rr_arm.lcm_link).
+
+    Args:
+        builder: a DiagramBuilder, to which the caller adds a
+            PythonLcmInterface for ``lcm`` (its subscribers are Python).
+        design: the scenario's Design: its simulated arm, plant and start.
+        lcm: a DrakeLcmInterface.
+        lcm_config: the LcmConfig: channels, status period, command timeout.
+        faults: the FaultConfig.
+        say: called with each line the driver has to say.
+
+    Returns:
+        An ArmDriver.
+    """
+    arm = design.simulated_kinematics
+    commands = checked_commands(
+        lcm,
+        lcm_config,
+        num_joints=arm.num_joints,
+        control_period=design.controller.control_period,
+        limits=(arm.lower_limits, arm.upper_limits),
+        say=say,
+    )
+    command = AddLcmCommandInput(builder=builder, commands=commands)
+    remote = AddRemoteArm(
+        builder=builder,
+        design=design,
+        command_time=command.time,
+        joint_position_commanded=command.joint_positions,
+        command_timeout=lcm_config.command_timeout,
+        status_period=lcm_config.status_period,
+        faults=faults,
+        say=say,
+        commands=commands,
+    )
+    AddLcmStatusOutput(builder=builder, status=remote, lcm=lcm, lcm_config=lcm_config)
+    return ArmDriver(remote, commands)
 
 
 def describe(design, lcm_config, faults):

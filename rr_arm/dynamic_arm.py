@@ -142,6 +142,7 @@ class DynamicArm:
         torque_limit: the Saturation of the torques, or None.
         torque_limits: its limits (one per joint), or None.
         joint_positions: the output port of the arm's θ.
+        joint_velocities: the output port of the arm's θ̇.
         torques: the output port of the torques the plant receives.
     """
 
@@ -150,6 +151,7 @@ class DynamicArm:
     torque_limit: Saturation | None
     torque_limits: np.ndarray | None
     joint_positions: object
+    joint_velocities: object
     torques: object
 
 
@@ -205,6 +207,7 @@ def AddDynamicArm(*, builder, arm, simulated_arm, config, initial_joint_position
         torque_limit=torque_limit,
         torque_limits=limits,
         joint_positions=plant_state.get_output_port(0),
+        joint_velocities=plant_state.get_output_port(1),
         torques=torques,
     )
 

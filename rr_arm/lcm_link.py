@@ -1,4 +1,4 @@
-"""The contract between the arm's driver and the controller: LCM channels, messages and clocks.
+"""The link over LCM: its config, the URL's check, the bus, the messages and their systems.
 
 The driver (rr_arm.driver) publishes the arm's joint status as Drake's
 ``lcmt_iiwa_status`` every ``status_period`` and follows the joint positions
@@ -11,6 +11,11 @@ IiwaCommandSender, so that the controller can face Drake's iiwa driver as
 well. Each message's ``utime`` is the wall clock (µs since the Unix epoch)
 when it was made: one clock for both processes on one machine.
 
+Everything LCM is here: the rest of the link (rr_arm.link, the driver's
+RemoteArm, the controller's RemoteController) speaks in ports named after
+the messages' fields, which the four Add…Input / Add…Output builders join
+to the wire. Another transport is a module like this one.
+
 This module must not use ``from __future__ import annotations``: the scenario
 loader reads LcmConfig's field types at run time.
 """
@@ -21,32 +26,21 @@ import re
 import socket
 import struct
 import time
+import typing
 
 import numpy as np
-from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.framework import LeafSystem, OutputPort
 
 from rr_arm.errors import RrArmError
-from rr_arm.limits import shown
+from rr_arm.limits import check_range, shown
+from rr_arm.link import POLL_PERIOD, PUBLISH_OFFSET, LinkLost, OneSender
 
 # Drake's own default LCM URL (DrakeLcm with no URL): UDP multicast, TTL 0,
 # so no packet leaves the machine.
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
-# The simulators of both processes step at least this often (s), so that
-# LcmInterfaceSystem hands a message on within this long of its arrival,
-# and the watchdogs look at the clock this often.
-POLL_PERIOD = 1e-3
-# Each side publishes this long (s) after it samples (the driver its arm, the
-# controller its law): a publish event at the sample time itself would send
-# what the sample's update has not yet taken.
-PUBLISH_OFFSET = 1e-4
 # The bounds of the contract's periods and timeouts (s).
 MIN_STATUS_PERIOD = 1e-3
 MAX_TIMEOUT = 60.0
-# One sender stamps its messages a whole number of its periods apart; a
-# stamp further than this (in periods) from that grid is another sender's.
-# Any value below one half tells two senders apart whatever their phase; a
-# tenth leaves room for a driver whose clock jitters.
-STAMP_TOLERANCE = 0.1
 # The kernel receive buffer a udpm:// link asks for (bytes; Linux doubles
 # it, up to net.core.rmem_max). Below 256 KiB, LCM prints a warning of
 # seven lines when a message larger than the buffer arrives.
@@ -97,15 +91,9 @@ def check_lcm_config(config):
             f"lcm.command_channel: must differ from lcm.status_channel, both are "
             f"{shown(config.status_channel)}"
         )
-    if not MIN_STATUS_PERIOD <= config.status_period <= 1.0:
-        raise RrArmError(
-            f"lcm.status_period: must lie in [{MIN_STATUS_PERIOD:g}, 1] s, "
-            f"got {config.status_period!r}"
-        )
+    check_range("lcm.status_period", config.status_period, MIN_STATUS_PERIOD, 1.0, unit="s")
     for name in ("command_timeout", "status_timeout", "startup_timeout"):
-        value = getattr(config, name)
-        if not 0.0 < value <= MAX_TIMEOUT:
-            raise RrArmError(f"lcm.{name}: must lie in (0, {MAX_TIMEOUT:g}] s, got {value!r}")
+        check_range(f"lcm.{name}", getattr(config, name), 0.0, MAX_TIMEOUT, unit="s", low_open=True)
 
 
 def _check_url(url):
@@ -140,13 +128,6 @@ def _check_url(url):
         raise RrArmError(bad)
 
 
-# What to check when messages over UDP multicast do not arrive.
-ROUTE_HINT = (
-    "is there a multicast route (ip route get 239.255.76.67; on the loopback: "
-    "ip route add 224.0.0.0/4 dev lo)"
-)
-
-
 def lcm_url(config):
     """The URL ``config`` names, or Drake's default."""
     return config.url or DEFAULT_LCM_URL
@@ -159,14 +140,14 @@ def make_lcm(config):
         RrArmError: LCM cannot open it (a malformed URL, or no route for
             its multicast group).
     """
-    from pydrake.lcm import DrakeLcm
+    from pydrake.lcm import DrakeLcm, DrakeLcmParams
 
     url = lcm_url(config)
     _check_route(url)
     if url.startswith("udpm://"):
         url += f"{'&' if '?' in url else '?'}recv_buf_size={RECEIVE_BUFFER_BYTES}"
     try:
-        return DrakeLcm(url)
+        return DrakeLcm(DrakeLcmParams(lcm_url=url))
     except RuntimeError as e:
         raise RrArmError(
             f"lcm.url: LCM cannot open {shown(lcm_url(config))} ({' '.join(str(e).split())}); "
@@ -198,38 +179,6 @@ def _check_route(url):
             ) from None
 
 
-def wall_clock():
-    """The wall clock (s since the Unix epoch), as every message's utime reads it."""
-    return time.time()
-
-
-def to_utime(seconds):
-    return int(round(seconds * 1e6))
-
-
-class WallClock(LeafSystem):
-    """Outputs its side's clock on the wall (s since the Unix epoch) on its ``time`` port.
-
-    The simulator's time, anchored to the wall clock when the simulation
-    starts: paced in real time, it runs with the wall; when the simulator
-    falls behind, the stamps it makes show it. Messages made every period
-    are stamped a period apart, so a missing one is a gap.
-    """
-
-    def __init__(self):
-        super().__init__()
-        self._anchor = self.DeclareDiscreteState(1)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclareVectorOutputPort("time", 1, self._calc)
-
-    def _initialize(self, context, state):
-        state.set_value(self._anchor, [wall_clock() - context.get_time()])
-
-    def _calc(self, context, output):
-        anchor = context.get_discrete_state(self._anchor).value()[0]
-        output.SetAtIndex(0, anchor + context.get_time())
-
-
 class PythonLcmInterface(LeafSystem):
     """Hands the messages on ``lcm`` to its Python subscribers every POLL_PERIOD.
 
@@ -252,46 +201,6 @@ class PythonLcmInterface(LeafSystem):
         self._lcm.HandleSubscriptions(0)
 
 
-class StaleLink(LeafSystem):
-    """Ends the simulation when a message's time stamp has not changed for ``timeout``.
-
-    Every POLL_PERIOD it compares the stamp on its ``stamp`` input (a
-    receiver's time output, in s) with the last it saw; its state holds that
-    stamp and the context time it last changed. An update that finds no
-    change for longer than ``timeout`` ends the simulation
-    (EventStatus.ReachedTermination); ``last_change(context)`` then says
-    when the stamp last changed.
-    """
-
-    def __init__(self, *, timeout):
-        super().__init__()
-        self._timeout = timeout
-        self._stamp = self.DeclareVectorInputPort("stamp", 1)
-        # [last stamp seen, context time it changed]
-        self._state = self.DeclareDiscreteState(2)
-        self.DeclarePeriodicDiscreteUpdateEvent(POLL_PERIOD, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-
-    def get_stamp_input_port(self):
-        return self._stamp
-
-    def _initialize(self, context, state):
-        state.set_value(self._state, [self._stamp.Eval(context)[0], context.get_time()])
-
-    def _update(self, context, state):
-        last, changed = context.get_discrete_state(self._state).value()
-        stamp, now = self._stamp.Eval(context)[0], context.get_time()
-        if stamp != last:
-            state.set_value(self._state, [stamp, now])
-        elif now - changed > self._timeout:
-            return EventStatus.ReachedTermination(self, "the stamp went stale")
-        return EventStatus.Succeeded()
-
-    def last_change(self, context):
-        """The context time at which the stamp last changed (s)."""
-        return float(context.get_discrete_state(self._state).value()[1])
-
-
 def status_message(joint_positions, *, utime):
     """An lcmt_iiwa_status of an arm still at ``joint_positions``, made at ``utime`` (µs)."""
     from drake import lcmt_iiwa_status
@@ -299,18 +208,11 @@ def status_message(joint_positions, *, utime):
     n = len(joint_positions)
     message = lcmt_iiwa_status()
     message.utime, message.num_joints = int(utime), n
-    for field in _STATUS_FIELDS:
+    for field in (field for field in message.__slots__ if field.startswith("joint_")):
         setattr(message, field, [0.0] * n)
     message.joint_position_measured = [float(q) for q in joint_positions]
     message.joint_position_commanded = list(message.joint_position_measured)
     return message
-
-
-def make_subscriber(channel, message_type, lcm):
-    """Drake's LcmSubscriberSystem of ``channel``, of C++ messages (for pydrake.manipulation)."""
-    from pydrake.systems.lcm import LcmSubscriberSystem
-
-    return LcmSubscriberSystem.Make(channel, message_type, lcm, use_cpp_serializer=True)
 
 
 def make_publisher(channel, message_type, lcm, *, period):
@@ -336,68 +238,6 @@ def command_message(joint_positions, *, utime):
     message.joint_position = [float(q) for q in joint_positions]
     message.num_torques, message.joint_torque = 0, []
     return message
-
-
-class OneSender:
-    """Tells from the stamps on a channel when a second sender is on it.
-
-    One sender (a driver of its statuses, a controller of its commands)
-    stamps its messages a whole number of its periods apart, each later
-    than the one before (WallClock). A new stamp before the newest, or off
-    that grid by more than STAMP_TOLERANCE periods, is another sender's:
-    ``conflict`` says so from then on, until no message at all has come for
-    ``quiet`` seconds, after which the next one starts afresh. So does a
-    stamp more than ``quiet`` after the newest, where a receiver would have
-    timed out on the old stream (a driver's status frozen, or held before
-    its first delivery by a latency fault): a second sender's stamps still
-    go back then, or off the grid.
-
-    Args:
-        channel: the channel's name.
-        sender: who sends on it ("driver", "controller").
-        message: what one message is ("status", "command").
-        period: the sender's period (s), or None where it is not known:
-            then only a stamp going back tells.
-        period_name: the scenario field that gives ``period``.
-        quiet: how long the channel must stay quiet to start afresh (s).
-    """
-
-    def __init__(self, *, channel, sender, message, period, period_name, quiet):
-        self.second = f"another {sender} is on {channel}"
-        self._message, self._period, self._period_name = message, period, period_name
-        self._quiet = quiet
-        self.conflict = None
-        self._newest, self._heard = None, -math.inf
-
-    def hear(self, utime, now):
-        """Takes a stamp (µs) heard at ``now`` (monotonic, s); whether it is the one sender's."""
-        if now - self._heard > self._quiet:
-            self.conflict, self._newest = None, None
-        self._heard = now
-        if self.conflict is not None:
-            return False
-        if self._newest is None or utime - self._newest > 1e6 * self._quiet:
-            self._newest = utime
-            return True
-        gap = 1e-6 * (utime - self._newest)
-        if gap == 0:
-            return True
-        if gap < 0:
-            self.conflict = (
-                f"{self.second}: a {self._message} stamped {-1e3 * gap:.3f} ms before the newest"
-            )
-            return False
-        if self._period is not None:
-            periods = gap / self._period
-            if round(periods) < 1 or abs(periods - round(periods)) > STAMP_TOLERANCE:
-                self.conflict = (
-                    f"{self.second} (or its period is not {self._period_name}, "
-                    f"{1e3 * self._period:g} ms): a {self._message} stamped {1e3 * gap:.3f} ms "
-                    f"after the newest, not a whole number of periods"
-                )
-                return False
-        self._newest = utime
-        return True
 
 
 class CheckedChannel:
@@ -458,8 +298,10 @@ class CheckedChannel:
         return None if self._sender is None else self._sender.second
 
     def subscriber(self):
-        """The LcmSubscriberSystem of the checked messages (C++ messages)."""
-        return make_subscriber(self.channel, self._type, self.lcm)
+        """Drake's LcmSubscriberSystem of the checked messages (C++ messages, for the receivers)."""
+        from pydrake.systems.lcm import LcmSubscriberSystem
+
+        return LcmSubscriberSystem.Make(self.channel, self._type, self.lcm, use_cpp_serializer=True)
 
     def _relay(self, data):
         # Called from LCM's C code: it must not raise.
@@ -539,34 +381,6 @@ def _encoded_sizes(message_type, num_joints):
     return {len(command_message(zeros, utime=0).encode()), len(with_torques.encode())}
 
 
-class OneSenderWatch(LeafSystem):
-    """Ends the simulation once a CheckedChannel of ``channels`` hears a second sender.
-
-    It looks when each command goes out, every ``period`` at PUBLISH_OFFSET
-    (EventStatus.ReachedTermination): no later, in commands, than looking
-    every POLL_PERIOD would stop it, since the command of the instant it
-    stops still goes out either way. ``conflict()`` then says what it heard.
-    """
-
-    def __init__(self, channels, *, period):
-        super().__init__()
-        self._channels = channels
-        self.DeclarePeriodicPublishEvent(period, PUBLISH_OFFSET, self._look)
-
-    def conflict(self):
-        """The first channel's conflict (CheckedChannel.conflict), or None."""
-        return next((c.conflict for c in self._channels if c.conflict is not None), None)
-
-    def second(self):
-        """Who the second sender of ``conflict()`` is ("another driver is on …"), or None."""
-        return next((c.second for c in self._channels if c.conflict is not None), None)
-
-    def _look(self, context):
-        if self.conflict() is None:
-            return EventStatus.Succeeded()
-        return EventStatus.ReachedTermination(self, "a second sender on the link")
-
-
 def checked_status(lcm, config, *, num_joints, say=None, on_message=None):
     """The status channel behind its check (CheckedChannel), for IiwaStatusReceiver."""
     from drake import lcmt_iiwa_status
@@ -616,6 +430,101 @@ def checked_commands(lcm, config, *, num_joints, control_period, limits=None, sa
     )
 
 
+class Received(typing.NamedTuple):
+    """The output ports of the newest message that an Add…Input received."""
+
+    # Its utime (s).
+    time: OutputPort
+    # Its joint positions (n): a command's joint_position, a status's
+    # joint_position_measured.
+    joint_positions: OutputPort
+
+
+def AddLcmCommandInput(*, builder, commands):
+    """Adds the driver's command input: ``commands`` (checked_commands) through IiwaCommandReceiver.
+
+    Returns:
+        The Received command.
+    """
+    from pydrake.manipulation import IiwaCommandReceiver, IiwaControlMode
+    from pydrake.systems.lcm import LcmInterfaceSystem
+
+    builder.AddNamedSystem("checked_command_lcm", LcmInterfaceSystem(commands.lcm))
+    subscriber = builder.AddNamedSystem("command_subscriber", commands.subscriber())
+    receiver = builder.AddNamedSystem(
+        "command_receiver", IiwaCommandReceiver(commands.num_joints, IiwaControlMode.kPositionOnly)
+    )
+    builder.Connect(subscriber.get_output_port(), receiver.get_message_input_port())
+    return Received(receiver.get_time_output_port(), receiver.get_commanded_position_output_port())
+
+
+def AddLcmStatusOutput(*, builder, status, lcm, lcm_config):
+    """Adds the driver's status output: IiwaStatusSender, published every status period.
+
+    ``status`` has an output port per field, as rr_arm.driver.RemoteArm names them.
+    """
+    from drake import lcmt_iiwa_status
+    from pydrake.manipulation import IiwaStatusSender
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    n = status.joint_position_measured.size()
+    sender = builder.AddNamedSystem("status_sender", IiwaStatusSender(n))
+    builder.Connect(status.status_time, sender.get_time_measured_input_port())
+    builder.Connect(status.joint_position_commanded, sender.get_position_commanded_input_port())
+    builder.Connect(status.joint_position_measured, sender.get_position_measured_input_port())
+    builder.Connect(status.joint_velocity_estimated, sender.get_velocity_estimated_input_port())
+    builder.Connect(status.joint_torque, sender.get_torque_commanded_input_port())
+    builder.Connect(status.joint_torque, sender.get_torque_measured_input_port())
+    external = builder.AddNamedSystem("no_external_torque", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(external.get_output_port(), sender.get_torque_external_input_port())
+    period = lcm_config.status_period
+    publisher = builder.AddNamedSystem(
+        "status_publisher",
+        make_publisher(lcm_config.status_channel, lcmt_iiwa_status, lcm, period=period),
+    )
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+
+
+def AddLcmStatusInput(*, builder, status):
+    """Adds the controller's status input: ``status`` (checked_status) through IiwaStatusReceiver.
+
+    Returns:
+        The Received status.
+    """
+    from pydrake.manipulation import IiwaStatusReceiver
+    from pydrake.systems.lcm import LcmInterfaceSystem
+
+    builder.AddNamedSystem("checked_status_lcm", LcmInterfaceSystem(status.lcm))
+    subscriber = builder.AddNamedSystem("status_subscriber", status.subscriber())
+    receiver = builder.AddNamedSystem("status_receiver", IiwaStatusReceiver(status.num_joints))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    return Received(
+        receiver.get_time_measured_output_port(), receiver.get_position_measured_output_port()
+    )
+
+
+def AddLcmCommandOutput(*, builder, command, lcm, lcm_config, period):
+    """Adds the controller's command output: IiwaCommandSender, published every ``period``.
+
+    ``command`` has an output port per field, as
+    rr_arm.remote_controller.RemoteController names them.
+    """
+    from drake import lcmt_iiwa_command
+    from pydrake.manipulation import IiwaCommandSender, IiwaControlMode
+
+    n = command.joint_position_commanded.size()
+    sender = builder.AddNamedSystem(
+        "command_sender", IiwaCommandSender(n, IiwaControlMode.kPositionOnly)
+    )
+    builder.Connect(command.joint_position_commanded, sender.get_position_input_port())
+    builder.Connect(command.command_time, sender.get_time_input_port())
+    publisher = builder.AddNamedSystem(
+        "command_publisher",
+        make_publisher(lcm_config.command_channel, lcmt_iiwa_command, lcm, period=period),
+    )
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+
+
 def wait_for_status(lcm, config, *, kinematics):
     """Waits up to ``config.startup_timeout`` for a status; returns its measured joints.
 
@@ -649,7 +558,12 @@ def wait_for_status(lcm, config, *, kinematics):
         raise LinkLost(
             f"no status on {config.status_channel} at {lcm_url(config)} within "
             f"lcm.startup_timeout = {config.startup_timeout:g} s: is the driver running"
-            + (f", and {ROUTE_HINT}?" if lcm_url(config).startswith("udpm://") else "?")
+            + (
+                ", and is there a multicast route (ip route get 239.255.76.67; on the "
+                "loopback: ip route add 224.0.0.0/4 dev lo)?"
+                if lcm_url(config).startswith("udpm://")
+                else "?"
+            )
         )
     return _first_joint_positions(received[0], kinematics, channel=config.status_channel)
 
@@ -672,26 +586,6 @@ def _first_joint_positions(data, kinematics, *, channel):
             f"{kinematics.upper_limits[joint]:.6g}]: is the driver's arm the scenario's?"
         )
     return positions
-
-
-# The per-joint fields of a status, each of num_joints values.
-_STATUS_FIELDS = (
-    "joint_position_measured",
-    "joint_velocity_estimated",
-    "joint_position_commanded",
-    "joint_position_ipo",
-    "joint_torque_measured",
-    "joint_torque_commanded",
-    "joint_torque_external",
-)
-
-
-class LinkLost(RrArmError):
-    """The other side of the link went quiet: no status within its timeout."""
-
-
-class SharedLink(LinkLost):
-    """A second driver or controller is on one of the link's channels."""
 
 
 def quantile_ms(values, q):

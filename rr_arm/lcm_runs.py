@@ -19,15 +19,13 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from rr_arm.control_run import ControlRun, StatusArrivals, round_trips
 from rr_arm.design import make_arm_kinematics, make_design
 from rr_arm.driver import AddArmDriver, check_fault_config, describe
 from rr_arm.errors import RrArmError
 from rr_arm.lcm_controller import AddLcmController
 from rr_arm.lcm_link import (
-    POLL_PERIOD,
-    PUBLISH_OFFSET,
     PythonLcmInterface,
-    SharedLink,
     check_lcm_config,
     checked_commands,
     checked_status,
@@ -35,143 +33,18 @@ from rr_arm.lcm_link import (
     make_lcm,
     quantile_ms,
     status_message,
-    to_utime,
     wait_for_status,
-    wall_clock,
 )
 from rr_arm.limits import MAX_PACED_SECONDS
+from rr_arm.link import POLL_PERIOD, SharedLink, to_utime, wall_clock
+from rr_arm.metric_format import metric_lines
 from rr_arm.results import SimulationResult
 from rr_arm.run import simulate
 from rr_arm.scenario import Scenario
 
-
-class StatusArrivals:
-    """Each distinct status that arrives: when, and the command it follows.
-
-    The status channel's CheckedChannel hands it each status it passes on
-    (``add``), as PythonLcmInterface hands them on (wall clock).
-    ``received`` maps each utime to its first arrival; ``followed`` lists
-    (arrival, position commanded) in order.
-    """
-
-    def __init__(self):
-        self.received, self.followed = {}, []
-
-    def add(self, message):
-        if message.utime not in self.received:
-            now = wall_clock()
-            self.received[message.utime] = now
-            self.followed.append((now, tuple(message.joint_position_commanded)))
-
-
 # The simulators run in slices of this long (s), between which the process
 # can be interrupted.
 SLICE = 0.05
-
-
-@dataclasses.dataclass
-class ControlRun:
-    """A run of the controller over LCM, as recorded.
-
-    Attributes:
-        result: the run as a SimulationResult, one row per control sample:
-            the measured tool signal as ``ee_position``, the measured joints,
-            the commands u.
-        status_time: when each row's status was made (the driver's utime, s
-            since the Unix epoch).
-        receive_time: when the controller received that status (wall, s).
-        send_time: when the row's command went out (wall, s).
-        round_trip: per row, from its command going out to the arrival of
-            the first status that shows the arm following it (s; nan for a
-            command no status showed, e.g. one dropped).
-        status_arrivals: each distinct status received after the one the
-            run started on (those sent while it planned are not read), in
-            order: [when it was made (s since the Unix epoch), when it
-            arrived (wall, s)].
-        statuses_expected: how many the driver should have sent over that
-            time, at its status period.
-        status_period: the driver's status period (s), as the scenario has it.
-        ended_by: None, or the LinkLost message that ended the run.
-        stopped_for: None, or why in a few words ("the status went stale").
-        refusal: what the status channel's check refused
-            (CheckedChannel.refusal), or None.
-        start_joint_positions: the measured joints it planned from.
-        cpu_share: the controller's CPU time over the run's wall-clock time
-            (1 is one core busy).
-        realtime: whether the run was paced in real time; if not, its
-            wall-clock times say nothing of latency.
-    """
-
-    result: object
-    status_time: np.ndarray
-    receive_time: np.ndarray
-    send_time: np.ndarray
-    round_trip: np.ndarray
-    status_arrivals: np.ndarray
-    statuses_expected: int
-    status_period: float
-    ended_by: str | None
-    start_joint_positions: np.ndarray
-    cpu_share: float = math.nan
-    realtime: bool = True
-    stopped_for: str | None = None
-    refusal: str | None = None
-
-    @property
-    def latency(self):
-        """Status received → the first command sent on it (s), one per status used.
-
-        A sample that reuses the status of the sample before (none newer had
-        come) is not counted again.
-        """
-        new = np.r_[True, np.diff(self.status_time) != 0]
-        return (self.send_time - self.receive_time)[new]
-
-    @property
-    def missed_periods(self):
-        """Commands sent more than 1.5 control periods after the one before: late by over T/2."""
-        period = self.result.controller.control_period
-        return int(np.sum(np.diff(self.send_time) > 1.5 * period))
-
-    @property
-    def lag(self):
-        """How much later than its schedule the run's last command went out (s; < 0: earlier)."""
-        if len(self.send_time) < 2:
-            return 0.0
-        return float(
-            (self.send_time[-1] - self.send_time[0]) - (self.result.time[-1] - self.result.time[0])
-        )
-
-    @property
-    def measurement_age(self):
-        """Status made → command sent, per row (s): how old each sample's measurement was."""
-        return self.send_time - self.status_time
-
-    @property
-    def statuses_lost(self):
-        """Statuses the driver should have sent that never arrived."""
-        return max(self.statuses_expected - len(self.status_arrivals), 0)
-
-    @property
-    def wall_start(self):
-        """The wall clock at the run's t = 0 (s since the Unix epoch)."""
-        return float(self.send_time[0] - self.result.time[0] - PUBLISH_OFFSET)
-
-    def to_csv(self, path):
-        """Writes ``simulate``'s CSV columns, then status_time, receive_time and send_time.
-
-        The three are wall-clock times less ``wall_start``: seconds on the
-        run's own time axis, to a microsecond.
-        """
-        start = self.wall_start
-        self.result.to_csv(
-            path,
-            extra={
-                "status_time": self.status_time - start,
-                "receive_time": self.receive_time - start,
-                "send_time": self.send_time - start,
-            },
-        )
 
 
 def check_control_scenario(scenario, *, realtime=True):
@@ -290,19 +163,8 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
         f"{lcm_url(config)}, planned from the measured joints "
         f"[{', '.join(f'{q:.4g}' for q in start)}]"
     )
-    builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
-    handles = AddLcmController(
-        builder=builder,
-        design=design,
-        lcm=lcm,
-        lcm_config=config,
-        initial_joint_positions=start,
-        status=status,
-        commands=commands,
-    )
-    diagram = builder.Build()
-    diagram.set_name("rr_arm_lcm_controller")
+    add = _controller(design, lcm, config, start, status=status, commands=commands)
+    diagram, handles = _process(lcm, add, name="rr_arm_lcm_controller")
     # The newest status, checked, into the subscriber before the run starts:
     # those passed on before it was made reached no one. What came while it
     # planned shows a second sender before it commands anything.
@@ -312,10 +174,57 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
         raise SharedLink(f"control: {conflict}; did not start commanding")
     status.pass_on_last()
     status.lcm.HandleSubscriptions(0)
+    return _run_controller(diagram, handles, scenario, design, arrivals, start, rate=1.0, say=say)
+
+
+def _process(lcm, add, *, name=None):
+    """One process's diagram: a PythonLcmInterface of ``lcm``, then ``add(builder)``'s systems.
+
+    Returns:
+        (the diagram, what ``add`` returned).
+    """
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
+    handles = add(builder)
+    diagram = builder.Build()
+    if name is not None:
+        diagram.set_name(name)
+    return diagram, handles
+
+
+def _driver(scenario, design, lcm, say):
+    """What adds the scenario's driver of ``design`` on ``lcm`` to a builder (_process)."""
+    return lambda builder: AddArmDriver(
+        builder=builder,
+        design=design,
+        lcm=lcm,
+        lcm_config=scenario.lcm,
+        faults=scenario.faults,
+        say=say,
+    )
+
+
+def _controller(design, lcm, config, start, *, status, commands=None):
+    """What adds the controller of ``design``, planned from ``start``, to a builder (_process)."""
+    return lambda builder: AddLcmController(
+        builder=builder,
+        design=design,
+        lcm=lcm,
+        lcm_config=config,
+        initial_joint_positions=start,
+        status=status,
+        commands=commands,
+    )
+
+
+def _run_controller(diagram, handles, scenario, design, arrivals, start, *, rate, say):
+    """Runs a controller's diagram at real-time ``rate`` (0: as fast as it can); its ControlRun."""
     simulator = Simulator(diagram)
-    pace = RealTime(simulator)
+    pace = RealTime(simulator, rate=rate)
     ending = _advance(simulator, handles, scenario, pace=pace, say=say)
-    return _control_run(design, handles, arrivals, start, ending)
+    recorder = handles.remote.recorder
+    rows = recorder.rows(recorder.GetMyContextFromRoot(simulator.get_context()))
+    return _control_run(design, handles, rows, arrivals, start, ending)
 
 
 class RealTime:
@@ -349,15 +258,14 @@ class RealTime:
         return f"{1e3 * abs(behind):.1f} ms {'behind' if behind >= 0 else 'ahead of'} real time"
 
 
-def _control_run(design, handles, arrivals, start, ending):
+def _control_run(design, handles, rows, arrivals, start, ending):
     """The ControlRun of a run: its recorder's rows, its arrivals, and how it ended (_advance)."""
-    rows, received = handles.recorder.rows, arrivals.received
+    received = arrivals.received
 
     def column(name):
         return np.array([row[name] for row in rows], dtype=float)
 
     times = column("time")
-    path = design.path
     status_time = column("status_time").ravel()
     receive_time = np.array([received.get(to_utime(s), math.nan) for s in status_time], dtype=float)
     # After the status the run started on: those sent while it planned are
@@ -368,30 +276,22 @@ def _control_run(design, handles, arrivals, start, ending):
     # The driver stamps its statuses a period apart: a gap is the ones lost.
     gaps = np.round(np.diff(utimes) * 1e-6 / period)
     expected = int(np.sum(gaps)) + 1 if utimes else 0
-    result = SimulationResult(
+    result = SimulationResult.from_design(
+        design,
         time=times,
         ee_position=column("measurement"),
         reference=column("reference"),
-        path=path.vector_values(times).T,
         joint_positions=column("joint_positions"),
         joint_velocity_commands=column("joint_velocity_command"),
-        goal=np.asarray(path.value(path.end_time())).ravel(),
-        path_duration=path.end_time(),
         num_steps=0,
-        num_derivative_evaluations=0,
-        synthesis_wall_time=design.synthesis_wall_time,
         simulation_wall_time=float(times[-1]) if len(times) else 0.0,
-        goal_convergence_rate=design.law.schedule.goal_rate(),
-        task=design.task,
-        joint_names=design.kinematics.joint_names,
-        controller=design.controller,
     )
     return ControlRun(
         result=result,
         status_time=status_time,
         receive_time=receive_time,
         send_time=column("send_time").ravel(),
-        round_trip=_round_trips(column("position_sent"), column("send_time").ravel(), arrivals),
+        round_trip=round_trips(column("position_sent"), column("send_time").ravel(), arrivals),
         status_arrivals=np.array(
             [[utime * 1e-6, received[utime]] for utime in utimes], dtype=float
         ).reshape(-1, 2),
@@ -426,38 +326,21 @@ def run_in_process(scenario, *, say=print, realtime=False):
     start = driven.initial_joint_positions
     design = make_design(planned_from(scenario, start))
     arrivals = StatusArrivals()
-    builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
-    AddArmDriver(
-        builder=builder,
-        design=driven,
-        lcm=lcm,
-        lcm_config=config,
-        faults=scenario.faults,
-        say=lambda text: say(f"driver: {text}"),
-    )
     n = design.kinematics.num_joints
-    handles = AddLcmController(
-        builder=builder,
-        design=design,
-        lcm=lcm,
-        lcm_config=config,
-        initial_joint_positions=start,
-        status=checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add),
-    )
-    diagram = builder.Build()
+    status = checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add)
+    driver = _driver(scenario, driven, lcm, lambda text: say(f"driver: {text}"))
+    controller = _controller(design, lcm, config, start, status=status)
+    diagram, (_, handles) = _process(lcm, lambda builder: (driver(builder), controller(builder)))
     # The driver has been up a moment when the controller starts: its first
     # status, as the controller's receiver would have it. It goes on the
     # checked bus itself, since the driver's clock, which will stamp the
     # statuses that follow, does not start until the simulation does.
     first = status_message(start, utime=to_utime(wall_clock()))
     arrivals.add(first)
-    handles.status.lcm.Publish(config.status_channel, first.encode())
-    handles.status.lcm.HandleSubscriptions(0)
-    simulator = Simulator(diagram)
-    pace = RealTime(simulator, rate=1.0 if realtime else 0.0)
-    ending = _advance(simulator, handles, scenario, pace=pace, say=say)
-    run = _control_run(design, handles, arrivals, start, ending)
+    status.lcm.Publish(config.status_channel, first.encode())
+    status.lcm.HandleSubscriptions(0)
+    rate = 1.0 if realtime else 0.0
+    run = _run_controller(diagram, handles, scenario, design, arrivals, start, rate=rate, say=say)
     return dataclasses.replace(run, realtime=realtime)
 
 
@@ -492,7 +375,8 @@ def _advance(simulator, handles, scenario, *, pace, say):
                     f"control: t = {now:.3f} s: {handles.watch.conflict()}; stopped commanding"
                 )
             else:
-                since = handles.stale.last_change(handles.stale.GetMyContextFromRoot(context))
+                stale = handles.remote.stale
+                since = stale.last_change(stale.GetMyContextFromRoot(context))
                 refused = handles.status.refusal
                 stopped_for = "the status went stale"
                 ended_by = (
@@ -505,19 +389,6 @@ def _advance(simulator, handles, scenario, *, pace, say):
             break
     cpu_share = (time.process_time() - cpu) / max(time.monotonic() - wall, 1e-9)
     return _Ending(ended_by, stopped_for, cpu_share)
-
-
-def _round_trips(sent, send_time, arrivals):
-    """For each command: from its sending to the first later status that follows it (s, or nan)."""
-    by_position = {}
-    for arrival, position in arrivals.followed:
-        by_position.setdefault(position, []).append(arrival)
-    trips = np.full(len(sent), math.nan)
-    for k, (position, sent_at) in enumerate(zip(sent, send_time, strict=True)):
-        later = [t for t in by_position.get(tuple(position), ()) if t > sent_at]
-        if later:
-            trips[k] = later[0] - sent_at
-    return trips
 
 
 def _quantiles(values):
@@ -536,14 +407,14 @@ def control_summary(run):
     outcome = f"stopped: {run.stopped_for}" if run.ended_by else result.outcome()
     lines = [
         f"control: {len(result.time)} control samples over {result.time[-1]:g} s; {outcome}",
-        f"  RMS error to path       {metrics['rms_error_to_path'] * 1e3:9.3f} mm",
-        f"  max error to path       {metrics['max_error_to_path'] * 1e3:9.3f} mm",
-        f"  final error             {metrics['final_error'] * 1e3:9.3f} mm"
-        if not run.ended_by
-        else f"  error to path, stopped  {1e3 * stopped_error:9.3f} mm",
+        *metric_lines(metrics, ("rms_error_to_path", "max_error_to_path")),
+        *(
+            metric_lines(metrics, ("final_error",))
+            if not run.ended_by
+            else [f"  error to path, stopped  {1e3 * stopped_error:9.3f} mm"]
+        ),
+        *metric_lines(metrics, ("max_orientation_error_to_path",)),
     ]
-    if "max_orientation_error_to_path" in metrics:
-        lines.append(f"  max orientation error   {metrics['max_orientation_error_to_path']:9.3f} °")
     statuses = (
         f"  statuses: {len(run.status_arrivals)} received, {run.statuses_lost} lost of "
         f"{run.statuses_expected}" + (f"; {run.refusal}" if run.refusal else "")
@@ -662,23 +533,14 @@ def run_driver(scenario, *, lcm=None, say=print, duration=None):
     check_fault_config(scenario.faults)
     design = make_design(scenario)
     lcm = lcm if lcm is not None else make_lcm(scenario.lcm)
-    builder = DiagramBuilder()
-    builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
     paced = []  # the RealTime, once the simulator starts: its lines say how late they come
 
     def say_when(text):
         say(f"driver: {text}" + (f", {paced[0].describe()}" if paced else ""))
 
-    driver = AddArmDriver(
-        builder=builder,
-        design=design,
-        lcm=lcm,
-        lcm_config=scenario.lcm,
-        faults=scenario.faults,
-        say=say_when,
+    diagram, driver = _process(
+        lcm, _driver(scenario, design, lcm, say_when), name="rr_arm_lcm_driver"
     )
-    diagram = builder.Build()
-    diagram.set_name("rr_arm_lcm_driver")
     say(describe(design, scenario.lcm, scenario.faults))
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -688,8 +550,9 @@ def run_driver(scenario, *, lcm=None, say=print, duration=None):
     while context.get_time() < end - 1e-9:
         simulator.AdvanceTo(min(context.get_time() + SLICE, end))
     wall = time.monotonic() - wall
+    hold = driver.remote.hold
     return DriverRun(
-        holds=driver.hold.holds,
+        holds=hold.holds(hold.GetMyContextFromRoot(context)),
         cpu_share=(time.process_time() - cpu) / max(wall, 1e-9),
         lag=paced[0].behind(),
         refusal=driver.commands.refusal,

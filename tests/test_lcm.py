@@ -35,8 +35,8 @@ from rr_arm import load_scenario, make_design, simulate
 from rr_arm.cli import main
 from rr_arm.design import make_arm_kinematics
 from rr_arm.driver import CommandHold, FaultConfig, FaultyLink
-from rr_arm.lcm_link import POLL_PERIOD, STAMP_TOLERANCE, OneSender
 from rr_arm.lcm_runs import loop_delay, planned_from, run_in_process
+from rr_arm.link import POLL_PERIOD, STAMP_TOLERANCE, OneSender
 
 SESSION = Path(__file__).with_name("lcm_session.py")
 NAMESPACE_SETUP = (
