@@ -7,7 +7,18 @@ class RrArmError(ValueError):
     The message is one line that names the offending field and, where there is
     one, the allowed range. The command-line interface prints it and exits with
     status 2.
+
+    Attributes:
+        field: the dotted scenario key that the error is about (e.g.
+            ``"controller.R"``); a tuple of keys for a combination that
+            none of them is refused for alone (e.g. a control period that
+            does not divide the knot period); None where the raiser names
+            no key. It is data beside the message, which stays as given.
     """
+
+    def __init__(self, *args, field=None):
+        super().__init__(*args)
+        self.field = field
 
 
 class SimulationError(RrArmError):

@@ -73,19 +73,22 @@ def check_sensor_config(config, *, control_period):
                 raise RrArmError(
                     f"sensor.{field_name}: needs controller.control_period (the measurement "
                     f"is sampled at the control rate), got {field_name} {value:g} with "
-                    f"control_period null"
+                    f"control_period null",
+                    field=(f"sensor.{field_name}", "controller.control_period"),
                 )
         return
     samples = config.delay / control_period
     if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
         raise RrArmError(
             f"sensor.delay: must be a whole multiple of controller.control_period "
-            f"({control_period:g} s), got {float(config.delay)!r} s = {samples:.6g} periods"
+            f"({control_period:g} s), got {float(config.delay)!r} s = {samples:.6g} periods",
+            field=("sensor.delay", "controller.control_period"),
         )
     if round(samples) > MAX_DELAY_SAMPLES:
         raise RrArmError(
             f"sensor.delay: {config.delay:g} s is {round(samples)} control periods; at most "
-            f"{MAX_DELAY_SAMPLES} are allowed"
+            f"{MAX_DELAY_SAMPLES} are allowed",
+            field=("sensor.delay", "controller.control_period"),
         )
 
 

@@ -440,7 +440,7 @@ def test_an_output_that_cannot_be_written_is_refused_before_any_work(
 
     for module, name in [
         (simulate, "simulate"),
-        (sweep, "sweep"),
+        (sweep, "run_plan"),
         (compare, "compare"),
         (rr_arm.bench, "run_benchmarks"),
         (reproduce, "reproduce"),
@@ -2003,7 +2003,7 @@ def test_every_command_that_takes_a_scenario_takes_trust_xacro():
 
 
 def test_trust_xacro_holds_for_the_run_and_no_longer(monkeypatch):
-    from rr_arm.model_files import TRUST_XACRO_VARIABLE
+    from rr_arm.model_xacro import TRUST_XACRO_VARIABLE
 
     monkeypatch.delenv(TRUST_XACRO_VARIABLE, raising=False)
     seen = []

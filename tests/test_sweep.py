@@ -51,9 +51,9 @@ def test_grid_expansion_and_seeded_sampling_are_deterministic():
 
 
 def sequential_metrics(case):
-    from rr_arm.sweep import _overrides_text
+    from rr_arm.sweep_plan import overrides_text
 
-    return simulate(load_scenario(base=BASE, text=_overrides_text(case))).metrics()
+    return simulate(load_scenario(base=BASE, text=overrides_text(case))).metrics()
 
 
 def test_results_equal_sequential_simulate_calls():
@@ -338,8 +338,9 @@ def test_a_resumed_sweep_reruns_a_case_whose_model_includes_an_edited_file(tmp_p
     assert calls == [(1, 1)]
 
 
-def test_the_files_a_model_includes_are_followed_as_drake_finds_them(tmp_path, monkeypatch):
-    from rr_arm.sweep import included_files
+def test_a_case_id_covers_every_file_drake_reads_for_the_model(tmp_path, monkeypatch):
+    from rr_arm.model_includes import files_read
+    from rr_arm.sweep_plan import model_digests
 
     model = _including_arm(tmp_path)
     folder = tmp_path / "parts_folder"
@@ -350,7 +351,7 @@ def test_the_files_a_model_includes_are_followed_as_drake_finds_them(tmp_path, m
     )
     # A model folder's files are from its folder; a relative <include>, from the working folder.
     (folder / "inner.sdf").write_text(
-        INCLUDING_SDF.format(name="missing.sdf").replace(
+        INCLUDING_SDF.format(name="parts.urdf").replace(
             "</model>", "  <include><uri>relative.sdf</uri></include>\n  </model>"
         )
     )
@@ -361,15 +362,99 @@ def test_the_files_a_model_includes_are_followed_as_drake_finds_them(tmp_path, m
             "</model>", f"  <include><uri>{folder.as_uri()}</uri></include>\n  </model>"
         )
     )
-    source = make_arm_model(
-        load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}").arm
-    ).source
-    found = included_files(source)
-    contents = dict(found)
-    assert contents["package://included_arm/parts.urdf"] == (tmp_path / "parts.urdf").read_bytes()
-    assert contents[folder.as_uri()] == (folder / "model.config").read_bytes()
-    assert contents["inner.sdf"] == (folder / "inner.sdf").read_bytes()
-    assert contents["relative.sdf"] == (tmp_path / "relative.sdf").read_bytes()
-    assert contents["package://included_arm/missing.sdf"] is None
-    # Each file once, though two files include parts.urdf.
-    assert len(found) == 5
+    base = load_scenario(name="spatial_3r", text=f"arm: {{model: {model}}}")
+    read = files_read(make_arm_model(base.arm).source)
+    expected = {
+        tmp_path / "parts.urdf",
+        folder / "model.config",
+        folder / "inner.sdf",
+        tmp_path / "relative.sdf",
+    }
+    assert set(map(str, read)) == set(map(str, expected))
+    # An edit of any of them, and only that, makes another case.
+    before = model_digests(base, {})
+    assert model_digests(base, {}) == before
+    for path in sorted(expected):
+        path.write_text(path.read_text() + "\n")
+        after = model_digests(base, {})
+        assert after != before, path
+        before = after
+
+
+def test_an_error_carries_its_field_beside_an_unchanged_message():
+    error = RrArmError("controller.R: must be positive definite", field="controller.R")
+    assert str(error) == "controller.R: must be positive definite"
+    assert error.field == "controller.R"
+    assert RrArmError("no field").field is None
+
+
+@pytest.mark.parametrize(
+    "field, refused",
+    [("controller.R", True), (("controller.R", "controller.Q"), False), (None, False)],
+)
+def test_a_grid_value_is_refused_by_the_field_its_error_is_about(monkeypatch, field, refused):
+    from rr_arm import sweep_plan
+
+    def load_scenario(**kwargs):
+        raise RrArmError("controller.R: does not fit controller.Q", field=field)
+
+    monkeypatch.setattr(sweep_plan, "load_scenario", load_scenario)
+    variations = Variations(grid={"controller.R": [1.0], "controller.Q": [1.0]})
+    sizes = dict.fromkeys(sweep_plan.MATRIX_KEYS, 2)
+    if not refused:
+        # About the other grid key too (by its field, or else by its message).
+        sweep_plan.check_case_values(BASE, variations, sizes=sizes)
+        return
+    with pytest.raises(RrArmError, match=r"sweep grid controller\.R = .*: controller\.R") as e:
+        sweep_plan.check_case_values(BASE, variations, sizes=sizes)
+    assert e.value.field == "controller.R"
+
+
+def test_a_command_line_sweep_checks_its_variations_and_values_once(tmp_path, monkeypatch):
+    from rr_arm import sweep_plan
+    from rr_arm.cli import main
+    from rr_arm.commands import sweep as sweep_command
+
+    sweep_module = importlib.import_module("rr_arm.sweep")
+    calls = []
+    for module, name in ((sweep_module, "check_variations"), (sweep_plan, "check_case_values")):
+        real = getattr(module, name)
+        monkeypatch.setattr(
+            module, name, lambda *a, real=real, name=name, **k: calls.append(name) or real(*a, **k)
+        )
+    monkeypatch.setattr(sweep_command, "default_executor", lambda workers=None: InlineExecutor())
+    status = main(
+        ["sweep", "--scenario-text", "simulation: {duration: 0.2}", "--grid", "controller.R=1"]
+    )
+    assert status == 0
+    assert calls == ["check_variations", "check_case_values"]
+
+
+def test_booleans_are_written_true_and_false_and_read_back_in_either_spelling(tmp_path):
+    base = load_scenario(text="simulation: {duration: 0.2}\ncontroller: {reference: continuous}")
+    variations = Variations(grid={"controller.feedforward": [True, False]})
+    results = tmp_path / "sweep.csv"
+    rows = sweep(base, variations, executor=InlineExecutor(), results=results)
+    assert [row["controller.feedforward"] for row in rows] == [True, False]
+    with open(results, newline="") as f:
+        written = list(csv.DictReader(f))
+    # Rows are written as cases finish, in any order; case 0 is the first grid value.
+    written.sort(key=lambda row: int(row["case"]))
+    assert [row["controller.feedforward"] for row in written] == ["true", "false"]
+
+    # A results file of an earlier version spelled them True and False.
+    from rr_arm.sweep_results import row_checksum
+
+    with open(results, newline="") as f:
+        header, *cells = list(csv.reader(f))
+    column = header.index("controller.feedforward")
+    with open(results, "w", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(header)
+        for row in cells:
+            row[column] = row[column].capitalize()
+            writer.writerow([*row[:-1], row_checksum(row[:-1])])
+    ran = []
+    again = sweep(base, variations, executor=InlineExecutor(), results=results, progress=ran.append)
+    assert ran == [], "every case was read back"
+    assert [row["controller.feedforward"] for row in again] == [True, False]

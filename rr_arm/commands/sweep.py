@@ -24,10 +24,9 @@ from rr_arm.sweep import (
     Uniform,
     UniformRelative,
     Variations,
-    check_sweep,
-    check_variations,
+    plan_sweep,
+    run_plan,
     summarize,
-    sweep,
 )
 
 
@@ -100,10 +99,9 @@ def run(args, outputs):
     variations = Variations(
         grid=_parse_grid(args.grid), random=_parse_random(args.random), samples=args.samples
     )
-    check_variations(variations)
     base = load(args, outputs)
     # Every check before the progress bar starts, so that no message mixes with it.
-    check_sweep(base, variations, seed=args.seed)
+    plan = plan_sweep(base, variations, seed=args.seed)
     client = None
     if args.scheduler:
         client = _dask_client(args.scheduler)
@@ -120,14 +118,8 @@ def run(args, outputs):
                 read_back = done
                 update.start(count, done)
 
-            rows = sweep(
-                base,
-                variations,
-                executor=executor,
-                seed=args.seed,
-                results=args.output,
-                progress=update,
-                started=started,
+            rows = run_plan(
+                plan, executor=executor, results=args.output, progress=update, started=started
             )
     except BaseException:
         # Ctrl-C or SIGTERM: end the workers now, not after their cases.
