@@ -108,9 +108,7 @@ def simulate_differential_ik(design):
     n = nominal.num_joints
     task = design.task
     parameters = DifferentialInverseKinematicsParameters(num_positions=n, num_velocities=n)
-    parameters.set_end_effector_velocity_flag(
-        [i in task.rotation_rows for i in range(3)] + [i in task.rows for i in range(3)]
-    )
+    parameters.set_end_effector_velocity_flag(task.velocity_flags)
     parameters.set_nominal_joint_position(nominal.home_joint_positions)
 
     builder = DiagramBuilder()
