@@ -26,6 +26,11 @@ class OutputError(RrArmError):
     def __init__(self, path, message):
         super().__init__(f"{path}: {message}")
         self.path = Path(path)
+        self.message = message
+
+    def __reduce__(self):
+        # As a sweep's worker sends it back: by the arguments it was made with.
+        return type(self), (self.path, self.message)
 
 
 def check_output_path(path, *, in_place=False):

@@ -84,7 +84,12 @@ def drawing_source(source):
             parent.remove(collision)
     for mesh in root.iter("mesh"):
         uri = mesh.find("uri")
-        name = uri.text.strip() if uri is not None else mesh.get("filename", "")
+        name = ((uri.text or "") if uri is not None else mesh.get("filename", "")).strip()
+        if not name:
+            raise RrArmError(
+                f"arm.model: {shown_text(source.name)} has a <mesh> that names no file "
+                f"(an empty uri or filename)"
+            )
         filename = _mesh_file(name, package_map=package_map, folder=folder, source=source)
         check_mesh(filename, roots=files.roots, source=source)
         checked.append(filename)

@@ -290,3 +290,29 @@ def test_a_plant_model_of_the_shipped_2r_starts_at_home_and_runs_as_the_2r():
     np.testing.assert_allclose(
         simulate(as_file).ee_position, simulate(shipped).ee_position, atol=1e-9
     )
+
+
+@pytest.mark.parametrize(
+    "mesh",
+    ['<mesh filename=""/>', '<mesh filename="  "/>'],
+)
+def test_a_mesh_that_names_no_file_is_one_line_when_drawn(tmp_path, mesh):
+    model = tmp_path / "empty_mesh.urdf"
+    model.write_text(
+        SPATIAL.replace(
+            '<geometry><sphere radius="0.02"/></geometry>', f"<geometry>{mesh}</geometry>"
+        )
+    )
+    page = tmp_path / "arm.html"
+    result = run_cli(
+        "animate",
+        "--scenario-name",
+        "spatial_3r",
+        "--scenario-text",
+        f"{{arm: {{model: {model}}}, simulation: {{duration: 0.3}}}}",
+        "--output",
+        str(page),
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "has a <mesh> that names no file" in result.stderr
+    assert not page.exists()

@@ -458,3 +458,18 @@ def test_booleans_are_written_true_and_false_and_read_back_in_either_spelling(tm
     again = sweep(base, variations, executor=InlineExecutor(), results=results, progress=ran.append)
     assert ran == [], "every case was read back"
     assert [row["controller.feedforward"] for row in again] == [True, False]
+
+
+def test_errors_come_back_from_a_worker_whole():
+    # A worker sends its exception back pickled: the same type, message, field and path.
+    import pickle
+
+    from rr_arm.files import OutputError
+
+    error = RrArmError("sensor.delay: must be a whole multiple", field=("sensor.delay", "x"))
+    back = pickle.loads(pickle.dumps(error))
+    assert type(back) is RrArmError and str(back) == str(error) and back.field == error.field
+    output = OutputError("/tmp/out.csv", "is a directory; give a file name")
+    back = pickle.loads(pickle.dumps(output))
+    assert type(back) is OutputError and str(back) == str(output)
+    assert back.path == output.path
