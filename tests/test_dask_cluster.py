@@ -31,6 +31,14 @@ def _wait_for(predicate, timeout, what):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def _scheduler_address(file):
+    """The address in a scheduler file, or None while it is missing or not yet whole."""
+    try:
+        return json.loads(file.read_text())["address"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
 @pytest.fixture
 def cluster(tmp_path):
     """A scheduler and two single-threaded workers on 127.0.0.1; yields (address, workers)."""
@@ -55,8 +63,9 @@ def cluster(tmp_path):
     )
     processes = [scheduler]
     try:
-        _wait_for(file.exists, 30, "the scheduler")
-        address = json.loads(file.read_text())["address"]
+        # The scheduler writes its file in place: it may be seen before it is whole.
+        _wait_for(lambda: _scheduler_address(file) is not None, 30, "the scheduler")
+        address = _scheduler_address(file)
         workers = [
             subprocess.Popen(
                 [
