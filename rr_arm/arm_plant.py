@@ -30,7 +30,7 @@ from rr_arm.model_messages import DrakeWarnings, model_error, show_model_warning
 from rr_arm.model_packages import make_package_map, resolve_url, use_package_map
 from rr_arm.model_reading import MODEL_SUFFIXES, read_bounded
 from rr_arm.model_xacro import expand_xacro
-from rr_arm.plant_source import duplicate_actuator, plant_source
+from rr_arm.plant_source import plant_source
 
 SUPPORTED_JOINT_TYPES = ("revolute", "prismatic")
 # The name of the tool frame that arm.end_effector_offset adds to the model.
@@ -160,15 +160,6 @@ def AddArm(*, plant, source, base_frame, model_name=None, messages=None, actuato
             other than one model, or has no such base frame.
     """
     check_model_xml(source)
-    duplicate = duplicate_actuator(source) if actuators else None
-    if duplicate is not None:
-        name, first, second = duplicate
-        raise RrArmError(
-            f"arm.model: {shown_text(source.name)} names the actuator {name!r} in two "
-            f"transmissions (lines {first} and {second}), and Drake's actuators need a name "
-            f"each; name each once, or remove the transmissions (a kinematic plant and a "
-            f"drawing take none, and plant: dynamic gives each joint one)"
-        )
     parsed = plant_source(source, actuators=actuators)
     parser = Parser(plant, model_name) if model_name else Parser(plant)
     use_package_map(parser.package_map(), source.package_map())

@@ -6,8 +6,9 @@ plant for kinematics or a drawing no ``<transmission>``. Its text keeps
 every element on its line of the model's file (``line_tree``, ``_written``),
 so that a line Drake cites is the user's (rr_arm.model_messages). The
 model's XML also says what Drake does not: the element at a line
-(``element_at``), an actuator named twice (``duplicate_actuator``), and the
-efforts its joints declare (``declared_efforts``).
+(``element_at``), an actuator named twice (refused by ``plant_source`` for a
+plant with actuators, at both lines), and the efforts its joints declare
+(``declared_efforts``).
 """
 
 import dataclasses
@@ -205,7 +206,8 @@ def plant_source(source, *, actuators=True):
     Kept per process by content and place.
 
     Raises:
-        RrArmError: the model's text does not parse.
+        RrArmError: the model's text does not parse, or, with ``actuators``,
+            two of its transmissions name one actuator.
     """
     key = (source.digest, source.origin, source.text is None, actuators)
     return _plant_sources.get(key, lambda: _plant_source(source, actuators=actuators))
@@ -213,6 +215,8 @@ def plant_source(source, *, actuators=True):
 
 def _plant_source(source, *, actuators):
     root, lines, changed = plant_tree(source, actuators=actuators)
+    if actuators:
+        _check_actuator_names(root, lines, source)
     if not changed:
         return source
     _absolute_meshes(root, mesh_folder(source))
@@ -241,23 +245,23 @@ def plant_tree(source, *, actuators):
     return root, lines, changed
 
 
-def duplicate_actuator(source):
-    """A URDF actuator name that two transmissions of the model give, and their lines; or None.
+def _check_actuator_names(root, lines, source):
+    """Raises unless each URDF actuator name is given by one transmission.
 
-    Drake refuses such a model's actuators (pybullet's xArm 6 names two
-    ``motor3``), without saying where.
-
-    Returns:
-        (name, first line, second line), or None.
+    Drake refuses a model whose transmissions name one actuator twice
+    (pybullet's xArm 6 names two ``motor3``), without saying where.
     """
-    root, lines = line_tree(model_text(source), name=source.name)
     seen = {}
     for actuator in root.findall("transmission/actuator"):
-        name = actuator.get("name")
+        name, line = actuator.get("name"), lines[actuator][0]
         if name in seen:
-            return name, seen[name], lines[actuator][0]
-        seen[name] = lines[actuator][0]
-    return None
+            raise RrArmError(
+                f"arm.model: {shown_text(source.name)} names the actuator {name!r} in two "
+                f"transmissions (lines {seen[name]} and {line}), and Drake's actuators need a "
+                f"name each; name each once, or remove the transmissions (a kinematic plant "
+                f"and a drawing take none, and plant: dynamic gives each joint one)"
+            )
+        seen[name] = line
 
 
 def declared_efforts(source):
