@@ -9,9 +9,6 @@ of the report is an ArmModel that knows more in closed form
 place that tells the two apart.
 
 How a model is read and added to a plant is rr_arm.arm_plant's.
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads ArmConfig's field types at run time.
 """
 
 import dataclasses
@@ -426,8 +423,13 @@ class ArmModel:
             path=path,
             knot_period=trajectory.knot_period,
             min_singular_value=self.config.min_singular_value,
+            analytic=self._analytic_joint_path(path, trajectory),
             design_path=design_path,
         )
+
+    def _analytic_joint_path(self, path, trajectory):
+        """A closed-form joint path along ``path``, checked, if the arm has one; None to solve."""
+        return None
 
     def simulated(self, *, plant_model=None, plant_link_lengths=None):
         """The simulated arm: this one, or ``plant_model``'s with the same joints.

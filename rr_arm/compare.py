@@ -21,7 +21,7 @@ from rr_arm.files import write_csv
 from rr_arm.gains import DESIGN_MODELS
 from rr_arm.kinematics import EndEffectorPosition
 from rr_arm.laws import LAWS
-from rr_arm.metric_format import Column, text_table
+from rr_arm.metric_format import text_table
 from rr_arm.reproduce import describe_matrix
 from rr_arm.results import SimulationResult
 from rr_arm.scenario import load_scenario
@@ -33,6 +33,16 @@ COMBINATIONS = tuple(LAWS)
 R_SCALES = (1.0, 0.1)
 # The path error is judged after this settling time (s).
 SETTLING_TIME = 0.5
+# The metrics of each row, after its labels and its outcome (COLUMNS).
+METRIC_COLUMNS = (
+    "rms_error_to_path",
+    "max_error_to_path_after_0.5s",
+    "final_error",
+    "control_effort",
+    "peak_joint_speed",
+    "synthesis_wall_time",
+    "simulation_wall_time",
+)
 COLUMNS = (
     "plant",
     "arm",
@@ -42,13 +52,7 @@ COLUMNS = (
     "feedforward",
     "synthesis",
     "outcome",
-    "rms_error_to_path",
-    "max_error_to_path_after_0.5s",
-    "final_error",
-    "control_effort",
-    "peak_joint_speed",
-    "synthesis_wall_time",
-    "simulation_wall_time",
+    *METRIC_COLUMNS,
 )
 # The columns a pose task's comparison adds (degrees).
 ORIENTATION_COLUMNS = ("max_orientation_error_to_path", "final_orientation_error")
@@ -265,33 +269,19 @@ def write_comparison(rows, path):
     write_csv(path, COLUMNS + extra, rows)
 
 
-# The comparison's text columns, (key, heading, width), and its numbers.
-TABLE_LABELS = (
-    ("plant", "plant", 9),
-    ("arm", "arm", 10),
-    ("R", "R", 6),
-    ("design_model", "design", 9),
-    ("reference", "reference", 10),
-    ("feedforward", "ff", 5),
-    ("synthesis", "synthesis", 21),
-)
-TABLE_NUMBERS = (
-    Column("rms_error_to_path", "RMS path", "(mm)", 1e3, 3, 9),
-    Column("max_error_to_path_after_0.5s", "max>0.5s", "(mm)", 1e3, 3, 9),
-    Column("final_error", "final", "(mm)", 1e3, 3, 8),
-    Column("control_effort", "effort", "rad²/s", 1.0, 3, 7),
-    Column("peak_joint_speed", "peak", "rad/s", 1.0, 3, 6),
-    Column("synthesis_wall_time", "synth", "(ms)", 1e3, 1, 7),
-    Column("simulation_wall_time", "sim", "(ms)", 1e3, 1, 7),
-)
-# A pose task's, after those (degrees).
-ORIENTATION_NUMBERS = (
-    Column("max_orientation_error_to_path", "max ang", "(°)", 1.0, 3, 8),
-    Column("final_orientation_error", "final ang", "(°)", 1.0, 3, 9),
-)
+# The comparison's text columns, {key: heading}, before its METRIC_COLUMNS.
+TABLE_LABELS = {
+    "plant": "plant",
+    "arm": "arm",
+    "R": "R",
+    "design_model": "design",
+    "reference": "reference",
+    "feedforward": "ff",
+    "synthesis": "synthesis",
+}
 
 
 def format_comparison(rows):
     """The comparison as a fixed-width table: errors in mm, times in ms."""
     pose = bool(rows) and ORIENTATION_COLUMNS[0] in rows[0]
-    return text_table(rows, TABLE_LABELS, TABLE_NUMBERS + (ORIENTATION_NUMBERS if pose else ()))
+    return text_table(rows, TABLE_LABELS, METRIC_COLUMNS + (ORIENTATION_COLUMNS if pose else ()))

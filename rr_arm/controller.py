@@ -15,9 +15,6 @@ applies a joint speed limit.
 Naming, across rr_arm: ``Add…`` adds to a DiagramBuilder and returns what it
 added; ``Make…`` returns a new system or diagram; plain snake_case names are
 functions on data (gains, paths, results).
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads ControllerConfig's field types at run time.
 """
 
 import dataclasses

@@ -33,9 +33,6 @@ while. A dropped or late status is not sent anew: the publisher, which
 publishes every status period, sends the last delivered message again,
 with its old utime, which a receiver sees as no news (Drake's
 IiwaStatusReceiver and rr_arm's controller read only what changed).
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads FaultConfig's field types at run time.
 """
 
 import dataclasses

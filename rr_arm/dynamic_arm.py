@@ -10,9 +10,6 @@ The plant is continuous (time_step = 0): the arm has no contact, so a discrete
 plant's strengths do not apply, and a continuous one is integrated by the same
 error-controlled RK3 as the rest of the loop, with no extra sampling delay in
 the inner loop.
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads DynamicsConfig's field types at run time.
 """
 
 import dataclasses

@@ -15,9 +15,6 @@ Everything LCM is here: the rest of the link (rr_arm.link, the driver's
 RemoteArm, the controller's RemoteController) speaks in ports named after
 the messages' fields, which the four Add…Input / Add…Output builders join
 to the wire. Another transport is a module like this one.
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads LcmConfig's field types at run time.
 """
 
 import dataclasses

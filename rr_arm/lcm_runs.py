@@ -10,6 +10,7 @@ what ``rr-arm control`` prints and plots of it.
 """
 
 import dataclasses
+import functools
 import math
 import time
 import typing
@@ -178,14 +179,14 @@ def run_control(scenario, *, lcm=None, say=print, lcm_log=None):
 
 
 def _process(lcm, add, *, name=None):
-    """One process's diagram: a PythonLcmInterface of ``lcm``, then ``add(builder)``'s systems.
+    """One process's diagram: a PythonLcmInterface of ``lcm``, then ``add(builder=…)``'s systems.
 
     Returns:
         (the diagram, what ``add`` returned).
     """
     builder = DiagramBuilder()
     builder.AddNamedSystem("lcm", PythonLcmInterface(lcm))
-    handles = add(builder)
+    handles = add(builder=builder)
     diagram = builder.Build()
     if name is not None:
         diagram.set_name(name)
@@ -194,8 +195,8 @@ def _process(lcm, add, *, name=None):
 
 def _driver(scenario, design, lcm, say):
     """What adds the scenario's driver of ``design`` on ``lcm`` to a builder (_process)."""
-    return lambda builder: AddArmDriver(
-        builder=builder,
+    return functools.partial(
+        AddArmDriver,
         design=design,
         lcm=lcm,
         lcm_config=scenario.lcm,
@@ -206,8 +207,8 @@ def _driver(scenario, design, lcm, say):
 
 def _controller(design, lcm, config, start, *, status, commands=None):
     """What adds the controller of ``design``, planned from ``start``, to a builder (_process)."""
-    return lambda builder: AddLcmController(
-        builder=builder,
+    return functools.partial(
+        AddLcmController,
         design=design,
         lcm=lcm,
         lcm_config=config,
@@ -330,7 +331,9 @@ def run_in_process(scenario, *, say=print, realtime=False):
     status = checked_status(lcm, config, num_joints=n, say=say, on_message=arrivals.add)
     driver = _driver(scenario, driven, lcm, lambda text: say(f"driver: {text}"))
     controller = _controller(design, lcm, config, start, status=status)
-    diagram, (_, handles) = _process(lcm, lambda builder: (driver(builder), controller(builder)))
+    diagram, (_, handles) = _process(
+        lcm, lambda builder: (driver(builder=builder), controller(builder=builder))
+    )
     # The driver has been up a moment when the controller starts: its first
     # status, as the controller's receiver would have it. It goes on the
     # checked bus itself, since the driver's clock, which will stamp the

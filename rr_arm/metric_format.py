@@ -15,11 +15,11 @@ class Column:
 
     Attributes:
         key: its key in the row.
-        heading: what a table's header or a line calls it.
-        unit: the unit it is shown in, as a table's units line writes it.
+        heading: what a line calls it.
+        unit: the unit it is shown in.
         scale: what the value is multiplied by to be in ``unit`` (1e3: m to mm).
         decimals: digits after the point.
-        width: the characters it takes in a fixed-width table or line; 0 for none.
+        short: what a table's header calls it (None: ``heading``).
     """
 
     key: str
@@ -27,73 +27,80 @@ class Column:
     unit: str = ""
     scale: float = 1.0
     decimals: int = 3
-    width: int = 0
+    short: str | None = None
 
     def format(self, row):
-        """The row's value of ``key``, scaled, at ``width`` and ``decimals``."""
-        return f"{row[self.key] * self.scale:{self.width or ''}.{self.decimals}f}"
+        """The row's value of ``key``, scaled, with ``decimals`` digits after the point."""
+        return f"{row[self.key] * self.scale:.{self.decimals}f}"
 
 
-# Each metric of SimulationResult.metrics() as a line of a run's report shows it.
-METRIC_LINES = {
+# Each metric of SimulationResult.metrics() as a run's report and its tables show it.
+METRICS = {
     column.key: column
     for column in (
-        Column("rms_error_to_reference", "RMS error to reference", "mm", 1e3, width=9),
-        Column("rms_error_to_path", "RMS error to path", "mm", 1e3, width=9),
-        Column("max_error_to_path", "max error to path", "mm", 1e3, width=9),
-        Column("final_error", "final error", "mm", 1e3, width=9),
-        Column("rms_orientation_error_to_path", "RMS orientation error", "°", width=9),
-        Column("max_orientation_error_to_path", "max orientation error", "°", width=9),
-        Column("final_orientation_error", "final orientation error", "°", width=9),
-        Column("peak_command_norm", "peak |u|", "rad/s", width=9),
-        Column("peak_joint_speed", "peak joint speed", "rad/s", width=9),
-        Column("control_effort", "control effort", "rad²/s", width=9),
+        Column("rms_error_to_reference", "RMS error to reference", "mm", 1e3, short="RMS knot"),
+        Column("rms_error_to_path", "RMS error to path", "mm", 1e3, short="RMS path"),
+        Column("max_error_to_path", "max error to path", "mm", 1e3, short="max path"),
+        Column(
+            "max_error_to_path_after_0.5s", "max error after 0.5 s", "mm", 1e3, short="max>0.5s"
+        ),
+        Column("final_error", "final error", "mm", 1e3, short="final"),
+        Column("rms_orientation_error_to_path", "RMS orientation error", "°", short="RMS ang"),
+        Column("max_orientation_error_to_path", "max orientation error", "°", short="max ang"),
+        Column("final_orientation_error", "final orientation error", "°", short="final ang"),
+        Column("peak_command_norm", "peak |u|", "rad/s"),
+        Column("peak_joint_speed", "peak joint speed", "rad/s", short="peak"),
+        Column("control_effort", "control effort", "rad²/s", short="effort"),
+        Column("synthesis_wall_time", "synthesis time", "ms", 1e3, 1, short="synth"),
+        Column("simulation_wall_time", "simulation time", "ms", 1e3, 1, short="sim"),
     )
 }
 
 
 def cell(column, row):
-    """The row's value of ``column`` as a Markdown table's cell (no padding)."""
-    return dataclasses.replace(column, width=0).format(row)
+    """The row's value of ``column`` as a Markdown table's cell."""
+    return column.format(row)
 
 
 def metric_lines(metrics, keys):
-    """One line per key of METRIC_LINES that ``metrics`` holds: ``  heading  value unit``."""
+    """One line per key of METRICS that ``metrics`` holds: ``  heading  value unit``."""
     return [
-        f"  {column.heading:<23} {column.format(metrics)} {column.unit}"
-        for column in (METRIC_LINES[key] for key in keys)
+        f"  {column.heading:<23} {column.format(metrics):>9} {column.unit}"
+        for column in (METRICS[key] for key in keys)
         if column.key in metrics
     ]
 
 
-def text_table(rows, labels, columns):
+def text_table(rows, labels, keys):
     """A fixed-width table: a header, a units line, and one line per row.
 
     Args:
-        rows: dicts holding the labels' and the columns' keys.
-        labels: (key, heading, width) of the text columns before the
-            numbers, left-aligned; a row's value is shown by ``shown``.
-        columns: the Columns of the numbers, right-aligned; the units line
-            puts each unit under its heading.
+        rows: dicts holding the labels' and the numbers' keys.
+        labels: {key: heading} of the text columns before the numbers,
+            left-aligned; a row's value is shown by ``shown``.
+        keys: the keys of METRICS shown after them, right-aligned under
+            their short headings, with each unit under its heading.
 
     Returns:
-        The table's lines joined by newlines.
+        The table's lines joined by newlines; each column as wide as its
+        widest entry.
     """
-    indent = sum(width + 1 for _, _, width in labels) - 1
-    header = " ".join(
-        [f"{heading:<{width}}" for _, heading, width in labels]
-        + [f"{column.heading:>{column.width}}" for column in columns]
-    )
-    units = " ".join([f"{'':<{indent}}"] + [f"{column.unit:>{column.width}}" for column in columns])
-    lines = [header, units]
-    for row in rows:
-        lines.append(
-            " ".join(
-                [f"{shown(row[key]):<{width}}" for key, _, width in labels]
-                + [column.format(row) for column in columns]
-            )
-        )
-    return "\n".join(lines)
+    numbers = [METRICS[key] for key in keys]
+    header = list(labels.values()) + [column.short or column.heading for column in numbers]
+    units = [""] * len(labels) + [f"({column.unit})" for column in numbers]
+    body = [
+        [shown(row[key]) for key in labels] + [column.format(row) for column in numbers]
+        for row in rows
+    ]
+    widths = [max(map(len, column)) for column in zip(header, units, *body, strict=True)]
+
+    def line(entries):
+        return " ".join(
+            f"{entry:<{width}}" if i < len(labels) else f"{entry:>{width}}"
+            for i, (entry, width) in enumerate(zip(entries, widths, strict=True))
+        ).rstrip()
+
+    return "\n".join(line(entries) for entries in [header, units, *body])
 
 
 def shown(value):

@@ -24,7 +24,6 @@ from rr_arm.arm import (
 )
 from rr_arm.arm_plant import text_source
 from rr_arm.errors import RrArmError
-from rr_arm.joint_path import solve_joint_path
 from rr_arm.kinematics import SymbolicKinematics
 from rr_arm.limits import MAX_LINK_LENGTH, MIN_LINK_LENGTH, shown
 from rr_arm.trajectory import PATH_CHECK_SPACING
@@ -120,13 +119,12 @@ class Planar2R(ArmModel):
         )
         return structure.with_values(self.link_lengths)
 
-    def solve_joint_path(self, *, path, trajectory, design_path=None):
+    def _analytic_joint_path(self, path, trajectory):
         """The analytic joint path, once the goal, the waypoints and the path are in the ring.
 
         Raises:
-            RrArmError: a goal or waypoint outside the ring, a path that
-                leaves it (naming the time and the point), or one that
-                leaves the joint limits or the singularity margin.
+            RrArmError: a goal or waypoint outside the ring, or a path that
+                leaves it (naming the time and the point).
         """
         analytic = AnalyticJointPath(
             path=path, link_lengths=self.link_lengths, home_bend=self.home_bend
@@ -142,13 +140,7 @@ class Planar2R(ArmModel):
                     f"{self.workspace.describe()}"
                 )
         check_path_in_workspace(path=path, workspace=self.workspace)
-        return solve_joint_path(
-            kinematics=self.kinematics(),
-            path=path,
-            knot_period=trajectory.knot_period,
-            min_singular_value=self.config.min_singular_value,
-            analytic=analytic,
-        )
+        return analytic
 
     def simulated(self, *, plant_model=None, plant_link_lengths=None):
         """The simulated arm: this 2R with ``plant_link_lengths``, or ``plant_model``'s arm."""

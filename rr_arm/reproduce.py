@@ -6,7 +6,7 @@ import numpy as np
 
 from rr_arm.design import make_design
 from rr_arm.files import OutputError, atomic_output, write_csv
-from rr_arm.metric_format import Column, text_table
+from rr_arm.metric_format import text_table
 from rr_arm.results import METRIC_NAMES
 from rr_arm.scenario import load_scenario
 from rr_arm.simulation import simulate_design
@@ -62,26 +62,21 @@ def metrics_rows(runs):
     return rows
 
 
-# The metrics table's text columns, (key, heading, width), and its numbers.
-TABLE_LABELS = (
-    ("run", "run", 21),
-    ("plant", "plant", 9),
-    ("R", "R", 6),
-    ("design_model", "design", 9),
-)
-TABLE_NUMBERS = (
-    Column("rms_error_to_reference", "RMS knot", "(mm)", 1e3, 2, 9),
-    Column("rms_error_to_path", "RMS path", "(mm)", 1e3, 2, 9),
-    Column("max_error_to_path", "max path", "(mm)", 1e3, 2, 9),
-    Column("final_error", "final", "(mm)", 1e3, 3, 8),
-    Column("peak_command_norm", "peak |u|", "(rad/s)", 1.0, 3, 9),
-    Column("control_effort", "effort", "(rad²/s)", 1.0, 3, 8),
+# The metrics table's text columns, {key: heading}, and its metrics.
+TABLE_LABELS = {"run": "run", "plant": "plant", "R": "R", "design_model": "design"}
+TABLE_METRICS = (
+    "rms_error_to_reference",
+    "rms_error_to_path",
+    "max_error_to_path",
+    "final_error",
+    "peak_command_norm",
+    "control_effort",
 )
 
 
 def format_metrics_table(rows):
     """The metrics as a fixed-width text table, errors in mm."""
-    return text_table(rows, TABLE_LABELS, TABLE_NUMBERS)
+    return text_table(rows, TABLE_LABELS, TABLE_METRICS)
 
 
 def save_figure(fig, path_stem):

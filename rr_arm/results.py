@@ -9,7 +9,6 @@ from rr_arm import outcomes
 from rr_arm.files import write_text_atomically
 from rr_arm.joint_checks import outside_limits, smallest_singular_values
 from rr_arm.margins import sampling_margins
-from rr_arm.outcomes import ORIENTATION_TOLERANCE, POSITION_TOLERANCE
 from rr_arm.task import TaskSpace
 
 # The keys of SimulationResult.metrics(), in the order tables show them.
@@ -246,31 +245,25 @@ class SimulationResult:
             "control_effort": float(np.trapezoid(u_squared, self.time)),
         } | self.task.angle_metrics(self.ee_position, self.path, self.goal)
 
-    def outcome(self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE):
-        """What happened, in a few words that a sweep counts: rr_arm.outcomes.outcome."""
-        return outcomes.outcome(
-            self, tolerance=tolerance, orientation_tolerance=orientation_tolerance
-        )
+    # The tolerances of each: ``tolerance`` (m) and ``orientation_tolerance``
+    # (degrees), by default rr_arm.outcomes's POSITION_TOLERANCE and
+    # ORIENTATION_TOLERANCE.
 
-    def event_note(
-        self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
-    ):
+    def outcome(self, **tolerances):
+        """What happened, in a few words that a sweep counts: rr_arm.outcomes.outcome."""
+        return outcomes.outcome(self, **tolerances)
+
+    def event_note(self, **tolerances):
         """None unless a run that converged met a singularity or a joint limit on the way."""
-        return outcomes.event_note(
-            self, tolerance=tolerance, orientation_tolerance=orientation_tolerance
-        )
+        return outcomes.event_note(self, **tolerances)
 
     def speed_note(self):
         """None unless a command exceeds a joint speed limit the model declares: one line then."""
         return outcomes.speed_note(self)
 
-    def convergence_note(
-        self, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
-    ):
+    def convergence_note(self, **tolerances):
         """None when the run converged, else one line on why not: rr_arm.outcomes."""
-        return outcomes.convergence_note(
-            self, tolerance=tolerance, orientation_tolerance=orientation_tolerance
-        )
+        return outcomes.convergence_note(self, **tolerances)
 
     def notes(self):
         """Every note on the run, each one line (rr_arm.outcomes.notes)."""

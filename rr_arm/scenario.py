@@ -3,8 +3,9 @@
 Loading checks what needs no model (schema, types, shapes, ranges) and is
 cheap; rr_arm.design.make_design builds the design once and checks the rest.
 
-This module must not use ``from __future__ import annotations``: yaml_load_typed
-reads the field types at run time.
+Neither this module nor any that defines a config of a Scenario may use
+``from __future__ import annotations``: yaml_load_typed reads the field types
+at run time (tests/test_scenario.py checks).
 """
 
 import copy

@@ -9,9 +9,6 @@ with x(t) = x(0) for t < 0. The Sensor is that chain in Drake's systems: a
 DiscreteTimeDelay of the tracked point and a RandomSource of the noise, both
 updated every T. It sits between the arm's tip kinematics and the
 controller; the controller's own sample at t_n reads it.
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads SensorConfig's field types at run time.
 """
 
 import dataclasses

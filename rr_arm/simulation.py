@@ -17,9 +17,6 @@ run is recorded from what it leaves:
   control sample;
 - the dynamic arm's torques, from Drake's InverseDynamicsController given
   the recorded state and command.
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads SimulationConfig's field types at run time.
 """
 
 import copy

@@ -23,6 +23,12 @@ from rr_arm.metric_format import Column, cell, shown
 RESULTS_TABLE = "results-table"
 PERFORMANCE_TABLE = "performance-table"
 LCM_FAULTS_TABLE = "lcm-faults-table"
+# The page that holds each table.
+PAGES = {
+    RESULTS_TABLE: "docs/results.md",
+    PERFORMANCE_TABLE: "docs/performance.md",
+    LCM_FAULTS_TABLE: "docs/lcm.md",
+}
 COMMANDS = {
     RESULTS_TABLE: "rr-arm compare --markdown docs/results.md",
     PERFORMANCE_TABLE: "rr-arm bench --json docs/benchmarks.json --markdown docs/performance.md",

@@ -10,9 +10,6 @@ the geodesic. Its *design path* ξ(t) is exact again: the positions, and the
 rotation the tool has turned through since the start (rad, world frame),
 whose rate is the reference's angular velocity. The gains are designed along
 ξ; the law tracks the path.
-
-This module must not use ``from __future__ import annotations``: the scenario
-loader reads TrajectoryConfig's field types at run time.
 """
 
 import dataclasses

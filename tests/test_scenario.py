@@ -1,4 +1,9 @@
+import dataclasses
+import inspect
 import math
+import re
+import sys
+import typing
 
 import numpy as np
 import pytest
@@ -233,3 +238,24 @@ def test_home_tip_on_the_outer_boundary_is_accepted():
     start = make_path(scenario.trajectory, start=nominal.forward([0.1, 0.1])).value(0.0).ravel()
     assert math.hypot(*start) == pytest.approx(math.sqrt(0.5 + 0.5 * math.cos(0.1)), rel=1e-14)
     assert make_arm_model(scenario.arm).workspace.contains(start)
+
+
+def _config_types(schema, found):
+    """Every config dataclass reachable from ``schema``'s field types."""
+    if dataclasses.is_dataclass(schema) and schema not in found:
+        found.add(schema)
+        for hint in typing.get_type_hints(schema).values():
+            _config_types(hint, found)
+    for argument in typing.get_args(schema):
+        _config_types(argument, found)
+    return found
+
+
+def test_no_config_module_postpones_its_annotations():
+    # yaml_load_typed reads each config's field types at run time: under
+    # `from __future__ import annotations` they would be strings.
+    modules = {sys.modules[schema.__module__] for schema in _config_types(Scenario, set())}
+    assert sys.modules["rr_arm.arm"] in modules and len(modules) >= 8
+    for module in modules:
+        source = inspect.getsource(module)
+        assert not re.search(r"^from __future__ import annotations", source, re.M), module

@@ -14,6 +14,7 @@ from rr_arm.commands.common import (
     Output,
     add_markdown_option,
     check_markdown,
+    markdown_output,
     progress,
     write_markdown,
 )
@@ -22,7 +23,7 @@ from rr_arm.tables import PERFORMANCE_TABLE, performance_markdown
 
 def add_options(parser):
     parser.add_argument("--json", metavar="out.json", help="also write the results as JSON")
-    add_markdown_option(parser, "docs/performance.md")
+    add_markdown_option(parser, PERFORMANCE_TABLE)
     parser.add_argument(
         "--repeats", type=int, default=9, help="timed runs per measurement (default 9)"
     )
@@ -70,9 +71,6 @@ def run(args, outputs):
 
 
 # The files and folders it writes, each named by one of its options.
-OUTPUTS = (
-    Output("--json", "file", names=("bench.json",)),
-    Output("--markdown", "file", names=("performance.md",)),
-)
+OUTPUTS = (Output("--json", "file", names=("bench.json",)), markdown_output(PERFORMANCE_TABLE))
 
 COMMAND = Command("bench", __doc__, add_options, run, OUTPUTS, takes_scenario=False)

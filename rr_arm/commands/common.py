@@ -383,13 +383,23 @@ class ProgressLines:
         print(self.line(), file=self._stream, flush=True)
 
 
-def add_markdown_option(parser, page):
-    """The --markdown option of a command that writes a generated table of ``page``."""
+def add_markdown_option(parser, table):
+    """The --markdown option of a command that writes the generated ``table`` of its page."""
+    from rr_arm.tables import PAGES
+
     parser.add_argument(
         "--markdown",
-        metavar=Path(page).name,
-        help=f"rewrite the generated table between its markers in this Markdown file ({page})",
+        metavar=Path(PAGES[table]).name,
+        help=f"rewrite the generated table between its markers in this Markdown file "
+        f"({PAGES[table]})",
     )
+
+
+def markdown_output(table):
+    """The Output that the --markdown option of ``table`` names (add_markdown_option)."""
+    from rr_arm.tables import PAGES
+
+    return Output("--markdown", "file", names=(Path(PAGES[table]).name,))
 
 
 def write_markdown(path, name, table):

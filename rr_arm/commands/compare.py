@@ -14,6 +14,7 @@ from rr_arm.commands.common import (
     add_markdown_option,
     check_markdown,
     design,
+    markdown_output,
     progress,
     write_markdown,
 )
@@ -23,7 +24,7 @@ from rr_arm.tables import RESULTS_TABLE, results_markdown
 
 def add_options(parser):
     parser.add_argument("--output", metavar="table.csv", help="CSV file to write")
-    add_markdown_option(parser, "docs/results.md")
+    add_markdown_option(parser, RESULTS_TABLE)
 
 
 def run(args, outputs):
@@ -33,16 +34,13 @@ def run(args, outputs):
     with progress("compare", "run", total=comparison_size(base)) as update:
         rows = compare(base, progress=update)
     print(format_comparison(rows))
+    write_markdown(args.markdown, RESULTS_TABLE, results_markdown(rows))
     if args.output is not None:
         write_comparison(rows, args.output)
         print(f"wrote {args.output} ({len(rows)} rows)")
-    write_markdown(args.markdown, RESULTS_TABLE, results_markdown(rows))
 
 
 # The files and folders it writes, each named by one of its options.
-OUTPUTS = (
-    Output("--output", "file", names=("table.csv",)),
-    Output("--markdown", "file", names=("results.md",)),
-)
+OUTPUTS = (Output("--output", "file", names=("table.csv",)), markdown_output(RESULTS_TABLE))
 
 COMMAND = Command("compare", __doc__, add_options, run, OUTPUTS)

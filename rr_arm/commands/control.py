@@ -24,6 +24,7 @@ from rr_arm.commands.common import (
     add_markdown_option,
     check_markdown,
     load,
+    markdown_output,
     write_markdown,
 )
 from rr_arm.lcm_link import LinkLost
@@ -47,7 +48,7 @@ def add_options(parser):
         action="store_true",
         help="run the scenario's driver in this process too, on memq:// and as fast as it can",
     )
-    add_markdown_option(parser, "docs/lcm.md")
+    add_markdown_option(parser, LCM_FAULTS_TABLE)
 
 
 @contextlib.contextmanager
@@ -119,6 +120,6 @@ COMMAND = Command(
         Output("--output", "file", names=("run.csv",)),
         Output("--lcm-log", "file", names=("run.lcmlog",)),
         Output("--figure", "file", names=("run.png",), suffixes=(".png", ".svg")),
-        Output("--markdown", "file", names=("lcm.md",)),
+        markdown_output(LCM_FAULTS_TABLE),
     ),
 )
