@@ -151,6 +151,16 @@ class DynamicArm:
     joint_velocities: object
     torques: object
 
+    def torque_bounds(self):
+        """The largest |τ_i| each joint receives (N·m, or N for a prismatic joint).
+
+        The smaller of ``torque_limits`` and the model's effort limit, which
+        Drake's plant clamps its actuation to in any case; inf where neither
+        is set.
+        """
+        bounds = np.asarray(self.plant.GetEffortUpperLimits(), dtype=float)
+        return bounds if self.torque_limits is None else np.minimum(bounds, self.torque_limits)
+
 
 def AddDynamicArm(*, builder, arm, simulated_arm, config, initial_joint_positions, desired):
     """Adds the arm with mass, torque-controlled to follow a desired joint state, to ``builder``.

@@ -51,6 +51,8 @@ METRICS = {
         Column("peak_command_norm", "peak |u|", "rad/s"),
         Column("peak_joint_speed", "peak joint speed", "rad/s", short="peak"),
         Column("control_effort", "control effort", "rad²/s", short="effort"),
+        Column("peak_joint_torque", "peak |τ|", "N·m", short="peak |τ|"),
+        Column("peak_torque_to_limit", "peak |τ| of its limit", "%", 100.0, 1, short="|τ|/limit"),
         Column("synthesis_wall_time", "synthesis time", "ms", 1e3, 1, short="synth"),
         Column("simulation_wall_time", "simulation time", "ms", 1e3, 1, short="sim"),
     )

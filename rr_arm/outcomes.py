@@ -127,6 +127,31 @@ def speed_note(result):
     )
 
 
+def torque_note(result):
+    """None unless a dynamic run's controller commanded more torque than a joint could receive.
+
+    One line then: how many joints were held at their torque limit, and the
+    first of them, when and by how much.
+    """
+    if result.commanded_joint_torques is None:
+        return None
+    limits = result.torque_limits
+    over = np.abs(result.commanded_joint_torques) > limits * (1 + 1e-9)
+    if not over.any():
+        return None
+    first_sample = np.flatnonzero(over.any(axis=1))[0]
+    first = np.flatnonzero(over[first_sample])[0]
+    peak = np.abs(result.commanded_joint_torques[:, first]).max()
+    name = result.joint_names[first] if result.joint_names else f"joint {first + 1}"
+    count = int(over.any(axis=0).sum())
+    joints = "1 joint was" if count == 1 else f"{count} joints were"
+    return (
+        f"{joints} held at the torque limit, {name} first at t = "
+        f"{result.time[first_sample]:.3g} s (commanded up to {peak:.3g} against "
+        f"{limits[first]:.3g} N·m: dynamics.torque_limits or the model's effort limit)"
+    )
+
+
 def convergence_note(
     result, *, tolerance=POSITION_TOLERANCE, orientation_tolerance=ORIENTATION_TOLERANCE
 ):
@@ -207,7 +232,7 @@ def notes(result):
     found = [convergence_note(result), result.margins and result.margins.note()]
     if found[0] and found[1] and found[1] in found[0]:
         found.pop()
-    found += [event_note(result), speed_note(result)]
+    found += [event_note(result), speed_note(result), torque_note(result)]
     return [note for note in found if note]
 
 

@@ -21,6 +21,8 @@ METRIC_NAMES = (
     "peak_joint_speed",
     "control_effort",
 )
+# The torque metrics a dynamic run adds (N·m, and a ratio to the limit).
+TORQUE_METRIC_NAMES = ("peak_joint_torque", "peak_torque_to_limit")
 # The orientation metrics a pose task's run adds (degrees).
 ORIENTATION_METRIC_NAMES = (
     "rms_orientation_error_to_path",
@@ -29,14 +31,19 @@ ORIENTATION_METRIC_NAMES = (
 )
 
 
-def csv_columns(task_coordinates=("x", "y"), num_joints=2):
-    """The CSV header: time, the tool's signal, with _ref and _path, θ_i, u_i.
+def csv_columns(task_coordinates=("x", "y"), num_joints=2, *, torques=False):
+    """The CSV header: time, the tool's signal, with _ref and _path, θ_i, u_i, and τ_i.
 
     The signal is the tracked positions (m, world frame) and, for a pose
     task, ``qw, qx, qy, qz``: the unit quaternion (w first) of the tool
     frame's orientation in the world (R_WT; the reference's for ``_ref`` and
     ``_path``). A quaternion and its negative are the same orientation; the
     tool's is written on the reference's hemisphere (a positive dot product).
+    ``theta<i>`` is joint i's position (rad, or m for a prismatic joint),
+    ``u<i>`` its commanded velocity (rad/s or m/s). With ``torques`` (a
+    dynamic run), ``tau<i>_cmd`` is the torque its controller commanded and
+    ``tau<i>`` the torque the plant received, within its torque limit (N·m,
+    or N for a prismatic joint).
     """
     task = (
         task_coordinates if isinstance(task_coordinates, TaskSpace) else TaskSpace(task_coordinates)
@@ -48,6 +55,8 @@ def csv_columns(task_coordinates=("x", "y"), num_joints=2):
         *task.columns("_path"),
         *(f"theta{i + 1}" for i in range(num_joints)),
         *(f"u{i + 1}" for i in range(num_joints)),
+        *(f"tau{i + 1}_cmd" for i in range(num_joints if torques else 0)),
+        *(f"tau{i + 1}" for i in range(num_joints if torques else 0)),
     )
 
 
@@ -82,8 +91,14 @@ class SimulationResult:
         measurement_times: a sampled controller's sample times t_n (s), or None.
         measurements: the measurements y_n it read then (m), one row per
             t_n, or None.
-        joint_torques: the dynamic arm's joint torques at the sample times
-            (N·m), after any torque limit, N×n; None on the kinematic plant.
+        joint_torques: the torques the dynamic arm's joints received at the
+            sample times (N·m, or N for a prismatic joint), within
+            ``torque_limits``, N×n; None on the kinematic plant.
+        commanded_joint_torques: the torques its controller commanded, N×n,
+            or None.
+        torque_limits: the largest torque each joint could receive: the
+            smaller of ``dynamics.torque_limits`` and the model's effort
+            limit (inf where neither), or None.
         joint_names: the simulated arm's joints, in order, or None.
         velocity_limits: the joint speed limits its model declares (inf where
             none), or None.
@@ -116,6 +131,8 @@ class SimulationResult:
     measurement_times: np.ndarray | None = None
     measurements: np.ndarray | None = None
     joint_torques: np.ndarray | None = None
+    commanded_joint_torques: np.ndarray | None = None
+    torque_limits: np.ndarray | None = None
     joint_names: tuple | None = None
     velocity_limits: np.ndarray | None = None
     margins: object = None
@@ -140,6 +157,8 @@ class SimulationResult:
         measurement_times=None,
         measurements=None,
         joint_torques=None,
+        commanded_joint_torques=None,
+        torque_limits=None,
         by_law=True,
     ):
         """The record of a run of ``design``, from the signals it logged.
@@ -165,7 +184,9 @@ class SimulationResult:
                 None for the design's own.
             measurement_times: a sampled controller's sample times t_n (s), or None.
             measurements: the measurements y_n read then, or None.
-            joint_torques: the dynamic arm's joint torques, or None.
+            joint_torques: the torques the dynamic arm's joints received, or None.
+            commanded_joint_torques: the torques its controller commanded, or None.
+            torque_limits: the largest torque each joint could receive, or None.
             by_law: whether the design's law made the commands; False for an
                 open-loop run (Drake's differential IK), whose record has no
                 goal rate, controller or margins.
@@ -202,6 +223,8 @@ class SimulationResult:
             measurement_times=measurement_times,
             measurements=measurements,
             joint_torques=joint_torques,
+            commanded_joint_torques=commanded_joint_torques,
+            torque_limits=torque_limits,
             joint_names=kinematics.joint_names,
             velocity_limits=kinematics.velocity_limits,
             margins=margins,
@@ -230,20 +253,40 @@ class SimulationResult:
         ORIENTATION_METRIC_NAMES, the angle |r| of the tracked rotation
         components (degrees): ``rms_orientation_error_to_path``,
         ``max_orientation_error_to_path`` and ``final_orientation_error``
-        (to the goal's orientation, at the last sample).
+        (to the goal's orientation, at the last sample). A dynamic run adds
+        ``peak_joint_torque``, the largest |τ_i| the joints received (N·m, or
+        N), and, where a joint has a torque limit, ``peak_torque_to_limit``:
+        the largest |τ_i| / limit_i (1 at the limit).
         """
         to_reference = self.task.distance(self.ee_position, self.reference)
         to_path = self.task.distance(self.ee_position, self.path)
         u_squared = np.sum(self.joint_velocity_commands**2, axis=1)
-        return {
-            "rms_error_to_reference": float(np.sqrt(np.mean(to_reference**2))),
-            "rms_error_to_path": float(np.sqrt(np.mean(to_path**2))),
-            "max_error_to_path": float(to_path.max()),
-            "final_error": float(self.task.distance(self.ee_position[-1], self.goal)),
-            "peak_command_norm": float(np.sqrt(u_squared.max())),
-            "peak_joint_speed": float(np.abs(self.joint_velocity_commands).max()),
-            "control_effort": float(np.trapezoid(u_squared, self.time)),
-        } | self.task.angle_metrics(self.ee_position, self.path, self.goal)
+        return (
+            {
+                "rms_error_to_reference": float(np.sqrt(np.mean(to_reference**2))),
+                "rms_error_to_path": float(np.sqrt(np.mean(to_path**2))),
+                "max_error_to_path": float(to_path.max()),
+                "final_error": float(self.task.distance(self.ee_position[-1], self.goal)),
+                "peak_command_norm": float(np.sqrt(u_squared.max())),
+                "peak_joint_speed": float(np.abs(self.joint_velocity_commands).max()),
+                "control_effort": float(np.trapezoid(u_squared, self.time)),
+            }
+            | self.task.angle_metrics(self.ee_position, self.path, self.goal)
+            | self._torque_metrics()
+        )
+
+    def _torque_metrics(self):
+        """A dynamic run's peak torque, and its peak against the torque limits where set."""
+        if self.joint_torques is None:
+            return {}
+        peaks = np.abs(self.joint_torques).max(axis=0)
+        metrics = {"peak_joint_torque": float(peaks.max())}
+        limited = np.isfinite(self.torque_limits)
+        if limited.any():
+            metrics["peak_torque_to_limit"] = float(
+                (peaks[limited] / self.torque_limits[limited]).max()
+            )
+        return metrics
 
     # The tolerances of each: ``tolerance`` (m) and ``orientation_tolerance``
     # (degrees), by default rr_arm.outcomes's POSITION_TOLERANCE and
@@ -260,6 +303,10 @@ class SimulationResult:
     def speed_note(self):
         """None unless a command exceeds a joint speed limit the model declares: one line then."""
         return outcomes.speed_note(self)
+
+    def torque_note(self):
+        """None unless the controller commanded more torque than a joint could receive."""
+        return outcomes.torque_note(self)
 
     def convergence_note(self, **tolerances):
         """None when the run converged, else one line on why not: rr_arm.outcomes."""
@@ -283,11 +330,17 @@ class SimulationResult:
                 self.path,
                 self.joint_positions,
                 self.joint_velocity_commands,
+                *(
+                    ()
+                    if self.joint_torques is None
+                    else (self.commanded_joint_torques, self.joint_torques)
+                ),
                 *extra.values(),
             ]
         )
         buffer = io.StringIO()
-        header = [*csv_columns(self.task, self.joint_positions.shape[1]), *extra]
+        torques = self.joint_torques is not None
+        header = [*csv_columns(self.task, self.joint_positions.shape[1], torques=torques), *extra]
         np.savetxt(buffer, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
         write_text_atomically(path, buffer.getvalue())
 

@@ -16,7 +16,9 @@ run is recorded from what it leaves:
   monitor reads from the controller's ``measurement`` port after each
   control sample;
 - the dynamic arm's torques, from Drake's InverseDynamicsController given
-  the recorded state and command.
+  the recorded state and command: those it commands, and those the plant
+  receives, within the torque limits and the model's effort limits
+  (DynamicArm.torque_bounds).
 """
 
 import copy
@@ -290,15 +292,17 @@ def simulate_closed_loop(closed_loop):
     if design.controller.max_joint_speed is not None:
         limit = joint_speed_limits(design.controller.max_joint_speed, commands.shape[1])
         commands = np.clip(commands, -limit, limit)
-    joint_torques = None
+    commanded_torques = joint_torques = torque_limits = None
     if closed_loop.dynamic is not None:
-        # The plant's state [θ, θ̇] and the desired state [θ_d, u] it was given.
-        joint_torques = inverse_dynamics_torques(
+        # The plant's state [θ, θ̇] and the desired state [θ_d, u] it was given;
+        # the plant receives the controller's torques within their bounds.
+        commanded_torques = inverse_dynamics_torques(
             closed_loop.dynamic.inverse_dynamics,
             estimated=continuous[closed_loop.plant_state_indices].T,
             desired=np.hstack([continuous[closed_loop.integrator_state_indices].T, commands]),
-            limits=closed_loop.dynamic.torque_limits,
         )
+        torque_limits = closed_loop.dynamic.torque_bounds()
+        joint_torques = np.clip(commanded_torques, -torque_limits, torque_limits)
     simulation_wall_time = time.perf_counter() - start
     return SimulationResult.from_design(
         design,
@@ -313,6 +317,8 @@ def simulate_closed_loop(closed_loop):
         measurement_times=None if measurements is None else measurements.times,
         measurements=None if measurements is None else measurements.values,
         joint_torques=joint_torques,
+        commanded_joint_torques=commanded_torques,
+        torque_limits=torque_limits,
     )
 
 

@@ -1,12 +1,28 @@
 """The TVLQR block composed into larger diagrams: a dynamic arm, and a user's own diagram."""
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from helpers import designed
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 
-from rr_arm import ArmConfig, MakeClosedLoop, load_scenario, make_design, simulate
+import rr_arm
+from rr_arm import (
+    AddClosedLoop,
+    ArmConfig,
+    MakeClosedLoop,
+    csv_columns,
+    load_scenario,
+    make_design,
+    simulate,
+    simulate_design,
+)
 from rr_arm.arm_models import make_arm_model
 from rr_arm.dynamic_arm import GRAVITY_IN_PLANE, GRAVITY_ORTHOGONAL, inverse_dynamics_gains
+from rr_arm.simulation import make_simulator
 
 DYNAMIC = "plant: dynamic"
 
@@ -129,7 +145,12 @@ def test_dynamic_plant_through_the_cli(tmp_path, capsys):
     text = f"{DYNAMIC}\nsimulation: {{duration: 1.0}}"
     assert main(["simulate", "--scenario-text", text, "--output", str(output)]) == 0
     header = output.read_text().splitlines()[0]
-    assert header == "time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2"
+    assert header == (
+        "time,x,y,x_ref,y_ref,x_path,y_path,theta1,theta2,u1,u2,tau1_cmd,tau2_cmd,tau1,tau2"
+    )
+    printed = capsys.readouterr().out
+    assert "tau1_cmd…tau2_cmd and tau1…tau2: joint1, joint2" in printed
+    assert re.search(r"peak \|τ\| +\d+\.\d{3} N·m\n  peak \|τ\| of its limit +\d+\.\d %", printed)
 
 
 @pytest.mark.parametrize(
@@ -147,3 +168,95 @@ def test_bad_dynamics_keys_are_refused(text, match):
 
     with pytest.raises(RrArmError, match=match):
         designed(text=text)
+
+
+def _logged_torques(design):
+    """The torques the dynamic arm's controller commands and its plant applies, logged by Drake.
+
+    The closed loop is built with two of Drake's loggers at the log period,
+    one on the inverse-dynamics controller's output, one on the plant's net
+    actuation (which clamps to the model's effort limits), and simulated as
+    rr_arm simulates it.
+    """
+    builder = DiagramBuilder()
+    closed_loop = AddClosedLoop(builder, design)
+    period = design.scenario.simulation.log_period
+    dynamic = closed_loop.dynamic
+    commanded = LogVectorOutput(dynamic.inverse_dynamics.get_output_port_control(), builder, period)
+    applied = LogVectorOutput(dynamic.plant.get_net_actuation_output_port(), builder, period)
+    diagram = builder.Build()
+    simulator = make_simulator(diagram, design.scenario.simulation.simulator)
+    simulator.AdvanceTo(design.scenario.simulation.duration)
+    context = simulator.get_context()
+    logs = [log.FindLog(context) for log in (commanded, applied)]
+    return logs[0].sample_times(), logs[0].data().T, logs[1].data().T
+
+
+def _away_from_knots(design, times, result_times):
+    """The result's samples at ``times`` more than a millisecond from a knot (a knot's sample
+    holds the new knot's command, which a logger at the same time has not yet seen)."""
+    knots = design.law.schedule.times
+    keep = np.abs(times[:, None] - knots[None, :]).min(axis=1) > 1e-3
+    return keep, np.searchsorted(result_times, times[keep] - 1e-9)
+
+
+@pytest.mark.parametrize("limit", ["torque_limits: [2.0, 2.0]", "effort"])
+def test_a_dynamic_run_records_the_torques_its_plant_commanded_and_received(limit, tmp_path):
+    text = f"plant: dynamic\ndynamics: {{{limit}}}"
+    if limit == "effort":
+        # The model itself limits each joint to 2 N·m, which the plant enforces.
+        model = (Path(rr_arm.__file__).parent / "models" / "rr_arm.urdf").read_text()
+        (tmp_path / "arm.urdf").write_text(model.replace('effort="50"', 'effort="2"'))
+        text = f"plant: dynamic\narm: {{model: {tmp_path / 'arm.urdf'}, home: [0.1, 0.1]}}"
+    design = make_design(load_scenario(name="report", text=text))
+    result = simulate_design(design)
+    times, commanded, applied = _logged_torques(design)
+    keep, rows = _away_from_knots(design, times, result.time)
+    np.testing.assert_allclose(result.time[rows], times[keep], atol=1e-9)
+    # Drake's own loggers, on a run whose steps end at each sample: equal
+    # within the integrator's accuracy.
+    np.testing.assert_allclose(result.commanded_joint_torques[rows], commanded[keep], atol=1e-4)
+    np.testing.assert_allclose(result.joint_torques[rows], applied[keep], atol=1e-4)
+    np.testing.assert_array_equal(result.torque_limits, [2.0, 2.0])
+    assert np.abs(commanded).max() > 2.5 and np.abs(applied).max() <= 2.0 + 1e-12
+    metrics = result.metrics()
+    assert metrics["peak_joint_torque"] == np.abs(result.joint_torques).max() == 2.0
+    assert metrics["peak_torque_to_limit"] == 1.0
+    over = np.abs(result.commanded_joint_torques) > 2.0 * (1 + 1e-9)
+    first = result.time[np.flatnonzero(over.any(axis=1))[0]]
+    note = result.torque_note()
+    assert note.startswith(
+        f"1 joint was held at the torque limit, joint1 first at t = {first:.3g} s"
+    )
+    assert note in result.notes()
+
+
+def test_a_run_within_its_torque_limits_says_how_close_it_came():
+    result = simulate(load_scenario(name="report", text=DYNAMIC))
+    peaks = np.abs(result.joint_torques).max(axis=0)
+    # rr_arm.urdf's effort limits, 50 N·m a joint, bound the torques.
+    np.testing.assert_array_equal(result.torque_limits, [50.0, 50.0])
+    np.testing.assert_array_equal(result.joint_torques, result.commanded_joint_torques)
+    metrics = result.metrics()
+    assert metrics["peak_joint_torque"] == peaks.max()
+    assert metrics["peak_torque_to_limit"] == pytest.approx(peaks.max() / 50.0, rel=1e-15)
+    assert result.torque_note() is None
+    kinematic = simulate(load_scenario(name="report"))
+    assert kinematic.joint_torques is kinematic.torque_limits is None
+    assert "peak_joint_torque" not in kinematic.metrics() and kinematic.torque_note() is None
+
+
+def test_a_dynamic_runs_csv_has_its_torques(tmp_path):
+    result = simulate(load_scenario(name="torque_limited"))
+    result.to_csv(tmp_path / "run.csv")
+    with open(tmp_path / "run.csv") as f:
+        header = f.readline().strip().split(",")
+    table = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)
+    assert header == list(csv_columns(("x", "y"), 2, torques=True))
+    assert header[-4:] == ["tau1_cmd", "tau2_cmd", "tau1", "tau2"]
+    np.testing.assert_allclose(table[:, -4:-2], result.commanded_joint_torques, rtol=1e-11)
+    np.testing.assert_allclose(table[:, -2:], result.joint_torques, rtol=1e-11)
+    kinematic = simulate(load_scenario(name="report"))
+    kinematic.to_csv(tmp_path / "kinematic.csv")
+    with open(tmp_path / "kinematic.csv") as f:
+        assert f.readline().strip().split(",") == list(csv_columns())

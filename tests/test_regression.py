@@ -41,8 +41,10 @@ def test_the_csv_is_what_it_was(run, tmp_path):
     path = tmp_path / "run.csv"
     simulate(load_scenario(name=name, text=text)).to_csv(path)
     now_header, *now_rows = path.read_text().splitlines()
-    assert now_header == header
-    now = np.array([row.split(",") for row in now_rows], dtype=float)
+    # A dynamic run's CSV has its torques after the columns it had.
+    torques = [f"tau{i}{suffix}" for suffix in ("_cmd", "") for i in (1, 2)] if text else []
+    assert now_header.split(",") == header.split(",") + torques
+    now = np.array([row.split(",") for row in now_rows], dtype=float)[:, : len(CSV_COLUMNS)]
     assert now.shape == before.shape
     np.testing.assert_allclose(now, before, rtol=0, atol=2e-6)
     # The held knots (x_ref, y_ref) and the path are the same numbers.

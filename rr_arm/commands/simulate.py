@@ -22,6 +22,8 @@ SHOWN_METRICS = (
     "max_orientation_error_to_path",
     "final_orientation_error",
     "peak_joint_speed",
+    "peak_joint_torque",
+    "peak_torque_to_limit",
 )
 
 
@@ -46,7 +48,10 @@ def run(args, outputs):
     )
     joints = result.joint_names or ()
     count = len(joints)
-    print(f"joints, as the CSV's theta1…theta{count} and u1…u{count}: {', '.join(joints)}")
+    columns = f"theta1…theta{count} and u1…u{count}"
+    if result.joint_torques is not None:
+        columns = f"theta1…theta{count}, u1…u{count}, tau1_cmd…tau{count}_cmd and tau1…tau{count}"
+    print(f"joints, as the CSV's {columns}: {', '.join(joints)}")
     for line in metric_lines(metrics, SHOWN_METRICS):
         print(line)
     for note in result.notes():
