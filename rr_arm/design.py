@@ -34,6 +34,7 @@ from rr_arm.controller import (
 from rr_arm.errors import RrArmError
 from rr_arm.laws import TrackingLaw, synthesize
 from rr_arm.limits import shown
+from rr_arm.retiming import Retiming, retime
 from rr_arm.scenario import Scenario, check_scenario, is_checked
 
 
@@ -42,7 +43,8 @@ class Design:
     """Everything a scenario's diagram is built from, made once by make_design.
 
     Attributes:
-        scenario: the Scenario it was made from, checked.
+        scenario: the Scenario it was made from, checked; with a retimed
+            path's durations when ``retiming`` slowed it.
         controller: ``scenario.controller`` with its implementation resolved
             (rr_arm.controller.resolved_implementation).
         geometry: the NominalGeometry (rr_arm.arm_models): the nominal arm,
@@ -52,6 +54,8 @@ class Design:
         law: the TrackingLaw.
         synthesis_wall_time: the seconds the law's synthesis took (when it
             was first made in this process).
+        retiming: how ``trajectory.retime`` timed the path (rr_arm.retiming),
+            or None; ``scenario`` then holds the retimed durations.
     """
 
     scenario: object
@@ -60,6 +64,7 @@ class Design:
     simulated_arm: ArmModel
     law: TrackingLaw
     synthesis_wall_time: float = 0.0
+    retiming: Retiming | None = None
 
     @property
     def arm(self):
@@ -171,6 +176,18 @@ def make_design(scenario, *, where="single run"):
     controller = dataclasses.replace(
         controller, max_joint_speed=_speed_limit(controller.max_joint_speed, arm.kinematics())
     )
+    retiming = None
+    if trajectory.retime:
+        retiming = retime(
+            geometry=geometry,
+            duration=trajectory.duration,
+            knot_period=trajectory.knot_period,
+            limits=controller.max_joint_speed,
+        )
+        if retiming.delay > 0.0:
+            scenario = _retimed(scenario, retiming)
+            trajectory = scenario.trajectory
+            geometry = nominal_geometry(scenario.arm, trajectory)
     key = (geometry.key, _law_key(controller))
     law = _laws.get(
         key,
@@ -186,7 +203,19 @@ def make_design(scenario, *, where="single run"):
     # Last, so that a refused design is one line with no warning before it.
     for model in (arm, simulated_arm):
         model.show_warnings(needs_inertias=scenario.plant == "dynamic")
-    return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key))
+    return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key), retiming)
+
+
+def _retimed(scenario, retiming):
+    """The scenario with its path retimed, and its simulation lengthened by the same time."""
+    simulation = scenario.simulation
+    return dataclasses.replace(
+        scenario,
+        trajectory=dataclasses.replace(scenario.trajectory, duration=retiming.retimed_duration),
+        simulation=dataclasses.replace(
+            simulation, duration=round(simulation.duration + retiming.delay, 12)
+        ),
+    )
 
 
 def _speed_limit(limit, kinematics):

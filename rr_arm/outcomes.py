@@ -187,8 +187,8 @@ def convergence_note(
     if _saturated(result):
         return (
             f"{why}: the joint speed limit (controller.max_joint_speed) held the "
-            f"command back, so the tip could not keep up; raise the limit or lengthen "
-            f"trajectory.duration"
+            f"command back, so the tip could not keep up; raise the limit, lengthen "
+            f"trajectory.duration or set trajectory.retime: true"
         )
     if result.goal_convergence_rate is None or hold <= 0.0:
         return f"{why}: the simulation ends before the path does; lengthen simulation.duration"
@@ -233,7 +233,35 @@ def notes(result):
     if found[0] and found[1] and found[1] in found[0]:
         found.pop()
     found += [event_note(result), speed_note(result), torque_note(result)]
+    if found[0] is None:
+        found.append(saturation_note(result))
+    found.append(result.retiming and result.retiming.note())
     return [note for note in found if note]
+
+
+def saturation_note(result):
+    """None unless the joint speed limit held a command at its bound: one line then.
+
+    Which joint first, when, and how far the tool left its path; unless
+    the path was retimed, the advice to retime it, which keeps the tool on
+    its path and arrives late instead.
+    """
+    if not _saturated(result):
+        return None
+    limits = np.broadcast_to(
+        np.asarray(result.controller.max_joint_speed, dtype=float),
+        result.joint_positions.shape[1:],
+    )
+    held = np.abs(result.joint_velocity_commands) >= limits * (1 - 1e-9)
+    sample = np.flatnonzero(held.any(axis=1))[0]
+    joint = np.flatnonzero(held[sample])[0]
+    name = result.joint_names[joint] if result.joint_names else f"joint {joint + 1}"
+    off = result.task.distance(result.ee_position, result.path).max()
+    advice = "; trajectory.retime: true slows the path instead" if result.retiming is None else ""
+    return (
+        f"the joint speed limit held {name} at {limits[joint]:.3g} from t = "
+        f"{result.time[sample]:.3g} s; the tool left its path by up to {off * 1e3:.3g} mm{advice}"
+    )
 
 
 def _saturated(result):

@@ -112,6 +112,8 @@ class SimulationResult:
             None.
         limits_time: the first sample time at which a joint was outside its
             limits, or None.
+        retiming: how ``trajectory.retime`` timed the path (rr_arm.retiming),
+            or None.
     """
 
     time: np.ndarray
@@ -139,6 +141,7 @@ class SimulationResult:
     controller: object = None
     singular_time: float | None = None
     limits_time: float | None = None
+    retiming: object = None
 
     @classmethod
     def from_design(
@@ -231,6 +234,7 @@ class SimulationResult:
             controller=controller if by_law else None,
             singular_time=singular_time,
             limits_time=limits_time,
+            retiming=design.retiming,
         )
 
     @property

@@ -52,6 +52,12 @@ class TrajectoryConfig:
     duration: float = 5.0
     # The time between knots (s); must divide duration.
     knot_period: float = 0.1
+    # Whether to slow the whole path by one factor, to a whole number of knot
+    # periods, until its nominal joint speeds lie within
+    # controller.max_joint_speed: the tool then stays on its path and
+    # arrives late, and the run says by how much (rr_arm.retiming).
+    # simulation.duration grows by the same time.
+    retime: bool = False
 
 
 def check_timing(duration, knot_period, *, names=("trajectory.duration", "trajectory.knot_period")):

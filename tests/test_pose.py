@@ -574,7 +574,7 @@ OFF_ORIENTATION = (
 
 def test_a_pose_run_off_its_goal_orientation_has_not_converged_and_its_sweep_row_agrees():
     from rr_arm.executors import InlineExecutor
-    from rr_arm.results import ORIENTATION_TOLERANCE, POSITION_TOLERANCE
+    from rr_arm.outcomes import ORIENTATION_TOLERANCE, POSITION_TOLERANCE
     from rr_arm.sweep import Variations, sweep
 
     base = load_scenario(name="redundant_7r_pose", text=OFF_ORIENTATION)
