@@ -31,6 +31,7 @@ from rr_arm.controller import (
     check_max_joint_speed,
     resolved_implementation,
 )
+from rr_arm.dynamic_arm import gravity
 from rr_arm.errors import RrArmError
 from rr_arm.laws import TrackingLaw, synthesize
 from rr_arm.limits import shown
@@ -182,7 +183,8 @@ def make_design(scenario, *, where="single run"):
             geometry=geometry,
             duration=trajectory.duration,
             knot_period=trajectory.knot_period,
-            limits=controller.max_joint_speed,
+            speed_limits=controller.max_joint_speed,
+            torque=_torque_bounds(scenario, arm),
         )
         if retiming.delay > 0.0:
             scenario = _retimed(scenario, retiming)
@@ -204,6 +206,21 @@ def make_design(scenario, *, where="single run"):
     for model in (arm, simulated_arm):
         model.show_warnings(needs_inertias=scenario.plant == "dynamic")
     return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key), retiming)
+
+
+def _torque_bounds(scenario, arm):
+    """(the nominal arm's dynamic plant, its torque limits) on the dynamic plant, else None.
+
+    Each limit is the smaller of ``dynamics.torque_limits`` and the model's
+    effort limit (inf where neither), as the simulated arm's torques are
+    bounded (rr_arm.dynamic_arm.DynamicArm.torque_bounds).
+    """
+    if scenario.plant != "dynamic":
+        return None
+    plant = arm.dynamic_plant(gravity=gravity(scenario.dynamics))
+    bounds = np.asarray(plant.GetEffortUpperLimits(), dtype=float)
+    limits = arm.torque_limits(scenario.dynamics.torque_limits, plant)
+    return plant, bounds if limits is None else np.minimum(bounds, limits)
 
 
 def _retimed(scenario, retiming):

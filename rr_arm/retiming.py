@@ -10,6 +10,14 @@ factor c is followed within the limits when it takes c times as long: the
 tool stays on its line and arrives late, where a command saturated joint by
 joint (the controller's Saturation) would bend the tool off it.
 
+On the dynamic plant the nominal torques obey the same law in part: the
+joint accelerations scale as 1/c² and C(θ, θ̇)θ̇ is quadratic in θ̇, so
+τ(c) = (M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇)/c² − τ_g(θ̄), whose gravity part does not
+shrink. Each joint's torque limit (``dynamics.torque_limits`` or the
+model's effort limit, the smaller) then bounds 1/c² at every point of the
+path in closed form, and the path takes the larger of the two factors. A
+path whose gravity torque alone exceeds a limit cannot be timed to it.
+
 ``trajectory.retime: true`` asks for this; rr_arm.design.make_design applies
 it, rounding the new duration up to a whole number of knot periods, and
 lengthens ``simulation.duration`` by the same time, so that the arm has as
@@ -24,6 +32,7 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.multibody.tree import MultibodyForces
 
 from rr_arm.errors import RrArmError
 from rr_arm.gains import NominalJointVelocity
@@ -32,23 +41,28 @@ from rr_arm.trajectory import check_times, knot_times
 
 @dataclasses.dataclass(frozen=True)
 class Retiming:
-    """How a path was timed to its joints' speed limits.
+    """How a path was timed to its joints' limits.
 
     Attributes:
         duration: the duration the scenario asked for (s).
         retimed_duration: the path's duration once retimed (s): a whole
             number of knot periods, ``duration`` itself when the path was
             within its limits.
-        joint: the joint whose nominal speed set the factor.
-        peak_speed: its largest nominal speed at ``duration`` (rad/s, or m/s).
-        limit: its speed limit (rad/s, or m/s).
+        joint: the joint whose limit set the factor.
+        limit_name: which of its limits: "speed limit" or "torque limit".
+        peak: that joint's largest nominal speed or torque at ``duration``
+            (rad/s or m/s; N·m or N).
+        limit: the limit (same units).
+        unit: their unit, as a note writes it.
     """
 
     duration: float
     retimed_duration: float
     joint: str
-    peak_speed: float
+    limit_name: str
+    peak: float
     limit: float
+    unit: str = ""
 
     @property
     def delay(self):
@@ -59,33 +73,88 @@ class Retiming:
         """None unless the path was slowed: one line then, on how much and why."""
         if self.delay <= 0.0:
             return None
+        unit = f" {self.unit}" if self.unit else ""
         return (
             f"retimed: the path takes {self.retimed_duration:.4g} s instead of "
             f"{self.duration:.4g} s and reaches the goal {self.delay:.4g} s late, so that "
-            f"{self.joint} keeps within its speed limit of {self.limit:.3g} (its nominal "
-            f"peak was {self.peak_speed:.3g}, {self.peak_speed / self.limit:.3g}×)"
+            f"{self.joint} keeps within its {self.limit_name} of {self.limit:.3g}{unit} (its "
+            f"nominal peak was {self.peak:.3g}{unit})"
         )
 
 
-def peak_joint_speeds(*, design_path, kinematics, joint_path, knot_period):
+def _grid(duration, knot_period):
+    return check_times(
+        duration=duration, knots=knot_times(duration=duration, knot_period=knot_period)
+    )
+
+
+def nominal_joint_velocity(*, geometry, knot_period):
+    """θ̄̇(t), the nominal joint velocity J⁺ξ̇ as a spline (rr_arm.gains.NominalJointVelocity)."""
+    return NominalJointVelocity(
+        path=geometry.design_path,
+        kinematics=geometry.arm.kinematics(),
+        joint_path=geometry.joint_path,
+    ).spline(knot_period)
+
+
+def peak_joint_speeds(*, geometry, knot_period):
     """Each joint's largest nominal speed |θ̄̇_i| along the path (rad/s, or m/s).
 
     Over the path check's grid (every millisecond and every knot,
-    rr_arm.trajectory.check_times), of the nominal joint velocity J⁺ξ̇
-    (rr_arm.gains.NominalJointVelocity).
+    rr_arm.trajectory.check_times).
     """
-    duration = design_path.end_time()
-    times = check_times(
-        duration=duration, knots=knot_times(duration=duration, knot_period=knot_period)
-    )
-    velocity = NominalJointVelocity(
-        path=design_path, kinematics=kinematics, joint_path=joint_path
-    ).spline(knot_period)
+    times = _grid(geometry.design_path.end_time(), knot_period)
+    velocity = nominal_joint_velocity(geometry=geometry, knot_period=knot_period)
     return np.abs(velocity.vector_values(times)).max(axis=1)
 
 
-def retime(*, geometry, duration, knot_period, limits):
-    """The Retiming of a NominalGeometry's path to per-joint speed ``limits``.
+def nominal_torque_terms(*, plant, geometry, knot_period):
+    """The nominal torques' two parts along the path's check grid, each N×n (N·m, or N).
+
+    M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇ (Drake's CalcInverseDynamics with no applied
+    force) and the gravity torque τ_g(θ̄) (CalcGravityGeneralizedForces) of
+    ``plant``, the nominal arm's dynamic plant; the nominal torque is the
+    first minus the second.
+    """
+    times = _grid(geometry.design_path.end_time(), knot_period)
+    velocity = nominal_joint_velocity(geometry=geometry, knot_period=knot_period)
+    positions = geometry.joint_path.values(times)
+    velocities = velocity.vector_values(times).T
+    accelerations = velocity.derivative(1).vector_values(times).T
+    context = plant.CreateDefaultContext()
+    forces = MultibodyForces(plant)
+    dynamic, gravity = np.empty_like(positions), np.empty_like(positions)
+    for i in range(len(times)):
+        plant.SetPositions(context, positions[i])
+        plant.SetVelocities(context, velocities[i])
+        dynamic[i] = plant.CalcInverseDynamics(context, accelerations[i], forces)
+        gravity[i] = plant.CalcGravityGeneralizedForces(context)
+    return dynamic, gravity
+
+
+def _torque_factor(dynamic, gravity, limits, names):
+    """The least stretch c ≥ 1 with |dynamic/c² − gravity| ≤ limits everywhere, and its joint."""
+    if (np.abs(gravity) > limits).any():
+        sample, joint = np.argwhere(np.abs(gravity) > limits)[0]
+        raise RrArmError(
+            f"trajectory.retime: {names[joint]} needs {abs(gravity[sample, joint]):.3g} N·m "
+            f"against gravity alone on the path, above its torque limit of "
+            f"{limits[joint]:.3g} N·m; no timing keeps it within",
+            field="trajectory.retime",
+        )
+    # With s = 1/c²: s·dynamic − gravity ≤ L where dynamic > 0, ≥ −L where < 0.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(
+            dynamic > 0.0,
+            (limits + gravity) / dynamic,
+            np.where(dynamic < 0.0, (limits - gravity) / -dynamic, np.inf),
+        )
+    sample, joint = np.unravel_index(np.argmin(bound), bound.shape)
+    return 1.0 / math.sqrt(min(1.0, bound[sample, joint])), int(joint)
+
+
+def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
+    """The Retiming of a NominalGeometry's path to per-joint speed and torque limits.
 
     Args:
         geometry: the rr_arm.arm_models.NominalGeometry along the path as
@@ -93,27 +162,42 @@ def retime(*, geometry, duration, knot_period, limits):
         duration: that path's duration (s).
         knot_period: the knot period h (s), of which the new duration is a
             whole number.
-        limits: one speed limit per joint (rad/s, or m/s).
+        speed_limits: one speed limit per joint (rad/s, or m/s), or None.
+        torque: (plant, limits) on the dynamic plant: the nominal arm's
+            dynamic plant and one torque limit per joint (inf for none);
+            None on the kinematic plant.
 
     Raises:
-        RrArmError: naming trajectory.retime, when there are no limits.
+        RrArmError: naming trajectory.retime, when there are no limits, or
+            when gravity alone needs more than a torque limit.
     """
-    if limits is None:
+    kinematics = geometry.arm.kinematics()
+    names = kinematics.joint_names
+    limited = torque is not None and np.isfinite(torque[1]).any()
+    if speed_limits is None and not limited:
         raise RrArmError(
             "trajectory.retime: needs controller.max_joint_speed (numbers, or urdf for the "
-            "model's velocity limits), the speeds it times the path to",
+            "model's velocity limits) or, on the dynamic plant, torque limits, the limits it "
+            "times the path to",
             field="trajectory.retime",
         )
-    kinematics = geometry.arm.kinematics()
-    limits = np.broadcast_to(np.asarray(limits, dtype=float), (kinematics.num_joints,))
-    peaks = peak_joint_speeds(
-        design_path=geometry.design_path,
-        kinematics=kinematics,
-        joint_path=geometry.joint_path,
-        knot_period=knot_period,
-    )
-    worst = int(np.argmax(peaks / limits))
-    factor = peaks[worst] / limits[worst]
+    candidates = []  # (factor, joint, limit name, peak, limit, unit)
+    if speed_limits is not None:
+        limits = np.broadcast_to(np.asarray(speed_limits, dtype=float), (kinematics.num_joints,))
+        peaks = peak_joint_speeds(geometry=geometry, knot_period=knot_period)
+        joint = int(np.argmax(peaks / limits))
+        candidates.append(
+            (peaks[joint] / limits[joint], joint, "speed limit", peaks[joint], limits[joint], "")
+        )
+    if limited:
+        plant, limits = torque
+        dynamic, gravity = nominal_torque_terms(
+            plant=plant, geometry=geometry, knot_period=knot_period
+        )
+        factor, joint = _torque_factor(dynamic, gravity, np.asarray(limits, dtype=float), names)
+        peak = np.abs(dynamic - gravity)[:, joint].max()
+        candidates.append((factor, joint, "torque limit", peak, limits[joint], "N·m"))
+    factor, joint, limit_name, peak, limit, unit = max(candidates, key=lambda c: c[0])
     retimed = duration
     if factor > 1.0:
         # The least whole number of knot periods at least factor · duration.
@@ -121,7 +205,9 @@ def retime(*, geometry, duration, knot_period, limits):
     return Retiming(
         duration=duration,
         retimed_duration=retimed,
-        joint=kinematics.joint_names[worst],
-        peak_speed=float(peaks[worst]),
-        limit=float(limits[worst]),
+        joint=names[joint],
+        limit_name=limit_name,
+        peak=float(peak),
+        limit=float(limit),
+        unit=unit,
     )

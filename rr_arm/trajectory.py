@@ -54,7 +54,8 @@ class TrajectoryConfig:
     knot_period: float = 0.1
     # Whether to slow the whole path by one factor, to a whole number of knot
     # periods, until its nominal joint speeds lie within
-    # controller.max_joint_speed: the tool then stays on its path and
+    # controller.max_joint_speed and, on the dynamic plant, its nominal
+    # torques within the torque limits: the tool then stays on its path and
     # arrives late, and the run says by how much (rr_arm.retiming).
     # simulation.duration grows by the same time.
     retime: bool = False

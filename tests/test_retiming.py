@@ -1,9 +1,11 @@
-"""Paths timed to the joints' speed limits: slowed by one factor, on the same path."""
+"""Paths timed to the joints' speed and torque limits: slowed by one factor, on the same path."""
 
 import numpy as np
 import pytest
 
 from rr_arm import RrArmError, load_scenario, make_design, simulate_design
+from rr_arm.dynamic_arm import gravity
+from rr_arm.retiming import nominal_torque_terms
 
 # The 6R's pose task, made fast: its URDF limits joint1 to 2.5 rad/s.
 FAST = "trajectory: {{duration: {duration}, retime: {retime}}}\n" + (
@@ -37,7 +39,7 @@ def test_retiming_slows_the_path_just_enough_for_every_joint_speed_limit():
     np.testing.assert_allclose(retimed_peaks, fast_peaks * 0.3 / 0.6, rtol=1e-3)
     assert (retimed_peaks <= limits).all()
     assert retiming.joint == fast.kinematics.joint_names[np.argmax(fast_peaks / limits)]
-    assert retiming.peak_speed == pytest.approx(fast_peaks.max(), rel=1e-3)
+    assert retiming.peak == pytest.approx(fast_peaks.max(), rel=1e-3)
     # The same path in space, later: p'(c·t) = p(t).
     times = np.linspace(0.0, 0.3, 31)
     np.testing.assert_allclose(
@@ -78,3 +80,49 @@ def test_a_path_within_its_limits_is_not_retimed():
 def test_retiming_needs_a_speed_limit():
     with pytest.raises(RrArmError, match=r"^trajectory.retime: needs controller.max_joint_speed"):
         make_design(load_scenario(name="report", text="trajectory: {retime: true}"))
+
+
+# The report's 2R on the dynamic plant under 2 N·m a joint, asked to move in 1 s.
+TORQUE = (
+    "plant: dynamic\ndynamics: {{gravity_in_plane: {gravity}, torque_limits: [2.0, 2.0]}}\n"
+    "trajectory: {{duration: {duration}, retime: {retime}}}\n"
+    "controller: {{reference: continuous, feedforward: true}}"
+)
+
+
+def _torque_design(duration, retime, gravity="false"):
+    text = TORQUE.format(duration=duration, retime=str(retime).lower(), gravity=gravity)
+    return make_design(load_scenario(name="report", text=text))
+
+
+def _nominal_torques(design):
+    """The nominal torques M θ̄̈ + C θ̄̇ − τ_g along the design's joint path, on its grid."""
+    plant = design.arm.dynamic_plant(gravity=gravity(design.scenario.dynamics))
+    dynamic, gravity_torques = nominal_torque_terms(
+        plant=plant, geometry=design.geometry, knot_period=design.scenario.trajectory.knot_period
+    )
+    return dynamic - gravity_torques
+
+
+def test_retiming_slows_the_path_until_its_nominal_torques_fit_the_limits():
+    fast, retimed = _torque_design(1.0, False), _torque_design(1.0, True)
+    assert np.abs(_nominal_torques(fast)).max() > 2.0
+    retiming = retimed.retiming
+    assert retiming.limit_name == "torque limit" and retiming.limit == 2.0
+    assert retiming.peak == pytest.approx(np.abs(_nominal_torques(fast)).max())
+    # Within the limits at the new duration, and not at one knot period less.
+    assert np.abs(_nominal_torques(retimed)).max() <= 2.0 * (1 + 1e-6)
+    one_less = retiming.retimed_duration - 0.1
+    assert np.abs(_nominal_torques(_torque_design(one_less, False))).max() > 2.0
+    assert retimed.path.end_time() == pytest.approx(retiming.retimed_duration)
+    result = simulate_design(retimed)
+    assert result.torque_note() is None and np.abs(result.joint_torques).max() < 2.0
+    assert result.notes()[-1].startswith(
+        f"retimed: the path takes {retiming.retimed_duration:.4g} s instead of 1 s"
+    )
+
+
+def test_a_path_that_gravity_alone_pushes_past_a_torque_limit_cannot_be_retimed():
+    # In the vertical plane the 2R's links weigh 9.7 N·m on its first joint.
+    with pytest.raises(RrArmError, match=r"^trajectory.retime: joint1 needs 9.7\d N·m against"):
+        _torque_design(1.0, True, gravity="true")
