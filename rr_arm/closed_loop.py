@@ -7,7 +7,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, Syste
 from pydrake.systems.primitives import Integrator
 
 from rr_arm.controller import AddTrackingLaw, TrackingLawPorts
-from rr_arm.dynamic_arm import DynamicArm
+from rr_arm.dynamic_arm import AddTorqueDrivenArm, DynamicArm
 from rr_arm.kinematics import AddEndEffectorPosition
 from rr_arm.sensor import Sensor, check_sensor_config, has_effect
 from rr_arm.simulated_arm import AddSimulatedArm
@@ -31,20 +31,24 @@ class ClosedLoop:
         integrator: the Integrator of the commanded joint velocities: the
             arm's joint positions on the kinematic plant, the desired θ_d on
             the dynamic one. It starts at the design's initial joint
-            positions.
+            positions. None for a law that commands the torques itself.
         ee_kinematics: the simulated arm's tip kinematics (AddEndEffectorPosition).
         signals: the output port of each of LOGGED_SIGNALS: the command is
             the one the arm receives (after any speed limit), the joint
             positions are the arm's own; on the dynamic plant also
             ``joint_torques``, the torques the plant receives (after any
-            torque limit). The diagram has no loggers: rr_arm.simulation
+            torque limit). A law on the arm's dynamics has
+            ``joint_torque_command`` in place of the velocity command, and its
+            ``reference`` is the nominal joint state. The diagram has no
+            loggers: rr_arm.simulation
             records the run from the integrator's dense output, which
             costs less (docs/design.md gives the measurement); add Drake's
             LogVectorOutput to these ports through AddClosedLoop to log
             them in the diagram instead.
         joint_position_indices: where the arm's joint positions sit in the
             diagram's continuous state vector.
-        integrator_state_indices: where the integrator's state sits in it.
+        integrator_state_indices: where the integrator's state sits in it,
+            or None without one.
         dynamic: the dynamic arm's handles (rr_arm.dynamic_arm.DynamicArm:
             its plant, the InverseDynamicsController, the torque limit), or
             None on the kinematic plant.
@@ -57,7 +61,7 @@ class ClosedLoop:
     diagram: Diagram | None
     design: object
     controller: TrackingLawPorts
-    integrator: Integrator
+    integrator: Integrator | None
     ee_kinematics: System
     signals: dict[str, OutputPort]
     joint_position_indices: np.ndarray | None = None
@@ -91,7 +95,8 @@ def MakeClosedLoop(design):
     diagram.set_name(f"rr_arm_{design.scenario.plant}_closed_loop")
     # The joint positions are the integrator's state, or the plant's first n.
     n = design.kinematics.num_joints
-    integrator_indices = state_indices(diagram, closed_loop.integrator)
+    integrator = closed_loop.integrator
+    integrator_indices = None if integrator is None else state_indices(diagram, integrator)
     dynamic = closed_loop.dynamic
     plant_indices = None if dynamic is None else state_indices(diagram, dynamic.plant)
     return dataclasses.replace(
@@ -135,6 +140,8 @@ def AddClosedLoop(builder, design):
     controller = AddTrackingLaw(
         builder=builder, law=design.law, config=design.controller, name="tvlqr_controller"
     )
+    if design.law.command_name == "joint_torque_command":
+        return _add_torque_loop(builder, design, controller)
     integrator = builder.AddNamedSystem("joint_integrator", Integrator(n))
     integrator.set_default_integral_value(design.initial_joint_positions)
     ee_kinematics = AddEndEffectorPosition(
@@ -184,6 +191,47 @@ def AddClosedLoop(builder, design):
         signals=signals,
         dynamic=dynamic,
         sensor=sensor,
+    )
+
+
+def _add_torque_loop(builder, design, controller):
+    """The closed loop of a law on the arm's dynamics: its torques drive the plant directly.
+
+    The law reads the plant's joint state [θ, θ̇] and its torques go to the
+    plant's actuation (rr_arm.dynamic_arm.AddTorqueDrivenArm), through the
+    torque limits when set; there is no integrator and no inverse-dynamics
+    servo. The tip, from the plant's joint positions, is logged, not fed back.
+    """
+    scenario = design.scenario
+    ee_kinematics = AddEndEffectorPosition(
+        builder=builder, kinematics=design.simulated_kinematics, name="arm_kinematics"
+    )
+    command = controller.joint_velocity_command
+    dynamic = AddTorqueDrivenArm(
+        builder=builder,
+        simulated_arm=design.simulated_arm,
+        config=scenario.dynamics,
+        initial_joint_positions=design.initial_joint_positions,
+        torques=command,
+    )
+    builder.Connect(dynamic.joint_positions, ee_kinematics.get_input_port())
+    for port in controller.ee_position:
+        builder.Connect(dynamic.plant.get_state_output_port(), port)
+    signals = {
+        "ee_position": ee_kinematics.get_output_port(),
+        "reference": controller.reference,
+        "joint_positions": dynamic.joint_positions,
+        "joint_torque_command": command,
+        "joint_torques": dynamic.torques,
+    }
+    return ClosedLoop(
+        diagram=None,
+        design=design,
+        controller=controller,
+        integrator=None,
+        ee_kinematics=ee_kinematics,
+        signals=signals,
+        dynamic=dynamic,
     )
 
 

@@ -46,9 +46,21 @@ class ControllerConfig:
     # error of 1 m like one of 1 rad (1 mm like 0.057°). The report does not
     # give Q; I is our choice.
     Q: list[list[float]] | None = None
-    # The n×n command weight (s²/rad²), n the number of joints; symmetric
-    # positive definite. null means I.
+    # The n×n command weight (s²/rad²; for command: joint_torque 1/(N·m)²),
+    # n the number of joints; symmetric positive definite. null means I.
     R: list[list[float]] | None = None
+    # What the law commands: joint_velocity (the joint velocities, to the
+    # integrator whose θ_d the arm follows; on the dynamic plant through
+    # Drake's inverse-dynamics servo) or joint_torque (the joint torques
+    # themselves, to the dynamic plant's actuation: TVLQR on the arm's
+    # dynamics from the joint state [θ, θ̇], rr_arm.torque_law; needs
+    # plant: dynamic, reference: continuous and synthesis: knot_lqr, and
+    # acts continuously).
+    command: str = "joint_velocity"
+    # A torque law's weight on each joint's velocity error (s²/rad²); its
+    # weight on the joint positions is Q carried into joint space, Jᵀ Q J.
+    # Allowed range [1e-12, 1e12].
+    velocity_weight: float = 0.01
     # The linear model the gains design for: report, kinematic or discrete
     # (see rr_arm.gains.knot_lqr).
     design_model: str = "report"
@@ -315,10 +327,10 @@ class TvlqrController(Diagram):
         self.implementation = ports.implementation
         self.control_period = ports.control_period
         first, *others = ports.ee_position
-        builder.ExportInput(first, "ee_position")
+        builder.ExportInput(first, law.signal_name)
         for port in others:
-            builder.ConnectInput("ee_position", port)
-        builder.ExportOutput(ports.joint_velocity_command, "joint_velocity_command")
+            builder.ConnectInput(law.signal_name, port)
+        builder.ExportOutput(ports.joint_velocity_command, law.command_name)
         builder.ExportOutput(ports.reference, "reference")
         if ports.measurement is not None:
             builder.ExportOutput(ports.measurement, "measurement")

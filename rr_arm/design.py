@@ -191,6 +191,12 @@ def make_design(scenario, *, where="single run"):
             trajectory = scenario.trajectory
             geometry = nominal_geometry(scenario.arm, trajectory)
     key = (geometry.key, _law_key(controller))
+    dynamic_plant = None
+    if controller.command == "joint_torque":
+        _check_torque_law(scenario, controller)
+        dynamic_plant = arm.dynamic_plant(gravity=gravity(scenario.dynamics))
+        # The law follows from the nominal arm's dynamics too.
+        key += (gravity(scenario.dynamics),)
     law = _laws.get(
         key,
         lambda: synthesize(
@@ -200,12 +206,38 @@ def make_design(scenario, *, where="single run"):
             joint_path=geometry.joint_path,
             knot_period=trajectory.knot_period,
             design_path=geometry.design_path,
+            dynamic_plant=dynamic_plant,
         ),
     )
     # Last, so that a refused design is one line with no warning before it.
     for model in (arm, simulated_arm):
         model.show_warnings(needs_inertias=scenario.plant == "dynamic")
     return Design(scenario, controller, geometry, simulated_arm, law, _laws.made_in(key), retiming)
+
+
+def _check_torque_law(scenario, controller):
+    """Raises unless a law on the arm's dynamics (command: joint_torque) fits the scenario."""
+    for field_name, wrong, why in (
+        (
+            "controller.command",
+            scenario.plant != "dynamic",
+            f"joint_torque needs plant: dynamic (a law on the arm's dynamics drives its "
+            f"torques), got plant: {scenario.plant}",
+        ),
+        (
+            "controller.control_period",
+            controller.control_period is not None,
+            "must be null with command: joint_torque (the torque law acts continuously)",
+        ),
+        (
+            "controller.max_joint_speed",
+            controller.max_joint_speed is not None,
+            "must be null with command: joint_torque, which commands no joint velocity "
+            "(dynamics.torque_limits bounds its torques)",
+        ),
+    ):
+        if wrong:
+            raise RrArmError(f"{field_name}: {why}", field=field_name)
 
 
 def _torque_bounds(scenario, arm):

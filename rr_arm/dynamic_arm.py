@@ -135,7 +135,8 @@ class DynamicArm:
 
     Attributes:
         plant: the simulated arm's MultibodyPlant.
-        inverse_dynamics: the InverseDynamicsController.
+        inverse_dynamics: the InverseDynamicsController, or None when the
+            law commands the torques itself (AddTorqueDrivenArm).
         torque_limit: the Saturation of the torques, or None.
         torque_limits: its limits (one per joint), or None.
         joint_positions: the output port of the arm's θ.
@@ -144,7 +145,7 @@ class DynamicArm:
     """
 
     plant: MultibodyPlant
-    inverse_dynamics: InverseDynamicsController
+    inverse_dynamics: InverseDynamicsController | None
     torque_limit: Saturation | None
     torque_limits: np.ndarray | None
     joint_positions: object
@@ -211,6 +212,43 @@ def AddDynamicArm(*, builder, arm, simulated_arm, config, initial_joint_position
     return DynamicArm(
         plant=plant,
         inverse_dynamics=inverse_dynamics,
+        torque_limit=torque_limit,
+        torque_limits=limits,
+        joint_positions=plant_state.get_output_port(0),
+        joint_velocities=plant_state.get_output_port(1),
+        torques=torques,
+    )
+
+
+def AddTorqueDrivenArm(*, builder, simulated_arm, config, initial_joint_positions, torques):
+    """Adds the arm with mass to ``builder``, its actuation the output port ``torques``.
+
+    For a law that commands the joint torques itself (rr_arm.torque_law): a
+    MultibodyPlant of ``simulated_arm``, through a Saturation at
+    ``config.torque_limits`` when set, with no inverse-dynamics servo.
+
+    Returns:
+        A DynamicArm whose ``inverse_dynamics`` is None.
+    """
+    plant = builder.AddNamedSystem(
+        "arm_plant",
+        simulated_arm.dynamic_plant(
+            gravity=gravity(config), initial_joint_positions=initial_joint_positions
+        ),
+    )
+    limits = simulated_arm.torque_limits(config.torque_limits, plant)
+    n = plant.num_velocities()
+    torque_limit = None
+    if limits is not None:
+        torque_limit = builder.AddNamedSystem("torque_limit", Saturation(-limits, limits))
+        builder.Connect(torques, torque_limit.get_input_port())
+        torques = torque_limit.get_output_port()
+    plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([n, n]))
+    builder.Connect(torques, plant.get_actuation_input_port())
+    builder.Connect(plant.get_state_output_port(), plant_state.get_input_port())
+    return DynamicArm(
+        plant=plant,
+        inverse_dynamics=None,
         torque_limit=torque_limit,
         torque_limits=limits,
         joint_positions=plant_state.get_output_port(0),

@@ -71,6 +71,11 @@ class TvlqrLaw(LeafSystem):
     - ``reference``: x0(t), the signal the law drives x towards; not direct
       feedthrough.
 
+    A law on the arm's dynamics (rr_arm.torque_law) names its ports after
+    what they carry instead: ``joint_state`` [θ, θ̇] in, and
+    ``joint_torque_command`` τ (N·m, or N) out (TrackingLaw.signal_name and
+    command_name); the getters return them all the same.
+
     Args:
         law: the TrackingLaw.
     """
@@ -80,7 +85,7 @@ class TvlqrLaw(LeafSystem):
         self.law = law
         m, n = law.task.signal_size, law.num_joints
         self._error = law.task.error_function()
-        self._ee_position_input_port = self.DeclareVectorInputPort("ee_position", m)
+        self._ee_position_input_port = self.DeclareVectorInputPort(law.signal_name, m)
         self._switch_period = law.switch_period
         if self._switch_period is not None:
             self._interval = self.DeclareDiscreteState([0.0])
@@ -92,7 +97,7 @@ class TvlqrLaw(LeafSystem):
         # Each part as a function of (knot interval, time), or None for zero.
         self._x0, self._u0, self._K, self._k0 = (self._evaluator(part) for _, part in law.parts())
         self._joint_velocity_command_output_port = self.DeclareVectorOutputPort(
-            "joint_velocity_command",
+            law.command_name,
             n,
             self._CalcJointVelocityCommand,
             prerequisites_of_calc={
@@ -148,8 +153,8 @@ class TvlqrLaw(LeafSystem):
         if not _finite(x):
             # Drake's error control would shrink its step forever on NaN.
             raise SimulationError(
-                f"simulation failed at t = {context.get_time():.6g} s: the ee_position "
-                f"input is not finite ({x})"
+                f"simulation failed at t = {context.get_time():.6g} s: the "
+                f"{self.law.signal_name} input is not finite ({x})"
             )
         k, t = self.knot_interval(context), context.get_time()
         u = -self._K(k, t).dot(self._error(x, self._x0(k, t)))

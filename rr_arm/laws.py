@@ -43,8 +43,9 @@ from rr_arm.gains import (
     make_finite_horizon_schedule,
     make_knot_schedule,
 )
-from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, shown
+from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, check_range, shown
 from rr_arm.task import TaskSpace
+from rr_arm.torque_law import JointStateSpace, torque_knot_schedule
 
 # The systems that evaluate a law by time (rr_arm.law_systems) switch its
 # held parts this far (s) from each knot time: half of it after the knot for a
@@ -73,7 +74,12 @@ class TrackingLaw:
         switch_period: h (s), or None.
         schedule: the KnotSchedule of the law's gains at the knots, for the
             closed-loop rates and the sampling margins.
-        task: the TaskSpace whose error e the law feeds back.
+        task: the TaskSpace whose error e the law feeds back (for a law on
+            the joint state, rr_arm.torque_law.JointStateSpace).
+        signal_name: what the measured signal x is, the name of the law
+            system's input port: ee_position, or joint_state.
+        command_name: what u is, the name of its output port:
+            joint_velocity_command, or joint_torque_command.
     """
 
     x0: PiecewisePolynomial
@@ -83,6 +89,8 @@ class TrackingLaw:
     switch_period: float | None
     schedule: KnotSchedule
     task: TaskSpace
+    signal_name: str = "ee_position"
+    command_name: str = "joint_velocity_command"
 
     @property
     def num_task_coordinates(self):
@@ -265,6 +273,8 @@ class Nominal:
         knot_period: the time between knots h (s).
         Q: the m×m state weight, as an array (weights).
         R: the n×n command weight, as an array.
+        plant: the nominal arm's dynamic plant, for a law on its dynamics
+            (rr_arm.torque_law); None on the kinematic plant.
     """
 
     path: PiecewisePolynomial
@@ -274,6 +284,7 @@ class Nominal:
     knot_period: float
     Q: np.ndarray
     R: np.ndarray
+    plant: object = None
 
     def knot_schedule(self, design_model):
         """Drake's LQR at every knot (rr_arm.gains.make_knot_schedule)."""
@@ -330,6 +341,31 @@ def _held_gain_law(schedule, *, x0, task, u0=None):
     )
 
 
+def torque_knot_law(config, nominal):
+    """The law on the arm's dynamics: τ = τ̄(t) − K_{k+1} (x − x̄(t)), x = [θ, θ̇].
+
+    Drake's LQR of the nominal plant's linearization at every knot, held
+    as path_law holds its gains (rr_arm.torque_law.torque_knot_schedule); τ̄,
+    the nominal inverse dynamics, is fed forward with ``feedforward``;
+    without, the law holds the path by feedback alone (u0 = 0), against
+    gravity too.
+    """
+    schedule, state, torque = torque_knot_schedule(config, nominal)
+    n = nominal.kinematics.num_joints
+    zero = constant(np.zeros((n, 1)))
+    return TrackingLaw(
+        x0=state,
+        u0=torque if config.feedforward else zero,
+        K=_next_knot_held(schedule, schedule.gains),
+        k0=zero,
+        switch_period=schedule.knot_period,
+        schedule=schedule,
+        task=JointStateSpace(n),
+        signal_name="joint_state",
+        command_name="joint_torque_command",
+    )
+
+
 def finite_horizon_law(config, nominal):
     """Drake's finite-horizon LQR along ξ(t); see rr_arm.gains.finite_horizon_lqr.
 
@@ -375,6 +411,9 @@ LAWS = {
     ("continuous", False, "finite_horizon"): finite_horizon_law,
     ("continuous", True, "finite_horizon"): finite_horizon_law,
 }
+# What a law commands: the joint velocities (every law of LAWS) or the joint
+# torques (rr_arm.torque_law).
+COMMANDS = ("joint_velocity", "joint_torque")
 # What the law drives the tip towards: the held knot (the report), or p(t).
 REFERENCES = tuple(dict.fromkeys(reference for reference, _, _ in LAWS))
 # How the gains are made: Drake's LQR per knot, or Drake's finite-horizon LQR.
@@ -396,6 +435,9 @@ def check_law_config(config, *, num_task_coordinates, num_joints=None):
             f"controller.design_model: must be one of {', '.join(DESIGN_MODELS)}, "
             f"got {shown(config.design_model)}"
         )
+    check_range(
+        "controller.velocity_weight", config.velocity_weight, MIN_WEIGHT, MAX_WEIGHT, unit="s²/rad²"
+    )
     tracked = f"one row and column per task coordinate, {m} here"
     if config.Q is not None:
         _check_matrix("controller.Q", config.Q, m, tracked, definite=False)
@@ -444,7 +486,26 @@ def _check_matrix(name, matrix, size, what, *, definite):
 
 
 def check_combination(config):
-    """Raises unless reference, feedforward and synthesis name one of LAWS."""
+    """Raises unless the command, reference, feedforward and synthesis name a law.
+
+    A law on joint velocities is one of LAWS; one on joint torques
+    (rr_arm.torque_law) tracks the path itself (reference: continuous) with
+    Drake's LQR at every knot, for now.
+    """
+    if config.command not in COMMANDS:
+        raise RrArmError(
+            f"controller.command: must be one of {', '.join(COMMANDS)}, got {shown(config.command)}"
+        )
+    if config.command == "joint_torque":
+        for key, value, wanted in (
+            ("reference", config.reference, "continuous"),
+            ("synthesis", config.synthesis, "knot_lqr"),
+        ):
+            if value != wanted:
+                raise RrArmError(
+                    f"controller.{key}: command: joint_torque needs {key}: {wanted}, "
+                    f"got {shown(value)}"
+                )
     if config.reference not in REFERENCES:
         raise RrArmError(
             f"controller.reference: must be one of {', '.join(REFERENCES)}, "
@@ -480,7 +541,9 @@ def check_combination(config):
     )
 
 
-def synthesize(config, *, path, kinematics, joint_path, knot_period, design_path=None):
+def synthesize(
+    config, *, path, kinematics, joint_path, knot_period, design_path=None, dynamic_plant=None
+):
     """The TrackingLaw that a checked ControllerConfig names, with its gains checked.
 
     Args:
@@ -492,6 +555,8 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period, design_path
         knot_period: the time between knots (s).
         design_path: ξ(t) (rr_arm.trajectory.make_task_path); None for a
             position task's, the path itself.
+        dynamic_plant: the nominal arm's dynamic plant, which a law on the
+            arm's dynamics (``command: joint_torque``) is designed on.
 
     Raises:
         RrArmError: a field of the config out of range (check_law_config),
@@ -502,6 +567,18 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period, design_path
     m, n = kinematics.num_task_coordinates, kinematics.num_joints
     check_law_config(config, num_task_coordinates=m, num_joints=n)
     Q, R = weights(config, num_task_coordinates=m, num_joints=n)
+    nominal = Nominal(
+        path=path,
+        design_path=path if design_path is None else design_path,
+        kinematics=kinematics,
+        joint_path=joint_path,
+        knot_period=float(knot_period),
+        Q=Q,
+        R=R,
+        plant=dynamic_plant,
+    )
+    if config.command == "joint_torque":
+        return torque_knot_law(config, nominal)
     check_design(Q=Q, design_model=config.design_model)
     if config.synthesis == "finite_horizon":
         # Before Drake's finite-horizon solver integrates a Riccati equation
@@ -516,19 +593,7 @@ def synthesize(config, *, path, kinematics, joint_path, knot_period, design_path
             knot_period=knot_period,
         )
         check_gains(ends, synthesis=config.synthesis)
-    synthesis = LAWS[(config.reference, config.feedforward, config.synthesis)]
-    law = synthesis(
-        config,
-        Nominal(
-            path=path,
-            design_path=path if design_path is None else design_path,
-            kinematics=kinematics,
-            joint_path=joint_path,
-            knot_period=float(knot_period),
-            Q=Q,
-            R=R,
-        ),
-    )
+    law = LAWS[(config.reference, config.feedforward, config.synthesis)](config, nominal)
     if config.synthesis != "finite_horizon":
         # The knot syntheses' schedule holds the knot LQR gains themselves.
         check_gains(law.schedule.ends(), synthesis=config.synthesis)

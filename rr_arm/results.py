@@ -40,7 +40,9 @@ def csv_columns(task_coordinates=("x", "y"), num_joints=2, *, torques=False):
     ``_path``). A quaternion and its negative are the same orientation; the
     tool's is written on the reference's hemisphere (a positive dot product).
     ``theta<i>`` is joint i's position (rad, or m for a prismatic joint),
-    ``u<i>`` its commanded velocity (rad/s or m/s). With ``torques`` (a
+    ``u<i>`` its commanded velocity (rad/s or m/s; its velocity itself under
+    a law that commands torques, ``controller.command: joint_torque``). With
+    ``torques`` (a
     dynamic run), ``tau<i>_cmd`` is the torque its controller commanded and
     ``tau<i>`` the torque the plant received, within its torque limit (N·m,
     or N for a prismatic joint).
@@ -78,7 +80,8 @@ class SimulationResult:
             held x̄_{k+1}: held over [t_k, t_{k+1}).
         path: p(t), held at the goal after the trajectory ends, as signals.
         joint_positions: θ (rad or m), N×n.
-        joint_velocity_commands: u = θ_dot (rad/s or m/s), N×n.
+        joint_velocity_commands: u = θ_dot (rad/s or m/s), N×n; the joint
+            velocities themselves under a law that commands torques.
         goal: the path's last point (m).
         path_duration: the time the path takes to reach the goal (s).
         num_steps: integrator steps taken.

@@ -30,6 +30,7 @@ designed on.
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
@@ -82,43 +83,52 @@ class Retiming:
         )
 
 
+class _Nominal(typing.NamedTuple):
+    design_path: object
+    kinematics: object
+    joint_path: object
+
+
 def _grid(duration, knot_period):
     return check_times(
         duration=duration, knots=knot_times(duration=duration, knot_period=knot_period)
     )
 
 
-def nominal_joint_velocity(*, geometry, knot_period):
-    """θ̄̇(t), the nominal joint velocity J⁺ξ̇ as a spline (rr_arm.gains.NominalJointVelocity)."""
+def nominal_joint_velocity(nominal, *, knot_period):
+    """θ̄̇(t), the nominal joint velocity J⁺ξ̇ as a spline (rr_arm.gains.NominalJointVelocity).
+
+    ``nominal`` has the path's ``design_path``, the nominal ``kinematics`` and
+    its ``joint_path`` (an rr_arm.laws.Nominal, or a NominalGeometry's parts).
+    """
     return NominalJointVelocity(
-        path=geometry.design_path,
-        kinematics=geometry.arm.kinematics(),
-        joint_path=geometry.joint_path,
+        path=nominal.design_path, kinematics=nominal.kinematics, joint_path=nominal.joint_path
     ).spline(knot_period)
 
 
-def peak_joint_speeds(*, geometry, knot_period):
+def peak_joint_speeds(nominal, *, knot_period):
     """Each joint's largest nominal speed |θ̄̇_i| along the path (rad/s, or m/s).
 
     Over the path check's grid (every millisecond and every knot,
     rr_arm.trajectory.check_times).
     """
-    times = _grid(geometry.design_path.end_time(), knot_period)
-    velocity = nominal_joint_velocity(geometry=geometry, knot_period=knot_period)
+    times = _grid(nominal.design_path.end_time(), knot_period)
+    velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
     return np.abs(velocity.vector_values(times)).max(axis=1)
 
 
-def nominal_torque_terms(*, plant, geometry, knot_period):
+def nominal_torque_terms(nominal, *, plant, knot_period):
     """The nominal torques' two parts along the path's check grid, each N×n (N·m, or N).
 
     M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇ (Drake's CalcInverseDynamics with no applied
     force) and the gravity torque τ_g(θ̄) (CalcGravityGeneralizedForces) of
-    ``plant``, the nominal arm's dynamic plant; the nominal torque is the
-    first minus the second.
+    ``plant``, the nominal arm's dynamic plant, along ``nominal`` (as
+    nominal_joint_velocity takes it); the nominal torque is the first minus
+    the second.
     """
-    times = _grid(geometry.design_path.end_time(), knot_period)
-    velocity = nominal_joint_velocity(geometry=geometry, knot_period=knot_period)
-    positions = geometry.joint_path.values(times)
+    times = _grid(nominal.design_path.end_time(), knot_period)
+    velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
+    positions = nominal.joint_path.values(times)
     velocities = velocity.vector_values(times).T
     accelerations = velocity.derivative(1).vector_values(times).T
     context = plant.CreateDefaultContext()
@@ -173,6 +183,7 @@ def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
     """
     kinematics = geometry.arm.kinematics()
     names = kinematics.joint_names
+    nominal = _Nominal(geometry.design_path, kinematics, geometry.joint_path)
     limited = torque is not None and np.isfinite(torque[1]).any()
     if speed_limits is None and not limited:
         raise RrArmError(
@@ -184,16 +195,14 @@ def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
     candidates = []  # (factor, joint, limit name, peak, limit, unit)
     if speed_limits is not None:
         limits = np.broadcast_to(np.asarray(speed_limits, dtype=float), (kinematics.num_joints,))
-        peaks = peak_joint_speeds(geometry=geometry, knot_period=knot_period)
+        peaks = peak_joint_speeds(nominal, knot_period=knot_period)
         joint = int(np.argmax(peaks / limits))
         candidates.append(
             (peaks[joint] / limits[joint], joint, "speed limit", peaks[joint], limits[joint], "")
         )
     if limited:
         plant, limits = torque
-        dynamic, gravity = nominal_torque_terms(
-            plant=plant, geometry=geometry, knot_period=knot_period
-        )
+        dynamic, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
         factor, joint = _torque_factor(dynamic, gravity, np.asarray(limits, dtype=float), names)
         peak = np.abs(dynamic - gravity)[:, joint].max()
         candidates.append((factor, joint, "torque limit", peak, limits[joint], "N·m"))

@@ -162,6 +162,21 @@ torque_limited:
   plant: dynamic
   dynamics: {torque_limits: [2.0, 2.0]}
 
+# TVLQR on the arm's dynamics (rr_arm.torque_law): the report's arm in the
+# vertical plane, lifting its own links, its joint torques from its joint
+# state [θ, θ̇] with Drake's LQR of the plant's linearization at every knot
+# and the nominal inverse dynamics fed forward. R weighs the torques
+# (1/(N·m)²); no inverse-dynamics servo.
+torque_law:
+  <<: *report
+  plant: dynamic
+  dynamics: {gravity_in_plane: true}
+  controller:
+    command: joint_torque
+    reference: continuous
+    feedforward: true
+    R: [[1.0e-4, 0], [0, 1.0e-4]]
+
 # The report's run over LCM, for `rr-arm driver` and `rr-arm control` in two
 # shells: the driver publishes the 2R's status at 200 Hz, the controller
 # commands it at 100 Hz. Drake's default LCM URL (multicast that stays on the

@@ -280,6 +280,10 @@ def simulate_closed_loop(closed_loop):
         )
     joint_positions = continuous[closed_loop.joint_position_indices].T
     ee_position = design.simulated_kinematics.forwards(joint_positions)
+    if closed_loop.integrator is None:
+        return _torque_law_result(
+            design, closed_loop, continuous, times, ee_position, simulator, start
+        )
     if measurements is None:
         reference = law.reference(times)
         commands = law.command(times, ee_position)
@@ -317,6 +321,37 @@ def simulate_closed_loop(closed_loop):
         measurement_times=None if measurements is None else measurements.times,
         measurements=None if measurements is None else measurements.values,
         joint_torques=joint_torques,
+        commanded_joint_torques=commanded_torques,
+        torque_limits=torque_limits,
+    )
+
+
+def _torque_law_result(design, closed_loop, continuous, times, ee_position, simulator, start):
+    """The record of a run of a law on the arm's dynamics (rr_arm.torque_law).
+
+    Its commands are the torques τ = law(t, [θ, θ̇]) of the recorded joint
+    state, received within DynamicArm.torque_bounds; the result's
+    ``joint_velocity_commands`` are the joint velocities θ̇ themselves (the
+    law commands none) and its reference the path p(t), which the nominal
+    joint state x̄(t) follows.
+    """
+    state = continuous[closed_loop.plant_state_indices].T
+    n = state.shape[1] // 2
+    commanded_torques = design.law.command(times, state)
+    torque_limits = closed_loop.dynamic.torque_bounds()
+    reference = design.path.vector_values(times).T
+    integrator = simulator.get_integrator()
+    return SimulationResult.from_design(
+        design,
+        time=times,
+        ee_position=design.task.aligned(ee_position, reference),
+        reference=reference,
+        joint_positions=state[:, :n],
+        joint_velocity_commands=state[:, n:],
+        num_steps=simulator.get_num_steps_taken(),
+        num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
+        simulation_wall_time=time.perf_counter() - start,
+        joint_torques=np.clip(commanded_torques, -torque_limits, torque_limits),
         commanded_joint_torques=commanded_torques,
         torque_limits=torque_limits,
     )

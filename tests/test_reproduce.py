@@ -8,6 +8,7 @@ from rr_arm import load_scenario, make_design, simulate, simulate_design
 from rr_arm.cli import COMMANDS, main
 from rr_arm.plotting import plot_configurations, plot_tracking
 from rr_arm.reproduce import METRICS_HEADER, reproduce
+from rr_arm.results import METRIC_NAMES
 
 COMMANDS_BY_NAME = {command.name: command for command in COMMANDS}
 EXPECTED_FILES = {
@@ -74,8 +75,10 @@ def test_metrics_csv_agrees_with_simulation_metrics(reproduced):
     for row in rows:
         text = "plant: dynamic" if row["plant"] == "dynamic" else None
         expected = simulate(load_scenario(name=row["scenario"], text=text)).metrics()
-        for key, value in expected.items():
-            assert float(row[key]) == pytest.approx(value, rel=1e-8)
+        # Every metric the table has (a dynamic run's metrics also hold its torques).
+        assert set(METRIC_NAMES) <= set(row) and set(METRIC_NAMES) <= set(expected)
+        for key in METRIC_NAMES:
+            assert float(row[key]) == pytest.approx(expected[key], rel=1e-8)
 
 
 def test_run_csvs_are_the_simulate_format(reproduced):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rr_arm import RrArmError, load_scenario, make_design, simulate_design
+from rr_arm import RrArmError, laws, load_scenario, make_design, simulate_design
 from rr_arm.dynamic_arm import gravity
 from rr_arm.retiming import nominal_torque_terms
 
@@ -98,8 +98,17 @@ def _torque_design(duration, retime, gravity="false"):
 def _nominal_torques(design):
     """The nominal torques M θ̄̈ + C θ̄̇ − τ_g along the design's joint path, on its grid."""
     plant = design.arm.dynamic_plant(gravity=gravity(design.scenario.dynamics))
+    nominal = laws.Nominal(
+        path=design.path,
+        design_path=design.design_path,
+        kinematics=design.kinematics,
+        joint_path=design.joint_path,
+        knot_period=design.scenario.trajectory.knot_period,
+        Q=None,
+        R=None,
+    )
     dynamic, gravity_torques = nominal_torque_terms(
-        plant=plant, geometry=design.geometry, knot_period=design.scenario.trajectory.knot_period
+        nominal, plant=plant, knot_period=nominal.knot_period
     )
     return dynamic - gravity_torques
 

@@ -1,0 +1,208 @@
+"""TVLQR on the arm's dynamics: the joint torques from the joint state, as a TrackingLaw.
+
+The kinematic laws (rr_arm.laws) command joint velocities and assume each
+is met. ``controller.command: joint_torque`` designs the law on the arm's
+own dynamics instead, as Drake users and the Underactuated course mean
+TVLQR: its state is the joint state x = [θ, θ̇] (2n), its input the joint
+torques τ (n), linearized along the nominal
+
+    x̄(t) = [θ̄(t), θ̄̇(t)],   ū(t) = τ̄(t) = M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇ − τ_g(θ̄),
+
+the nominal joint path, its velocity J⁺ξ̇ and the inverse dynamics of the
+*nominal* arm's plant (rr_arm.retiming.nominal_torque_terms). The law is
+
+    τ = τ̄(t) − K(t) (x − x̄(t)),
+
+the same TrackingLaw form (x0 = x̄, u0 = τ̄, K, k0 = 0) that both
+implementations evaluate, with the joint state as its measured signal
+(``JointStateSpace``). Its weights carry the task's into joint space: the
+position error θ − θ̄ moves the tool by J(θ̄)(θ − θ̄) to first order, so
+its weight is Jᵀ Q J (1/rad², from Q's 1/m² and 1/rad²), plus
+JOINT_WEIGHT I, which keeps a redundant arm's self-motion detectable; the
+velocity error's is ``controller.velocity_weight`` I (s²/rad²); R weighs
+the torques (1/(N·m)²).
+
+``synthesis: knot_lqr`` is the report's scheme on the dynamics: at each
+knot t_k Drake's FirstOrderTaylorApproximation of the nominal plant at
+(x̄(t_k), τ̄(t_k)) gives A_k, B_k, and Drake's LinearQuadraticRegulator K_k,
+held over [t_{k−1}, t_k) as the kinematic path law holds its gains.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.controllers import LinearQuadraticRegulator
+from pydrake.systems.framework import OutputPortSelection
+from pydrake.systems.primitives import FirstOrderTaylorApproximation
+from pydrake.trajectories import PiecewisePolynomial
+
+from rr_arm.errors import RrArmError
+from rr_arm.retiming import nominal_joint_velocity, nominal_torque_terms
+from rr_arm.trajectory import check_times, knot_times
+
+# The weight (1/rad²) added to Jᵀ Q J on every joint position: without it a
+# redundant arm's self-motion, which moves no task coordinate, would be an
+# undetectable mode of the Riccati equation.
+JOINT_WEIGHT = 1e-6
+
+
+class JointStateSpace:
+    """The joint state x = [θ, θ̇] as a law's measured signal: its error subtracts.
+
+    The part of rr_arm.task.TaskSpace that the law systems use
+    (``signal_size``, ``tracks_point_only``, ``error``, ``error_function``,
+    ``error_expressions``), for a law on the joint state.
+    """
+
+    tracks_point_only = True
+
+    def __init__(self, num_joints):
+        self.num_joints = num_joints
+        self.signal_size = 2 * num_joints
+
+    def error(self, x, x0):
+        """x − x0, for one state or rows of them."""
+        return np.asarray(x, dtype=float) - np.asarray(x0, dtype=float)
+
+    def error_function(self):
+        """e(x, x0) for one state, as the LeafSystem evaluates it."""
+        return np.subtract
+
+    def error_expressions(self, x, x0):
+        """x − x0 for symbolic vectors."""
+        return x - x0
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueSchedule:
+    """The knots of a torque law and their linearizations and gains.
+
+    Attributes:
+        knot_period: h (s).
+        times: t_k (s), from 0 to the path's duration.
+        points: the tool's nominal signal p(t_k), one row per knot.
+        joint_positions: θ̄(t_k), one row per knot.
+        A: the nominal plant's ∂ẋ/∂x at (x̄(t_k), τ̄(t_k)), (N + 1)×2n×2n.
+        B: its ∂ẋ/∂τ, (N + 1)×2n×n.
+        gains: K_k (N·m per rad, per rad/s), (N + 1)×n×2n.
+    """
+
+    knot_period: float
+    times: np.ndarray
+    points: np.ndarray
+    joint_positions: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    gains: np.ndarray
+
+    def closed_loop_rates(self):
+        """−Re of the eigenvalues of A_k − B_k K_k at each knot, (N + 1)×2n, ascending (1/s)."""
+        rates = [
+            -np.linalg.eigvals(A - B @ K).real
+            for A, B, K in zip(self.A, self.B, self.gains, strict=True)
+        ]
+        return np.sort(np.array(rates), axis=1)
+
+    def goal_rate(self):
+        """The slowest closed-loop rate at the goal's knot (1/s)."""
+        return float(self.closed_loop_rates()[-1].min())
+
+
+def nominal_state_and_torque(nominal, *, plant, knot_period):
+    """x̄(t) = [θ̄, θ̄̇] and τ̄(t) as PiecewisePolynomials through their values every millisecond.
+
+    x̄ is the cubic Hermite spline through [θ̄, θ̄̇] with slopes [θ̄̇, θ̄̈]; τ̄
+    the cubic spline with continuous second derivatives through the inverse
+    dynamics at the same times (rr_arm.retiming.nominal_torque_terms).
+    """
+    duration = nominal.design_path.end_time()
+    times = check_times(
+        duration=duration, knots=knot_times(duration=duration, knot_period=knot_period)
+    )
+    velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
+    positions = nominal.joint_path.values(times)
+    velocities = velocity.vector_values(times).T
+    accelerations = velocity.derivative(1).vector_values(times).T
+    state = PiecewisePolynomial.CubicHermite(
+        times,
+        np.hstack([positions, velocities]).T,
+        np.hstack([velocities, accelerations]).T,
+    )
+    dynamic, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
+    torque = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        times, (dynamic - gravity).T, periodic_end_condition=False
+    )
+    return state, torque
+
+
+def linearizations(*, plant, state, torque, times):
+    """A_k, B_k of ``plant`` at (x̄(t_k), τ̄(t_k)) for each of ``times``.
+
+    Drake's FirstOrderTaylorApproximation (by automatic differentiation).
+    """
+    context = plant.CreateDefaultContext()
+    actuation = plant.get_actuation_input_port()
+    A, B = [], []
+    for t in times:
+        context.SetContinuousState(state.value(t)[:, 0])
+        actuation.FixValue(context, torque.value(t)[:, 0])
+        linear = FirstOrderTaylorApproximation(
+            plant,
+            context,
+            input_port_index=actuation.get_index(),
+            output_port_index=OutputPortSelection.kNoOutput,
+        )
+        A.append(linear.A())
+        B.append(linear.B())
+    return np.array(A), np.array(B)
+
+
+def state_weights(*, Q, jacobian, velocity_weight):
+    """The joint-state weight blkdiag(Jᵀ Q J + JOINT_WEIGHT I, velocity_weight I) at one knot."""
+    n = jacobian.shape[1]
+    weight = np.zeros((2 * n, 2 * n))
+    weight[:n, :n] = jacobian.T @ Q @ jacobian + JOINT_WEIGHT * np.eye(n)
+    weight[n:, n:] = velocity_weight * np.eye(n)
+    return weight
+
+
+def torque_knot_schedule(config, nominal):
+    """The TorqueSchedule along an rr_arm.laws.Nominal, with x̄(t) and τ̄(t): (schedule, x̄, τ̄).
+
+    Raises:
+        RrArmError: naming controller.command, without the nominal dynamic
+            plant, or when Drake's LQR fails at a knot.
+    """
+    plant, kinematics = nominal.plant, nominal.kinematics
+    if plant is None:
+        raise RrArmError(
+            "controller.command: joint_torque needs plant: dynamic (a law on the arm's "
+            "dynamics needs its masses)",
+            field="controller.command",
+        )
+    state, torque = nominal_state_and_torque(nominal, plant=plant, knot_period=nominal.knot_period)
+    times = knot_times(duration=nominal.path.end_time(), knot_period=nominal.knot_period)
+    A, B = linearizations(plant=plant, state=state, torque=torque, times=times)
+    joint_positions = nominal.joint_path.values(times)
+    gains = []
+    for k, J in enumerate(kinematics.jacobians(joint_positions)):
+        weight = state_weights(Q=nominal.Q, jacobian=J, velocity_weight=config.velocity_weight)
+        try:
+            K, _ = LinearQuadraticRegulator(A[k], B[k], weight, nominal.R)
+        except RuntimeError as e:
+            raise RrArmError(
+                f"controller.command: Drake's LQR of the arm's dynamics failed at the knot "
+                f"t = {times[k]:.3g} s: {str(e).splitlines()[0]}",
+                field="controller.command",
+            ) from None
+        gains.append(K)
+    schedule = TorqueSchedule(
+        knot_period=nominal.knot_period,
+        times=times,
+        points=nominal.path.vector_values(times).T,
+        joint_positions=joint_positions,
+        A=A,
+        B=B,
+        gains=np.array(gains),
+    )
+    return schedule, state, torque

@@ -1,0 +1,146 @@
+"""TVLQR on the arm's dynamics: the joint torques from the joint state [θ, θ̇].
+
+Checked against independent expectations: the nominal run tracks the
+report's path; the gains are the LQR (scipy's Riccati solver) of a
+finite-difference linearization of the plant; the feedforward is the
+nominal inverse dynamics from the mass matrix, the bias and gravity.
+"""
+
+import numpy as np
+import pytest
+import scipy.linalg
+from pydrake.systems.framework import DiagramBuilder
+
+from rr_arm import RrArmError, TvlqrController, load_scenario, make_design, simulate_design
+from rr_arm.dynamic_arm import gravity
+from rr_arm.torque_law import JOINT_WEIGHT
+
+TORQUE_LAW = (
+    "plant: dynamic\ndynamics: {{gravity_in_plane: {gravity}}}\n"
+    "controller: {{command: joint_torque, reference: continuous, feedforward: true, "
+    "R: [[1e-4, 0], [0, 1e-4]], implementation: {implementation}}}"
+)
+
+
+def _design(gravity_in_plane="true", implementation="leaf_system", more=None):
+    text = TORQUE_LAW.format(gravity=gravity_in_plane, implementation=implementation)
+    scenario = load_scenario(name="report", text=text)
+    return make_design(scenario if more is None else load_scenario(base=scenario, text=more))
+
+
+@pytest.mark.parametrize("gravity_in_plane", ["false", "true"])
+def test_the_torque_law_tracks_the_reports_path_on_the_dynamic_plant(gravity_in_plane):
+    runs = [
+        simulate_design(_design(gravity_in_plane, implementation))
+        for implementation in ("leaf_system", "compiled")
+    ]
+    for result in runs:
+        metrics = result.metrics()
+        assert metrics["max_error_to_path"] <= 1e-6
+        assert metrics["final_error"] <= 1e-6
+        assert result.notes() == []
+    # Both implementations of the same law.
+    np.testing.assert_allclose(runs[0].joint_positions, runs[1].joint_positions, atol=1e-9)
+    np.testing.assert_allclose(
+        runs[0].commanded_joint_torques, runs[1].commanded_joint_torques, atol=1e-6
+    )
+    # On the path the feedback is nil: the torques are the feedforward.
+    design = _design(gravity_in_plane)
+    feedforward = design.law.u0.vector_values(runs[0].time).T
+    np.testing.assert_allclose(runs[0].commanded_joint_torques, feedforward, atol=1e-5)
+
+
+def _dynamics(design):
+    plant = design.arm.dynamic_plant(gravity=gravity(design.scenario.dynamics))
+    return plant, plant.CreateDefaultContext()
+
+
+def test_the_feedforward_is_the_nominal_inverse_dynamics():
+    design = _design()
+    plant, context = _dynamics(design)
+    h = 1e-4
+    for t in (0.7, 2.5, 4.1):
+        # θ̄, θ̄̇ and θ̄̈ by central differences of the joint path.
+        q = design.joint_path.values(np.array([t - h, t, t + h]))
+        velocity, acceleration = (q[2] - q[0]) / (2 * h), (q[2] - 2 * q[1] + q[0]) / h**2
+        plant.SetPositions(context, q[1])
+        plant.SetVelocities(context, velocity)
+        expected = (
+            plant.CalcMassMatrix(context) @ acceleration
+            + plant.CalcBiasTerm(context)
+            - plant.CalcGravityGeneralizedForces(context)
+        )
+        np.testing.assert_allclose(design.law.u0.value(t)[:, 0], expected, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(design.law.x0.value(t)[:, 0], [*q[1], *velocity], atol=1e-7)
+
+
+def test_the_gains_are_the_lqr_of_a_finite_difference_linearization():
+    design = _design()
+    plant, context = _dynamics(design)
+    schedule = design.law.schedule
+    Q, R = np.eye(2), 1e-4 * np.eye(2)
+    for k in (5, 25, 50):
+        t = schedule.times[k]
+        x, u = design.law.x0.value(t)[:, 0], design.law.u0.value(t)[:, 0]
+
+        def f(x, u):
+            context.SetContinuousState(x)
+            plant.get_actuation_input_port().FixValue(context, u)
+            return plant.EvalTimeDerivatives(context).CopyToVector()
+
+        step = 1e-6
+        A = np.column_stack(
+            [(f(x + step * e, u) - f(x - step * e, u)) / (2 * step) for e in np.eye(4)]
+        )
+        B = np.column_stack(
+            [(f(x, u + step * e) - f(x, u - step * e)) / (2 * step) for e in np.eye(2)]
+        )
+        np.testing.assert_allclose(schedule.A[k], A, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(schedule.B[k], B, rtol=1e-5, atol=1e-6)
+        J = design.kinematics.jacobian(x[:2])
+        weight = scipy.linalg.block_diag(J.T @ Q @ J + JOINT_WEIGHT * np.eye(2), 0.01 * np.eye(2))
+        S = scipy.linalg.solve_continuous_are(A, B, weight, R)
+        np.testing.assert_allclose(schedule.gains[k], np.linalg.solve(R, B.T @ S), rtol=1e-4)
+    # The closed loop at the goal is stable, at the rate the schedule reports.
+    A, B, K = schedule.A[-1], schedule.B[-1], schedule.gains[-1]
+    assert schedule.goal_rate() == pytest.approx(-np.linalg.eigvals(A - B @ K).real.max())
+    assert schedule.goal_rate() > 0.0
+
+
+def test_a_torque_limited_torque_law_saturates_and_says_so():
+    design = _design(more="dynamics: {torque_limits: [8.0, 8.0]}")
+    result = simulate_design(design)
+    assert np.abs(result.commanded_joint_torques).max() > 9.0
+    assert np.abs(result.joint_torques).max() == 8.0
+    assert result.metrics()["peak_torque_to_limit"] == 1.0
+    assert result.torque_note().startswith("1 joint was held at the torque limit, joint1 first")
+
+
+def test_the_torque_laws_block_names_its_ports_after_what_they_carry():
+    design = _design()
+    block = TvlqrController(law=design.law, config=design.controller)
+    assert block.get_input_port(0).get_name() == "joint_state"
+    assert block.get_input_port(0).size() == 4
+    assert block.get_output_port(0).get_name() == "joint_torque_command"
+    builder = DiagramBuilder()
+    builder.AddSystem(block)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("plant: kinematic", r"^controller.command: joint_torque needs plant: dynamic"),
+        ("controller: {control_period: 0.01}", r"^controller.control_period: must be null with"),
+        ("controller: {max_joint_speed: 1.0}", r"^controller.max_joint_speed: must be null with"),
+        ("controller: {reference: knots}", r"^controller.reference: command: joint_torque needs"),
+        (
+            "controller: {synthesis: finite_horizon}",
+            r"^controller.synthesis: command: joint_torque needs synthesis: knot_lqr",
+        ),
+        ("controller: {velocity_weight: 0}", r"^controller.velocity_weight: must lie in \["),
+        ("controller: {command: torque}", r"^controller.command: must be one of joint_velocity"),
+    ],
+)
+def test_what_the_torque_law_cannot_do_is_one_line(text, message):
+    with pytest.raises(RrArmError, match=message):
+        _design(more=text)
