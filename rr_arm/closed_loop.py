@@ -182,15 +182,9 @@ def AddClosedLoop(builder, design):
     if arm.joint_torques is not None:
         signals["joint_torques"] = arm.joint_torques
 
+    # Without its diagram, which the builder has yet to make.
     return ClosedLoop(
-        diagram=None,
-        design=design,
-        controller=controller,
-        integrator=integrator,
-        ee_kinematics=ee_kinematics,
-        signals=signals,
-        dynamic=dynamic,
-        sensor=sensor,
+        None, design, controller, integrator, ee_kinematics, signals, dynamic=dynamic, sensor=sensor
     )
 
 
@@ -224,15 +218,7 @@ def _add_torque_loop(builder, design, controller):
         "joint_torque_command": command,
         "joint_torques": dynamic.torques,
     }
-    return ClosedLoop(
-        diagram=None,
-        design=design,
-        controller=controller,
-        integrator=None,
-        ee_kinematics=ee_kinematics,
-        signals=signals,
-        dynamic=dynamic,
-    )
+    return ClosedLoop(None, design, controller, None, ee_kinematics, signals, dynamic=dynamic)
 
 
 def state_indices(diagram, system):

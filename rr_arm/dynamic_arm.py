@@ -188,36 +188,18 @@ def AddDynamicArm(*, builder, arm, simulated_arm, config, initial_joint_position
     inverse_dynamics = builder.AddNamedSystem(
         "inverse_dynamics_controller", make_inverse_dynamics_controller(arm=arm, config=config)
     )
-    plant = builder.AddNamedSystem(
-        "arm_plant",
-        simulated_arm.dynamic_plant(
-            gravity=gravity(config), initial_joint_positions=initial_joint_positions
-        ),
+    driven = AddTorqueDrivenArm(
+        builder=builder,
+        simulated_arm=simulated_arm,
+        config=config,
+        initial_joint_positions=initial_joint_positions,
+        torques=inverse_dynamics.get_output_port_control(),
     )
-    limits = simulated_arm.torque_limits(config.torque_limits, plant)
-    n = plant.num_velocities()
-    torques = inverse_dynamics.get_output_port_control()
-    torque_limit = None
-    if limits is not None:
-        torque_limit = builder.AddNamedSystem("torque_limit", Saturation(-limits, limits))
-        builder.Connect(torques, torque_limit.get_input_port())
-        torques = torque_limit.get_output_port()
-    plant_state = builder.AddNamedSystem("arm_state_split", Demultiplexer([n, n]))
     builder.Connect(desired, inverse_dynamics.get_input_port_desired_state())
     builder.Connect(
-        plant.get_state_output_port(), inverse_dynamics.get_input_port_estimated_state()
+        driven.plant.get_state_output_port(), inverse_dynamics.get_input_port_estimated_state()
     )
-    builder.Connect(torques, plant.get_actuation_input_port())
-    builder.Connect(plant.get_state_output_port(), plant_state.get_input_port())
-    return DynamicArm(
-        plant=plant,
-        inverse_dynamics=inverse_dynamics,
-        torque_limit=torque_limit,
-        torque_limits=limits,
-        joint_positions=plant_state.get_output_port(0),
-        joint_velocities=plant_state.get_output_port(1),
-        torques=torques,
-    )
+    return dataclasses.replace(driven, inverse_dynamics=inverse_dynamics)
 
 
 def AddTorqueDrivenArm(*, builder, simulated_arm, config, initial_joint_positions, torques):
