@@ -211,6 +211,10 @@ def _add_torque_loop(builder, design, controller):
     builder.Connect(dynamic.joint_positions, ee_kinematics.get_input_port())
     for port in controller.ee_position:
         builder.Connect(dynamic.plant.get_state_output_port(), port)
+    if controller.joint_torque_applied is not None:
+        builder.Connect(
+            dynamic.plant.get_net_actuation_output_port(), controller.joint_torque_applied
+        )
     signals = {
         "ee_position": ee_kinematics.get_output_port(),
         "reference": controller.reference,

@@ -25,7 +25,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Saturation, ZeroOrderHold
 
 from rr_arm.errors import RrArmError
-from rr_arm.law_systems import AddCompiledLaw, TvlqrLaw
+from rr_arm.law_systems import AddCompiledLaw, JointErrorIntegral, TvlqrLaw
 from rr_arm.laws import TrackingLaw, check_law_config, synthesize
 from rr_arm.limits import MIN_CONTROL_PERIOD, shown
 
@@ -61,6 +61,11 @@ class ControllerConfig:
     # weight on the joint positions is Q carried into joint space, Jᵀ Q J.
     # Allowed range [1e-12, 1e12].
     velocity_weight: float = 0.01
+    # A torque law's integral action: the weight (1/(rad·s)²) on each joint's
+    # z = ∫(θ − θ̄) dt, which the law then feeds back too, so that it holds a
+    # mismatched arm against gravity; integration stops while a torque limit
+    # binds (anti-windup). null means none. Allowed range [1e-12, 1e12].
+    integral_weight: float | None = None
     # The linear model the gains design for: report, kinematic or discrete
     # (see rr_arm.gains.knot_lqr).
     design_model: str = "report"
@@ -193,6 +198,10 @@ class TrackingLawPorts:
         joint_velocity_command: the output port of u.
         reference: the output port of what the law drives x towards.
         measurement: a sampled law's output port of y_n, or None.
+        joint_torque_applied: a torque law with integral action's input
+            port of the torque the plant received (its anti-windup,
+            JointErrorIntegral), or None: connect it.
+        error_integral: that law's JointErrorIntegral, or None.
     """
 
     law: TrackingLaw
@@ -202,6 +211,8 @@ class TrackingLawPorts:
     joint_velocity_command: OutputPort
     reference: OutputPort
     measurement: OutputPort | None = None
+    joint_torque_applied: object = None
+    error_integral: object = None
 
     @property
     def schedule(self):
@@ -249,6 +260,17 @@ def AddTrackingLaw(*, builder, law, config, name):
         command = system.get_joint_velocity_command_output_port()
         reference = system.get_reference_output_port()
     ports = TrackingLawPorts(law, implementation, period, [ee_position], command, reference)
+    if getattr(law.task, "integral", False):
+        # The law reads [θ, θ̇, z]; the block reads [θ, θ̇] and integrates.
+        integral = builder.AddNamedSystem(
+            f"{name}_error_integral",
+            JointErrorIntegral(joint_path=law.x0.Block(0, 0, law.num_joints, 1)),
+        )
+        builder.Connect(integral.GetOutputPort("joint_state_and_integral"), ee_position)
+        builder.Connect(command, integral.GetInputPort("joint_torque_command"))
+        ports.ee_position = [integral.GetInputPort("joint_state")]
+        ports.joint_torque_applied = integral.GetInputPort("joint_torque_applied")
+        ports.error_integral = integral
     if period is not None:
         holds = {}
         for held, size in (("command", n), ("reference", m), ("measurement", m)):
@@ -295,6 +317,11 @@ class TvlqrController(Diagram):
     - ``measurement``: only when sampled: y_n, the input the command was
       computed from.
 
+    A law on the arm's dynamics (``command: joint_torque``, rr_arm.torque_law)
+    reads ``joint_state`` [θ, θ̇] and commands ``joint_torque_command``; with
+    integral action it also reads ``joint_torque_applied``, the torque the
+    plant received, which stops the integral while a limit binds.
+
     Args:
         law: the TrackingLaw (rr_arm.laws.synthesize makes one).
         config: the ControllerConfig, checked (check_controller_config): its
@@ -327,9 +354,13 @@ class TvlqrController(Diagram):
         self.implementation = ports.implementation
         self.control_period = ports.control_period
         first, *others = ports.ee_position
-        builder.ExportInput(first, law.signal_name)
+        # A law with integral action reads [θ, θ̇] and integrates the rest.
+        signal = law.signal_name if ports.error_integral is None else "joint_state"
+        builder.ExportInput(first, signal)
         for port in others:
-            builder.ConnectInput(law.signal_name, port)
+            builder.ConnectInput(signal, port)
+        if ports.joint_torque_applied is not None:
+            builder.ExportInput(ports.joint_torque_applied, "joint_torque_applied")
         builder.ExportOutput(ports.joint_velocity_command, law.command_name)
         builder.ExportOutput(ports.reference, "reference")
         if ports.measurement is not None:

@@ -33,7 +33,8 @@ from pydrake.systems.primitives import (
 )
 
 from rr_arm.errors import SimulationError
-from rr_arm.laws import SWITCH_DELAY, constant, held, held_values, is_held, is_zero, scaled
+from rr_arm.law_parts import constant, held, held_values, is_held, is_zero, scaled
+from rr_arm.laws import SWITCH_DELAY
 
 
 def _finite(x):
@@ -166,6 +167,69 @@ class TvlqrLaw(LeafSystem):
 
     def _CalcReference(self, context, output):
         output.SetFromVector(self._x0(self.knot_interval(context), context.get_time()))
+
+
+class JointErrorIntegral(LeafSystem):
+    """z = ∫(θ − θ̄(t)) dt beside the joint state: a torque law's integral action.
+
+    .. pydrake_system::
+
+        name: JointErrorIntegral
+        input_ports:
+        - joint_state
+        - joint_torque_command
+        - joint_torque_applied
+        output_ports:
+        - joint_state_and_integral
+
+    - ``joint_state``: [θ, θ̇] (2n), the plant's.
+    - ``joint_torque_command``: τ, the law's command (n).
+    - ``joint_torque_applied``: the torque the plant received (n): the
+      command within the torque limits (the plant's net actuation).
+    - ``joint_state_and_integral``: [θ, θ̇, z] (3n), the law's measured
+      signal; direct feedthrough of ``joint_state`` only.
+
+    ż = θ − θ̄(t), from z(0) = 0, except while a torque limit binds (the
+    applied torque differs from the command): then ż = 0, so that the
+    integral does not wind up against a limit it cannot push through. Its
+    ports are reached by name (GetInputPort, GetOutputPort).
+
+    Args:
+        joint_path: θ̄(t), n×1, the first n rows of the law's x0.
+    """
+
+    def __init__(self, *, joint_path):
+        super().__init__()
+        n = joint_path.rows()
+        self._joint_path = joint_path
+        self._n = n
+        self._state = self.DeclareContinuousState(n)
+        self._joint_state = self.DeclareVectorInputPort("joint_state", 2 * n)
+        self._command = self.DeclareVectorInputPort("joint_torque_command", n)
+        self._applied = self.DeclareVectorInputPort("joint_torque_applied", n)
+        self.DeclareVectorOutputPort(
+            "joint_state_and_integral",
+            3 * n,
+            self._CalcOutput,
+            prerequisites_of_calc={
+                self.input_port_ticket(self._joint_state.get_index()),
+                self.xc_ticket(),
+            },
+        )
+
+    def _CalcOutput(self, context, output):
+        state = self._joint_state.Eval(context)
+        integral = context.get_continuous_state_vector().CopyToVector()
+        output.SetFromVector(np.concatenate([state, integral]))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        command, applied = self._command.Eval(context), self._applied.Eval(context)
+        if np.any(np.abs(command - applied) > 1e-9 * (1.0 + np.abs(command))):
+            rate = np.zeros(self._n)
+        else:
+            positions = self._joint_state.Eval(context)[: self._n]
+            rate = positions - self._joint_path.value(context.get_time())[:, 0]
+        derivatives.get_mutable_vector().SetFromVector(rate)
 
 
 def _gain(D, y0=None):

@@ -43,6 +43,13 @@ from rr_arm.gains import (
     make_finite_horizon_schedule,
     make_knot_schedule,
 )
+from rr_arm.law_parts import (
+    constant,
+    held,
+    is_held,
+    matrices_at,
+    moved,
+)
 from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, check_range, shown
 from rr_arm.task import TaskSpace
 from rr_arm.torque_law import JointStateSpace, torque_knot_schedule
@@ -114,7 +121,7 @@ class TrackingLaw:
         return self.derived(
             ("moved", offset),
             lambda law: dataclasses.replace(
-                law, **{name: _moved(part, offset) for name, part in law.parts() if is_held(part)}
+                law, **{name: moved(part, offset) for name, part in law.parts() if is_held(part)}
             ),
         )
 
@@ -160,83 +167,6 @@ class TrackingLaw:
         return (
             self.u0.vector_values(times).T - (K @ error)[:, :, 0] - self.k0.vector_values(times).T
         )
-
-
-def is_held(trajectory):
-    """Whether a trajectory is piecewise constant with more than one segment."""
-    return (
-        isinstance(trajectory, PiecewisePolynomial)
-        and trajectory.get_number_of_segments() > 1
-        and all(
-            trajectory.getSegmentPolynomialDegree(i) == 0
-            for i in range(trajectory.get_number_of_segments())
-        )
-    )
-
-
-def is_zero(trajectory):
-    """Whether a trajectory is one constant segment of zeros."""
-    return (
-        isinstance(trajectory, PiecewisePolynomial)
-        and trajectory.get_number_of_segments() == 1
-        and trajectory.getSegmentPolynomialDegree(0) == 0
-        and not trajectory.value(trajectory.start_time()).any()
-    )
-
-
-def held_values(trajectory):
-    """The value of each segment of a held trajectory, (segments)×rows×cols."""
-    return matrices_at(trajectory, np.array(trajectory.get_segment_times()[:-1]))
-
-
-def held(breaks, values):
-    """The zero-order hold of one value per break (N×rows or N×rows×cols) as one trajectory.
-
-    PiecewisePolynomial.ZeroOrderHold, given the values as one array: a
-    matrix-valued one is held by its column-major entries and reshaped.
-    """
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 2:
-        return PiecewisePolynomial.ZeroOrderHold(breaks, values.T)
-    count, rows, cols = values.shape
-    entries = values.transpose(0, 2, 1).reshape(count, rows * cols)
-    trajectory = PiecewisePolynomial.ZeroOrderHold(breaks, entries.T)
-    trajectory.Reshape(rows, cols)
-    return trajectory
-
-
-def _moved(trajectory, offset):
-    breaks = np.array(trajectory.get_segment_times()) + offset
-    breaks[0] = trajectory.start_time()
-    values = held_values(trajectory)
-    return held(breaks, [*values, values[-1]])
-
-
-def matrices_at(trajectory, times):
-    """A matrix trajectory's values at each of ``times``, N×rows×cols."""
-    rows, cols = trajectory.rows(), trajectory.cols()
-    entries = trajectory.Clone()
-    entries.Reshape(rows * cols, 1)
-    return entries.vector_values(times).T.reshape(len(times), cols, rows).transpose(0, 2, 1)
-
-
-def constant(value):
-    """A constant trajectory."""
-    return PiecewisePolynomial(np.asarray(value, dtype=float))
-
-
-def scaled(trajectory, factor):
-    """factor · trajectory, segment by segment (exactly)."""
-    if is_held(trajectory):
-        values = factor * held_values(trajectory)
-        return held(trajectory.get_segment_times(), [*values, values[-1]])
-    return PiecewisePolynomial(
-        [
-            factor * trajectory.getPolynomialMatrix(i)
-            for i in range(trajectory.get_number_of_segments())
-        ],
-        trajectory.get_segment_times(),
-    )
 
 
 def _next_knot_held(schedule, values):
@@ -360,8 +290,8 @@ def torque_knot_law(config, nominal):
         k0=zero,
         switch_period=schedule.knot_period,
         schedule=schedule,
-        task=JointStateSpace(n),
-        signal_name="joint_state",
+        task=JointStateSpace(n, integral=config.integral_weight is not None),
+        signal_name="joint_state" if config.integral_weight is None else "joint_state_and_integral",
         command_name="joint_torque_command",
     )
 
@@ -438,6 +368,20 @@ def check_law_config(config, *, num_task_coordinates, num_joints=None):
     check_range(
         "controller.velocity_weight", config.velocity_weight, MIN_WEIGHT, MAX_WEIGHT, unit="s²/rad²"
     )
+    if config.integral_weight is not None:
+        check_range(
+            "controller.integral_weight",
+            config.integral_weight,
+            MIN_WEIGHT,
+            MAX_WEIGHT,
+            unit="1/(rad·s)²",
+        )
+        if config.command != "joint_torque":
+            raise RrArmError(
+                "controller.integral_weight: needs command: joint_torque (the integral "
+                "of the joint error is the torque law's)",
+                field="controller.integral_weight",
+            )
     tracked = f"one row and column per task coordinate, {m} here"
     if config.Q is not None:
         _check_matrix("controller.Q", config.Q, m, tracked, definite=False)

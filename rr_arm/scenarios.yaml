@@ -164,9 +164,9 @@ torque_limited:
 
 # TVLQR on the arm's dynamics (rr_arm.torque_law): the report's arm in the
 # vertical plane, lifting its own links, its joint torques from its joint
-# state [θ, θ̇] with Drake's LQR of the plant's linearization at every knot
-# and the nominal inverse dynamics fed forward. R weighs the torques
-# (1/(N·m)²); no inverse-dynamics servo.
+# state [θ, θ̇] and the integral of its joint error, with Drake's LQR of the
+# plant's linearization at every knot and the nominal inverse dynamics fed
+# forward. R weighs the torques (1/(N·m)²); no inverse-dynamics servo.
 torque_law:
   <<: *report
   plant: dynamic
@@ -175,7 +175,9 @@ torque_law:
     command: joint_torque
     reference: continuous
     feedforward: true
-    R: [[1.0e-4, 0], [0, 1.0e-4]]
+    R: [[1.0e-6, 0], [0, 1.0e-6]]
+    velocity_weight: 1.0e-6
+    integral_weight: 100.0
 
 # The report's run over LCM, for `rr-arm driver` and `rr-arm control` in two
 # shells: the driver publishes the 2R's status at 200 Hz, the controller

@@ -36,7 +36,7 @@ from pydrake.systems.analysis import (
 )
 from pydrake.systems.framework import EventStatus
 
-from rr_arm.closed_loop import ClosedLoop, MakeClosedLoop
+from rr_arm.closed_loop import ClosedLoop, MakeClosedLoop, state_indices
 from rr_arm.controller import joint_speed_limits
 from rr_arm.dynamic_arm import inverse_dynamics_torques
 from rr_arm.errors import RrArmError, SimulationError
@@ -337,7 +337,12 @@ def _torque_law_result(design, closed_loop, continuous, times, ee_position, simu
     """
     state = continuous[closed_loop.plant_state_indices].T
     n = state.shape[1] // 2
-    commanded_torques = design.law.command(times, state)
+    measured = state
+    if closed_loop.controller.error_integral is not None:
+        # The law's signal [θ, θ̇, z], with the integral of the joint error.
+        indices = state_indices(closed_loop.diagram, closed_loop.controller.error_integral)
+        measured = np.hstack([state, continuous[indices].T])
+    commanded_torques = design.law.command(times, measured)
     torque_limits = closed_loop.dynamic.torque_bounds()
     reference = design.path.vector_values(times).T
     integrator = simulator.get_integrator()

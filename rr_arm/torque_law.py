@@ -49,16 +49,19 @@ JOINT_WEIGHT = 1e-6
 class JointStateSpace:
     """The joint state x = [θ, θ̇] as a law's measured signal: its error subtracts.
 
-    The part of rr_arm.task.TaskSpace that the law systems use
-    (``signal_size``, ``tracks_point_only``, ``error``, ``error_function``,
+    With ``integral``, x = [θ, θ̇, z], z = ∫(θ − θ̄) dt the joint error's
+    integral (rr_arm.law_systems.JointErrorIntegral). The part of
+    rr_arm.task.TaskSpace that the law systems use (``signal_size``,
+    ``tracks_point_only``, ``error``, ``error_function``,
     ``error_expressions``), for a law on the joint state.
     """
 
     tracks_point_only = True
 
-    def __init__(self, num_joints):
+    def __init__(self, num_joints, *, integral=False):
         self.num_joints = num_joints
-        self.signal_size = 2 * num_joints
+        self.integral = integral
+        self.signal_size = (3 if integral else 2) * num_joints
 
     def error(self, x, x0):
         """x − x0, for one state or rows of them."""
@@ -82,9 +85,11 @@ class TorqueSchedule:
         times: t_k (s), from 0 to the path's duration.
         points: the tool's nominal signal p(t_k), one row per knot.
         joint_positions: θ̄(t_k), one row per knot.
-        A: the nominal plant's ∂ẋ/∂x at (x̄(t_k), τ̄(t_k)), (N + 1)×2n×2n.
-        B: its ∂ẋ/∂τ, (N + 1)×2n×n.
-        gains: K_k (N·m per rad, per rad/s), (N + 1)×n×2n.
+        A: the nominal plant's ∂ẋ/∂x at (x̄(t_k), τ̄(t_k)), (N + 1)×2n×2n;
+            with integral action, of [θ, θ̇, z], (N + 1)×3n×3n.
+        B: its ∂ẋ/∂τ, (N + 1)×2n×n (×3n×n).
+        gains: K_k (N·m per rad, per rad/s and per rad·s), (N + 1)×n×2n
+            (×3n).
     """
 
     knot_period: float
@@ -108,10 +113,11 @@ class TorqueSchedule:
         return float(self.closed_loop_rates()[-1].min())
 
 
-def nominal_state_and_torque(nominal, *, plant, knot_period):
+def nominal_state_and_torque(nominal, *, plant, knot_period, integral=False):
     """x̄(t) = [θ̄, θ̄̇] and τ̄(t) as PiecewisePolynomials through their values every millisecond.
 
-    x̄ is the cubic Hermite spline through [θ̄, θ̄̇] with slopes [θ̄̇, θ̄̈]; τ̄
+    x̄ is the cubic Hermite spline through [θ̄, θ̄̇] with slopes [θ̄̇, θ̄̈]
+    (with ``integral`` also z̄ = 0 after them); τ̄
     the cubic spline with continuous second derivatives through the inverse
     dynamics at the same times (rr_arm.retiming.nominal_torque_terms).
     """
@@ -123,10 +129,11 @@ def nominal_state_and_torque(nominal, *, plant, knot_period):
     positions = nominal.joint_path.values(times)
     velocities = velocity.vector_values(times).T
     accelerations = velocity.derivative(1).vector_values(times).T
+    integrals = np.zeros_like(positions[:, : positions.shape[1] if integral else 0])
     state = PiecewisePolynomial.CubicHermite(
         times,
-        np.hstack([positions, velocities]).T,
-        np.hstack([velocities, accelerations]).T,
+        np.hstack([positions, velocities, integrals]).T,
+        np.hstack([velocities, accelerations, integrals]).T,
     )
     dynamic, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
     torque = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
@@ -142,9 +149,10 @@ def linearizations(*, plant, state, torque, times):
     """
     context = plant.CreateDefaultContext()
     actuation = plant.get_actuation_input_port()
+    size = context.num_continuous_states()
     A, B = [], []
     for t in times:
-        context.SetContinuousState(state.value(t)[:, 0])
+        context.SetContinuousState(state.value(t)[:size, 0])
         actuation.FixValue(context, torque.value(t)[:, 0])
         linear = FirstOrderTaylorApproximation(
             plant,
@@ -157,13 +165,31 @@ def linearizations(*, plant, state, torque, times):
     return np.array(A), np.array(B)
 
 
-def state_weights(*, Q, jacobian, velocity_weight):
-    """The joint-state weight blkdiag(Jᵀ Q J + JOINT_WEIGHT I, velocity_weight I) at one knot."""
+def state_weights(*, Q, jacobian, velocity_weight, integral_weight=None):
+    """The joint-state weight blkdiag(Jᵀ Q J + JOINT_WEIGHT I, velocity_weight I) at one knot.
+
+    With an ``integral_weight``, blkdiag(…, integral_weight I) for z too.
+    """
     n = jacobian.shape[1]
-    weight = np.zeros((2 * n, 2 * n))
-    weight[:n, :n] = jacobian.T @ Q @ jacobian + JOINT_WEIGHT * np.eye(n)
-    weight[n:, n:] = velocity_weight * np.eye(n)
+    blocks = [jacobian.T @ Q @ jacobian + JOINT_WEIGHT * np.eye(n), velocity_weight * np.eye(n)]
+    if integral_weight is not None:
+        blocks.append(integral_weight * np.eye(n))
+    size = n * len(blocks)
+    weight = np.zeros((size, size))
+    for i, block in enumerate(blocks):
+        weight[i * n : (i + 1) * n, i * n : (i + 1) * n] = block
     return weight
+
+
+def with_error_integral(A, B):
+    """A_k, B_k of [θ, θ̇, z] from those of [θ, θ̇]: ż = θ − θ̄ adds rows [I 0 0] and no input."""
+    count, size, n = B.shape
+    augmented_A = np.zeros((count, size + n, size + n))
+    augmented_A[:, :size, :size] = A
+    augmented_A[:, size:, :n] = np.eye(n)
+    augmented_B = np.zeros((count, size + n, n))
+    augmented_B[:, :size] = B
+    return augmented_A, augmented_B
 
 
 def torque_knot_schedule(config, nominal):
@@ -180,13 +206,23 @@ def torque_knot_schedule(config, nominal):
             "dynamics needs its masses)",
             field="controller.command",
         )
-    state, torque = nominal_state_and_torque(nominal, plant=plant, knot_period=nominal.knot_period)
+    integral = config.integral_weight is not None
+    state, torque = nominal_state_and_torque(
+        nominal, plant=plant, knot_period=nominal.knot_period, integral=integral
+    )
     times = knot_times(duration=nominal.path.end_time(), knot_period=nominal.knot_period)
     A, B = linearizations(plant=plant, state=state, torque=torque, times=times)
+    if integral:
+        A, B = with_error_integral(A, B)
     joint_positions = nominal.joint_path.values(times)
     gains = []
     for k, J in enumerate(kinematics.jacobians(joint_positions)):
-        weight = state_weights(Q=nominal.Q, jacobian=J, velocity_weight=config.velocity_weight)
+        weight = state_weights(
+            Q=nominal.Q,
+            jacobian=J,
+            velocity_weight=config.velocity_weight,
+            integral_weight=config.integral_weight,
+        )
         try:
             K, _ = LinearQuadraticRegulator(A[k], B[k], weight, nominal.R)
         except RuntimeError as e:

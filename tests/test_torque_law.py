@@ -6,13 +6,18 @@ finite-difference linearization of the plant; the feedforward is the
 nominal inverse dynamics from the mass matrix, the bias and gravity.
 """
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg
 from pydrake.systems.framework import DiagramBuilder
 
+import rr_arm
 from rr_arm import RrArmError, TvlqrController, load_scenario, make_design, simulate_design
 from rr_arm.dynamic_arm import gravity
+from rr_arm.law_systems import JointErrorIntegral
 from rr_arm.torque_law import JOINT_WEIGHT
 
 TORQUE_LAW = (
@@ -144,3 +149,92 @@ def test_the_torque_laws_block_names_its_ports_after_what_they_carry():
 def test_what_the_torque_law_cannot_do_is_one_line(text, message):
     with pytest.raises(RrArmError, match=message):
         _design(more=text)
+
+
+def _heavier(tmp_path, factor):
+    """The shipped 2R with every link's mass and inertia times ``factor``, as a file."""
+    model = (Path(rr_arm.__file__).parent / "models" / "rr_arm.urdf").read_text()
+    model = re.sub(
+        r'<mass value="([0-9.]+)"/>', lambda m: f'<mass value="{float(m[1]) * factor}"/>', model
+    )
+    model = re.sub(
+        r'(i[xyz]{2})="([0-9.e-]+)"', lambda m: f'{m[1]}="{float(m[2]) * factor}"', model
+    )
+    path = tmp_path / f"rr_arm_{factor}.urdf"
+    path.write_text(model)
+    return path
+
+
+def _run(name, text):
+    return simulate_design(make_design(load_scenario(name=name, text=text))).metrics()
+
+
+# The kinematic law with feedforward, through the inverse-dynamics servo.
+KINEMATIC = (
+    "controller: {command: joint_velocity, integral_weight: null, R: null, "
+    "reference: continuous, feedforward: true}"
+)
+
+
+@pytest.mark.parametrize("factor", [0.8, 1.2])
+def test_integral_action_holds_a_mismatched_arm_against_gravity(tmp_path, factor):
+    # The report's arm in the vertical plane, its masses and inertias off by 20%.
+    arm = f"plant_model: {_heavier(tmp_path, factor)}\n"
+    integral = _run("torque_law", arm)
+    plain = _run("torque_law", arm + "controller: {integral_weight: null}")
+    kinematic = _run("torque_law", arm + KINEMATIC)
+    assert integral["final_error"] <= 5e-5
+    assert plain["final_error"] > 5e-4, "without the integral, gravity leaves an offset"
+    assert integral["rms_error_to_path"] <= 0.5 * kinematic["rms_error_to_path"]
+
+
+def test_the_integral_does_not_wind_up_while_a_torque_limit_binds(tmp_path):
+    # The heavier arm in 1.5 s: its first joint needs 12.8 N·m, held to 12.2.
+    text = (
+        f"plant_model: {_heavier(tmp_path, 1.2)}\ntrajectory: {{duration: 1.5}}\n"
+        "simulation: {duration: 3.0}\ndynamics: {torque_limits: [12.2, 12.2]}\n"
+    )
+    design = make_design(load_scenario(name="torque_law", text=text))
+    result = simulate_design(design)
+    assert result.torque_note() is not None
+    kinematic = _run("torque_law", text + KINEMATIC)
+    metrics = result.metrics()
+    assert metrics["rms_error_to_path"] <= kinematic["rms_error_to_path"]
+    assert metrics["final_error"] <= 5e-5
+
+
+def test_the_error_integral_stops_while_the_applied_torque_is_not_the_commanded():
+    design = make_design(load_scenario(name="torque_law"))
+    block = TvlqrController(law=design.law, config=design.controller)
+    assert block.get_input_port(0).get_name() == "joint_state"
+    assert block.GetInputPort("joint_torque_applied").size() == 2
+    integral = JointErrorIntegral(joint_path=design.law.x0.Block(0, 0, 2, 1))
+    context = integral.CreateDefaultContext()
+    context.SetTime(2.0)
+    state = np.array([0.3, 0.4, 0.1, -0.2])
+    integral.GetInputPort("joint_state").FixValue(context, state)
+    integral.GetInputPort("joint_torque_command").FixValue(context, [5.0, 1.0])
+    integral.GetInputPort("joint_torque_applied").FixValue(context, [5.0, 1.0])
+    rate = integral.EvalTimeDerivatives(context).CopyToVector()
+    np.testing.assert_allclose(rate, state[:2] - design.joint_path.value(2.0), atol=1e-9)
+    integral.GetInputPort("joint_torque_applied").FixValue(context, [4.0, 1.0])
+    assert not integral.EvalTimeDerivatives(context).CopyToVector().any()
+    output = integral.GetOutputPort("joint_state_and_integral").Eval(context)
+    np.testing.assert_array_equal(output, [*state, 0.0, 0.0])
+
+
+def test_the_integral_laws_gains_are_the_lqr_of_the_augmented_linearization():
+    design = make_design(load_scenario(name="torque_law"))
+    schedule = design.law.schedule
+    A, B, K = schedule.A[30], schedule.B[30], schedule.gains[30]
+    assert A.shape == (6, 6) and B.shape == (6, 2) and K.shape == (2, 6)
+    # ż = θ − θ̄: the rows of z read the positions and nothing else.
+    np.testing.assert_array_equal(A[4:], np.hstack([np.eye(2), np.zeros((2, 4))]))
+    np.testing.assert_array_equal(B[4:], 0.0)
+    J = design.kinematics.jacobian(schedule.joint_positions[30])
+    weight = scipy.linalg.block_diag(
+        J.T @ J + JOINT_WEIGHT * np.eye(2), 1e-6 * np.eye(2), 100.0 * np.eye(2)
+    )
+    R = 1e-6 * np.eye(2)
+    S = scipy.linalg.solve_continuous_are(A, B, weight, R)
+    np.testing.assert_allclose(K, np.linalg.solve(R, B.T @ S), rtol=1e-5)
