@@ -18,6 +18,7 @@ def test_the_notebooks_exist():
         "06_any_arm.ipynb",
         "07_sampling_delay_noise.ipynb",
         "08_over_lcm.ipynb",
+        "09_torque_law.ipynb",
     ]
 
 
