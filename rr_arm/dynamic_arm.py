@@ -21,6 +21,7 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
 from rr_arm.errors import RrArmError
+from rr_arm.kinematics import moving_joints
 from rr_arm.limits import shown
 
 # Gravity along world −z: for the planar arms, which move in the x–y plane,
@@ -151,6 +152,33 @@ class DynamicArm:
     joint_positions: object
     joint_velocities: object
     torques: object
+
+    def stiffest_damping(self):
+        """(rate, joint name, damping, inertia) of the joint whose damping is fastest, or None.
+
+        A joint's viscous damping b (N·m·s/rad) on the inertia it moves, the
+        diagonal of the mass matrix at the plant's default positions, decays
+        at b / M_ii (1/s): on a light distal link of a real arm (an xArm's
+        wrist, say) a mode fast enough that an explicit integrator cannot
+        step over it. None without damping.
+        """
+        plant = self.plant
+        context = plant.CreateDefaultContext()
+        inertia = np.diag(plant.CalcMassMatrix(context))
+        damping = np.zeros(plant.num_velocities())
+        for joint in moving_joints(plant):
+            start = joint.velocity_start()
+            damping[start : start + joint.num_velocities()] = joint.default_damping_vector()
+        if not damping.any():
+            return None
+        rates = damping / inertia
+        i = int(np.argmax(rates))
+        name = next(
+            joint.name()
+            for joint in moving_joints(plant)
+            if joint.velocity_start() <= i < joint.velocity_start() + joint.num_velocities()
+        )
+        return float(rates[i]), name, float(damping[i]), float(inertia[i])
 
     def torque_bounds(self):
         """The largest |τ_i| each joint receives (N·m, or N for a prismatic joint).

@@ -172,6 +172,30 @@ def _cause(message):
     return first.split(". ")[0]
 
 
+# Above this rate (1/s) a joint's damping is too fast a mode for the explicit
+# integration schemes at the minimum step: their steps must stay below about
+# 2.5 divided by it.
+STIFF_DAMPING_RATE = 1e4
+# The integration schemes that step over a stiff mode (Drake's implicit ones).
+IMPLICIT_SCHEMES = ("implicit_euler", "radau1", "radau3", "velocity_implicit_euler")
+
+
+def _stiff_damping(dynamic, simulator):
+    """The cause of a failed dynamic run when it is the model's joint damping; else None."""
+    stiffest = dynamic.stiffest_damping()
+    if stiffest is None or simulator.integration_scheme in IMPLICIT_SCHEMES:
+        return None
+    rate, joint, damping, inertia = stiffest
+    if rate < STIFF_DAMPING_RATE:
+        return None
+    return (
+        f"the arm's joint damping makes it too stiff for {simulator.integration_scheme}: "
+        f"{joint} damps {damping:g} N·m·s/rad on {inertia:.3g} kg·m², a mode at "
+        f"{rate:.3g}/s; simulation.simulator.integration_scheme: radau3 (implicit) "
+        f"steps over it"
+    )
+
+
 def sample_times(*, duration, log_period):
     """Every ``log_period`` from 0 to ``duration``, ending exactly at ``duration`` (s)."""
     count = int(np.floor(duration / log_period + 1e-9))
@@ -266,8 +290,11 @@ def simulate_closed_loop(closed_loop):
         # The events due at the last sample, for its x⁺.
         simulator.AdvancePendingEvents()
     except RuntimeError as e:
+        cause = _cause(str(e))
+        if closed_loop.dynamic is not None and "smaller than minimum allowed" in str(e):
+            cause = _stiff_damping(closed_loop.dynamic, config.simulator) or cause
         raise SimulationError(
-            f"simulation failed at t = {context.get_time():.6g} s: {_cause(str(e))}"
+            f"simulation failed at t = {context.get_time():.6g} s: {cause}"
         ) from None
     if measurements is not None:
         simulator.clear_monitor()

@@ -14,6 +14,7 @@ from rr_arm import (
     AddClosedLoop,
     ArmConfig,
     MakeClosedLoop,
+    RrArmError,
     csv_columns,
     load_scenario,
     make_design,
@@ -260,3 +261,38 @@ def test_a_dynamic_runs_csv_has_its_torques(tmp_path):
     kinematic.to_csv(tmp_path / "kinematic.csv")
     with open(tmp_path / "kinematic.csv") as f:
         assert f.readline().strip().split(",") == list(csv_columns())
+
+
+# The shipped 7R's pose task under the report's law, on the dynamic plant.
+REPORT_LAW_7R = (
+    "plant: dynamic\ncontroller: {design_model: report, reference: knots, feedforward: false}\n"
+)
+
+
+def test_a_stiffly_damped_arm_is_named_and_an_implicit_scheme_runs_it(tmp_path):
+    # Real arms declare joint damping (an xArm's wrist: 2 N·m·s/rad on a link
+    # of 1e-4 kg·m²); on a light link it is a mode far faster than the loop.
+    model = (Path(rr_arm.__file__).parent / "models" / "redundant_7r.urdf").read_text()
+    damped = re.sub(r"(<limit [^>]*/>)", r'\1<dynamics damping="10"/>', model)
+    assert damped.count("damping") == 7
+    (tmp_path / "damped.urdf").write_text(damped)
+    text = REPORT_LAW_7R + f"arm: {{model: {tmp_path / 'damped.urdf'}}}\n"
+    with pytest.raises(RrArmError) as error:
+        simulate(load_scenario(name="redundant_7r_pose", text=text))
+    message = str(error.value)
+    assert re.match(
+        r"simulation failed at t = [0-9.]+ s: the arm's joint damping makes it too stiff for "
+        r"runge_kutta3: joint7 damps 10 N·m·s/rad on 0\.00018 kg·m², a mode at 5\.56e\+04/s; "
+        r"simulation\.simulator\.integration_scheme: radau3 \(implicit\) steps over it$",
+        message,
+    )
+    implicit = simulate(
+        load_scenario(
+            name="redundant_7r_pose",
+            text=text + "simulation: {simulator: {integration_scheme: radau3}}",
+        )
+    )
+    # The inverse dynamics, on the same damped model, cancels the damping.
+    undamped = simulate(load_scenario(name="redundant_7r_pose", text=REPORT_LAW_7R))
+    for key in ("rms_error_to_path", "final_error"):
+        assert implicit.metrics()[key] == pytest.approx(undamped.metrics()[key], rel=1e-3)
