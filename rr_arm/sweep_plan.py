@@ -21,7 +21,7 @@ from rr_arm.errors import RrArmError
 from rr_arm.limits import MAX_CASES, MAX_MODEL_BYTES, shown
 from rr_arm.model_includes import files_read
 from rr_arm.model_reading import read_bounded
-from rr_arm.results import METRIC_NAMES
+from rr_arm.results import METRIC_NAMES, TORQUE_METRIC_NAMES
 from rr_arm.scenario import Scenario, check_field, field_type, load_scenario
 
 # Matrix-valued keys: a number r given for one of them means r · I.
@@ -113,12 +113,14 @@ def make_plan(base_scenario, variations, *, seed, design):
     digests = {}
     ids = [case_id(base_text, case, model_digests(base_scenario, case, digests)) for case in cases]
     keys = list(variations.grid) + [k for k in variations.random if k not in variations.grid]
-    return Plan(design, base_text, cases, ids, keys, _metrics(design.task))
+    dynamic = base_scenario.plant == "dynamic" or "plant" in keys
+    return Plan(design, base_text, cases, ids, keys, _metrics(design.task, dynamic=dynamic))
 
 
-def _metrics(task):
-    """The metrics a sweep's rows hold: METRIC_NAMES, and the orientation's for a pose task."""
-    return METRIC_NAMES + task.angle_metric_names
+def _metrics(task, *, dynamic):
+    """The metrics a sweep's rows hold: METRIC_NAMES, the orientation's for a pose task, and
+    the torques' where a case may run on the dynamic plant (empty for a kinematic case)."""
+    return METRIC_NAMES + task.angle_metric_names + (TORQUE_METRIC_NAMES if dynamic else ())
 
 
 def _get(scenario_dict, key):

@@ -473,3 +473,23 @@ def test_errors_come_back_from_a_worker_whole():
     back = pickle.loads(pickle.dumps(output))
     assert type(back) is OutputError and str(back) == str(output)
     assert back.path == output.path
+
+
+def test_a_dynamic_sweep_holds_each_cases_torques(tmp_path):
+    base = load_scenario(name="torque_limited")
+    variations = Variations(grid={"dynamics.torque_limits": [[2.0, 2.0], [50.0, 50.0]]})
+    results = tmp_path / "sweep.csv"
+    rows = sweep(base, variations, executor=InlineExecutor(), results=results)
+    with open(results) as f:
+        header = next(csv.reader(f))
+    assert {"peak_joint_torque", "peak_torque_to_limit"} <= set(header)
+    for row, limit in zip(rows, (2.0, 50.0), strict=True):
+        scenario = load_scenario(
+            name="torque_limited", text=f"dynamics: {{torque_limits: [{limit}, {limit}]}}"
+        )
+        metrics = simulate(scenario).metrics()
+        assert row["peak_joint_torque"] == pytest.approx(metrics["peak_joint_torque"], rel=1e-9)
+        assert row["peak_torque_to_limit"] == pytest.approx(
+            metrics["peak_torque_to_limit"], rel=1e-9
+        )
+    assert rows[0]["peak_torque_to_limit"] == 1.0 and rows[1]["peak_torque_to_limit"] < 1.0
