@@ -54,8 +54,7 @@ class ControllerConfig:
     # Drake's inverse-dynamics servo) or joint_torque (the joint torques
     # themselves, to the dynamic plant's actuation: TVLQR on the arm's
     # dynamics from the joint state [θ, θ̇], rr_arm.torque_law; needs
-    # plant: dynamic, reference: continuous and synthesis: knot_lqr, and
-    # acts continuously).
+    # plant: dynamic and reference: continuous, and acts continuously).
     command: str = "joint_velocity"
     # A torque law's weight on each joint's velocity error (s²/rad²); its
     # weight on the joint positions is Q carried into joint space, Jᵀ Q J.
@@ -64,7 +63,8 @@ class ControllerConfig:
     # A torque law's integral action: the weight (1/(rad·s)²) on each joint's
     # z = ∫(θ − θ̄) dt, which the law then feeds back too, so that it holds a
     # mismatched arm against gravity; integration stops while a torque limit
-    # binds (anti-windup). null means none. Allowed range [1e-12, 1e12].
+    # binds (anti-windup); with synthesis: knot_lqr. null means none.
+    # Allowed range [1e-12, 1e12].
     integral_weight: float | None = None
     # The linear model the gains design for: report, kinematic or discrete
     # (see rr_arm.gains.knot_lqr).

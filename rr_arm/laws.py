@@ -52,7 +52,7 @@ from rr_arm.law_parts import (
 )
 from rr_arm.limits import MAX_WEIGHT, MIN_WEIGHT, check_range, shown
 from rr_arm.task import TaskSpace
-from rr_arm.torque_law import JointStateSpace, torque_knot_schedule
+from rr_arm.torque_law import JointStateSpace, torque_finite_horizon, torque_knot_schedule
 
 # The systems that evaluate a law by time (rr_arm.law_systems) switch its
 # held parts this far (s) from each knot time: half of it after the knot for a
@@ -296,6 +296,27 @@ def torque_knot_law(config, nominal):
     )
 
 
+def torque_finite_horizon_law(config, nominal):
+    """The law on the arm's dynamics from Drake's finite-horizon LQR of the nominal plant.
+
+    rr_arm.torque_law.torque_finite_horizon: u = u0(t) − K(t) (x − x0(t)) −
+    k0(t), Drake's result as it is, x = [θ, θ̇].
+    """
+    schedule, result = torque_finite_horizon(config, nominal)
+    n = nominal.kinematics.num_joints
+    return TrackingLaw(
+        x0=result.x0,
+        u0=result.u0 if config.feedforward else constant(np.zeros((n, 1))),
+        K=result.K,
+        k0=result.k0,
+        switch_period=None,
+        schedule=schedule,
+        task=JointStateSpace(n),
+        signal_name="joint_state",
+        command_name="joint_torque_command",
+    )
+
+
 def finite_horizon_law(config, nominal):
     """Drake's finite-horizon LQR along ξ(t); see rr_arm.gains.finite_horizon_lqr.
 
@@ -441,15 +462,22 @@ def check_combination(config):
             f"controller.command: must be one of {', '.join(COMMANDS)}, got {shown(config.command)}"
         )
     if config.command == "joint_torque":
-        for key, value, wanted in (
-            ("reference", config.reference, "continuous"),
-            ("synthesis", config.synthesis, "knot_lqr"),
-        ):
-            if value != wanted:
-                raise RrArmError(
-                    f"controller.{key}: command: joint_torque needs {key}: {wanted}, "
-                    f"got {shown(value)}"
-                )
+        if config.reference != "continuous":
+            raise RrArmError(
+                f"controller.reference: command: joint_torque needs reference: continuous, "
+                f"got {shown(config.reference)}"
+            )
+        if config.synthesis not in SYNTHESES:
+            raise RrArmError(
+                f"controller.synthesis: must be one of {', '.join(SYNTHESES)}, "
+                f"got {shown(config.synthesis)}"
+            )
+        if config.synthesis == "finite_horizon" and config.integral_weight is not None:
+            raise RrArmError(
+                "controller.integral_weight: needs synthesis: knot_lqr (Drake's finite-horizon "
+                "LQR linearizes the plant itself, which has no integral state)",
+                field="controller.integral_weight",
+            )
     if config.reference not in REFERENCES:
         raise RrArmError(
             f"controller.reference: must be one of {', '.join(REFERENCES)}, "
@@ -522,6 +550,8 @@ def synthesize(
         plant=dynamic_plant,
     )
     if config.command == "joint_torque":
+        if config.synthesis == "finite_horizon":
+            return torque_finite_horizon_law(config, nominal)
         return torque_knot_law(config, nominal)
     check_design(Q=Q, design_model=config.design_model)
     if config.synthesis == "finite_horizon":

@@ -26,12 +26,20 @@ the torques (1/(N·m)²).
 knot t_k Drake's FirstOrderTaylorApproximation of the nominal plant at
 (x̄(t_k), τ̄(t_k)) gives A_k, B_k, and Drake's LinearQuadraticRegulator K_k,
 held over [t_{k−1}, t_k) as the kinematic path law holds its gains.
+``synthesis: finite_horizon`` is Drake's FiniteHorizonLinearQuadraticRegulator
+on the nominal plant itself (torque_finite_horizon). rr_arm.laws builds
+both into TrackingLaws (torque_knot_law, torque_finite_horizon_law).
 """
 
 import dataclasses
 
 import numpy as np
-from pydrake.systems.controllers import LinearQuadraticRegulator
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.controllers import (
+    FiniteHorizonLinearQuadraticRegulator,
+    FiniteHorizonLinearQuadraticRegulatorOptions,
+    LinearQuadraticRegulator,
+)
 from pydrake.systems.framework import OutputPortSelection
 from pydrake.systems.primitives import FirstOrderTaylorApproximation
 from pydrake.trajectories import PiecewisePolynomial
@@ -242,3 +250,69 @@ def torque_knot_schedule(config, nominal):
         gains=np.array(gains),
     )
     return schedule, state, torque
+
+
+def torque_finite_horizon(config, nominal):
+    """Drake's FiniteHorizonLinearQuadraticRegulator on the nominal plant: (schedule, result).
+
+    TVLQR exactly: the Riccati ODE along x̄(t), ū(t) = τ̄(t) of the plant
+    itself (a MultibodyPlant converts to AutoDiffXd, which the solver
+    linearizes with). Drake's solver takes one constant Q, so the position
+    weight is the goal's, J(θ̄_N)ᵀ Q J(θ̄_N) + JOINT_WEIGHT I, with the
+    velocity weight; Qf is the goal's infinite-horizon cost-to-go (Drake's
+    LQR there) unless ``controller.Qf`` gives one, carried into joint space
+    alike.
+
+    Raises:
+        RrArmError: naming controller.command without the nominal plant,
+            or controller.synthesis when Drake's solver fails.
+    """
+    plant, kinematics = nominal.plant, nominal.kinematics
+    if plant is None:
+        raise RrArmError(
+            "controller.command: joint_torque needs plant: dynamic (a law on the arm's "
+            "dynamics needs its masses)",
+            field="controller.command",
+        )
+    state, torque = nominal_state_and_torque(nominal, plant=plant, knot_period=nominal.knot_period)
+    times = knot_times(duration=nominal.path.end_time(), knot_period=nominal.knot_period)
+    A, B = linearizations(plant=plant, state=state, torque=torque, times=times)
+    joint_positions = nominal.joint_path.values(times)
+    goal = kinematics.jacobian(joint_positions[-1])
+    Q = state_weights(Q=nominal.Q, jacobian=goal, velocity_weight=config.velocity_weight)
+    if config.Qf is None:
+        _, Qf = LinearQuadraticRegulator(A[-1], B[-1], Q, nominal.R)
+    else:
+        Qf = state_weights(
+            Q=np.array(config.Qf, dtype=float),
+            jacobian=goal,
+            velocity_weight=config.velocity_weight,
+        )
+    options = FiniteHorizonLinearQuadraticRegulatorOptions()
+    options.simulator_config = SimulatorConfig(
+        integration_scheme="runge_kutta5", accuracy=1e-4, max_step_size=0.1
+    )
+    options.x0 = state
+    options.u0 = torque
+    options.input_port_index = plant.get_actuation_input_port().get_index()
+    options.Qf = 0.5 * (Qf + Qf.T)
+    try:
+        result = FiniteHorizonLinearQuadraticRegulator(
+            plant, plant.CreateDefaultContext(), 0.0, nominal.path.end_time(), Q, nominal.R, options
+        )
+    except RuntimeError as e:
+        raise RrArmError(
+            f"controller.synthesis: Drake's finite-horizon LQR of the arm's dynamics failed: "
+            f"{str(e).splitlines()[0]}",
+            field="controller.synthesis",
+        ) from None
+    schedule = TorqueSchedule(
+        knot_period=nominal.knot_period,
+        times=times,
+        points=nominal.path.vector_values(times).T,
+        joint_positions=joint_positions,
+        A=A,
+        B=B,
+        gains=np.array([result.K.value(t) for t in times]),
+    )
+    return schedule, result

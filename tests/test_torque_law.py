@@ -139,8 +139,8 @@ def test_the_torque_laws_block_names_its_ports_after_what_they_carry():
         ("controller: {max_joint_speed: 1.0}", r"^controller.max_joint_speed: must be null with"),
         ("controller: {reference: knots}", r"^controller.reference: command: joint_torque needs"),
         (
-            "controller: {synthesis: finite_horizon}",
-            r"^controller.synthesis: command: joint_torque needs synthesis: knot_lqr",
+            "controller: {synthesis: finite_horizon, integral_weight: 1.0}",
+            r"^controller.integral_weight: needs synthesis: knot_lqr",
         ),
         ("controller: {velocity_weight: 0}", r"^controller.velocity_weight: must lie in \["),
         ("controller: {command: torque}", r"^controller.command: must be one of joint_velocity"),
@@ -238,3 +238,35 @@ def test_the_integral_laws_gains_are_the_lqr_of_the_augmented_linearization():
     R = 1e-6 * np.eye(2)
     S = scipy.linalg.solve_continuous_are(A, B, weight, R)
     np.testing.assert_allclose(K, np.linalg.solve(R, B.T @ S), rtol=1e-5)
+
+
+@pytest.mark.parametrize("gravity_in_plane", ["false", "true"])
+def test_drakes_finite_horizon_lqr_on_the_plant_tracks_the_path(gravity_in_plane):
+    text = (
+        f"dynamics: {{gravity_in_plane: {gravity_in_plane}}}\n"
+        "controller: {synthesis: finite_horizon, integral_weight: null}"
+    )
+    design = make_design(load_scenario(name="torque_law", text=text))
+    law, schedule = design.law, design.law.schedule
+    runs = [
+        simulate_design(
+            make_design(
+                load_scenario(base=design.scenario, text=f"controller: {{implementation: {name}}}")
+            )
+        )
+        for name in ("leaf_system", "compiled")
+    ]
+    for result in runs:
+        assert result.metrics()["max_error_to_path"] <= 1e-6
+    np.testing.assert_allclose(runs[0].joint_positions, runs[1].joint_positions, atol=1e-9)
+    # Along a trajectory of the plant itself the affine term vanishes.
+    times = np.linspace(0.0, 5.0, 51)
+    assert np.abs(law.k0.vector_values(times)).max() < 1e-6
+    # At the end, with Qf the goal's cost-to-go, K is the goal's LQR gain.
+    J = design.kinematics.jacobian(schedule.joint_positions[-1])
+    weight = scipy.linalg.block_diag(J.T @ J + JOINT_WEIGHT * np.eye(2), 1e-6 * np.eye(2))
+    R = 1e-6 * np.eye(2)
+    S = scipy.linalg.solve_continuous_are(schedule.A[-1], schedule.B[-1], weight, R)
+    np.testing.assert_allclose(
+        law.K.value(5.0), np.linalg.solve(R, schedule.B[-1].T @ S), rtol=1e-4
+    )
