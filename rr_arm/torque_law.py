@@ -207,24 +207,14 @@ def torque_knot_schedule(config, nominal):
         RrArmError: naming controller.command, without the nominal dynamic
             plant, or when Drake's LQR fails at a knot.
     """
-    plant, kinematics = nominal.plant, nominal.kinematics
-    if plant is None:
-        raise RrArmError(
-            "controller.command: joint_torque needs plant: dynamic (a law on the arm's "
-            "dynamics needs its masses)",
-            field="controller.command",
-        )
     integral = config.integral_weight is not None
-    state, torque = nominal_state_and_torque(
-        nominal, plant=plant, knot_period=nominal.knot_period, integral=integral
-    )
-    times = knot_times(duration=nominal.path.end_time(), knot_period=nominal.knot_period)
-    A, B = linearizations(plant=plant, state=state, torque=torque, times=times)
+    schedule, state, torque = _linearized(nominal, integral=integral)
+    A, B = schedule.A, schedule.B
     if integral:
         A, B = with_error_integral(A, B)
-    joint_positions = nominal.joint_path.values(times)
     gains = []
-    for k, J in enumerate(kinematics.jacobians(joint_positions)):
+    times = schedule.times
+    for k, J in enumerate(nominal.kinematics.jacobians(schedule.joint_positions)):
         weight = state_weights(
             Q=nominal.Q,
             jacobian=J,
@@ -240,14 +230,35 @@ def torque_knot_schedule(config, nominal):
                 field="controller.command",
             ) from None
         gains.append(K)
+    return dataclasses.replace(schedule, A=A, B=B, gains=np.array(gains)), state, torque
+
+
+def _linearized(nominal, *, integral=False):
+    """x̄(t), τ̄(t) and a TorqueSchedule of the knots' A_k, B_k, without gains yet.
+
+    Raises:
+        RrArmError: naming controller.command, without the nominal dynamic plant.
+    """
+    plant = nominal.plant
+    if plant is None:
+        raise RrArmError(
+            "controller.command: joint_torque needs plant: dynamic (a law on the arm's "
+            "dynamics needs its masses)",
+            field="controller.command",
+        )
+    state, torque = nominal_state_and_torque(
+        nominal, plant=plant, knot_period=nominal.knot_period, integral=integral
+    )
+    times = knot_times(duration=nominal.path.end_time(), knot_period=nominal.knot_period)
+    A, B = linearizations(plant=plant, state=state, torque=torque, times=times)
     schedule = TorqueSchedule(
         knot_period=nominal.knot_period,
         times=times,
         points=nominal.path.vector_values(times).T,
-        joint_positions=joint_positions,
+        joint_positions=nominal.joint_path.values(times),
         A=A,
         B=B,
-        gains=np.array(gains),
+        gains=np.zeros((len(times), B.shape[2], A.shape[1])),
     )
     return schedule, state, torque
 
@@ -267,18 +278,9 @@ def torque_finite_horizon(config, nominal):
         RrArmError: naming controller.command without the nominal plant,
             or controller.synthesis when Drake's solver fails.
     """
-    plant, kinematics = nominal.plant, nominal.kinematics
-    if plant is None:
-        raise RrArmError(
-            "controller.command: joint_torque needs plant: dynamic (a law on the arm's "
-            "dynamics needs its masses)",
-            field="controller.command",
-        )
-    state, torque = nominal_state_and_torque(nominal, plant=plant, knot_period=nominal.knot_period)
-    times = knot_times(duration=nominal.path.end_time(), knot_period=nominal.knot_period)
-    A, B = linearizations(plant=plant, state=state, torque=torque, times=times)
-    joint_positions = nominal.joint_path.values(times)
-    goal = kinematics.jacobian(joint_positions[-1])
+    schedule, state, torque = _linearized(nominal)
+    plant, A, B = nominal.plant, schedule.A, schedule.B
+    goal = nominal.kinematics.jacobian(schedule.joint_positions[-1])
     Q = state_weights(Q=nominal.Q, jacobian=goal, velocity_weight=config.velocity_weight)
     if config.Qf is None:
         _, Qf = LinearQuadraticRegulator(A[-1], B[-1], Q, nominal.R)
@@ -306,13 +308,5 @@ def torque_finite_horizon(config, nominal):
             f"{str(e).splitlines()[0]}",
             field="controller.synthesis",
         ) from None
-    schedule = TorqueSchedule(
-        knot_period=nominal.knot_period,
-        times=times,
-        points=nominal.path.vector_values(times).T,
-        joint_positions=joint_positions,
-        A=A,
-        B=B,
-        gains=np.array([result.K.value(t) for t in times]),
-    )
-    return schedule, result
+    gains = np.array([result.K.value(t) for t in schedule.times])
+    return dataclasses.replace(schedule, gains=gains), result
