@@ -130,7 +130,6 @@ def AddClosedLoop(builder, design):
     Returns:
         A ClosedLoop without its diagram and state indices.
     """
-    scenario = design.scenario
     n = design.kinematics.num_joints
 
     # The block's and the tip kinematics' systems go straight into the
@@ -159,19 +158,7 @@ def AddClosedLoop(builder, design):
     )
     joint_positions, dynamic = arm.joint_positions, arm.dynamic
     builder.Connect(joint_positions, ee_kinematics.get_input_port())
-    measured = ee_kinematics.get_output_port()
-    sensor = None
-    period = design.controller.control_period
-    check_sensor_config(scenario.sensor, control_period=period)
-    if period is not None and has_effect(scenario.sensor):
-        sensor = builder.AddNamedSystem(
-            "sensor",
-            Sensor(config=scenario.sensor, control_period=period, size=design.task.signal_size),
-        )
-        builder.Connect(measured, sensor.get_ee_position_input_port())
-        measured = sensor.get_measurement_output_port()
-    for port in controller.ee_position:
-        builder.Connect(measured, port)
+    sensor = _AddMeasurement(builder, design, ee_kinematics.get_output_port(), controller)
 
     signals = {
         "ee_position": ee_kinematics.get_output_port(),
@@ -209,8 +196,7 @@ def _add_torque_loop(builder, design, controller):
         torques=command,
     )
     builder.Connect(dynamic.joint_positions, ee_kinematics.get_input_port())
-    for port in controller.ee_position:
-        builder.Connect(dynamic.plant.get_state_output_port(), port)
+    sensor = _AddMeasurement(builder, design, dynamic.plant.get_state_output_port(), controller)
     if controller.joint_torque_applied is not None:
         builder.Connect(
             dynamic.plant.get_net_actuation_output_port(), controller.joint_torque_applied
@@ -222,7 +208,31 @@ def _add_torque_loop(builder, design, controller):
         "joint_torque_command": command,
         "joint_torques": dynamic.torques,
     }
-    return ClosedLoop(None, design, controller, None, ee_kinematics, signals, dynamic=dynamic)
+    return ClosedLoop(
+        None, design, controller, None, ee_kinematics, signals, dynamic=dynamic, sensor=sensor
+    )
+
+
+def _AddMeasurement(builder, design, measured, controller):
+    """Connects what the law measures to it: ``measured`` itself, or through the Sensor.
+
+    The Sensor (rr_arm.sensor) delays and disturbs a sampled controller's
+    measurement when the scenario asks; it is returned, or None.
+    """
+    sensor = None
+    period = design.controller.control_period
+    config = design.scenario.sensor
+    check_sensor_config(config, control_period=period)
+    if period is not None and has_effect(config):
+        size = measured.size()
+        sensor = builder.AddNamedSystem(
+            "sensor", Sensor(config=config, control_period=period, size=size)
+        )
+        builder.Connect(measured, sensor.get_ee_position_input_port())
+        measured = sensor.get_measurement_output_port()
+    for port in controller.ee_position:
+        builder.Connect(measured, port)
+    return sensor
 
 
 def state_indices(diagram, system):

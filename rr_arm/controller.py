@@ -54,7 +54,7 @@ class ControllerConfig:
     # Drake's inverse-dynamics servo) or joint_torque (the joint torques
     # themselves, to the dynamic plant's actuation: TVLQR on the arm's
     # dynamics from the joint state [θ, θ̇], rr_arm.torque_law; needs
-    # plant: dynamic and reference: continuous, and acts continuously).
+    # plant: dynamic and reference: continuous, and no max_joint_speed).
     command: str = "joint_velocity"
     # A torque law's weight on each joint's velocity error (s²/rad²); its
     # weight on the joint positions is Q carried into joint space, Jᵀ Q J.
@@ -260,14 +260,17 @@ def AddTrackingLaw(*, builder, law, config, name):
         command = system.get_joint_velocity_command_output_port()
         reference = system.get_reference_output_port()
     ports = TrackingLawPorts(law, implementation, period, [ee_position], command, reference)
+    integral = None
     if getattr(law.task, "integral", False):
-        # The law reads [θ, θ̇, z]; the block reads [θ, θ̇] and integrates.
+        # The law reads [θ, θ̇, z]; the block reads [θ, θ̇] and integrates,
+        # continuously or, sampled, at each sample.
         integral = builder.AddNamedSystem(
             f"{name}_error_integral",
-            JointErrorIntegral(joint_path=law.x0.Block(0, 0, law.num_joints, 1)),
+            JointErrorIntegral(
+                joint_path=law.x0.Block(0, 0, law.num_joints, 1), time_period=period
+            ),
         )
         builder.Connect(integral.GetOutputPort("joint_state_and_integral"), ee_position)
-        builder.Connect(command, integral.GetInputPort("joint_torque_command"))
         ports.ee_position = [integral.GetInputPort("joint_state")]
         ports.joint_torque_applied = integral.GetInputPort("joint_torque_applied")
         ports.error_integral = integral
@@ -277,10 +280,20 @@ def AddTrackingLaw(*, builder, law, config, name):
             holds[held] = builder.AddNamedSystem(f"{name}_{held}_hold", ZeroOrderHold(period, size))
         builder.Connect(command, holds["command"].get_input_port())
         builder.Connect(reference, holds["reference"].get_input_port())
-        ports.ee_position.append(holds["measurement"].get_input_port())
+        if integral is None:
+            ports.ee_position.append(holds["measurement"].get_input_port())
+        else:
+            # y_n is what the law read: [θ, θ̇] and the sum z_n.
+            builder.Connect(
+                integral.GetOutputPort("joint_state_and_integral"),
+                holds["measurement"].get_input_port(),
+            )
         ports.joint_velocity_command = holds["command"].get_output_port()
         ports.reference = holds["reference"].get_output_port()
         ports.measurement = holds["measurement"].get_output_port()
+    if integral is not None:
+        # The command the plant is sent, for the integral's anti-windup.
+        builder.Connect(ports.joint_velocity_command, integral.GetInputPort("joint_torque_command"))
     if config.max_joint_speed is not None:
         limit = joint_speed_limits(config.max_joint_speed, n)
         saturation = builder.AddNamedSystem(f"{name}_joint_speed_limit", Saturation(-limit, limit))

@@ -225,11 +225,6 @@ def _check_torque_law(scenario, controller):
             f"torques), got plant: {scenario.plant}",
         ),
         (
-            "controller.control_period",
-            controller.control_period is not None,
-            "must be null with command: joint_torque (the torque law acts continuously)",
-        ),
-        (
             "controller.max_joint_speed",
             controller.max_joint_speed is not None,
             "must be null with command: joint_torque, which commands no joint velocity "

@@ -183,7 +183,7 @@ class JointErrorIntegral(LeafSystem):
         - joint_state_and_integral
 
     - ``joint_state``: [θ, θ̇] (2n), the plant's.
-    - ``joint_torque_command``: τ, the law's command (n).
+    - ``joint_torque_command``: τ, the command the plant is sent (n).
     - ``joint_torque_applied``: the torque the plant received (n): the
       command within the torque limits (the plant's net actuation).
     - ``joint_state_and_integral``: [θ, θ̇, z] (3n), the law's measured
@@ -191,45 +191,69 @@ class JointErrorIntegral(LeafSystem):
 
     ż = θ − θ̄(t), from z(0) = 0, except while a torque limit binds (the
     applied torque differs from the command): then ż = 0, so that the
-    integral does not wind up against a limit it cannot push through. Its
-    ports are reached by name (GetInputPort, GetOutputPort).
+    integral does not wind up against a limit it cannot push through. With
+    a ``time_period`` T (a sampled controller's, as Drake's LinearSystem
+    takes one) z is discrete state instead, the sum z_{n+1} = z_n +
+    T (θ(t_n) − θ̄(t_n)) at each t_n = n T, skipped likewise. Its ports are
+    reached by name (GetInputPort, GetOutputPort).
 
     Args:
         joint_path: θ̄(t), n×1, the first n rows of the law's x0.
+        time_period: T (s), or None for a continuous integral.
     """
 
-    def __init__(self, *, joint_path):
+    def __init__(self, *, joint_path, time_period=None):
         super().__init__()
         n = joint_path.rows()
         self._joint_path = joint_path
         self._n = n
-        self._state = self.DeclareContinuousState(n)
         self._joint_state = self.DeclareVectorInputPort("joint_state", 2 * n)
         self._command = self.DeclareVectorInputPort("joint_torque_command", n)
         self._applied = self.DeclareVectorInputPort("joint_torque_applied", n)
+        self._time_period = time_period
+        if time_period is None:
+            self.DeclareContinuousState(n)
+            state_ticket = self.xc_ticket()
+        else:
+            self._sum = self.DeclareDiscreteState(n)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=time_period, offset_sec=0.0, update=self._Add
+            )
+            state_ticket = self.xd_ticket()
         self.DeclareVectorOutputPort(
             "joint_state_and_integral",
             3 * n,
             self._CalcOutput,
             prerequisites_of_calc={
                 self.input_port_ticket(self._joint_state.get_index()),
-                self.xc_ticket(),
+                state_ticket,
             },
         )
 
+    def _integral(self, context):
+        if self._time_period is None:
+            return context.get_continuous_state_vector().CopyToVector()
+        return context.get_discrete_state(self._sum).CopyToVector()
+
     def _CalcOutput(self, context, output):
         state = self._joint_state.Eval(context)
-        integral = context.get_continuous_state_vector().CopyToVector()
-        output.SetFromVector(np.concatenate([state, integral]))
+        output.SetFromVector(np.concatenate([state, self._integral(context)]))
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
+    def _error(self, context):
+        """θ − θ̄(t) now, or zero while the applied torque is not the command."""
         command, applied = self._command.Eval(context), self._applied.Eval(context)
         if np.any(np.abs(command - applied) > 1e-9 * (1.0 + np.abs(command))):
-            rate = np.zeros(self._n)
-        else:
-            positions = self._joint_state.Eval(context)[: self._n]
-            rate = positions - self._joint_path.value(context.get_time())[:, 0]
-        derivatives.get_mutable_vector().SetFromVector(rate)
+            return np.zeros(self._n)
+        positions = self._joint_state.Eval(context)[: self._n]
+        return positions - self._joint_path.value(context.get_time())[:, 0]
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._time_period is None:
+            derivatives.get_mutable_vector().SetFromVector(self._error(context))
+
+    def _Add(self, context, discrete_state):
+        total = self._integral(context) + self._time_period * self._error(context)
+        discrete_state.set_value(self._sum, total)
 
 
 def _gain(D, y0=None):

@@ -110,7 +110,7 @@ def event_note(
 
 def speed_note(result):
     """None unless a command exceeds a joint speed limit the model declares: one line then."""
-    if result.velocity_limits is None:
+    if result.velocity_limits is None or _commands_torques(result):
         return None
     limits = np.asarray(result.velocity_limits)
     peaks = np.abs(result.joint_velocity_commands).max(axis=0)
@@ -262,6 +262,11 @@ def saturation_note(result):
         f"the joint speed limit held {name} at {limits[joint]:.3g} from t = "
         f"{result.time[sample]:.3g} s; the tool left its path by up to {off * 1e3:.3g} mm{advice}"
     )
+
+
+def _commands_torques(result):
+    """Whether the run's law commanded torques, its joint velocities then being measured."""
+    return getattr(result.controller, "command", "joint_velocity") == "joint_torque"
 
 
 def _saturated(result):

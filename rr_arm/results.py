@@ -205,7 +205,11 @@ class SimulationResult:
                 control_period=controller.control_period,
                 delay=design.scenario.sensor.delay,
             )
-            if by_law and controller.control_period is not None
+            # The margins are of a law on the tool (rr_arm.margins), not of one on
+            # the arm's dynamics.
+            if by_law
+            and controller.control_period is not None
+            and law.command_name == "joint_velocity_command"
             else None
         )
         singular_time, limits_time = _first_events(design, time, joint_positions)

@@ -277,7 +277,13 @@ def simulate_closed_loop(closed_loop):
         sensor = design.scenario.sensor
         if sensor.noise_std > 0.0:
             diagram.SetRandomContext(context, RandomGenerator(sensor.seed))
-        closed_loop.sensor.SetInitialMeasurement(context, design.initial_ee_position)
+        # What the sensor measures before its first sample: the tip, or the
+        # joint state at rest for a law on the arm's dynamics.
+        initial = design.initial_ee_position
+        if closed_loop.integrator is None:
+            joints = design.initial_joint_positions
+            initial = np.concatenate([joints, np.zeros_like(joints)])
+        closed_loop.sensor.SetInitialMeasurement(context, initial)
     measurements = _MeasurementMonitor(closed_loop, times[-1]) if period is not None else None
     if measurements is not None:
         simulator.set_monitor(measurements)
@@ -309,7 +315,7 @@ def simulate_closed_loop(closed_loop):
     ee_position = design.simulated_kinematics.forwards(joint_positions)
     if closed_loop.integrator is None:
         return _torque_law_result(
-            design, closed_loop, continuous, times, ee_position, simulator, start
+            design, closed_loop, dense, times, ee_position, simulator, start, measurements
         )
     if measurements is None:
         reference = law.reference(times)
@@ -353,23 +359,39 @@ def simulate_closed_loop(closed_loop):
     )
 
 
-def _torque_law_result(design, closed_loop, continuous, times, ee_position, simulator, start):
+def _torque_law_result(design, closed_loop, dense, times, ee_position, simulator, start, sampled):
     """The record of a run of a law on the arm's dynamics (rr_arm.torque_law).
 
-    Its commands are the torques τ = law(t, [θ, θ̇]) of the recorded joint
-    state, received within DynamicArm.torque_bounds; the result's
+    Its commands are the torques τ = law(t, x) of the recorded joint state
+    x = [θ, θ̇] (and z, with integral action), received within
+    DynamicArm.torque_bounds; a sampled law's, u_n = law(t_n, y_n) held until
+    t_{n+1}, from the measurements ``sampled`` read (with the integral's sum). The result's
     ``joint_velocity_commands`` are the joint velocities θ̇ themselves (the
     law commands none) and its reference the path p(t), which the nominal
     joint state x̄(t) follows.
     """
-    state = continuous[closed_loop.plant_state_indices].T
+    law = design.law
+    state = dense.vector_values(times)[closed_loop.plant_state_indices].T
     n = state.shape[1] // 2
-    measured = state
-    if closed_loop.controller.error_integral is not None:
+    integral = closed_loop.controller.error_integral
+    # A continuous integral's state; a sampled one's is discrete.
+    indices = (
+        state_indices(closed_loop.diagram, integral)
+        if integral is not None and integral.num_continuous_states()
+        else None
+    )
+
+    def continuous_of(rows):
+        return dense.vector_values(times)[rows].T
+
+    if sampled is None:
         # The law's signal [θ, θ̇, z], with the integral of the joint error.
-        indices = state_indices(closed_loop.diagram, closed_loop.controller.error_integral)
-        measured = np.hstack([state, continuous[indices].T])
-    commanded_torques = design.law.command(times, measured)
+        measured = state if indices is None else np.hstack([state, continuous_of(indices)])
+        commanded_torques = law.command(times, measured)
+    else:
+        # y_n is what the law read, its integral's sum z_n included.
+        sample_index = np.searchsorted(sampled.times, times, side="right") - 1
+        commanded_torques = law.sampled().command(sampled.times, sampled.values)[sample_index]
     torque_limits = closed_loop.dynamic.torque_bounds()
     reference = design.path.vector_values(times).T
     integrator = simulator.get_integrator()
@@ -383,6 +405,8 @@ def _torque_law_result(design, closed_loop, continuous, times, ee_position, simu
         num_steps=simulator.get_num_steps_taken(),
         num_derivative_evaluations=integrator.get_num_derivative_evaluations(),
         simulation_wall_time=time.perf_counter() - start,
+        measurement_times=None if sampled is None else sampled.times,
+        measurements=None if sampled is None else sampled.values,
         joint_torques=np.clip(commanded_torques, -torque_limits, torque_limits),
         commanded_joint_torques=commanded_torques,
         torque_limits=torque_limits,

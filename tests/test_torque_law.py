@@ -135,7 +135,6 @@ def test_the_torque_laws_block_names_its_ports_after_what_they_carry():
     ("text", "message"),
     [
         ("plant: kinematic", r"^controller.command: joint_torque needs plant: dynamic"),
-        ("controller: {control_period: 0.01}", r"^controller.control_period: must be null with"),
         ("controller: {max_joint_speed: 1.0}", r"^controller.max_joint_speed: must be null with"),
         ("controller: {reference: knots}", r"^controller.reference: command: joint_torque needs"),
         (
@@ -270,3 +269,45 @@ def test_drakes_finite_horizon_lqr_on_the_plant_tracks_the_path(gravity_in_plane
     np.testing.assert_allclose(
         law.K.value(5.0), np.linalg.solve(R, schedule.B[-1].T @ S), rtol=1e-4
     )
+
+
+@pytest.mark.parametrize("integral", ["100.0", "null"])
+def test_a_sampled_torque_law_tracks_with_its_commands_held(integral):
+    text = f"controller: {{control_period: 0.01, integral_weight: {integral}}}"
+    runs = [
+        simulate_design(
+            make_design(
+                load_scenario(
+                    name="torque_law",
+                    text=text.replace("}", f", implementation: {name}}}"),
+                )
+            )
+        )
+        for name in ("leaf_system", "compiled")
+    ]
+    for result in runs:
+        assert result.metrics()["max_error_to_path"] <= 3e-5
+        assert result.margins is None, "the sampling margins are a law on the tool's"
+    np.testing.assert_allclose(runs[0].joint_positions, runs[1].joint_positions, atol=1e-9)
+    result = runs[0]
+    # Each command is held from its sample t_n = n·0.01 s to the next.
+    period = np.floor(result.time / 0.01 + 1e-6).astype(int)
+    for n in (3, 150, 420):
+        held = result.commanded_joint_torques[period == n]
+        assert len(held) == 1 or np.ptp(held, axis=0).max() == 0.0
+    np.testing.assert_allclose(result.measurement_times[:3], [0.0, 0.01, 0.02])
+    # The law's measurement: [θ, θ̇], and with integral action its sum z_n.
+    assert result.measurements.shape[1] == (6 if integral != "null" else 4)
+
+
+def test_a_delayed_noisy_torque_law_converges_and_repeats_itself():
+    text = (
+        "controller: {control_period: 0.01, R: [[1.0e-3, 0], [0, 1.0e-3]], "
+        "velocity_weight: 1.0e-3, integral_weight: 1.0}\n"
+        "sensor: {delay: 0.02, noise_std: 1.0e-5, seed: 3}"
+    )
+    scenario = load_scenario(name="torque_law", text=text)
+    first, again = (simulate_design(make_design(scenario)) for _ in range(2))
+    np.testing.assert_array_equal(first.joint_positions, again.joint_positions)
+    assert first.metrics()["final_error"] < 1e-3
+    assert first.notes() == []
