@@ -366,3 +366,14 @@ def check_arm_plant(plant, *, source):
             )
     if plant.num_positions() == 0:
         raise RrArmError(f"arm.model: {shown_text(source.name)} has no moving joints")
+
+
+def joint_damping(plant):
+    """Each velocity's viscous damping coefficient in ``plant`` (N·m·s/rad, or N·s/m)."""
+    damping = np.zeros(plant.num_velocities())
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities():
+            start = joint.velocity_start()
+            damping[start : start + joint.num_velocities()] = joint.default_damping_vector()
+    return damping

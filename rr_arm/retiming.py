@@ -12,10 +12,11 @@ joint (the controller's Saturation) would bend the tool off it.
 
 On the dynamic plant the nominal torques obey the same law in part: the
 joint accelerations scale as 1/c² and C(θ, θ̇)θ̇ is quadratic in θ̇, so
-τ(c) = (M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇)/c² − τ_g(θ̄), whose gravity part does not
-shrink. Each joint's torque limit (``dynamics.torque_limits`` or the
-model's effort limit, the smaller) then bounds 1/c² at every point of the
-path in closed form, and the path takes the larger of the two factors. A
+τ(c) = (M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇)/c² + D θ̄̇/c − τ_g(θ̄), D the joints' viscous
+damping, whose gravity part does not shrink. Each joint's torque limit
+(``dynamics.torque_limits`` or the model's effort limit, the smaller) then
+bounds 1/c at every point of the path in closed form (the first root of a
+quadratic), and the path takes the larger of the two factors. A
 path whose gravity torque alone exceeds a limit cannot be timed to it.
 
 ``trajectory.retime: true`` asks for this; rr_arm.design.make_design applies
@@ -35,6 +36,7 @@ import typing
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
+from rr_arm.arm_plant import joint_damping
 from rr_arm.errors import RrArmError
 from rr_arm.gains import NominalJointVelocity
 from rr_arm.trajectory import check_times, knot_times
@@ -118,13 +120,15 @@ def peak_joint_speeds(nominal, *, knot_period):
 
 
 def nominal_torque_terms(nominal, *, plant, knot_period):
-    """The nominal torques' two parts along the path's check grid, each N×n (N·m, or N).
+    """The nominal torques' three parts along the path's check grid, each N×n (N·m, or N).
 
     M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇ (Drake's CalcInverseDynamics with no applied
-    force) and the gravity torque τ_g(θ̄) (CalcGravityGeneralizedForces) of
-    ``plant``, the nominal arm's dynamic plant, along ``nominal`` (as
-    nominal_joint_velocity takes it); the nominal torque is the first minus
-    the second.
+    force), the joints' viscous damping D θ̄̇ (which CalcInverseDynamics
+    leaves out) and the gravity torque τ_g(θ̄) (CalcGravityGeneralizedForces)
+    of ``plant``, the nominal arm's dynamic plant, along ``nominal`` (as
+    nominal_joint_velocity takes it); the nominal torque is the first plus
+    the second minus the third. Slowed by a factor c they scale as 1/c²,
+    1/c and 1.
     """
     times = _grid(nominal.design_path.end_time(), knot_period)
     velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
@@ -133,17 +137,28 @@ def nominal_torque_terms(nominal, *, plant, knot_period):
     accelerations = velocity.derivative(1).vector_values(times).T
     context = plant.CreateDefaultContext()
     forces = MultibodyForces(plant)
-    dynamic, gravity = np.empty_like(positions), np.empty_like(positions)
+    inertial, gravity = np.empty_like(positions), np.empty_like(positions)
     for i in range(len(times)):
         plant.SetPositions(context, positions[i])
         plant.SetVelocities(context, velocities[i])
-        dynamic[i] = plant.CalcInverseDynamics(context, accelerations[i], forces)
+        inertial[i] = plant.CalcInverseDynamics(context, accelerations[i], forces)
         gravity[i] = plant.CalcGravityGeneralizedForces(context)
-    return dynamic, gravity
+    return inertial, joint_damping(plant) * velocities, gravity
 
 
-def _torque_factor(dynamic, gravity, limits, names):
-    """The least stretch c ≥ 1 with |dynamic/c² − gravity| ≤ limits everywhere, and its joint."""
+def _first_positive_root(a, b, c):
+    """The smallest root s > 0 of a s² + b s + c, elementwise; inf where there is none."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        discriminant = b * b - 4.0 * a * c
+        root = np.sqrt(np.where(discriminant >= 0.0, discriminant, np.nan))
+        quadratic = np.stack([(-b - root) / (2.0 * a), (-b + root) / (2.0 * a)])
+        linear = np.where(b != 0.0, -c / b, np.nan)
+        roots = np.where(np.abs(a) > 1e-300, quadratic, np.stack([linear, linear]))
+    return np.where(roots > 0.0, roots, np.inf).min(axis=0)
+
+
+def _torque_factor(inertial, damping, gravity, limits, names):
+    """The least stretch c ≥ 1 with |inertial/c² + damping/c − gravity| ≤ limits, and its joint."""
     if (np.abs(gravity) > limits).any():
         sample, joint = np.argwhere(np.abs(gravity) > limits)[0]
         raise RrArmError(
@@ -152,15 +167,14 @@ def _torque_factor(dynamic, gravity, limits, names):
             f"{limits[joint]:.3g} N·m; no timing keeps it within",
             field="trajectory.retime",
         )
-    # With s = 1/c²: s·dynamic − gravity ≤ L where dynamic > 0, ≥ −L where < 0.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = np.where(
-            dynamic > 0.0,
-            (limits + gravity) / dynamic,
-            np.where(dynamic < 0.0, (limits - gravity) / -dynamic, np.inf),
-        )
-    sample, joint = np.unravel_index(np.argmin(bound), bound.shape)
-    return 1.0 / math.sqrt(min(1.0, bound[sample, joint])), int(joint)
+    # With s = 1/c the torque is a s² + b s − g, within ±L at s = 0; it
+    # stays there up to the first s > 0 at which it reaches +L or −L.
+    first = np.minimum(
+        _first_positive_root(inertial, damping, -gravity - limits),
+        _first_positive_root(inertial, damping, -gravity + limits),
+    )
+    sample, joint = np.unravel_index(np.argmin(first), first.shape)
+    return 1.0 / min(1.0, first[sample, joint]), int(joint)
 
 
 def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
@@ -202,9 +216,12 @@ def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
         )
     if limited:
         plant, limits = torque
-        dynamic, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
-        factor, joint = _torque_factor(dynamic, gravity, np.asarray(limits, dtype=float), names)
-        peak = np.abs(dynamic - gravity)[:, joint].max()
+        inertial, damping, gravity = nominal_torque_terms(
+            nominal, plant=plant, knot_period=knot_period
+        )
+        limits = np.asarray(limits, dtype=float)
+        factor, joint = _torque_factor(inertial, damping, gravity, limits, names)
+        peak = np.abs(inertial + damping - gravity)[:, joint].max()
         candidates.append((factor, joint, "torque limit", peak, limits[joint], "N·m"))
     factor, joint, limit_name, peak, limit, unit = max(candidates, key=lambda c: c[0])
     retimed = duration

@@ -6,7 +6,7 @@ own dynamics instead, as Drake users and the Underactuated course mean
 TVLQR: its state is the joint state x = [θ, θ̇] (2n), its input the joint
 torques τ (n), linearized along the nominal
 
-    x̄(t) = [θ̄(t), θ̄̇(t)],   ū(t) = τ̄(t) = M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇ − τ_g(θ̄),
+    x̄(t) = [θ̄(t), θ̄̇(t)],   ū(t) = τ̄(t) = M(θ̄)θ̄̈ + C(θ̄, θ̄̇)θ̄̇ + D θ̄̇ − τ_g(θ̄),
 
 the nominal joint path, its velocity J⁺ξ̇ and the inverse dynamics of the
 *nominal* arm's plant (rr_arm.retiming.nominal_torque_terms). The law is
@@ -143,9 +143,9 @@ def nominal_state_and_torque(nominal, *, plant, knot_period, integral=False):
         np.hstack([positions, velocities, integrals]).T,
         np.hstack([velocities, accelerations, integrals]).T,
     )
-    dynamic, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
+    inertial, damping, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
     torque = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        times, (dynamic - gravity).T, periodic_end_condition=False
+        times, (inertial + damping - gravity).T, periodic_end_condition=False
     )
     return state, torque
 

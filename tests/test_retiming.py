@@ -107,10 +107,10 @@ def _nominal_torques(design):
         Q=None,
         R=None,
     )
-    dynamic, gravity_torques = nominal_torque_terms(
+    inertial, damping, gravity_torques = nominal_torque_terms(
         nominal, plant=plant, knot_period=nominal.knot_period
     )
-    return dynamic - gravity_torques
+    return inertial + damping - gravity_torques
 
 
 def test_retiming_slows_the_path_until_its_nominal_torques_fit_the_limits():

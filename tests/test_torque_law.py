@@ -311,3 +311,30 @@ def test_a_delayed_noisy_torque_law_converges_and_repeats_itself():
     np.testing.assert_array_equal(first.joint_positions, again.joint_positions)
     assert first.metrics()["final_error"] < 1e-3
     assert first.notes() == []
+
+
+def test_the_feedforward_carries_the_joints_damping(tmp_path):
+    # Drake's CalcInverseDynamics leaves a joint's viscous damping out; the
+    # nominal torque must pay for it, D θ̄̇, or the arm lags its path.
+    model = (Path(rr_arm.__file__).parent / "models" / "rr_arm.urdf").read_text()
+    damped = re.sub(r"(<limit [^>]*/>)", r'\1<dynamics damping="0.5"/>', model)
+    (tmp_path / "damped.urdf").write_text(damped)
+    text = (
+        f"arm: {{model: {tmp_path / 'damped.urdf'}, home: [0.1, 0.1]}}\n"
+        "controller: {integral_weight: null}"
+    )
+    design = make_design(load_scenario(name="torque_law", text=text))
+    plant, context = _dynamics(design)
+    t, h = 2.5, 1e-4
+    q = design.joint_path.values(np.array([t - h, t, t + h]))
+    velocity, acceleration = (q[2] - q[0]) / (2 * h), (q[2] - 2 * q[1] + q[0]) / h**2
+    plant.SetPositions(context, q[1])
+    plant.SetVelocities(context, velocity)
+    expected = (
+        plant.CalcMassMatrix(context) @ acceleration
+        + plant.CalcBiasTerm(context)
+        + 0.5 * velocity
+        - plant.CalcGravityGeneralizedForces(context)
+    )
+    np.testing.assert_allclose(design.law.u0.value(t)[:, 0], expected, rtol=1e-5, atol=1e-6)
+    assert simulate_design(design).metrics()["max_error_to_path"] <= 1e-6
