@@ -298,6 +298,9 @@ def torque_finite_horizon(config, nominal):
     options.u0 = torque
     options.input_port_index = plant.get_actuation_input_port().get_index()
     options.Qf = 0.5 * (Qf + Qf.T)
+    # The Riccati ODE of stiff gains (R = 1e-6 I) defeats Drake 1.51's
+    # integration of S itself; its square root integrates on both Drakes.
+    options.use_square_root_method = True
     try:
         result = FiniteHorizonLinearQuadraticRegulator(
             plant, plant.CreateDefaultContext(), 0.0, nominal.path.end_time(), Q, nominal.R, options
