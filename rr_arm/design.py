@@ -31,7 +31,7 @@ from rr_arm.controller import (
     check_max_joint_speed,
     resolved_implementation,
 )
-from rr_arm.dynamic_arm import gravity
+from rr_arm.dynamic_arm import gravity, torque_bounds
 from rr_arm.errors import RrArmError
 from rr_arm.laws import TrackingLaw, synthesize
 from rr_arm.limits import shown
@@ -177,24 +177,31 @@ def make_design(scenario, *, where="single run"):
     controller = dataclasses.replace(
         controller, max_joint_speed=_speed_limit(controller.max_joint_speed, arm.kinematics())
     )
+    if controller.command == "joint_torque":
+        _check_torque_law(scenario, controller)
+    # The nominal arm's dynamic plant, for what is timed or designed on it.
+    dynamic_plant = None
+    if scenario.plant == "dynamic" and (trajectory.retime or controller.command == "joint_torque"):
+        dynamic_plant = arm.dynamic_plant(gravity=gravity(scenario.dynamics))
     retiming = None
     if trajectory.retime:
+        torque = None
+        if dynamic_plant is not None:
+            limits = arm.torque_limits(scenario.dynamics.torque_limits, dynamic_plant)
+            torque = (dynamic_plant, torque_bounds(dynamic_plant, limits))
         retiming = retime(
             geometry=geometry,
             duration=trajectory.duration,
             knot_period=trajectory.knot_period,
             speed_limits=controller.max_joint_speed,
-            torque=_torque_bounds(scenario, arm),
+            torque=torque,
         )
         if retiming.delay > 0.0:
             scenario = _retimed(scenario, retiming)
             trajectory = scenario.trajectory
             geometry = nominal_geometry(scenario.arm, trajectory)
     key = (geometry.key, _law_key(controller))
-    dynamic_plant = None
     if controller.command == "joint_torque":
-        _check_torque_law(scenario, controller)
-        dynamic_plant = arm.dynamic_plant(gravity=gravity(scenario.dynamics))
         # The law follows from the nominal arm's dynamics too.
         key += (gravity(scenario.dynamics),)
     law = _laws.get(
@@ -233,21 +240,6 @@ def _check_torque_law(scenario, controller):
     ):
         if wrong:
             raise RrArmError(f"{field_name}: {why}", field=field_name)
-
-
-def _torque_bounds(scenario, arm):
-    """(the nominal arm's dynamic plant, its torque limits) on the dynamic plant, else None.
-
-    Each limit is the smaller of ``dynamics.torque_limits`` and the model's
-    effort limit (inf where neither), as the simulated arm's torques are
-    bounded (rr_arm.dynamic_arm.DynamicArm.torque_bounds).
-    """
-    if scenario.plant != "dynamic":
-        return None
-    plant = arm.dynamic_plant(gravity=gravity(scenario.dynamics))
-    bounds = np.asarray(plant.GetEffortUpperLimits(), dtype=float)
-    limits = arm.torque_limits(scenario.dynamics.torque_limits, plant)
-    return plant, bounds if limits is None else np.minimum(bounds, limits)
 
 
 def _retimed(scenario, retiming):

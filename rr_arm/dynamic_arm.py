@@ -187,8 +187,13 @@ class DynamicArm:
         Drake's plant clamps its actuation to in any case; inf where neither
         is set.
         """
-        bounds = np.asarray(self.plant.GetEffortUpperLimits(), dtype=float)
-        return bounds if self.torque_limits is None else np.minimum(bounds, self.torque_limits)
+        return torque_bounds(self.plant, self.torque_limits)
+
+
+def torque_bounds(plant, limits):
+    """The smaller of ``limits`` (one per joint, or None) and ``plant``'s effort limits."""
+    bounds = np.asarray(plant.GetEffortUpperLimits(), dtype=float)
+    return bounds if limits is None else np.minimum(bounds, limits)
 
 
 def AddDynamicArm(*, builder, arm, simulated_arm, config, initial_joint_positions, desired):

@@ -108,15 +108,25 @@ def nominal_joint_velocity(nominal, *, knot_period):
     ).spline(knot_period)
 
 
-def peak_joint_speeds(nominal, *, knot_period):
-    """Each joint's largest nominal speed |θ̄̇_i| along the path (rad/s, or m/s).
+class NominalMotion(typing.NamedTuple):
+    """θ̄, θ̄̇ and θ̄̈ along the path check's grid (every millisecond and every knot), each N×n."""
 
-    Over the path check's grid (every millisecond and every knot,
-    rr_arm.trajectory.check_times).
-    """
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+
+def nominal_motion(nominal, *, knot_period):
+    """The NominalMotion along ``nominal`` (as nominal_joint_velocity takes it), made once."""
     times = _grid(nominal.design_path.end_time(), knot_period)
     velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
-    return np.abs(velocity.vector_values(times)).max(axis=1)
+    return NominalMotion(
+        times=times,
+        positions=nominal.joint_path.values(times),
+        velocities=velocity.vector_values(times).T,
+        accelerations=velocity.derivative(1).vector_values(times).T,
+    )
 
 
 def nominal_torque_terms(nominal, *, plant, knot_period):
@@ -130,18 +140,19 @@ def nominal_torque_terms(nominal, *, plant, knot_period):
     the second minus the third. Slowed by a factor c they scale as 1/c²,
     1/c and 1.
     """
-    times = _grid(nominal.design_path.end_time(), knot_period)
-    velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
-    positions = nominal.joint_path.values(times)
-    velocities = velocity.vector_values(times).T
-    accelerations = velocity.derivative(1).vector_values(times).T
+    return torque_terms(nominal_motion(nominal, knot_period=knot_period), plant=plant)
+
+
+def torque_terms(motion, *, plant):
+    """nominal_torque_terms of a NominalMotion already made."""
+    positions, velocities = motion.positions, motion.velocities
     context = plant.CreateDefaultContext()
     forces = MultibodyForces(plant)
     inertial, gravity = np.empty_like(positions), np.empty_like(positions)
-    for i in range(len(times)):
+    for i in range(len(motion.times)):
         plant.SetPositions(context, positions[i])
         plant.SetVelocities(context, velocities[i])
-        inertial[i] = plant.CalcInverseDynamics(context, accelerations[i], forces)
+        inertial[i] = plant.CalcInverseDynamics(context, motion.accelerations[i], forces)
         gravity[i] = plant.CalcGravityGeneralizedForces(context)
     return inertial, joint_damping(plant) * velocities, gravity
 
@@ -197,7 +208,10 @@ def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
     """
     kinematics = geometry.arm.kinematics()
     names = kinematics.joint_names
-    nominal = _Nominal(geometry.design_path, kinematics, geometry.joint_path)
+    # The nominal joint motion, once for both limits.
+    motion = nominal_motion(
+        _Nominal(geometry.design_path, kinematics, geometry.joint_path), knot_period=knot_period
+    )
     limited = torque is not None and np.isfinite(torque[1]).any()
     if speed_limits is None and not limited:
         raise RrArmError(
@@ -209,16 +223,14 @@ def retime(*, geometry, duration, knot_period, speed_limits, torque=None):
     candidates = []  # (factor, joint, limit name, peak, limit, unit)
     if speed_limits is not None:
         limits = np.broadcast_to(np.asarray(speed_limits, dtype=float), (kinematics.num_joints,))
-        peaks = peak_joint_speeds(nominal, knot_period=knot_period)
+        peaks = np.abs(motion.velocities).max(axis=0)
         joint = int(np.argmax(peaks / limits))
         candidates.append(
             (peaks[joint] / limits[joint], joint, "speed limit", peaks[joint], limits[joint], "")
         )
     if limited:
         plant, limits = torque
-        inertial, damping, gravity = nominal_torque_terms(
-            nominal, plant=plant, knot_period=knot_period
-        )
+        inertial, damping, gravity = torque_terms(motion, plant=plant)
         limits = np.asarray(limits, dtype=float)
         factor, joint = _torque_factor(inertial, damping, gravity, limits, names)
         peak = np.abs(inertial + damping - gravity)[:, joint].max()

@@ -315,7 +315,7 @@ def simulate_closed_loop(closed_loop):
     ee_position = design.simulated_kinematics.forwards(joint_positions)
     if closed_loop.integrator is None:
         return _torque_law_result(
-            design, closed_loop, dense, times, ee_position, simulator, start, measurements
+            design, closed_loop, continuous, times, ee_position, simulator, start, measurements
         )
     if measurements is None:
         reference = law.reference(times)
@@ -359,7 +359,9 @@ def simulate_closed_loop(closed_loop):
     )
 
 
-def _torque_law_result(design, closed_loop, dense, times, ee_position, simulator, start, sampled):
+def _torque_law_result(
+    design, closed_loop, continuous, times, ee_position, simulator, start, sampled
+):
     """The record of a run of a law on the arm's dynamics (rr_arm.torque_law).
 
     Its commands are the torques τ = law(t, x) of the recorded joint state
@@ -371,7 +373,7 @@ def _torque_law_result(design, closed_loop, dense, times, ee_position, simulator
     joint state x̄(t) follows.
     """
     law = design.law
-    state = dense.vector_values(times)[closed_loop.plant_state_indices].T
+    state = continuous[closed_loop.plant_state_indices].T
     n = state.shape[1] // 2
     integral = closed_loop.controller.error_integral
     # A continuous integral's state; a sampled one's is discrete.
@@ -381,12 +383,9 @@ def _torque_law_result(design, closed_loop, dense, times, ee_position, simulator
         else None
     )
 
-    def continuous_of(rows):
-        return dense.vector_values(times)[rows].T
-
     if sampled is None:
         # The law's signal [θ, θ̇, z], with the integral of the joint error.
-        measured = state if indices is None else np.hstack([state, continuous_of(indices)])
+        measured = state if indices is None else np.hstack([state, continuous[indices].T])
         commanded_torques = law.command(times, measured)
     else:
         # y_n is what the law read, its integral's sum z_n included.

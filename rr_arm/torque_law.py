@@ -45,8 +45,8 @@ from pydrake.systems.primitives import FirstOrderTaylorApproximation
 from pydrake.trajectories import PiecewisePolynomial
 
 from rr_arm.errors import RrArmError
-from rr_arm.retiming import nominal_joint_velocity, nominal_torque_terms
-from rr_arm.trajectory import check_times, knot_times
+from rr_arm.retiming import nominal_motion, torque_terms
+from rr_arm.trajectory import knot_times
 
 # The weight (1/rad²) added to Jᵀ Q J on every joint position: without it a
 # redundant arm's self-motion, which moves no task coordinate, would be an
@@ -127,25 +127,19 @@ def nominal_state_and_torque(nominal, *, plant, knot_period, integral=False):
     x̄ is the cubic Hermite spline through [θ̄, θ̄̇] with slopes [θ̄̇, θ̄̈]
     (with ``integral`` also z̄ = 0 after them); τ̄
     the cubic spline with continuous second derivatives through the inverse
-    dynamics at the same times (rr_arm.retiming.nominal_torque_terms).
+    dynamics at the same times (rr_arm.retiming.torque_terms).
     """
-    duration = nominal.design_path.end_time()
-    times = check_times(
-        duration=duration, knots=knot_times(duration=duration, knot_period=knot_period)
-    )
-    velocity = nominal_joint_velocity(nominal, knot_period=knot_period)
-    positions = nominal.joint_path.values(times)
-    velocities = velocity.vector_values(times).T
-    accelerations = velocity.derivative(1).vector_values(times).T
+    motion = nominal_motion(nominal, knot_period=knot_period)
+    positions, velocities = motion.positions, motion.velocities
     integrals = np.zeros_like(positions[:, : positions.shape[1] if integral else 0])
     state = PiecewisePolynomial.CubicHermite(
-        times,
+        motion.times,
         np.hstack([positions, velocities, integrals]).T,
-        np.hstack([velocities, accelerations, integrals]).T,
+        np.hstack([velocities, motion.accelerations, integrals]).T,
     )
-    inertial, damping, gravity = nominal_torque_terms(nominal, plant=plant, knot_period=knot_period)
+    inertial, damping, gravity = torque_terms(motion, plant=plant)
     torque = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        times, (inertial + damping - gravity).T, periodic_end_condition=False
+        motion.times, (inertial + damping - gravity).T, periodic_end_condition=False
     )
     return state, torque
 

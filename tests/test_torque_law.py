@@ -60,23 +60,29 @@ def _dynamics(design):
     return plant, plant.CreateDefaultContext()
 
 
-def test_the_feedforward_is_the_nominal_inverse_dynamics():
-    design = _design()
+def _inverse_dynamics(design, t, damping=0.0):
+    """θ̄ and θ̄̇ at t, and M θ̄̈ + C θ̄̇ + damping θ̄̇ − τ_g there, by central differences."""
     plant, context = _dynamics(design)
     h = 1e-4
+    q = design.joint_path.values(np.array([t - h, t, t + h]))
+    velocity, acceleration = (q[2] - q[0]) / (2 * h), (q[2] - 2 * q[1] + q[0]) / h**2
+    plant.SetPositions(context, q[1])
+    plant.SetVelocities(context, velocity)
+    torque = (
+        plant.CalcMassMatrix(context) @ acceleration
+        + plant.CalcBiasTerm(context)
+        + damping * velocity
+        - plant.CalcGravityGeneralizedForces(context)
+    )
+    return q[1], velocity, torque
+
+
+def test_the_feedforward_is_the_nominal_inverse_dynamics():
+    design = _design()
     for t in (0.7, 2.5, 4.1):
-        # θ̄, θ̄̇ and θ̄̈ by central differences of the joint path.
-        q = design.joint_path.values(np.array([t - h, t, t + h]))
-        velocity, acceleration = (q[2] - q[0]) / (2 * h), (q[2] - 2 * q[1] + q[0]) / h**2
-        plant.SetPositions(context, q[1])
-        plant.SetVelocities(context, velocity)
-        expected = (
-            plant.CalcMassMatrix(context) @ acceleration
-            + plant.CalcBiasTerm(context)
-            - plant.CalcGravityGeneralizedForces(context)
-        )
+        position, velocity, expected = _inverse_dynamics(design, t)
         np.testing.assert_allclose(design.law.u0.value(t)[:, 0], expected, rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(design.law.x0.value(t)[:, 0], [*q[1], *velocity], atol=1e-7)
+        np.testing.assert_allclose(design.law.x0.value(t)[:, 0], [*position, *velocity], atol=1e-7)
 
 
 def test_the_gains_are_the_lqr_of_a_finite_difference_linearization():
@@ -324,17 +330,6 @@ def test_the_feedforward_carries_the_joints_damping(tmp_path):
         "controller: {integral_weight: null}"
     )
     design = make_design(load_scenario(name="torque_law", text=text))
-    plant, context = _dynamics(design)
-    t, h = 2.5, 1e-4
-    q = design.joint_path.values(np.array([t - h, t, t + h]))
-    velocity, acceleration = (q[2] - q[0]) / (2 * h), (q[2] - 2 * q[1] + q[0]) / h**2
-    plant.SetPositions(context, q[1])
-    plant.SetVelocities(context, velocity)
-    expected = (
-        plant.CalcMassMatrix(context) @ acceleration
-        + plant.CalcBiasTerm(context)
-        + 0.5 * velocity
-        - plant.CalcGravityGeneralizedForces(context)
-    )
-    np.testing.assert_allclose(design.law.u0.value(t)[:, 0], expected, rtol=1e-5, atol=1e-6)
+    _, _, expected = _inverse_dynamics(design, 2.5, damping=0.5)
+    np.testing.assert_allclose(design.law.u0.value(2.5)[:, 0], expected, rtol=1e-5, atol=1e-6)
     assert simulate_design(design).metrics()["max_error_to_path"] <= 1e-6
